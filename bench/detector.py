@@ -4,7 +4,7 @@ Figures (JSON keys):
 - `single_state_us`: median wall time of one `planner.check(cell, q)` call from Python
   (full verdict: exact minimum distance, closest pair, collisions), random states.
 - `single_state_valid_us`: the same on valid states only (every pair cleared, no collision list).
-- `single_status_us`: median of `planner.state_status` (verdict only, the planner's path).
+- `single_status_us`: median of `beatguard.state_status` (verdict only, the planner's path).
 - `batch_verdicts_per_s`: `check_batch` in VERDICT mode on random states (all cores);
   `batch_verdicts_valid_per_s` the same on valid states only (every pair must be cleared).
 - `batch_full_per_s`: `check_batch` in MINIMUM mode (exact minimum distance per state).
@@ -23,9 +23,8 @@ import platform
 import time
 
 import numpy as np
-
-from planner import BadInput, CheckMode, check, check_batch, load_cell, state_status, workspace_for, world_shapes
-from service.progress import Progress
+from beatguard import BadInput, CheckMode, check, check_batch, load_cell, state_status, workspace_for, world_shapes
+from beatguard.progress import Progress
 
 
 def random_states(cell, n: int, seed: int = 7) -> np.ndarray:

@@ -28,13 +28,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-import robots as robot_files
-from planner import check_batch, load_cell
-from planner.approval import approve_path, approve_timed_path, beat_times
-from planner.planning import PlanStatus, plan
-from planner.timing import time_parametrize
-from service.progress import Progress
+from beatguard import check_batch, load_cell
+from beatguard import robots as robot_files
+from beatguard.approval import approve_path, approve_timed_path, beat_times
+from beatguard.planning import PlanStatus, plan
+from beatguard.progress import Progress
+from beatguard.timing import time_parametrize
 
 SUITE = Path(__file__).with_name("problems.json")
 PER_CELL = 30
@@ -154,7 +153,8 @@ def run_cell(cell_id: str, problems: list[dict], time_limit: float, show_progres
         "duration_s": round(float(np.median(rows["duration"])), 3) if rows["duration"] else None,
         "duration_blended_s": round(float(np.nanmedian(rows["blended"])), 3) if rows["blended"] else None,
         "blended_vs_stop_ratio": round(float(np.nanmedian(np.array(rows["blended"]) / np.array(rows["duration"]))), 3)
-        if rows["duration"] else None,
+        if rows["duration"]
+        else None,
         "strict_correct_rate": round(strict / approved, 3) if approved else None,
     }
 

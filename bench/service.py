@@ -62,7 +62,7 @@ class _Process:
 
     def __init__(self, argv: list[str], name: str) -> None:
         self.name = name
-        self.log = tempfile.TemporaryFile("w+")  # noqa: SIM115 - not a pipe: a chatty child must never block
+        self.log = tempfile.TemporaryFile("w+")
         self.proc = subprocess.Popen(argv, cwd=ROOT, stdout=self.log, stderr=subprocess.STDOUT)
 
     def output(self) -> str:
@@ -71,7 +71,7 @@ class _Process:
         return self.log.read()[-2000:]
 
     def wait_ready(self, endpoint: str, probe) -> None:
-        from service.client import Client, RemoteError
+        from beatguard.service.client import Client, RemoteError
 
         end = time.monotonic() + READY_DEADLINE
         while time.monotonic() < end:
@@ -115,7 +115,7 @@ def _serve(port: int, instance: str, connect: int | None = None, plan_workers: i
 
 
 def serve_main(port: int, instance: str, plan_workers: int, connect: int) -> int:
-    from service.server import ServiceConfig, serve
+    from beatguard.service.server import ServiceConfig, serve
 
     config = ServiceConfig(cells=[CELL], listen=[_endpoint(port)], connect=[_endpoint(connect)] if connect else [],
                            plan_workers=plan_workers, instance_id=instance)  # fmt: skip
@@ -125,7 +125,7 @@ def serve_main(port: int, instance: str, plan_workers: int, connect: int) -> int
 
 
 def _info_answers(c) -> bool:
-    from service.client import RemoteError
+    from beatguard.service.client import RemoteError
 
     try:
         return c.info(CELL)["cell"] == CELL
@@ -141,8 +141,7 @@ ECHO_KEY = "bench/echo"
 def echo_main(port: int) -> int:
     """A trivial echo queryable (callback, replies with the payload) until SIGTERM/SIGINT."""
     import zenoh
-
-    from service.server import zenoh_config
+    from beatguard.service.server import zenoh_config
 
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -174,7 +173,7 @@ def _echo_round_trip(c, body: dict) -> dict:
 
 def _states() -> tuple[list[list[float]], float]:
     """64 states, 3 in 4 valid (the suite's starts and goals), the rest random collisions."""
-    from planner import check_batch, load_cell
+    from beatguard import check_batch, load_cell
 
     cell = load_cell(CELL)
     problems = json.loads(SUITE.read_text())["cells"][CELL]
@@ -221,7 +220,7 @@ def _throughput(make_client, call, work, clients: int, seconds: float) -> tuple[
                 call(c, work[k % len(work)])
                 counts[i] += 1
                 k += clients
-        except Exception as exc:  # noqa: BLE001 - reported, the benchmark goes on
+        except Exception as exc:
             errors.append(repr(exc))
         finally:
             finished[i] = time.perf_counter()
@@ -250,7 +249,7 @@ def _plan_work() -> list[dict]:
 
 
 def _plan_rate(endpoint: str, instances: int, work: list[dict], servers: list[_Process]) -> tuple[float, float, float, list]:
-    from service.client import Client
+    from beatguard.service.client import Client
 
     statuses: list[str] = []
     lock = threading.Lock()
@@ -277,7 +276,7 @@ def _plan_rate(endpoint: str, instances: int, work: list[dict], servers: list[_P
 
 def _plan_scaling(port: int, plan_workers: int | None, procs: list[_Process], work: list[dict], first=None) -> dict:
     """Plans per second with one instance, then two (the second joins the first as a peer)."""
-    from service.client import Client
+    from beatguard.service.client import Client
 
     a = first
     if a is None:
@@ -302,7 +301,7 @@ def _plan_scaling(port: int, plan_workers: int | None, procs: list[_Process], wo
 
 
 def run(port: int = 7570, progress=print) -> dict:
-    from service.client import Client
+    from beatguard.service.client import Client
 
     states, valid_fraction = _states()
     report: dict = {"cell": CELL, "cpus": os.cpu_count(), "load_average_before": round(os.getloadavg()[0], 2),

@@ -16,7 +16,7 @@ import argparse
 import json
 import sys
 
-from service.client import Client, RemoteError
+from beatguard.service.client import Client, RemoteError
 
 
 def main(argv: list[str] | None = None) -> int:

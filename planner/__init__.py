@@ -1,8 +1,14 @@
-"""beatguard's safety core: robot and cell models, the detector, and (later) planning.
+"""beatguard: the safety core of a motion-planning safety service for robot cells.
+
+This package (the repository's planner/ folder) is the core: robot and cell models, the
+detector, planning with OMPL, timing with ruckig and approval at the working beat. Its front
+ends are subpackages that the core never imports: `beatguard.service` (the command line, the
+zenoh service, request and reply JSON), `beatguard.bench`, `beatguard.viz`; the built-in
+robot and cell files are `beatguard.robots`.
 
 Public API:
 
-    from planner import load_cell, check, check_batch
+    from beatguard import load_cell, check, check_batch
     cell = load_cell("dual-ur5")               # built-in id or a path to a .toml cell file
     verdict = check(cell, cell.home)            # Verdict: status, min_distance, closest, ...
     batch = check_batch(cell, states)           # BatchResult for an (N, n_joints) array
@@ -33,7 +39,7 @@ from .detector import (
 from .errors import BadInput, ModelError, UnknownName
 from .geometry import Relation
 from .loading import load_cell, load_robot, parse_loads
-from .model import Cell, JointType, Load, Robot, ShapeKind
+from .model import Cell, JointType, Load, Robot, ShapeKind, cell_digest
 
 __all__ = [
     "BadInput",
@@ -54,6 +60,7 @@ __all__ = [
     "Workspace",
     "WorldShape",
     "check",
+    "cell_digest",
     "check_batch",
     "frame_poses",
     "load_cell",

@@ -30,7 +30,7 @@ import numpy as np
 from . import kernels
 from .detector import validate_states
 from .errors import BadInput
-from .model import Cell
+from .model import Cell, cell_digest
 from .timing import TimedPath, time_parametrize
 
 LIMIT_TOLERANCE = 1e-6  # relative slack on velocity/acceleration limits (rounding of ruckig's samples)
@@ -109,18 +109,6 @@ def validate_beat(beat, cell: Cell) -> float:
     if isinstance(beat, bool) or not isinstance(beat, (int, float)) or not 0.0 < beat <= 1.0:  # NaN fails too
         raise BadInput(f"beat: expected a number of seconds in (0, 1], got {beat!r}", field="beat")
     return float(beat)
-
-
-def cell_digest(cell: Cell) -> str:
-    """SHA-256 (hex) of the cell's compiled definition: kinematics, shapes (loads included),
-    collision matrix and margin. Equal digests check the same geometry."""
-    h = hashlib.sha256()
-    a = cell.arrays
-    for array in (a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs):
-        h.update(np.ascontiguousarray(array).astype(array.dtype.newbyteorder("<")).tobytes())
-    h.update(np.float64(cell.margin).astype("<f8").tobytes())
-    h.update("\n".join(cell.shape_names).encode())
-    return h.hexdigest()
 
 
 def approval_id(cell: Cell, t: np.ndarray, q: np.ndarray) -> str:
@@ -320,15 +308,3 @@ def approve_trajectory(cell: Cell, t, q, *, beat: float | None = None) -> Approv
                            limit=seg.limit),)  # fmt: skip
     # The controller interpolates linearly between the given samples: they are the corners.
     return approve_motion(cell, tb, qb, qd, qdd, beat, t, q, extra)
-
-
-def warm_up(cell: Cell) -> None:
-    """Load (or, on a first run, compile) every kernel the checks, planner and approval use,
-    so that no request pays for it."""
-    from .detector import check, check_batch
-    from .planning import setup_ompl
-
-    check(cell, cell.home)
-    check_batch(cell, cell.home[None, :])
-    approve_path(cell, [cell.home, cell.home + 1e-3 * (cell.upper - cell.lower)])
-    setup_ompl(cell)

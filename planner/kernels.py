@@ -281,6 +281,7 @@ def check_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f,
             else:
                 out_status[k] = STATUS_VALID
 
+
 CERTIFIED = 0
 CERTIFY_COLLISION = 1  # a configuration on the path is below the margin
 CERTIFY_BUDGET = 2  # the subdivision budget ran out before every pair was certified

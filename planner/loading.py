@@ -14,8 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-import robots as robot_files
+from beatguard import robots as robot_files
 
 from .errors import ModelError, UnknownName
 from .model import (

@@ -11,6 +11,7 @@ converts once at the door).
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
@@ -280,7 +281,6 @@ class Cell:
     def revolute_mask(self) -> np.ndarray:
         return self.arrays.joint_i[:, 1] == JointType.REVOLUTE
 
-
     def frame_index(self, robot: str, frame: int) -> int:
         """Global frame index of `robot`'s local frame (0 = base, i = after joint i)."""
         for r, offset in zip(self.robots, self.frame_offsets):
@@ -491,6 +491,18 @@ def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:
                 if j.type == JointType.PRISMATIC:
                     bound = 1.0
                 else:
-                    bound = max(bound, sum(lengths[i - 1:frame]) + float(np.linalg.norm(xyz)) + extent)
+                    bound = max(bound, sum(lengths[i - 1 : frame]) + float(np.linalg.norm(xyz)) + extent)
             reach[s, first + i - 1] = bound
     return reach
+
+
+def cell_digest(cell: Cell) -> str:
+    """SHA-256 (hex) of the cell's compiled definition: kinematics, shapes (loads included),
+    collision matrix and margin. Equal digests check the same geometry."""
+    h = hashlib.sha256()
+    a = cell.arrays
+    for array in (a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs):
+        h.update(np.ascontiguousarray(array).astype(array.dtype.newbyteorder("<")).tobytes())
+    h.update(np.float64(cell.margin).astype("<f8").tobytes())
+    h.update("\n".join(cell.shape_names).encode())
+    return h.hexdigest()

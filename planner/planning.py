@@ -27,8 +27,8 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from . import kernels
-from .approval import Approval, approve_timed_path, validate_beat
-from .detector import CheckStatus, check, state_status, validate_state, workspace_for
+from .approval import Approval, approve_path, approve_timed_path, validate_beat
+from .detector import CheckStatus, check, check_batch, state_status, validate_state, workspace_for
 from .errors import BadInput
 from .model import Cell
 from .timing import TimedPath, time_parametrize, validate_speed_scale
@@ -77,7 +77,7 @@ class DetectorValidityChecker(ob.StateValidityChecker):
         self.n = cell.n_joints
         self.checks = 0
 
-    def isValid(self, state) -> bool:  # noqa: N802 (OMPL's name)
+    def isValid(self, state) -> bool:
         self.checks += 1
         q = _state_array(state, self.n)
         return state_status(self.cell, q, workspace_for(self.cell)) == CheckStatus.VALID
@@ -109,7 +109,7 @@ class CertifiedMotionValidator(ob.MotionValidator):
         self.configurations += 2 + int(self._out[4])
         return code
 
-    def checkMotion(self, s1, s2) -> bool:  # noqa: N802 (OMPL's name)
+    def checkMotion(self, s1, s2) -> bool:
         self.motions += 1
         return self._certify(_state_array(s1, self.n), _state_array(s2, self.n)) == kernels.CERTIFIED
 
@@ -180,8 +180,9 @@ def simplify_path(simplifier, path) -> None:
 
 
 def validate_time_limit(time_limit) -> float:
-    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) \
-            or not 0.0 < time_limit <= MAX_TIME_LIMIT:  # fmt: skip  (NaN fails the range too)
+    if (
+        isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not 0.0 < time_limit <= MAX_TIME_LIMIT
+    ):  # fmt: skip  (NaN fails the range too)
         raise BadInput(f"time_limit: expected seconds in (0, {MAX_TIME_LIMIT:g}], got {time_limit!r}",
                        field="time_limit")  # fmt: skip
     return float(time_limit)
@@ -281,3 +282,12 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
     status_ = PlanStatus.APPROVED if approval.approved else PlanStatus.REJECTED
     return PlanResult(status_, approval.reason, name, seed, path, approval, timing, checks,
                       approval.violation.as_dict() if approval.violation else None, timed)  # fmt: skip
+
+
+def warm_up(cell: Cell) -> None:
+    """Load (or, on a first run, compile) every kernel the checks, planner and approval use,
+    so that no request pays for it."""
+    check(cell, cell.home)
+    check_batch(cell, cell.home[None, :])
+    approve_path(cell, [cell.home, cell.home + 1e-3 * (cell.upper - cell.lower)])
+    setup_ompl(cell)

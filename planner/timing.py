@@ -96,8 +96,11 @@ def time_parametrize(cell: Cell, path: np.ndarray, speed_scale: float = 1.0) -> 
         try:
             result = otg.calculate(inp, traj)
         except RuckigError as exc:  # limits that underflow (a speed_scale of 1e-300): bad input, not a crash
-            raise BadInput(f"speed_scale: ruckig cannot time segment {len(segments)} with limits scaled by "
-                           f"{speed_scale!r}: {str(exc).strip().splitlines()[0]}", field="speed_scale") from None
+            raise BadInput(
+                f"speed_scale: ruckig cannot time segment {len(segments)} with limits scaled by "
+                f"{speed_scale!r}: {str(exc).strip().splitlines()[0]}",
+                field="speed_scale",
+            ) from None
         if result not in (Result.Working, Result.Finished):
             raise BadInput(f"path: ruckig could not time segment {len(segments)} ({result})", field="path")
         segments.append(traj)

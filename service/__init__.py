@@ -1,1 +1,1 @@
-"""beatguard front ends: the command line (and, later, the zenoh service)."""
+"""beatguard front ends: the command line, the zenoh service and client, and the JSON of requests and replies."""

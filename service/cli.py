@@ -12,11 +12,11 @@ import os
 import sys
 from pathlib import Path
 
-from planner import BadInput, load_cell, load_robot, parse_loads
-from planner.schema import matrix_json
+from beatguard import BadInput, load_cell, load_robot, parse_loads
+from beatguard.progress import Progress
+from beatguard.service.schema import matrix_json
 
-from .handlers import MAX_EXPLAIN_STATES  # noqa: E402
-from .progress import Progress
+from .handlers import MAX_EXPLAIN_STATES
 from .server import DEFAULT_LISTEN
 
 Q_FILE_CHUNK = 5000  # states per request when checking a file (one request each, in order)
@@ -150,14 +150,14 @@ def cmd_check(args, backend: Backend) -> int:
         with Progress(len(rows), "checking", enabled=not args.json) as bar:
             size = MAX_EXPLAIN_STATES if args.explain else Q_FILE_CHUNK
             for first in range(0, len(rows), size):
-                chunk = rows[first:first + size]
+                chunk = rows[first : first + size]
                 try:
                     results += backend.request(args.cell, "check", {**body, "states": [v for _, v in chunk]})["results"]
                 except BadInput as exc:
                     message = str(exc)
                     if message.startswith("states["):  # name the file's line, not the list index
-                        index = int(message[7:message.index("]")])
-                        message = f"{args.q_file}:{chunk[index][0]}" + message[message.index("]") + 1:]
+                        index = int(message[7 : message.index("]")])
+                        message = f"{args.q_file}:{chunk[index][0]}" + message[message.index("]") + 1 :]
                     raise BadInput(message, field="q-file") from None
                 bar.advance(len(chunk))
     for data in results:
@@ -170,7 +170,7 @@ def cmd_check(args, backend: Backend) -> int:
 
 def cmd_demo(args, backend: Backend) -> int:
     """Every built-in cell at `home` and at each named pose (the paper's colliding poses)."""
-    import robots as robot_files
+    from beatguard import robots as robot_files
 
     for cell_id in robot_files.cell_ids():
         cell = load_cell(cell_id)
@@ -236,7 +236,7 @@ def _approve_body(args, path: str) -> dict:
     except json.JSONDecodeError as exc:
         raise BadInput(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})", field="file") from None
     if not isinstance(data, dict):
-        raise BadInput(f"{path}: expected a JSON object with \"path\" or \"trajectory\"", field="file")
+        raise BadInput(f'{path}: expected a JSON object with "path" or "trajectory"', field="file")
     body = dict(data)
     for key, value in (("beat", args.beat), ("speed_scale", args.speed_scale), ("loads", _loads_arg(args))):
         if value is not None:
@@ -263,7 +263,7 @@ def cmd_approve(args, backend: Backend) -> int:
 
 
 def cmd_robots(args, backend: Backend) -> int:
-    import robots as robot_files
+    from beatguard import robots as robot_files
 
     out = {"robots": [], "cells": []}
     for rid in robot_files.robot_ids():
@@ -332,7 +332,7 @@ def cmd_matrix(args, backend: Backend) -> int:
 
 def _viz():
     try:
-        import viz
+        from beatguard import viz
     except ImportError as exc:
         raise BadInput(f"pictures need the viz extra: pip install 'beatguard[viz]' ({exc})", field="viz") from None
     return viz
@@ -349,7 +349,7 @@ def cmd_render(args, backend: Backend) -> int:
     if args.pose is not None:
         q = cell.pose(args.pose)
     else:
-        from planner.requests import joint_vector
+        from beatguard.service.requests import joint_vector
 
         q = joint_vector(cell, parse_state_text(args.q, "--q"), "--q", "deg" if args.deg else "rad")
     info = viz.render_pose(cell, q, args.output, views=tuple(args.views.split(",")))
@@ -390,15 +390,15 @@ def cmd_router(args, backend: Backend) -> int:
 
 def cmd_bench(args, backend: Backend) -> int:
     if args.what == "detector":
-        from bench.detector import main as bench_main
+        from beatguard.bench.detector import main as bench_main
 
         return bench_main(json_out=args.json, cell_id=args.cell, seconds=args.seconds)
     if args.what == "plan":
-        from bench.plan import main as bench_main
+        from beatguard.bench.plan import main as bench_main
 
         return bench_main(json_out=args.json, time_limit=args.time_limit, regenerate=args.regenerate)
     if args.what == "service":
-        from bench.service import main as bench_main
+        from beatguard.bench.service import main as bench_main
 
         if not 1024 <= args.port <= 65533:
             raise BadInput(f"--port: expected a port in [1024, 65533], got {args.port}", field="port")
@@ -420,8 +420,13 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--loads", help="replace the cell's loads: JSON list (or a file holding it)")
         p.add_argument("--deg", action="store_true", help="angles in degrees (revolute joints, load rpy)")
         if remote:
-            p.add_argument("--remote", nargs="?", const=DEFAULT_LISTEN, metavar="ENDPOINT",
-                           help=f"ask a beatguard service over zenoh instead (default {DEFAULT_LISTEN})")
+            p.add_argument(
+                "--remote",
+                nargs="?",
+                const=DEFAULT_LISTEN,
+                metavar="ENDPOINT",
+                help=f"ask a beatguard service over zenoh instead (default {DEFAULT_LISTEN})",
+            )
             p.add_argument("--zenoh-config", help="zenoh JSON5 config for --remote (TLS, credentials)")
         return p
 
@@ -445,9 +450,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_plan)
 
     p = cell_command("approve", "approve a waypoint path or a timed trajectory from a JSON file")
-    p.add_argument("file", nargs="+",
-                   help='JSON {"path": [[...], ...]} or {"trajectory": {"t": [...], "q": [[...], ...]}}; '
-                        "several files: one result each, in order")
+    p.add_argument(
+        "file",
+        nargs="+",
+        help='JSON {"path": [[...], ...]} or {"trajectory": {"t": [...], "q": [[...], ...]}}; '
+        "several files: one result each, in order",
+    )
     p.add_argument("--beat", type=float, help="working-beat interval, s (default: the cell's)")
     p.add_argument("--speed-scale", type=float, default=1.0, help="for a path: scale of the velocity limits, (0, 1]")
     p.add_argument("--out", help="also write the JSON result to this file")
@@ -462,12 +470,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("serve", help="serve checks, plans and approvals over zenoh")
-    p.add_argument("--cell", action="append", dest="cells", metavar="NAME",
-                   help="a cell to serve (repeatable; default: every built-in cell)")
-    p.add_argument("--listen", action="append", metavar="ENDPOINT",
-                   help=f"zenoh endpoint to listen on (repeatable; default {DEFAULT_LISTEN})")
-    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="zenoh router or peer to join (repeatable)")
+    p.add_argument(
+        "--cell", action="append", dest="cells", metavar="NAME", help="a cell to serve (repeatable; default: every built-in cell)"
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"zenoh endpoint to listen on (repeatable; default {DEFAULT_LISTEN})",
+    )
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT", help="zenoh router or peer to join (repeatable)")
     p.add_argument("--config", help="zenoh JSON5 config file used as the base (TLS, access control)")
     p.add_argument("--workers", type=int, default=8, help="request worker threads (default 8)")
     p.add_argument("--instance", help="instance id (default: random)")

@@ -2,13 +2,13 @@
 
 `handle(cell, op, request)` takes a decoded JSON request for one cell and returns the reply
 object (the same JSON the CLI prints) and, for a rejection or a collision verdict, the alarm
-to publish. Bad requests raise `planner.BadInput` naming the field. No zenoh here.
+to publish. Bad requests raise `beatguard.BadInput` naming the field. No zenoh here.
 """
 
 from __future__ import annotations
 
-from planner import BadInput, Cell, check, world_shapes
-from planner.requests import (
+from beatguard import BadInput, Cell, check, world_shapes
+from beatguard.service.requests import (
     MAX_STATES,
     cell_for_request,
     joint_matrix,
@@ -19,7 +19,7 @@ from planner.requests import (
     require_object,
     units_scale,
 )
-from planner.schema import approval_json, cell_info_json, plan_json, verdict_json
+from beatguard.service.schema import approval_json, cell_info_json, plan_json, verdict_json
 
 OPS = ("check", "plan", "approve", "info")
 MAX_EXPLAIN_STATES = 1000  # states of one check request with explain (each adds every shape and pair)
@@ -65,7 +65,7 @@ def do_check(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
 
 
 def do_plan(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
-    from planner.planning import DEFAULT_PLANNER, plan
+    from beatguard.planning import DEFAULT_PLANNER, plan
 
     reject_unknown(data, ("start", "goal", "units", "planner", "time_limit", "beat", "speed_scale", "seed", "loads",
                           "request_id"))  # fmt: skip
@@ -90,7 +90,7 @@ def do_plan(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
 
 
 def do_approve(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
-    from planner.approval import approve_request
+    from beatguard.approval import approve_request
 
     data = require_object(data)
     units = units_scale(data)

@@ -33,9 +33,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import zenoh
-
-from planner import BadInput, Cell, load_cell
-from planner.approval import warm_up
+from beatguard import BadInput, Cell, load_cell
+from beatguard.planning import warm_up
 
 from .handlers import OPS, handle
 
@@ -83,7 +82,7 @@ class Server:
 
     def __init__(self, config: ServiceConfig) -> None:
         if not config.cells:
-            import robots
+            from beatguard import robots
 
             config.cells = robots.cell_ids()
         self.config = config
@@ -129,7 +128,7 @@ class Server:
             self._queue.put_nowait(query)
         except queue.Full:
             _reply_error(query, "busy", "the service is at capacity; retry later")
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             _reply_error(query, "internal", f"{type(exc).__name__}: {exc}")
 
     def _work(self) -> None:
@@ -140,7 +139,7 @@ class Server:
                 continue
             try:
                 self._answer(query)
-            except Exception as exc:  # noqa: BLE001 - the last line of defence: always answer
+            except Exception as exc:
                 log.exception("internal error")
                 _reply_error(query, "internal", f"{type(exc).__name__}: {exc}")
             finally:
@@ -219,7 +218,7 @@ class Server:
                    "time": time.time(), **alarm}  # fmt: skip
         try:
             self._publishers[cell_id].put(json.dumps(message, allow_nan=False))
-        except Exception:  # noqa: BLE001 - an alarm that cannot be sent must not take the reply down
+        except Exception:
             log.exception("alarm publication failed")
 
     def stop(self) -> None:
@@ -227,7 +226,7 @@ class Server:
         for entity in self._entities:
             try:
                 entity.undeclare()
-            except Exception:  # noqa: BLE001
+            except Exception:
                 pass
         self._entities.clear()
         for t in self._threads:
@@ -244,7 +243,7 @@ class Server:
         for pub in self._publishers.values():
             try:
                 pub.undeclare()
-            except Exception:  # noqa: BLE001
+            except Exception:
                 pass
         if self.session is not None:
             self.session.close()
@@ -284,7 +283,7 @@ def _reply_error(query: zenoh.Query, code: str, message: str, field: str | None 
         body["field"] = field
     try:
         query.reply_err(json.dumps(body), encoding=JSON)
-    except Exception:  # noqa: BLE001 - the query may already be finalized
+    except Exception:
         log.debug("could not send error reply", exc_info=True)
 
 

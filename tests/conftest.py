@@ -7,6 +7,6 @@ DATA = Path(__file__).parent / "data"
 
 @pytest.fixture(scope="session")
 def planar_cell():
-    from planner import load_cell
+    from beatguard import load_cell
 
     return load_cell(DATA / "planar_cell.toml")

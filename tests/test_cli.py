@@ -5,9 +5,8 @@ import subprocess
 import sys
 
 import pytest
+from beatguard.service.cli import main
 from conftest import DATA
-
-from service.cli import main
 
 CELL = str(DATA / "planar_cell.toml")
 UP_DEG = "90,0,0,-90,0,0"
@@ -23,8 +22,16 @@ def test_check_json_contract(capsys):
     code, out, err = run(capsys, "check", CELL, "--q", UP_DEG, "--deg", "--json")
     assert code == 0 and err == ""
     data = json.loads(out)
-    for key in ("valid", "min_distance", "margin", "closest", "collisions", "joint_limit_violations",
-                "pairs_checked", "elapsed_us"):
+    for key in (
+        "valid",
+        "min_distance",
+        "margin",
+        "closest",
+        "collisions",
+        "joint_limit_violations",
+        "pairs_checked",
+        "elapsed_us",
+    ):
         assert key in data
     assert data["valid"] is True and data["collisions"] == []
     assert set(data["closest"]) == {"a", "b", "distance", "relation"}
@@ -76,7 +83,7 @@ def test_q_file_one_object_per_line_in_order(capsys, tmp_path):
         (["check", CELL, "--q", "1,2,x,4,5,6"], "--q: value 3 'x' is not a number"),
         (["check", CELL], "give exactly one of --q, --q-file or --pose"),
         (["check", "no-such-cell", "--q", "1"], "unknown cell 'no-such-cell'"),
-        (["check", CELL, "--q", "0,0,0,0,0,0", "--loads", "[{\"robot\": \"a\", \"shape\": \"cube\"}]"], "loads[0].shape"),
+        (["check", CELL, "--q", "0,0,0,0,0,0", "--loads", '[{"robot": "a", "shape": "cube"}]'], "loads[0].shape"),
         (["check", CELL, "--q", "0,0,0,0,0,0", "--loads", "[{"], "--loads: not valid JSON"),
         (["check", CELL, "--q-file", "/nonexistent/states.txt"], "--q-file: cannot read"),
     ],
@@ -121,7 +128,8 @@ def test_info_and_matrix_json(capsys):
 
 
 def test_console_script_no_traceback():
-    proc = subprocess.run([sys.executable, "-m", "service.cli", "check", CELL, "--q", "1,2"],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "beatguard.service.cli", "check", CELL, "--q", "1,2"], capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "expected 6 joint values" in proc.stderr

@@ -5,9 +5,8 @@ import json
 
 import pytest
 import zenoh
-
-from service.client import Client, RemoteError
-from service.server import Server, ServiceConfig, zenoh_config
+from beatguard.service.client import Client, RemoteError
+from beatguard.service.server import Server, ServiceConfig, zenoh_config
 
 PORT = 7620
 
@@ -31,8 +30,7 @@ def test_an_impostor_with_another_verdict_is_a_failure(server):
 
             def lie(query):
                 with query:
-                    query.reply(query.key_expr, json.dumps({**real, "valid": not real["valid"]}),
-                                encoding="application/json")
+                    query.reply(query.key_expr, json.dumps({**real, "valid": not real["valid"]}), encoding="application/json")
 
             queryable = impostor.declare_queryable("beatguard/sr5a/check", lie)
             try:

@@ -22,9 +22,8 @@ from pathlib import Path
 
 import pytest
 import zenoh
-
-from service.cli import build_parser, cmd_router, cmd_serve
-from service.client import Client, RemoteError
+from beatguard.service.cli import build_parser, cmd_router, cmd_serve
+from beatguard.service.client import Client, RemoteError
 
 ROOT = Path(__file__).resolve().parents[1]
 DEPLOY = ROOT / "deploy"
@@ -40,14 +39,14 @@ GOAL12 = [0.3] + [0.0] * 11  # a short free motion from home (plans in well unde
 
 
 class Proc:
-    """A `beatguard` subprocess (python -m service.cli ARGS) with its output in a file."""
+    """A `beatguard` subprocess (python -m beatguard.service.cli ARGS) with its output in a file."""
 
     def __init__(self, name: str, args: list[str], cwd: Path) -> None:
         self.name, self.args = name, args
         self.log_path = cwd / f"{name}.log"
         self._log = open(self.log_path, "wb")
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
-        self.popen = subprocess.Popen([sys.executable, "-m", "service.cli", *args], cwd=cwd, env=env,
+        self.popen = subprocess.Popen([sys.executable, "-m", "beatguard.service.cli", *args], cwd=cwd, env=env,
                                       stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
 
     def alive(self) -> bool:
@@ -142,7 +141,7 @@ def load_yaml(path: Path):
     """The file parsed by PyYAML: in this interpreter, or in the system python3 (Debian's
     python3-yaml); None when neither has it."""
     try:
-        import yaml  # noqa: PLC0415
+        import yaml
 
         return yaml.safe_load(path.read_text())
     except ImportError:
@@ -207,7 +206,7 @@ def test_router_and_two_instances_as_deployed(tmp_path, procs):
     live = wait_for("two instances at the router", lambda: len(ids := instances(router_ep)) == 2 and ids, procs)
     assert "worker-2" in live and router.alive()
 
-    import robots
+    from beatguard import robots
 
     with Client(router_ep, timeout=10.0) as client:
         for cell_id in robots.cell_ids():  # every built-in cell is served
@@ -325,7 +324,7 @@ def test_secure_example_tls_mtls_and_access_control(certs, procs, monkeypatch):
 
     # What a user of the command line sees for a denial: a service error, exit 3, never a verdict.
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cli = [sys.executable, "-m", "service.cli"]
+    cli = [sys.executable, "-m", "beatguard.service.cli"]
     remote = ["--remote", endpoint]
     run = subprocess.run([*cli, "plan", "dual-ur5", "--start", ",".join(["0"] * 12), "--goal", "0.3" + ",0" * 11,
                           *remote, "--zenoh-config", unlisted], cwd=certs, env=env, capture_output=True, text=True,

@@ -4,8 +4,7 @@ import math
 
 import numpy as np
 import pytest
-
-from planner import (
+from beatguard import (
     BadInput,
     CheckMode,
     CheckStatus,
@@ -83,8 +82,9 @@ def test_bigger_load_makes_the_taught_pose_collide(planar_cell):
     q = UP.copy()
     assert check(planar_cell, q).valid
     # a 3 m long load across the flange reaches b's tip at (1.5, 1.4, 0.3)
-    big = parse_loads([{"name": "load", "robot": "a", "shape": "box", "size": [0.1, 3.0, 0.1], "xyz": [0.07, 0.0, 0.0]}],
-                      planar_cell)
+    big = parse_loads(
+        [{"name": "load", "robot": "a", "shape": "box", "size": [0.1, 3.0, 0.1], "xyz": [0.07, 0.0, 0.0]}], planar_cell
+    )
     verdict = check(planar_cell.with_loads(big), q)
     assert not verdict.valid
     assert [(c.a, c.b) for c in verdict.collisions] == [("b/L3", "a/load")]
@@ -127,8 +127,9 @@ def test_world_shapes_and_frames(planar_cell):
 
 def test_pruned_sweep_lists_the_same_collisions_as_the_full_one(planar_cell):
     # The bounding-sphere pruning must never hide a pair below the margin, nor misreport one.
-    big = parse_loads([{"name": "load", "robot": "a", "shape": "box", "size": [0.1, 3.0, 0.1], "xyz": [0.07, 0.0, 0.0]}],
-                      planar_cell)
+    big = parse_loads(
+        [{"name": "load", "robot": "a", "shape": "box", "size": [0.1, 3.0, 0.1], "xyz": [0.07, 0.0, 0.0]}], planar_cell
+    )
     for cell in (planar_cell, planar_cell.with_loads(big)):
         rng = np.random.default_rng(11)
         for q in rng.uniform(cell.lower, cell.upper, size=(300, 6)):

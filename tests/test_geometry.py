@@ -12,10 +12,7 @@ from fractions import Fraction
 import coal
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from planner.geometry import (
+from beatguard.geometry import (
     KIND_BOX,
     KIND_CAPSULE,
     KIND_HALFSPACE,
@@ -26,6 +23,8 @@ from planner.geometry import (
     pair_distance,
     relation,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 CAP, SPH, BOX, HALF = KIND_CAPSULE, KIND_SPHERE, KIND_BOX, KIND_HALFSPACE
 TOL = 1e-9  # m: agreement with coal

@@ -9,10 +9,9 @@ reproduce, the test is an xfail(strict=True) with the reason; docs/ROBOTS.md has
 
 from __future__ import annotations
 
+import beatguard
 import numpy as np
 import pytest
-
-import planner
 
 TOL = 1.2e-4  # the tables print 4 decimals
 
@@ -27,11 +26,11 @@ def state(cell, values_deg_or_m) -> np.ndarray:
 
 
 def shapes(cell, q) -> dict:
-    return {s.name: s for s in planner.world_shapes(cell, q)}
+    return {s.name: s for s in beatguard.world_shapes(cell, q)}
 
 
 def origin(cell, q, robot, frame) -> np.ndarray:
-    return planner.frame_poses(cell, q)[cell.frame_index(robot, frame)][:3, 3]
+    return beatguard.frame_poses(cell, q)[cell.frame_index(robot, frame)][:3, 3]
 
 
 def box_vertex(box, signs) -> np.ndarray:
@@ -44,7 +43,7 @@ def solo_cell(tmp_path, model: str):
     """A cell with one robot at the world origin and no platform."""
     path = tmp_path / f"solo_{model}.toml"
     path.write_text(f'[cell]\nname = "solo"\n[platform]\nenabled = false\n[[robots]]\nname = "arm"\nmodel = "{model}"\n')
-    return planner.load_cell(path)
+    return beatguard.load_cell(path)
 
 
 def _rz(t):
@@ -117,13 +116,13 @@ SR10C_T3 = [10.2, -134, 30, 10.2, 96, -21.8]
     ids=["T2-P0", "T2-P1", "T2-P5", "T2-P6", "T3-P1", "T3-P2"],
 )
 def test_sr10c_key_points_are_dh_frame_origins(angles, frame, expected):
-    cell = planner.load_cell("sr10c")
+    cell = beatguard.load_cell("sr10c")
     q = state(cell, angles)
     np.testing.assert_allclose(origin(cell, q, "arm", frame), expected, atol=TOL)
 
 
 def test_sr10c_links_join_consecutive_key_points():
-    cell = planner.load_cell("sr10c")
+    cell = beatguard.load_cell("sr10c")
     q = state(cell, SR10C_T2)
     s = shapes(cell, q)
     np.testing.assert_allclose(s["arm/L1"].a, (0, 0, 0), atol=TOL)  # Table 2: L1 = P0-P1
@@ -136,7 +135,7 @@ def test_sr10c_links_join_consecutive_key_points():
 def test_sr10c_carton_edge_gh():
     # Table 3: G and H are the carton's outer edge; the two printed ends disagree by 0.005 m
     # (in the flange frame y6 = 0.1224 vs 0.1174), so the tolerance here is 5e-3 m.
-    cell = planner.load_cell("sr10c")
+    cell = beatguard.load_cell("sr10c")
     box = shapes(cell, state(cell, SR10C_T3))["arm/load"]
     np.testing.assert_allclose(box_vertex(box, (-1, 1, -1)), (-0.1392, -0.2678, 0.3681), atol=5e-3)
     np.testing.assert_allclose(box_vertex(box, (-1, 1, 1)), (0.0516, 0.8882, 0.6272), atol=5e-3)
@@ -150,7 +149,7 @@ SR5A_T3 = [-35, -87, -147, 123, -116, 92]
 
 
 def test_sr5a_table2_l3_and_p6():
-    cell = planner.load_cell("sr5a")
+    cell = beatguard.load_cell("sr5a")
     s = shapes(cell, state(cell, SR5A_T2))
     np.testing.assert_allclose(s["arm/L3"].a, (0.1300, 0.0000, 0.2365), atol=TOL)  # P2
     np.testing.assert_allclose(s["arm/L7"].a, (0.1300, -0.1090, 0.3963), atol=TOL)  # P6
@@ -159,24 +158,30 @@ def test_sr5a_table2_l3_and_p6():
     assert p3[0] == pytest.approx(0.1300, abs=TOL) and p3[2] == pytest.approx(0.6013, abs=TOL)  # P3 x, z
 
 
-@pytest.mark.xfail(strict=True, reason="Table 2 prints P3 y = 0.0000; the chain gives 0.2460: the printed P3 "
-                   "would shorten the 0.44 m upper arm to 0.3648 m (see docs/ROBOTS.md)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="Table 2 prints P3 y = 0.0000; the chain gives 0.2460: the printed P3 "
+    "would shorten the 0.44 m upper arm to 0.3648 m (see docs/ROBOTS.md)",
+)
 def test_sr5a_table2_p3_y():
-    cell = planner.load_cell("sr5a")
+    cell = beatguard.load_cell("sr5a")
     p3 = shapes(cell, state(cell, SR5A_T2))["arm/L3"].b
     assert p3[1] == pytest.approx(0.0, abs=TOL)
 
 
-@pytest.mark.xfail(strict=True, reason="Table 2's P7 lies 0.0961 m straight below P6, which is no fixed point "
-                   "of the wrist (the flange is 0.15 m from the wrist): no reading reproduces it")
+@pytest.mark.xfail(
+    strict=True,
+    reason="Table 2's P7 lies 0.0961 m straight below P6, which is no fixed point "
+    "of the wrist (the flange is 0.15 m from the wrist): no reading reproduces it",
+)
 def test_sr5a_table2_p7():
-    cell = planner.load_cell("sr5a")
+    cell = beatguard.load_cell("sr5a")
     p7 = shapes(cell, state(cell, SR5A_T2))["arm/L7"].b
     np.testing.assert_allclose(p7, (0.1300, -0.1090, 0.3002), atol=TOL)
 
 
 def test_sr5a_table3_forearm_and_load_edge():
-    cell = planner.load_cell("sr5a")
+    cell = beatguard.load_cell("sr5a")
     q = state(cell, SR5A_T3)
     s = shapes(cell, q)
     np.testing.assert_allclose(s["arm/L5"].a, (0.0189, -0.0132, 0.6759), atol=TOL)  # P4 = frame 3
@@ -187,7 +192,7 @@ def test_sr5a_table3_forearm_and_load_edge():
 
 
 def test_sr5a_home_is_straight_up():
-    cell = planner.load_cell("sr5a")
+    cell = beatguard.load_cell("sr5a")
     np.testing.assert_allclose(np.degrees(cell.home), [-90, -90, -90, 0, 0, 0])
     s = shapes(cell, cell.home)
     # upper arm and forearm vertical
@@ -206,7 +211,7 @@ def test_ur5_matches_published_dh(tmp_path):
     rng = np.random.default_rng(5)
     for q in [np.zeros(6), *rng.uniform(-np.pi, np.pi, (6, 6))]:
         ref = standard_dh_chain(UR5_DH, q)
-        got = planner.frame_poses(cell, q)
+        got = beatguard.frame_poses(cell, q)
         for k in range(7):
             np.testing.assert_allclose(got[cell.frame_index("arm", k)], ref[k], atol=1e-9)
 
@@ -214,7 +219,7 @@ def test_ur5_matches_published_dh(tmp_path):
 def test_ur5_zero_pose_flange(tmp_path):
     # Well-known closed form at q = 0: flange at (a2 + a3, -(d4 + d6), d1 - d5), tool z along -y.
     cell = solo_cell(tmp_path, "ur5")
-    flange = planner.frame_poses(cell, np.zeros(6))[cell.frame_index("arm", 6)]
+    flange = beatguard.frame_poses(cell, np.zeros(6))[cell.frame_index("arm", 6)]
     np.testing.assert_allclose(flange[:3, 3], (-0.81725, -0.19145, -0.005491), atol=1e-6)
     np.testing.assert_allclose(flange[:3, 2], (0, -1, 0), atol=1e-12)
 
@@ -224,7 +229,7 @@ def test_zu3_matches_libjaka_dh(tmp_path):
     rng = np.random.default_rng(6)
     for q in [np.zeros(6), *rng.uniform(-np.pi, np.pi, (6, 6))]:
         ref = standard_dh_chain(ZU3_DH, q)
-        got = planner.frame_poses(cell, q)
+        got = beatguard.frame_poses(cell, q)
         for k in range(7):
             np.testing.assert_allclose(got[cell.frame_index("arm", k)], ref[k], atol=1e-9)
 
@@ -238,9 +243,9 @@ DUAL_T3_LEFT = [90, 25.2, 97.2, 87.5, 0, 14.4]
 
 
 def test_dual_ur5_bases():
-    cell = planner.load_cell("dual-ur5")
+    cell = beatguard.load_cell("dual-ur5")
     assert cell.joint_names[0].startswith("left/") and cell.joint_names[6].startswith("right/")
-    frames = planner.frame_poses(cell, cell.home)
+    frames = beatguard.frame_poses(cell, cell.home)
     for robot, side in (("left", 1.0), ("right", -1.0)):
         base = frames[cell.frame_index(robot, 0)]
         np.testing.assert_allclose(base[:3, 3], (0.0, 0.2 * side, 0.0), atol=1e-12)
@@ -253,7 +258,7 @@ def test_dual_ur5_bases():
 
 
 def test_dual_ur5_table3_right_p2_p3():
-    cell = planner.load_cell("dual-ur5")
+    cell = beatguard.load_cell("dual-ur5")
     q = state(cell, DUAL_T3_LEFT + DUAL_T3_RIGHT)
     s = shapes(cell, q)
     np.testing.assert_allclose(s["right/L3"].a, (0.3132, -0.0831, 0.2003), atol=TOL)  # R-P2
@@ -264,15 +269,18 @@ def test_dual_ur5_table3_right_p2_p3():
 
 @pytest.mark.xfail(strict=True, reason="Table 3 R-P3 y = -0.0871; the UR5 chain gives -0.0763 (x, z match)")
 def test_dual_ur5_table3_right_p3_y():
-    cell = planner.load_cell("dual-ur5")
+    cell = beatguard.load_cell("dual-ur5")
     p3 = shapes(cell, state(cell, DUAL_T3_LEFT + DUAL_T3_RIGHT))["right/L3"].b
     assert p3[1] == pytest.approx(-0.0871, abs=TOL)
 
 
-@pytest.mark.xfail(strict=True, reason="Table 2's dual-UR5 key points reproduce with neither the UR DH nor "
-                   "Table 1's rows, for any rigid base pose (docs/ROBOTS.md)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="Table 2's dual-UR5 key points reproduce with neither the UR DH nor "
+    "Table 1's rows, for any rigid base pose (docs/ROBOTS.md)",
+)
 def test_dual_ur5_table2_l6_ends():
-    cell = planner.load_cell("dual-ur5")
+    cell = beatguard.load_cell("dual-ur5")
     s = shapes(cell, state(cell, DUAL_T2_LEFT + DUAL_T2_RIGHT))
     np.testing.assert_allclose(s["right/L6"].a, (0.5472, -0.0575, -0.2627), atol=1e-3)
     np.testing.assert_allclose(s["left/L6"].a, (0.5473, 0.0600, -0.2628), atol=1e-3)
@@ -285,8 +293,8 @@ ZU3G10_T3 = [-18, -18.5, 21, 66, 10.8, 70, 36.7, -78, 0.018, 0]
 
 
 def test_zu3_g10_bases():
-    cell = planner.load_cell("zu3-g10")
-    frames = planner.frame_poses(cell, cell.home)
+    cell = beatguard.load_cell("zu3-g10")
+    frames = beatguard.frame_poses(cell, cell.home)
     zu3 = frames[cell.frame_index("zu3", 0)]
     np.testing.assert_allclose(zu3, np.array([[1, 0, 0, -0.4], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]]), atol=1e-12)
     g10 = frames[cell.frame_index("g10", 0)]
@@ -300,14 +308,14 @@ def test_zu3_g10_bases():
 
 
 def test_g10_table2_edge_cd_is_arm2_box_edge():
-    cell = planner.load_cell("zu3-g10")
+    cell = beatguard.load_cell("zu3-g10")
     box = shapes(cell, state(cell, ZU3G10_T2))["g10/L4"]
     np.testing.assert_allclose(box_vertex(box, (-1, -1, 1)), (-0.0582, -0.1307, 0.4900), atol=TOL)  # C
     np.testing.assert_allclose(box_vertex(box, (1, -1, 1)), (0.0707, 0.0835, 0.4900), atol=TOL)  # D
 
 
 def test_g10_table3_point_g_is_on_the_shaft_axis():
-    cell = planner.load_cell("zu3-g10")
+    cell = beatguard.load_cell("zu3-g10")
     q = state(cell, ZU3G10_T3)
     shaft = shapes(cell, q)["g10/L3"]
     for end in (shaft.a, shaft.b):
@@ -315,7 +323,7 @@ def test_g10_table3_point_g_is_on_the_shaft_axis():
 
 
 def test_g10_prismatic_joint_moves_shaft_down_only():
-    cell = planner.load_cell("zu3-g10")
+    cell = beatguard.load_cell("zu3-g10")
     j3 = cell.joint_names.index("g10/j3")
     assert not cell.revolute_mask[j3]
     assert (cell.lower[j3], cell.upper[j3]) == (pytest.approx(0.0), pytest.approx(0.18))
@@ -338,10 +346,12 @@ def test_g10_prismatic_joint_moves_shaft_down_only():
             np.testing.assert_allclose(b.b, a.b, atol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="the paper's Zu3 key points reproduce with neither Table 1's rows nor "
-                   "the published Zu3 DH (docs/ROBOTS.md)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="the paper's Zu3 key points reproduce with neither Table 1's rows nor the published Zu3 DH (docs/ROBOTS.md)",
+)
 def test_zu3_table2_l6_ends():
-    cell = planner.load_cell("zu3-g10")
+    cell = beatguard.load_cell("zu3-g10")
     s = shapes(cell, state(cell, ZU3G10_T2))
     p6, p7 = np.array([-0.0658, -0.0542, 0.4135]), np.array([-0.0838, -0.0580, 0.5295])
     ends = [(np.asarray(x.a), np.asarray(x.b)) for n, x in s.items() if n.startswith("zu3/L")]
@@ -357,14 +367,14 @@ def test_zu3_table2_l6_ends():
 
 @pytest.mark.parametrize("cell_id", ["sr5a", "sr10c"])
 def test_single_arm_base_at_world_origin(cell_id):
-    cell = planner.load_cell(cell_id)
+    cell = beatguard.load_cell(cell_id)
     assert cell.joint_names == tuple(f"arm/j{k}" for k in range(1, 7))
-    np.testing.assert_allclose(planner.frame_poses(cell, cell.home)[cell.frame_index("arm", 0)], np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(beatguard.frame_poses(cell, cell.home)[cell.frame_index("arm", 0)], np.eye(4), atol=1e-12)
 
 
 def test_sr10c_home_hangs_below_base_but_above_floor():
-    cell = planner.load_cell("sr10c")
+    cell = beatguard.load_cell("sr10c")
     # Table 1's zero pose: forearm pointing down, P4 at z = 0.16 - 0.645
     assert origin(cell, cell.home, "arm", 4)[2] == pytest.approx(-0.485)
-    plane = [s for s in planner.world_shapes(cell, cell.home) if s.kind == "plane"][0]
+    plane = [s for s in beatguard.world_shapes(cell, cell.home) if s.kind == "plane"][0]
     assert plane.point[2] == pytest.approx(-1.1)

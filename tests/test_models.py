@@ -5,9 +5,8 @@ import shutil
 
 import numpy as np
 import pytest
+from beatguard import BadInput, ModelError, load_cell, load_robot, parse_loads
 from conftest import DATA
-
-from planner import BadInput, ModelError, load_cell, load_robot, parse_loads
 
 
 def test_planar_robot_loads_in_si_units():
@@ -65,7 +64,7 @@ def _write_variant(tmp_path, name, old, new):
         ("planar_cell.toml", 'robot = "a"', 'robot = "z"', "loads[0].robot"),
         ("planar_cell.toml", "size = [0.1, 0.1, 0.1]", "size = [0.1, 0.1]", "loads[0].size"),
         ("planar_cell.toml", 'name = "b"', 'name = "a"', "robots[1].name"),
-        ("planar_cell.toml", "[platform]", "[platform]\nignore = [\"a/L7\"]", "platform.ignore"),
+        ("planar_cell.toml", "[platform]", '[platform]\nignore = ["a/L7"]', "platform.ignore"),
         ("planar_cell.toml", 'description = "test fixture"', "margin = nan", "cell.margin"),
     ],
 )
@@ -114,8 +113,7 @@ def test_replacing_loads(planar_cell):
         ([{"robot": "a", "shape": "sphere", "radius": -1}], "loads[0].radius"),
         ([{"robot": "q", "shape": "sphere", "radius": 0.1}], "loads[0].robot"),
         ([{"robot": "a", "shape": "sphere", "radius": 0.1, "colour": "red"}], "loads[0]"),
-        ([{"robot": "a", "shape": "sphere", "radius": 0.1}, {"robot": "a", "shape": "sphere", "radius": 0.2}],
-         "loads[1].name"),
+        ([{"robot": "a", "shape": "sphere", "radius": 0.1}, {"robot": "a", "shape": "sphere", "radius": 0.2}], "loads[1].name"),
     ],
 )
 def test_bad_request_loads(planar_cell, loads, field):

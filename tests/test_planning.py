@@ -5,13 +5,12 @@ import math
 
 import numpy as np
 import pytest
+from beatguard import BadInput, CheckMode, check, check_batch, load_cell
+from beatguard.approval import ViolationKind, approve_path, approve_trajectory, beat_times
+from beatguard.planning import PlanStatus, plan, setup_ompl
+from beatguard.service.cli import main
+from beatguard.timing import time_parametrize
 from conftest import DATA
-
-from planner import BadInput, CheckMode, check, check_batch, load_cell
-from planner.approval import ViolationKind, approve_path, approve_trajectory, beat_times
-from planner.planning import PlanStatus, plan, setup_ompl
-from planner.timing import time_parametrize
-from service.cli import main
 
 UP = np.radians([90.0, 0.0, 0.0, -90.0, 0.0, 0.0])  # planar cell: both arms point to +y
 
@@ -213,12 +212,37 @@ def test_safety_plugin_in_a_users_simple_setup(planar_cell):
 def test_cli_plan_out_and_approve_back(tmp_path, capsys):
     cell = str(DATA / "planar_cell.toml")
     out = tmp_path / "plan.json"
-    code = main(["plan", cell, "--start", "90,0,0,-90,0,0", "--goal", "90,0,0,-120,0,0", "--deg", "--seed", "2",
-                 "--json", "--out", str(out)])
+    code = main(
+        [
+            "plan",
+            cell,
+            "--start",
+            "90,0,0,-90,0,0",
+            "--goal",
+            "90,0,0,-120,0,0",
+            "--deg",
+            "--seed",
+            "2",
+            "--json",
+            "--out",
+            str(out),
+        ]
+    )
     printed = json.loads(capsys.readouterr().out)
     assert code == 0 and printed["status"] == "approved"
-    for key in ("status", "reason", "planner", "seed", "timing_ms", "path", "trajectory", "min_distance",
-                "min_distance_at", "certified", "approval_id"):
+    for key in (
+        "status",
+        "reason",
+        "planner",
+        "seed",
+        "timing_ms",
+        "path",
+        "trajectory",
+        "min_distance",
+        "min_distance_at",
+        "certified",
+        "approval_id",
+    ):
         assert key in printed
     assert set(printed["timing_ms"]) == {"plan", "simplify", "parametrize", "approve", "total"}
     assert set(printed["trajectory"]) == {"beat", "duration", "t", "q", "qd"}

@@ -22,12 +22,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-
-from planner import load_cell
-from service.cli import main as cli_main
-from service.client import Client, RemoteError
-from service.handlers import handle
-from service.server import MAX_PAYLOAD, Server, ServiceConfig, zenoh_config
+from beatguard import load_cell
+from beatguard.service.cli import main as cli_main
+from beatguard.service.client import Client, RemoteError
+from beatguard.service.handlers import handle
+from beatguard.service.server import MAX_PAYLOAD, Server, ServiceConfig, zenoh_config
 
 REPO = Path(__file__).resolve().parent.parent
 CELL = "dual-ur5"
@@ -118,7 +117,7 @@ class ServerProcess:
         self.port = port
         self.endpoint = endpoint(port)
         self.instance = instance or f"proc-{port}"
-        self.log = open(log_dir / f"serve-{port}.log", "w+")  # noqa: SIM115
+        self.log = open(log_dir / f"serve-{port}.log", "w+")
         argv = [sys.executable, "-m", "service.cli", "serve", "--listen", self.endpoint, "--cell", CELL,
                 "--instance", self.instance, *extra]  # fmt: skip
         self.proc = subprocess.Popen(argv, cwd=REPO, stdout=self.log, stderr=subprocess.STDOUT)
@@ -599,7 +598,7 @@ def test_server_killed_during_plan_gives_no_approval(spawn):
                 outcome["reply"] = c.request(CELL, "plan", body, timeout=60.0)
             except RemoteError as exc:
                 outcome["error"] = exc
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:
                 outcome["crash"] = exc
 
         cpu0 = proc.cpu_s()
@@ -817,7 +816,7 @@ def test_eight_threads_get_correct_answers(server, cell):
                 got = strip(c.check(CELL, q))
                 if got != want:
                     failures.append((k, q, got, want))
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             failures.append((k, repr(exc)))
         finally:
             if own is not None:

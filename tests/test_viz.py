@@ -7,11 +7,10 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from conftest import DATA  # noqa: E402
-
-from planner import check, load_cell  # noqa: E402
-from service.cli import main  # noqa: E402
-from viz import render_pose, write_report  # noqa: E402
+from beatguard import check, load_cell
+from beatguard.service.cli import main
+from beatguard.viz import render_pose, write_report
+from conftest import DATA
 
 CELLS = ["sr5a", "sr10c", "dual-ur5", "zu3-g10"]
 
@@ -55,8 +54,9 @@ def test_render_cli_exit_codes(tmp_path, capsys):
 def test_reports_for_an_approval_and_a_rejection(tmp_path, capsys):
     cell = str(DATA / "planar_cell.toml")
     ok_dir, bad_dir = tmp_path / "ok", tmp_path / "bad"
-    code = main(["plan", cell, "--start", "90,0,0,-90,0,0", "--goal", "90,0,0,-120,0,0", "--deg", "--seed", "2",
-                 "--report", str(ok_dir)])
+    code = main(
+        ["plan", cell, "--start", "90,0,0,-90,0,0", "--goal", "90,0,0,-120,0,0", "--deg", "--seed", "2", "--report", str(ok_dir)]
+    )
     assert code == 0
     path = tmp_path / "path.json"
     path.write_text(json.dumps({"path": [[90, 0, 0, -90, 0, 0], [-90, 0, 0, -90, 0, 0]], "units": "deg"}))
@@ -81,6 +81,9 @@ def test_core_and_service_do_not_import_matplotlib():
     import subprocess
     import sys
 
-    code = ("import sys, planner, planner.planning, planner.approval, service.server, service.cli, service.handlers; "
-            "sys.exit(1 if 'matplotlib' in sys.modules or 'viz' in sys.modules else 0)")
+    code = (
+        "import sys, beatguard, beatguard.planning, beatguard.approval, beatguard.service.server, "
+        "beatguard.service.cli, beatguard.service.handlers; "
+        "sys.exit(1 if 'matplotlib' in sys.modules or 'beatguard.viz' in sys.modules else 0)"
+    )
     assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0

@@ -18,12 +18,11 @@ import matplotlib
 
 matplotlib.use("Agg")  # files only; no screen needed
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
-
-from planner import Cell, check, witness_points, world_shapes  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from beatguard import Cell, check, witness_points, world_shapes
+from matplotlib.patches import Patch
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 ROBOT_COLOURS = ("#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#17becf")
 LOAD_COLOURS = ("#7fb3e0", "#98df8a", "#c5b0d5", "#c49c94", "#9edae5")

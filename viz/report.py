@@ -17,12 +17,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from beatguard import Cell, CheckMode, check_batch
 
-from planner import Cell, CheckMode, check_batch  # noqa: E402
-
-from .render import HIT, render_pose  # noqa: E402
+from .render import HIT, render_pose
 
 
 def _state_at(t: np.ndarray, q: np.ndarray, tt: float) -> np.ndarray:
@@ -30,7 +29,7 @@ def _state_at(t: np.ndarray, q: np.ndarray, tt: float) -> np.ndarray:
 
 
 def write_report(cell: Cell, data: dict, out_dir: str | Path) -> dict:
-    """Write the report of one plan/approve JSON result (`planner.schema` objects) into
+    """Write the report of one plan/approve JSON result (`beatguard.service.schema` objects) into
     `out_dir`; returns {name: path}. Results without a trajectory get report.html only (and
     worst.png of the offending start/goal state when that is known)."""
     out = Path(out_dir)

@@ -10,10 +10,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from .errors import BadInput
-from .loading import parse_loads
-from .model import Cell
+from beatguard import BadInput, Cell, parse_loads
 
 MAX_STATES = 100_000  # states (or samples, or waypoints) in one request
 
@@ -21,7 +18,7 @@ MAX_STATES = 100_000  # states (or samples, or waypoints) in one request
 def units_scale(data: dict) -> str:
     units = data.get("units", "rad")
     if units not in ("rad", "deg"):
-        raise BadInput(f"units: expected \"rad\" or \"deg\", got {units!r}", field="units")
+        raise BadInput(f'units: expected "rad" or "deg", got {units!r}', field="units")
     return units
 
 
@@ -121,5 +118,5 @@ def parse_approve(cell: Cell, data, extra_keys: tuple[str, ...] = ()) -> Approve
         q = joint_matrix(cell, trajectory["q"], "trajectory.q", units, min_rows=2)
         return ApproveRequest(None, t, q)
     if data.get("path") is None:
-        raise BadInput("path: give \"path\" (waypoints) or \"trajectory\" ({\"t\", \"q\"})", field="path")
+        raise BadInput('path: give "path" (waypoints) or "trajectory" ({"t", "q"})', field="path")
     return ApproveRequest(joint_matrix(cell, data["path"], "path", units, min_rows=2), None, None)

@@ -7,9 +7,7 @@ from __future__ import annotations
 
 import math
 
-from .approval import cell_digest
-from .detector import Verdict, WorldShape
-from .model import Cell, JointType, ShapeKind
+from beatguard import Cell, JointType, ShapeKind, Verdict, WorldShape, cell_digest
 
 
 def _num(x: float) -> float | None:
