@@ -149,7 +149,7 @@ def _angle_scale(top: _Table) -> float:
 
 
 def _pose(table: _Table, scale: float) -> Pose:
-    rpy = np.asarray(table.vector("rpy", 3, (0.0, 0.0, 0.0))) * scale
+    rpy = [v * scale for v in table.vector("rpy", 3, (0.0, 0.0, 0.0))]
     return Pose(xyz=table.vector("xyz", 3, (0.0, 0.0, 0.0)), rotation=tuple(rpy_to_rotation(rpy).ravel()))
 
 

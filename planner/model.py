@@ -12,6 +12,9 @@ converts once at the door).
 from __future__ import annotations
 
 import hashlib
+import math
+import threading
+import weakref
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
@@ -297,8 +300,10 @@ class Cell:
             raise ModelError(f"no shape {name!r} in cell {self.id!r}", field="shape") from None
 
     def with_loads(self, loads: tuple[Load, ...]) -> Cell:
-        """A copy of this cell carrying `loads` instead of its own (the collision matrix is rebuilt)."""
-        return compile_cell(replace(self, loads=tuple(loads)))
+        """A copy of this cell carrying `loads` instead of its own (the collision matrix is rebuilt).
+
+        Only the loads' rows are compiled: the rest of the tables is shared (see `attach_loads`)."""
+        return attach_loads(self, tuple(loads))
 
 
 def _robot_shape_specs(cell: Cell) -> tuple[list[tuple[str, ShapeSpec, Role, str | None, int]], list[int]]:
@@ -315,27 +320,35 @@ def _robot_shape_specs(cell: Cell) -> tuple[list[tuple[str, ShapeSpec, Role, str
         offset += inst.robot.n_joints + 1
     by_name = {r.name: (r, off) for r, off in zip(cell.robots, offsets)}
     for load in cell.loads:
-        if load.robot not in by_name:
-            raise ModelError(f"load {load.name!r} names unknown robot {load.robot!r}", file=cell.file, field="loads.robot")
-        inst, off = by_name[load.robot]
-        flange_T_load = inst.robot.flange.matrix() @ load.offset.matrix()
-        spec = ShapeSpec(
-            name=load.name,
-            kind=load.kind,
-            frame=inst.robot.flange_frame + off,
-            xyz=tuple(flange_T_load[:3, 3]),
-            frame_b=inst.robot.flange_frame + off,
-            xyz_b=tuple(flange_T_load[:3, 3]),
-            rotation=tuple(flange_T_load[:3, :3].ravel()),
-            radius=load.radius,
-            half_extents=load.half_extents,
-        )
-        out.append((f"{load.robot}/{load.name}", spec, Role.LOAD, load.robot, -1))
+        out.append(load_spec(cell, by_name, load))
     for obstacle in cell.obstacles:
         out.append((f"obstacle/{obstacle.name}", obstacle, Role.OBSTACLE, None, -1))
     if cell.platform is not None:
         out.append(("platform", cell.platform, Role.PLATFORM, None, -1))
     return out, offsets
+
+
+def load_spec(cell: Cell, by_name: dict, load: Load, flange: np.ndarray | None = None) -> tuple[str, ShapeSpec, Role, str, int]:
+    """A load as a shape of the cell, fixed in its robot's flange frame (`by_name`: robot
+    instance name -> (instance, first global frame index); `flange`: the robot's flange pose
+    matrix when the caller has it)."""
+    if load.robot not in by_name:
+        raise ModelError(f"load {load.name!r} names unknown robot {load.robot!r}", file=cell.file, field="loads.robot")
+    inst, off = by_name[load.robot]
+    flange_T_load = (inst.robot.flange.matrix() if flange is None else flange) @ load.offset.matrix()
+    xyz = tuple(flange_T_load[:3, 3].tolist())
+    spec = ShapeSpec(
+        name=load.name,
+        kind=load.kind,
+        frame=inst.robot.flange_frame + off,
+        xyz=xyz,
+        frame_b=inst.robot.flange_frame + off,
+        xyz_b=xyz,
+        rotation=tuple(flange_T_load[:3, :3].ravel().tolist()),
+        radius=load.radius,
+        half_extents=load.half_extents,
+    )
+    return (f"{load.robot}/{load.name}", spec, Role.LOAD, load.robot, -1)
 
 
 def _default_pair(cell: Cell, a: tuple, b: tuple) -> bool:
@@ -405,32 +418,8 @@ def compile_cell(cell: Cell) -> Cell:
             joint_i.append((off + k + 1, int(j.type), int(inst.robot.convention)))
             joint_f.append((j.a, np.cos(j.alpha), np.sin(j.alpha), j.d, j.theta, j.lower, j.upper))
 
-    shape_i = np.zeros((len(specs), 3), dtype=np.int64)
-    shape_f = np.zeros((len(specs), 16))
-    for s, (_, spec, _, _, _) in enumerate(specs):
-        shape_i[s] = (int(spec.kind), spec.frame, spec.frame_b)
-        row = shape_f[s]
-        if spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE):
-            row[0:3] = spec.xyz
-            row[3:6] = spec.xyz_b if spec.kind == ShapeKind.CAPSULE else spec.xyz
-            row[6] = spec.radius
-            if spec.kind == ShapeKind.SPHERE:
-                shape_i[s, 2] = spec.frame
-        elif spec.kind == ShapeKind.BOX:
-            row[0:3] = spec.xyz
-            rot = np.asarray(spec.rotation).reshape(3, 3)
-            row[3:6], row[6:9], row[9:12] = rot[:, 0], rot[:, 1], rot[:, 2]
-            row[12:15] = spec.half_extents
-        else:
-            row[0:3] = spec.xyz
-            row[3:6] = spec.normal
-
+    shape_i, shape_f = shape_rows([spec for _, spec, _, _, _ in specs])
     reach = _reach_table(cell, specs, offsets)
-
-    def frozen(a: np.ndarray, dtype) -> np.ndarray:
-        a = np.ascontiguousarray(a, dtype=dtype)
-        a.setflags(write=False)
-        return a
 
     arrays = CellArrays(
         joint_i=frozen(np.array(joint_i, dtype=np.int64).reshape(-1, 3), np.int64),
@@ -451,6 +440,43 @@ def compile_cell(cell: Cell) -> Cell:
         frame_offsets=tuple(offsets),
         dof=sum(r.robot.n_joints for r in cell.robots),
     )
+
+
+def frozen(a: np.ndarray, dtype) -> np.ndarray:
+    """A read-only C-contiguous copy (or view) of `a`: compiled tables never change."""
+    a = np.ascontiguousarray(a, dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
+def shape_rows(specs: list[ShapeSpec]) -> tuple[np.ndarray, np.ndarray]:
+    """The `CellArrays.shape_i` and `shape_f` rows of shapes (frames already global)."""
+    shape_i = np.zeros((len(specs), 3), dtype=np.int64)
+    shape_f = np.zeros((len(specs), 16))
+    for s, spec in enumerate(specs):
+        shape_i[s] = (int(spec.kind), spec.frame, spec.frame_b)
+        row = shape_f[s]
+        if spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE):
+            row[0:3] = spec.xyz
+            row[3:6] = spec.xyz_b if spec.kind == ShapeKind.CAPSULE else spec.xyz
+            row[6] = spec.radius
+            if spec.kind == ShapeKind.SPHERE:
+                shape_i[s, 2] = spec.frame
+        elif spec.kind == ShapeKind.BOX:
+            row[0:3] = spec.xyz
+            rot = np.asarray(spec.rotation).reshape(3, 3)
+            row[3:6], row[6:9], row[9:12] = rot[:, 0], rot[:, 1], rot[:, 2]
+            row[12:15] = spec.half_extents
+        else:
+            row[0:3] = spec.xyz
+            row[3:6] = spec.normal
+
+    return shape_i, shape_f
+
+
+def _norm3(v) -> float:
+    """Euclidean norm of a 3-vector, the one way every reach bound computes it."""
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
 def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:
@@ -481,7 +507,7 @@ def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:
             extent = spec.radius
             points = [(spec.frame - off, spec.xyz), (spec.frame_b - off, spec.xyz_b)]
         else:
-            extent = float(np.linalg.norm(spec.half_extents))
+            extent = _norm3(spec.half_extents)
             points = [(spec.frame - off, spec.xyz)]
         for i, j in enumerate(robot.joints, start=1):  # joint i drives frames i..n
             bound = 0.0
@@ -491,7 +517,7 @@ def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:
                 if j.type == JointType.PRISMATIC:
                     bound = 1.0
                 else:
-                    bound = max(bound, sum(lengths[i - 1 : frame]) + float(np.linalg.norm(xyz)) + extent)
+                    bound = max(bound, sum(lengths[i - 1 : frame]) + _norm3(xyz) + extent)
             reach[s, first + i - 1] = bound
     return reach
 
@@ -506,3 +532,176 @@ def cell_digest(cell: Cell) -> str:
     h.update(np.float64(cell.margin).astype("<f8").tobytes())
     h.update("\n".join(cell.shape_names).encode())
     return h.hexdigest()
+
+
+# -------------------------------------------------------------------------------------------
+# Loads that change per request (the paper's motivating case: a line controller sends the
+# load it is carrying with every call). Compiling the whole cell costs ~0.6 ms; attaching the
+# loads to a compiled copy of the cell without loads costs a few tens of microseconds and
+# gives exactly the tables `compile_cell` would (tests compare them).
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Skeleton:
+    """A compiled cell without loads, and where loads go into it. Holds no reference to the
+    cell it was made from (it is cached weakly by that cell's arrays)."""
+
+    bare: Cell  # the cell compiled with loads=()
+    n_links: int  # loads are inserted after the robots' links, before obstacles and platform
+    by_name: dict  # robot instance name -> (RobotInstance, first global frame index)
+    flange: dict  # robot instance name -> (base_T_flange 4x4, flange reach terms: see `_flange_reach`)
+    partners: dict  # robot instance name -> link shapes a load on its flange is checked against
+    obstacles: np.ndarray  # bare indices of the obstacles (every load is checked against them)
+    platform: int  # bare index of the platform, -1 without one
+    matrices: dict = field(default_factory=dict)  # load pattern -> _LoadMatrix (bounded)
+
+
+_skeletons: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # CellArrays -> _Skeleton | None
+_skeleton_lock = threading.Lock()
+
+
+def _skeleton(cell: Cell) -> _Skeleton | None:
+    """The cell's skeleton, or None when loads cannot be attached incrementally (the cell's
+    collision overrides name a load, so the whole matrix must be rebuilt)."""
+    with _skeleton_lock:
+        if cell.arrays in _skeletons:
+            return _skeletons[cell.arrays]
+    bare_names = {n for n, role in zip(cell.shape_names, cell.shape_roles) if role != Role.LOAD}
+    named = {n for pair in cell.allow | cell.check for n in pair} | set(cell.platform_ignore)
+    skeleton = None
+    if named <= bare_names:
+        bare = compile_cell(replace(cell, loads=()))
+        roles = bare.shape_roles
+        n_links = sum(1 for role in roles if role == Role.LINK)
+        links = [n.split("/", 1) for n in bare.shape_names[:n_links]]
+        skeleton = _Skeleton(
+            bare=bare,
+            n_links=n_links,
+            by_name={r.name: (r, off) for r, off in zip(cell.robots, cell.frame_offsets)},
+            flange={r.name: (r.robot.flange.matrix(), _flange_reach(cell, r.name)) for r in cell.robots},
+            partners={r.name: np.array([s for s, (owner, link) in enumerate(links)
+                                        if owner != r.name or link not in r.robot.flange_links], dtype=np.int64)
+                      for r in cell.robots},  # fmt: skip
+            obstacles=np.array([s for s, role in enumerate(roles) if role == Role.OBSTACLE], dtype=np.int64),
+            platform=roles.index(Role.PLATFORM) if Role.PLATFORM in roles else -1,
+        )
+    with _skeleton_lock:
+        _skeletons[cell.arrays] = skeleton
+    return skeleton
+
+
+def _flange_reach(cell: Cell, robot: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For a shape fixed in `robot`'s flange frame, `_reach_table`'s row is, per cell joint:
+    `(lengths + |p| + extent) * revolute + prismatic` (the three arrays; the masks are 0/1)."""
+    n = cell.n_joints
+    lengths, revolute, prismatic = np.zeros(n), np.zeros(n), np.zeros(n)
+    first = 0
+    for inst in cell.robots:
+        if inst.name == robot:
+            joints = inst.robot.joints
+            frame = inst.robot.flange_frame
+            ext = [float(np.hypot(j.a, max(abs(j.d + j.lower), abs(j.d + j.upper)) if j.type == JointType.PRISMATIC
+                                           else abs(j.d))) for j in joints]  # fmt: skip
+            for i, j in enumerate(joints[:frame], start=1):
+                if j.type == JointType.PRISMATIC:
+                    prismatic[first + i - 1] = 1.0
+                else:
+                    revolute[first + i - 1] = 1.0
+                    lengths[first + i - 1] = sum(ext[i - 1 : frame])
+        first += inst.robot.n_joints
+    return lengths, revolute, prismatic
+
+
+def attach_loads(cell: Cell, loads: tuple[Load, ...]) -> Cell:
+    """`cell` carrying `loads` instead of its own: equal to `compile_cell(replace(cell,
+    loads=loads))`, computed from the cell's skeleton by compiling only the load rows."""
+    skeleton = _skeleton(cell)
+    if skeleton is None:
+        return compile_cell(replace(cell, loads=loads))
+    return _attach(cell, skeleton, loads)
+
+
+def _attach(cell: Cell, sk: _Skeleton, loads: tuple[Load, ...]) -> Cell:
+    bare, n_links, k = sk.bare, sk.n_links, len(loads)
+    a = bare.arrays
+    specs = [load_spec(cell, sk.by_name, load, sk.flange[load.robot][0]) for load in loads]
+    matrix = _load_matrix(sk, tuple((load.robot, load.name, load.kind) for load in loads))
+    load_i, load_f = shape_rows([s[1] for s in specs])
+    load_reach = np.empty((k, cell.n_joints))
+    for m, (_, spec, _, owner, _) in enumerate(specs):
+        lengths, revolute, prismatic = sk.flange[owner][1]
+        extent = spec.radius if spec.kind == ShapeKind.SPHERE else _norm3(spec.half_extents)
+        load_reach[m] = (lengths + _norm3(spec.xyz) + extent) * revolute + prismatic
+
+    def insert(rows: np.ndarray, new: np.ndarray, dtype) -> np.ndarray:
+        return frozen(np.concatenate([rows[:n_links], new, rows[n_links:]]), dtype)
+
+    arrays = CellArrays(
+        joint_i=a.joint_i,
+        joint_f=a.joint_f,
+        fixed_frames=a.fixed_frames,
+        shape_i=insert(a.shape_i, load_i, np.int64),
+        shape_f=insert(a.shape_f, load_f, np.float64),
+        pairs=matrix.pairs,
+        reach=insert(a.reach, load_reach, np.float64),
+    )
+    return replace(bare, loads=loads, shape_names=matrix.shape_names, shape_kinds=matrix.shape_kinds,
+                   shape_roles=matrix.shape_roles, pair_names=matrix.pair_names, arrays=arrays)  # fmt: skip
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _LoadMatrix:
+    """The names and the collision matrix of a cell carrying loads: they depend only on which
+    robot carries which load of which kind, not on the loads' sizes and offsets."""
+
+    shape_names: tuple[str, ...]
+    shape_kinds: tuple[ShapeKind, ...]
+    shape_roles: tuple[Role, ...]
+    pairs: np.ndarray
+    pair_names: tuple[tuple[str, str], ...]
+
+
+_LOAD_MATRICES_PER_CELL = 64  # load patterns (robot, name, kind per load) kept per cell
+
+
+def _load_matrix(sk: _Skeleton, pattern: tuple[tuple[str, str, ShapeKind], ...]) -> _LoadMatrix:
+    with _skeleton_lock:
+        found = sk.matrices.get(pattern)
+    if found is not None:
+        return found
+    bare, n_links, k = sk.bare, sk.n_links, len(pattern)
+    names = [f"{robot}/{name}" for robot, name, _ in pattern]
+    if len(set(names)) != k:
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise ModelError(f"duplicate shape names {dup}", file=bare.file, field="loads.name")
+    # The rules of `_default_pair` (no override names a load here): links of other robots and
+    # their own robot's links off the flange, loads of other robots, obstacles, and the
+    # platform unless the load is on its ignore list.
+    pairs = [bare.arrays.pairs.copy()]
+    pairs[0][pairs[0] >= n_links] += k
+    for m, (robot, _, _) in enumerate(pattern):
+        li = n_links + m
+        others = [n_links + m2 for m2 in range(m + 1, k) if pattern[m2][0] != robot]
+        fixed = sk.obstacles + k
+        if sk.platform >= 0 and names[m] not in bare.platform_ignore:
+            fixed = np.append(fixed, sk.platform + k)
+        partners = np.concatenate([sk.partners[robot], np.array(others, dtype=np.int64), fixed])
+        block = np.empty((len(partners), 2), dtype=np.int64)
+        block[:, 0] = np.minimum(partners, li)
+        block[:, 1] = np.maximum(partners, li)
+        pairs.append(block)
+    pairs = np.concatenate(pairs)
+    pairs = frozen(pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))], np.int64)
+    shape_names = bare.shape_names[:n_links] + tuple(names) + bare.shape_names[n_links:]
+    matrix = _LoadMatrix(
+        shape_names=shape_names,
+        shape_kinds=bare.shape_kinds[:n_links] + tuple(kind for _, _, kind in pattern) + bare.shape_kinds[n_links:],
+        shape_roles=bare.shape_roles[:n_links] + (Role.LOAD,) * k + bare.shape_roles[n_links:],
+        pairs=pairs,
+        pair_names=tuple((shape_names[i], shape_names[j]) for i, j in pairs.tolist()),
+    )
+    with _skeleton_lock:
+        if len(sk.matrices) >= _LOAD_MATRICES_PER_CELL:
+            del sk.matrices[next(iter(sk.matrices))]  # the oldest (dicts keep insertion order)
+        sk.matrices[pattern] = matrix
+    return matrix

@@ -1,5 +1,5 @@
 """The zenoh service end to end: real sessions on loopback, real servers (in-process and as
-`python -m service.cli serve` subprocesses).
+`python -m beatguard.service.cli serve` subprocesses).
 
 Ports 7550-7569 (fixed, loopback only), multicast scouting off. Every server started here is
 stopped in a `finally` (subprocesses: SIGTERM, then SIGKILL); every wait has a deadline.
@@ -111,14 +111,14 @@ def local(cell, op: str, body: dict) -> dict:
 
 
 class ServerProcess:
-    """`python -m service.cli serve` on one loopback port; always stopped by `stop()`."""
+    """`python -m beatguard.service.cli serve` on one loopback port; always stopped by `stop()`."""
 
     def __init__(self, port: int, log_dir: Path, instance: str | None = None, extra: tuple[str, ...] = ()) -> None:
         self.port = port
         self.endpoint = endpoint(port)
         self.instance = instance or f"proc-{port}"
         self.log = open(log_dir / f"serve-{port}.log", "w+")
-        argv = [sys.executable, "-m", "service.cli", "serve", "--listen", self.endpoint, "--cell", CELL,
+        argv = [sys.executable, "-m", "beatguard.service.cli", "serve", "--listen", self.endpoint, "--cell", CELL,
                 "--instance", self.instance, *extra]  # fmt: skip
         self.proc = subprocess.Popen(argv, cwd=REPO, stdout=self.log, stderr=subprocess.STDOUT)
 
