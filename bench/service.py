@@ -1,8 +1,8 @@
 """`beatguard bench service`: the zenoh service on loopback, against a raw zenoh echo.
 
-Everything runs on this machine: the benchmark spawns `python -m service.cli serve` processes
+Everything runs on this machine: the benchmark spawns `python -m beatguard.service.cli serve` processes
 (dual-ur5 only, loopback ports from `--port`, default 7570, multicast scouting off), talks to
-them with `service.client.Client` sessions in client mode, and stops them at the end.
+them with `beatguard.service.client.Client` sessions in client mode, and stops them at the end.
 
 Figures (JSON keys):
 - `check_p50_ms`, `check_p99_ms`: round trip of one `check` (one state, a mix of valid and
@@ -42,7 +42,6 @@ import numpy as np
 
 CELL = "dual-ur5"
 HOST = "tcp/127.0.0.1"
-ROOT = Path(__file__).resolve().parent.parent
 SUITE = Path(__file__).with_name("problems.json")
 READY_DEADLINE = 120.0  # s: the first start of a process may compile the kernels
 CHECKS_SEQUENTIAL = 2000
@@ -63,7 +62,7 @@ class _Process:
     def __init__(self, argv: list[str], name: str) -> None:
         self.name = name
         self.log = tempfile.TemporaryFile("w+")
-        self.proc = subprocess.Popen(argv, cwd=ROOT, stdout=self.log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen(argv, stdout=self.log, stderr=subprocess.STDOUT)
 
     def output(self) -> str:
         self.log.flush()
@@ -104,12 +103,12 @@ class _Process:
 
 def _serve(port: int, instance: str, connect: int | None = None, plan_workers: int | None = None) -> _Process:
     """`beatguard serve` for the cell; with `plan_workers`, the same server with that many
-    planning threads (not a `serve` option: started through `python -m bench.service serve`)."""
+    planning threads (not a `serve` option: started through `python -m beatguard.bench.service serve`)."""
     if plan_workers is None:
-        argv = [sys.executable, "-m", "service.cli", "serve", "--cell", CELL, "--listen", _endpoint(port),
+        argv = [sys.executable, "-m", "beatguard.service.cli", "serve", "--cell", CELL, "--listen", _endpoint(port),
                 "--instance", instance] + (["--connect", _endpoint(connect)] if connect is not None else [])  # fmt: skip
     else:
-        argv = [sys.executable, "-m", "bench.service", "serve", str(port), instance, str(plan_workers),
+        argv = [sys.executable, "-m", "beatguard.bench.service", "serve", str(port), instance, str(plan_workers),
                 str(connect or 0)]  # fmt: skip
     return _Process(argv, f"server {instance}")
 
@@ -310,7 +309,7 @@ def run(port: int = 7570, progress=print) -> dict:
     procs: list[_Process] = []
     try:
         # --- the raw zenoh floor: an echo peer in its own process
-        echo = _Process([sys.executable, "-m", "bench.service", "echo", str(port + 1)], "echo")
+        echo = _Process([sys.executable, "-m", "beatguard.bench.service", "echo", str(port + 1)], "echo")
         procs.append(echo)
         echo.wait_ready(_endpoint(port + 1), lambda c: _echo_probe(c))
         body_of = lambda q: {"q": q, "units": "rad", "explain": False}  # noqa: E731 - the body Client.check sends

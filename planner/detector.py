@@ -122,7 +122,7 @@ class Workspace:
 
     def __init__(self, cell: Cell) -> None:
         arrays = cell.arrays
-        self.arrays = arrays
+        self.arrays = weakref.ref(arrays)
         self.frames = arrays.fixed_frames.copy()
         n_shapes = arrays.shape_i.shape[0]
         self.world = np.zeros((n_shapes, 16))

@@ -97,15 +97,16 @@ class _Table:
 
     def vector(self, key: str, n: int, default: Any = _MISSING, *, positive: bool = False) -> tuple[float, ...]:
         value = self.get(key, default)
-        if (
-            not isinstance(value, (list, tuple))
-            or len(value) != n
-            or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value)
-        ):
+        ok = isinstance(value, (list, tuple)) and len(value) == n
+        for v in value if ok else ():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                ok = False
+                break
+        if not ok:
             raise self.error(key, f"expected {n} finite numbers, got {value!r}")
-        if positive and any(v <= 0 for v in value):
+        if positive and min(value) <= 0:
             raise self.error(key, f"every entry must be > 0, got {value!r}")
-        return tuple(float(v) for v in value)
+        return tuple(map(float, value))
 
     def strings(self, key: str, default: Any = _MISSING) -> tuple[str, ...]:
         value = self.get(key, default)

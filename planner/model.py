@@ -579,9 +579,13 @@ def _skeleton(cell: Cell) -> _Skeleton | None:
             n_links=n_links,
             by_name={r.name: (r, off) for r, off in zip(cell.robots, cell.frame_offsets)},
             flange={r.name: (r.robot.flange.matrix(), _flange_reach(cell, r.name)) for r in cell.robots},
-            partners={r.name: np.array([s for s, (owner, link) in enumerate(links)
-                                        if owner != r.name or link not in r.robot.flange_links], dtype=np.int64)
-                      for r in cell.robots},  # fmt: skip
+            partners={
+                r.name: np.array(
+                    [s for s, (owner, link) in enumerate(links) if owner != r.name or link not in r.robot.flange_links],
+                    dtype=np.int64,
+                )
+                for r in cell.robots
+            },  # fmt: skip
             obstacles=np.array([s for s, role in enumerate(roles) if role == Role.OBSTACLE], dtype=np.int64),
             platform=roles.index(Role.PLATFORM) if Role.PLATFORM in roles else -1,
         )

@@ -6,7 +6,11 @@ applies to revolute joint values and load `rpy`; prismatic joints are always met
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,11 +64,39 @@ def joint_matrix(cell: Cell, value, field: str, units: str, *, min_rows: int = 1
     return np.array([joint_vector(cell, row, f"{field}[{k}]", units) for k, row in enumerate(value)])
 
 
+LOADED_CELLS = 32  # cells with request loads kept, by a digest of the loads (a plant cycles through a few)
+_loaded: OrderedDict = OrderedDict()  # (base cell id, units, loads digest) -> (base cell, cell with those loads)
+_loaded_lock = threading.Lock()
+
+
 def cell_for_request(cell: Cell, data: dict, units: str) -> Cell:
-    """The cell with the request's `loads` (when given) in place of its own."""
-    if data.get("loads") is None:
+    """The cell with the request's `loads` (when given) in place of its own.
+
+    The latest `LOADED_CELLS` results are kept by a SHA-256 digest of the loads as given
+    (canonical JSON) and the units: loads that come again cost a lookup; new loads compile
+    only their own rows (`Cell.with_loads`)."""
+    loads = data.get("loads")
+    if loads is None:
         return cell
-    return cell.with_loads(parse_loads(data["loads"], cell, angle_unit=units))
+    try:
+        text = json.dumps(loads, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    except (TypeError, ValueError):
+        text = None  # not plain JSON (NaN, objects from Python callers): parse_loads names the field
+    key = None
+    if text is not None:
+        key = (id(cell), units, hashlib.sha256(text.encode()).digest())
+        with _loaded_lock:
+            found = _loaded.get(key)
+            if found is not None and found[0] is cell:  # `is`: an id is only unique while its cell lives
+                _loaded.move_to_end(key)
+                return found[1]
+    loaded = cell.with_loads(parse_loads(loads, cell, angle_unit=units))
+    if key is not None:
+        with _loaded_lock:
+            _loaded[key] = (cell, loaded)
+            while len(_loaded) > LOADED_CELLS:
+                _loaded.popitem(last=False)
+    return loaded
 
 
 def optional_number(data: dict, key: str, default):

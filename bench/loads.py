@@ -1,0 +1,117 @@
+"""`beatguard bench loads`: requests that carry loads, the paper's motivating case (a line
+controller sends the load it carries with every call), against plain requests, same run.
+
+Figures (JSON keys; times are medians of one request through `handle`, the function behind
+both the CLI and the service, in microseconds):
+- `plain_check_us`: a check request without loads.
+- `new_loads_check_us`: a check request whose loads differ from every earlier request's
+  (each compiles its load rows); `new_loads_ratio` = new_loads_check_us / plain_check_us.
+- `repeated_loads_check_us`: a check request whose loads came before (the digest cache);
+  `repeated_loads_ratio` likewise.
+- `memory_growth_mb`: growth of the process's resident set over `requests` check requests,
+  every one with new loads, after a warm-up of 2,000 (Linux /proc; null elsewhere).
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from beatguard import load_cell
+from beatguard.progress import Progress
+from beatguard.service.handlers import handle
+
+CELL = "dual-ur5"
+
+
+def loads_request(n_joints: int, k: int) -> dict:
+    """A check request at home whose two loads (a box on the right arm, a ball on the left)
+    differ from every other k's by tenths of a micrometre."""
+    return {
+        "q": [0.0] * n_joints,
+        "loads": [
+            {"name": "box", "robot": "right", "shape": "box", "size": [0.2 + 1e-7 * k, 0.15, 0.1], "xyz": [0, 0, 0.07]},
+            {"name": "ball", "robot": "left", "shape": "sphere", "radius": 0.05 + 1e-7 * k, "xyz": [0, 0, 0.06]},
+        ],
+    }
+
+
+def _rss_mb() -> float | None:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+def _medians_us(requests: dict[str, list[dict]], cell) -> dict[str, float]:
+    """Median time of each kind of request, the kinds interleaved so that they share the noise."""
+    names = list(requests)
+    n = min(len(r) for r in requests.values())
+    samples = {name: np.empty(n) for name in names}
+    for k in range(n):
+        for name in names:
+            t0 = time.perf_counter()
+            handle(cell, "check", requests[name][k])
+            samples[name][k] = time.perf_counter() - t0
+    return {name: float(np.median(s) * 1e6) for name, s in samples.items()}
+
+
+def measure(requests: int = 100_000, show_progress: bool = False) -> dict:
+    cell = load_cell(CELL)
+    n = cell.n_joints
+    warm = [loads_request(n, k) for k in range(8)]
+    for body in warm * 3:
+        handle(cell, "check", body)  # kernels loaded, skeleton and digest cache filled
+    timed = 5_000
+    times = _medians_us(
+        {
+            "plain": [{"q": [0.0] * n}] * timed,
+            "new": [loads_request(n, 10_000 + k) for k in range(timed)],
+            "repeated": [warm[k % len(warm)] for k in range(timed)],
+        },
+        cell,
+    )
+    for k in range(2_000):
+        handle(cell, "check", loads_request(n, 1_000_000 + k))
+    gc.collect()
+    before = _rss_mb()
+    with Progress(requests, "requests with new loads", enabled=show_progress) as bar:
+        for k in range(requests):
+            reply, _ = handle(cell, "check", loads_request(n, 2_000_000 + k))
+            if k % 1000 == 999:
+                bar.advance(1000)
+    gc.collect()
+    after = _rss_mb()
+    return {
+        "cell": CELL,
+        "plain_check_us": round(times["plain"], 2),
+        "new_loads_check_us": round(times["new"], 2),
+        "repeated_loads_check_us": round(times["repeated"], 2),
+        "new_loads_ratio": round(times["new"] / times["plain"], 2),
+        "repeated_loads_ratio": round(times["repeated"] / times["plain"], 2),
+        "requests": requests,
+        "memory_growth_mb": None if before is None else round(after - before, 2),
+        "last_reply_valid": reply["valid"],
+    }
+
+
+def main(json_out: bool = False, requests: int = 100_000) -> int:
+    figures = measure(requests, show_progress=not json_out)
+    if json_out:
+        print(json.dumps(figures))
+        return 0
+    print(f"loads benchmark, cell {figures['cell']}: one check request through the handlers, medians")
+    print(f"  plain check:                {figures['plain_check_us']:>9.1f} us")
+    print(f"  check with new loads:       {figures['new_loads_check_us']:>9.1f} us ({figures['new_loads_ratio']:.1f} x)")
+    print(f"  check with repeated loads:  {figures['repeated_loads_check_us']:>9.1f} us "
+          f"({figures['repeated_loads_ratio']:.1f} x)")  # fmt: skip
+    growth = figures["memory_growth_mb"]
+    print(f"  memory over {figures['requests']:,} requests with new loads: "
+          + ("n/a" if growth is None else f"{growth:+.1f} MB"))  # fmt: skip
+    return 0
