@@ -30,8 +30,6 @@ from .detector import (
     check_batch,
     frame_poses,
     state_status,
-    validate_state,
-    validate_states,
     witness_points,
     workspace_for,
     world_shapes,
@@ -40,6 +38,7 @@ from .errors import BadInput, ModelError, UnknownName
 from .geometry import Relation
 from .loading import load_cell, load_robot, parse_loads
 from .model import Cell, JointType, Load, Robot, ShapeKind, cell_digest
+from .validation import validate_state, validate_states
 
 __all__ = [
     "BadInput",

@@ -28,10 +28,10 @@ from enum import Enum
 import numpy as np
 
 from . import kernels
-from .detector import validate_states
 from .errors import BadInput
 from .model import Cell, cell_digest
 from .timing import TimedPath, time_parametrize
+from .validation import validate_beat, validate_path, validate_states
 
 LIMIT_TOLERANCE = 1e-6  # relative slack on velocity/acceleration limits (rounding of ruckig's samples)
 SUBDIVISION_BUDGET = 4096  # new configurations per piece before a piece counts as unprovable
@@ -100,15 +100,6 @@ class Approval:
     @property
     def duration(self) -> float:
         return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
-
-
-def validate_beat(beat, cell: Cell) -> float:
-    """The beat interval (s) of a request: the cell's default, or a positive number up to 1 s."""
-    if beat is None:
-        return cell.beat
-    if isinstance(beat, bool) or not isinstance(beat, (int, float)) or not 0.0 < beat <= 1.0:  # NaN fails too
-        raise BadInput(f"beat: expected a number of seconds in (0, 1], got {beat!r}", field="beat")
-    return float(beat)
 
 
 def approval_id(cell: Cell, t: np.ndarray, q: np.ndarray) -> str:
@@ -268,13 +259,6 @@ def approve_request(cell: Cell, request, *, beat: float | None = None, speed_sca
         t_param = 0.0
         approval = approve_trajectory(cell, request.t, request.q, beat=beat)
     return approval, {"parametrize": t_param, "approve": approval.elapsed_ms, "total": (time.perf_counter() - start) * 1e3}
-
-
-def validate_path(cell: Cell, path, field: str = "path") -> np.ndarray:
-    path = validate_states(cell, path, field=field)
-    if len(path) < 2:
-        raise BadInput(f"{field}: expected at least 2 waypoints, got {len(path)}", field=field)
-    return path
 
 
 def approve_trajectory(cell: Cell, t, q, *, beat: float | None = None) -> Approval:

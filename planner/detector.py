@@ -27,6 +27,7 @@ from . import kernels
 from .errors import BadInput
 from .geometry import Relation, closest_points, relation
 from .model import Cell, ShapeKind
+from .validation import validate_state, validate_states
 
 
 class CheckStatus(IntEnum):
@@ -150,36 +151,6 @@ def workspace_for(cell: Cell) -> Workspace:
     if ws is None:
         ws = cache[cell.arrays] = Workspace(cell)
     return ws
-
-
-def validate_state(cell: Cell, q, field: str = "q") -> np.ndarray:
-    """`q` as a float64 vector of the cell's joint count, or BadInput naming `field`."""
-    try:
-        arr = np.asarray(q, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise BadInput(f"{field}: expected {cell.n_joints} numbers, got {q!r}", field=field) from None
-    if arr.shape != (cell.n_joints,):
-        got = f"{arr.shape[0]} values" if arr.ndim == 1 else f"shape {arr.shape}"
-        raise BadInput(f"{field}: expected {cell.n_joints} joint values for cell {cell.id!r} "
-                       f"({', '.join(cell.joint_names)}), got {got}", field=field)  # fmt: skip
-    if not np.isfinite(arr).all():
-        bad = [cell.joint_names[i] for i in np.flatnonzero(~np.isfinite(arr))]
-        raise BadInput(f"{field}: non-finite value for joint(s) {', '.join(bad)}", field=field)
-    return arr
-
-
-def validate_states(cell: Cell, states, field: str = "states") -> np.ndarray:
-    """`states` as a C-contiguous (N, n_joints) float64 array, or BadInput naming `field`."""
-    try:
-        arr = np.ascontiguousarray(states, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise BadInput(f"{field}: expected a list of states of {cell.n_joints} numbers", field=field) from None
-    if arr.ndim != 2 or arr.shape[1] != cell.n_joints:
-        raise BadInput(f"{field}: expected shape (N, {cell.n_joints}), got {arr.shape}", field=field)
-    if not np.isfinite(arr).all():
-        rows = sorted(set(np.argwhere(~np.isfinite(arr))[:, 0].tolist()))[:5]
-        raise BadInput(f"{field}: non-finite values in state(s) {rows}", field=field)
-    return arr
 
 
 def _run(cell: Cell, q: np.ndarray, ws: Workspace, mode: int) -> tuple[float, int, int]:
@@ -362,8 +333,6 @@ __all__ = [
     "check_batch",
     "frame_poses",
     "state_status",
-    "validate_state",
-    "validate_states",
     "witness_points",
     "workspace_for",
     "world_shapes",

@@ -15,7 +15,6 @@ one is `no_path`. Units: rad / m, seconds.
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 from dataclasses import dataclass, field, replace
@@ -27,11 +26,12 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from . import kernels
-from .approval import Approval, approve_path, approve_timed_path, validate_beat
-from .detector import CheckStatus, check, check_batch, state_status, validate_state, workspace_for
+from .approval import Approval, approve_path, approve_timed_path
+from .detector import CheckStatus, check, check_batch, state_status, workspace_for
 from .errors import BadInput
 from .model import Cell
-from .timing import TimedPath, time_parametrize, validate_speed_scale
+from .timing import TimedPath, time_parametrize
+from .validation import validate_beat, validate_seed, validate_speed_scale, validate_state, validate_time_limit
 
 ou.setLogLevel(ou.LOG_WARN)  # OMPL's Info lines would land in the CLI's JSON on stdout
 
@@ -42,7 +42,6 @@ PLANNERS = {name.lower(): getattr(og, name) for name in _PLANNER_NAMES if hasatt
 _ALIASES = {"rrt*": "rrtstar", "bit*": "bitstar", "prm*": "prmstar", "informedrrt*": "informedrrtstar",
             "sorrt*": "sorrtstar", "fmt*": "fmt", "bfmt*": "bfmt", "kpiece": "kpiece1"}  # fmt: skip
 DEFAULT_PLANNER = "RRTConnect"
-MAX_TIME_LIMIT = 60.0  # s
 MOTION_BUDGET = 512  # subdivisions per motion check before the planner treats the motion as blocked
 PLANNING_PADDING = 0.005  # m: the planner keeps this much more than the margin, so approval has room to prove
 PLANNER_RANGE = 0.5  # joint-space step (rad / m, Euclidean) of tree-growing planners
@@ -177,23 +176,6 @@ def simplify_path(simplifier, path) -> None:
     simplifier.reduceVertices(path)
     simplifier.ropeShortcutPath(path)
     simplifier.reduceVertices(path)
-
-
-def validate_time_limit(time_limit) -> float:
-    if (
-        isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not 0.0 < time_limit <= MAX_TIME_LIMIT
-    ):  # fmt: skip  (NaN fails the range too)
-        raise BadInput(f"time_limit: expected seconds in (0, {MAX_TIME_LIMIT:g}], got {time_limit!r}",
-                       field="time_limit")  # fmt: skip
-    return float(time_limit)
-
-
-def validate_seed(seed) -> int:
-    if seed is None:
-        return int.from_bytes(os.urandom(4), "little") % (2**31 - 1) + 1
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 < seed < 2**31:
-        raise BadInput(f"seed: expected an integer in [1, 2^31), got {seed!r}", field="seed")
-    return seed
 
 
 def _endpoint_problem(verdict, which: str) -> dict | None:

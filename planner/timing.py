@@ -21,6 +21,7 @@ from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from .errors import BadInput
 from .model import Cell
+from .validation import validate_speed_scale
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,12 +61,6 @@ class TimedPath:
             qd[k] = sd * delta
             qdd[k] = sdd * delta
         return q, qd, qdd
-
-
-def validate_speed_scale(speed_scale: float) -> float:
-    if not isinstance(speed_scale, (int, float)) or isinstance(speed_scale, bool) or not 0.0 < speed_scale <= 1.0:
-        raise BadInput(f"speed_scale: expected a number in (0, 1], got {speed_scale!r}", field="speed_scale")
-    return float(speed_scale)
 
 
 def time_parametrize(cell: Cell, path: np.ndarray, speed_scale: float = 1.0) -> TimedPath:
