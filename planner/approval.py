@@ -42,6 +42,9 @@ class ApprovalStatus(Enum):
     APPROVED = "approved"
     REJECTED = "rejected"
 
+    def __str__(self) -> str:
+        return self.value
+
 
 class ViolationKind(Enum):
     COLLISION = "collision"

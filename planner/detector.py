@@ -40,6 +40,9 @@ class CheckStatus(IntEnum):
     def label(self) -> str:
         return self.name.lower()
 
+    def __str__(self) -> str:
+        return self.label
+
 
 class CheckMode(IntEnum):
     """How much of the pair sweep a check computes exactly."""

@@ -152,6 +152,9 @@ class PlanStatus(Enum):
     REJECTED = "rejected"
     NO_PATH = "no_path"
 
+    def __str__(self) -> str:
+        return self.value
+
 
 @dataclass
 class PlanResult:

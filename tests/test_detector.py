@@ -138,3 +138,17 @@ def test_pruned_sweep_lists_the_same_collisions_as_the_full_one(planar_cell):
             below = sorted(((p.a, p.b, p.distance) for p in full.pairs if p.distance < cell.margin), key=lambda t: t[2])
             assert [(c.a, c.b, c.distance) for c in fast.collisions] == below
             assert fast.min_distance == full.min_distance
+
+
+def test_status_enums_print_their_label():
+    from beatguard.approval import ApprovalStatus
+    from beatguard.planning import PlanStatus
+
+    assert [(str(s), f"{s}", int(s), s.label) for s in CheckStatus] == [
+        ("valid", "valid", 0, "valid"),
+        ("collision", "collision", 1, "collision"),
+        ("joint_limit", "joint_limit", 2, "joint_limit"),
+    ]
+    assert CheckStatus.COLLISION == 1 and str(CheckStatus(2)) == "joint_limit"
+    assert [str(s) for s in ApprovalStatus] == [s.value for s in ApprovalStatus] == ["approved", "rejected"]
+    assert [str(s) for s in PlanStatus] == [s.value for s in PlanStatus] == ["approved", "rejected", "no_path"]
