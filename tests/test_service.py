@@ -1,5 +1,5 @@
 """The zenoh service end to end: real sessions on loopback, real servers (in-process and as
-`python -m service.cli serve` subprocesses).
+`python -m beatguard.service.cli serve` subprocesses, started outside the checkout).
 
 Ports 7550-7569 (fixed, loopback only), multicast scouting off. Every server started here is
 stopped in a `finally` (subprocesses: SIGTERM, then SIGKILL); every wait has a deadline.
@@ -17,6 +17,7 @@ import sys
 import threading
 import time
 import uuid
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,6 @@ from beatguard.service.client import Client, RemoteError
 from beatguard.service.handlers import handle
 from beatguard.service.server import MAX_PAYLOAD, Server, ServiceConfig, zenoh_config
 
-REPO = Path(__file__).resolve().parent.parent
 CELL = "dual-ur5"
 HOST = "tcp/127.0.0.1"
 PORT_MAIN = 7550  # the module's in-process server
@@ -42,7 +42,7 @@ PORT_BUSY = 7560
 READY_DEADLINE = 120.0  # s: a cold numba cache compiles the kernels at a process's first start
 VOLATILE = {"elapsed_us", "timing_ms", "request_id"}
 
-PROBLEMS = json.loads((REPO / "bench" / "problems.json").read_text())["cells"][CELL]
+PROBLEMS = json.loads((resources.files("beatguard.bench") / "problems.json").read_text())["cells"][CELL]
 EASY = PROBLEMS[1]  # solved in ~10 ms
 DETOUR = next(p for p in PROBLEMS if p["detour"])  # its straight line is rejected
 HOME = [0.0] * 12
@@ -111,16 +111,16 @@ def local(cell, op: str, body: dict) -> dict:
 
 
 class ServerProcess:
-    """`python -m service.cli serve` on one loopback port; always stopped by `stop()`."""
+    """`python -m beatguard.service.cli serve` on one loopback port; always stopped by `stop()`."""
 
     def __init__(self, port: int, log_dir: Path, instance: str | None = None, extra: tuple[str, ...] = ()) -> None:
         self.port = port
         self.endpoint = endpoint(port)
         self.instance = instance or f"proc-{port}"
         self.log = open(log_dir / f"serve-{port}.log", "w+")
-        argv = [sys.executable, "-m", "service.cli", "serve", "--listen", self.endpoint, "--cell", CELL,
+        argv = [sys.executable, "-m", "beatguard.service.cli", "serve", "--listen", self.endpoint, "--cell", CELL,
                 "--instance", self.instance, *extra]  # fmt: skip
-        self.proc = subprocess.Popen(argv, cwd=REPO, stdout=self.log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen(argv, cwd=log_dir, stdout=self.log, stderr=subprocess.STDOUT)
 
     @property
     def pid(self) -> int:
@@ -566,21 +566,29 @@ def _fuzz_batch(c: Client, rng: random.Random, n: int) -> dict:
     return counts
 
 
+FUZZ_WARM_UP, FUZZ_MEASURED = 2000, 4000
+FUZZ_GROWTH_MB = 16.0  # 4 KB per measured request
+
+
 def test_fuzz_leaves_it_serving_with_flat_memory(spawn):
+    # RSS growth over the 4,000 requests after a 2,000-request warm-up, measured on this machine
+    # (2 cores): 1.7-3.7 MB in 4 runs with this seed (5.4 and 16.8 MB with two other seeds: the
+    # growth depends on the requests drawn). A leak of 17 KB per request injected into the
+    # server's query callback grew it by 67 MB: the bound is four times the one, a quarter of the other.
     proc = spawn(PORT_FUZZ, instance="fuzz")
     rng = random.Random(20240607)
     with Client(proc.endpoint, timeout=20.0) as c:
-        first = _fuzz_batch(c, rng, 1000)
+        first = _fuzz_batch(c, rng, FUZZ_WARM_UP)
         assert c.check(CELL, HOME)["valid"] is True
         rss_before = proc.rss_kb()
-        second = _fuzz_batch(c, rng, 1000)
+        second = _fuzz_batch(c, rng, FUZZ_MEASURED)
         rss_after = proc.rss_kb()
         assert c.check(CELL, HOME)["valid"] is True
         assert c.check(CELL, TABLE2)["valid"] is False
-    assert first["ok"] > 20 and first.get("bad_request", 0) > 500, first  # both kinds were exercised
-    assert second.get("bad_request", 0) > 500, second
+    assert first["ok"] > 40 and first.get("bad_request", 0) > 1000, first  # both kinds were exercised
+    assert second["ok"] > 80 and second.get("bad_request", 0) > 2000, second
     growth_mb = (rss_after - rss_before) / 1024
-    assert growth_mb < 50, f"RSS grew {growth_mb:.1f} MB over 1,000 fuzzed requests"
+    assert growth_mb < FUZZ_GROWTH_MB, f"RSS grew {growth_mb:.1f} MB over {FUZZ_MEASURED:,} fuzzed requests"
     assert proc.proc.poll() is None
 
 
@@ -665,7 +673,7 @@ def test_exits_promptly_on_signal_during_a_plan(spawn, sig):
 # --------------------------------------------------------------------------- 6. alarms
 
 
-def test_alarms_for_collision_and_rejection(server, client):
+def test_alarms_for_collision_and_rejection(server, client, cell):
     alarms: dict[str, dict] = {}
     got = threading.Condition()
 
@@ -693,14 +701,17 @@ def test_alarms_for_collision_and_rejection(server, client):
     assert a["warn"] == 1 and a["cell"] == CELL and a["op"] == "check" and a["instance"] == "main"
     assert a["status"] == "collision" and a["state"] == 0
     assert a["closest"] == colliding["closest"]
-    assert {a["closest"]["a"], a["closest"]["b"]} and math.isfinite(a["closest"]["distance"])
+    names = set(cell.shape_names)
+    closest = a["closest"]
+    assert closest["a"] in names and closest["b"] in names and closest["a"] != closest["b"], closest
+    assert math.isfinite(closest["distance"]) and closest["distance"] < cell.margin, closest
     assert a["collisions"] == colliding["collisions"][:8]
 
     r = alarms[f"approve-{tag}"]
     assert rejected["status"] == "rejected"
     assert r["warn"] == 1 and r["op"] == "approve" and r["status"] == "rejected" and r["reason"] == rejected["reason"]
     assert r["violation"] == rejected["violation"]
-    assert r["violation"]["a"] and r["violation"]["b"] and math.isfinite(r["violation"]["distance"])
+    assert {r["violation"]["a"], r["violation"]["b"]} <= names and math.isfinite(r["violation"]["distance"])
 
 
 # --------------------------------------------------------------------------- 7. liveliness, balancing
