@@ -122,6 +122,7 @@ def test_info_and_matrix_json(capsys):
     assert info["loads"][0]["shape"] == "box"
     code, out, _ = run(capsys, "matrix", CELL, "--json")
     matrix = json.loads(out)
+    assert code == 0
     assert ["a/L1", "a/L3"] in matrix["pairs"] and ["a/L1", "a/L2"] not in matrix["pairs"]
     code, out, _ = run(capsys, "matrix", CELL)
     assert code == 0 and "pairs checked" in out

@@ -23,7 +23,7 @@ def server():
 
 def test_an_impostor_with_another_verdict_is_a_failure(server):
     with Client(f"tcp/127.0.0.1:{PORT}", timeout=5.0) as client:
-        assert client.check("sr5a", q=[0.0] * 6)["valid"] in (True, False)  # the real service answers
+        assert client.check("sr5a", q=[0.0] * 6)["valid"] is False  # the real service answers: sr5a folded flat collides
         impostor = zenoh.open(zenoh_config("client", [], [f"tcp/127.0.0.1:{PORT}"]))
         try:
             real = client.check("sr5a", q=[0.0] * 6)

@@ -45,8 +45,7 @@ class Proc:
         self.name, self.args = name, args
         self.log_path = cwd / f"{name}.log"
         self._log = open(self.log_path, "wb")
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
-        self.popen = subprocess.Popen([sys.executable, "-m", "beatguard.service.cli", *args], cwd=cwd, env=env,
+        self.popen = subprocess.Popen([sys.executable, "-m", "beatguard.service.cli", *args], cwd=cwd,
                                       stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
 
     def alive(self) -> bool:
@@ -112,6 +111,12 @@ def require_free(port: int) -> None:
             s.bind(("127.0.0.1", port))
         except OSError as exc:
             pytest.fail(f"port {port} is in use (a leftover process?): {exc}")
+
+
+def opens_session(endpoint: str) -> bool:
+    """True once a client session opens at the endpoint (the client raises RemoteError until then)."""
+    with Client(endpoint, timeout=5.0):
+        return True
 
 
 def instances(endpoint: str, config: str | None = None) -> list[str]:
@@ -200,7 +205,7 @@ def test_router_and_two_instances_as_deployed(tmp_path, procs):
     worker2 = next(c for c in commands if "worker-2" in c)
 
     router = start(procs, "router", mapped(exec_start(DEPLOY / "beatguard-router.service"), etc), tmp_path)
-    wait_for("router session", lambda: Client(router_ep, timeout=5.0).close() or True, procs)
+    wait_for("router session", lambda: opens_session(router_ep), procs)
     unit = start(procs, "unit-instance", mapped(exec_start(DEPLOY / "beatguard.service"), etc), tmp_path)
     w2 = start(procs, "worker-2", mapped(worker2, etc), tmp_path)
     live = wait_for("two instances at the router", lambda: len(ids := instances(router_ep)) == 2 and ids, procs)
@@ -219,8 +224,7 @@ def test_router_and_two_instances_as_deployed(tmp_path, procs):
     def healthcheck(argv: list[str]) -> subprocess.CompletedProcess:
         argv = mapped(argv, etc)
         assert argv[0] == "python"
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
-        return subprocess.run([sys.executable, *argv[1:]], capture_output=True, text=True, timeout=60, env=env)
+        return subprocess.run([sys.executable, *argv[1:]], capture_output=True, text=True, timeout=60, cwd=tmp_path)
 
     for argv in health:  # worker-1 does not run here: its check must fail, the others pass
         run = healthcheck(argv)
@@ -323,15 +327,14 @@ def test_secure_example_tls_mtls_and_access_control(certs, procs, monkeypatch):
         assert refused.value.code == "unreachable"
 
     # What a user of the command line sees for a denial: a service error, exit 3, never a verdict.
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cli = [sys.executable, "-m", "beatguard.service.cli"]
     remote = ["--remote", endpoint]
     run = subprocess.run([*cli, "plan", "dual-ur5", "--start", ",".join(["0"] * 12), "--goal", "0.3" + ",0" * 11,
-                          *remote, "--zenoh-config", unlisted], cwd=certs, env=env, capture_output=True, text=True,
+                          *remote, "--zenoh-config", unlisted], cwd=certs, capture_output=True, text=True,
                          timeout=120)  # fmt: skip
     assert run.returncode == 3 and "no_reply" in run.stderr and "access was denied" in run.stderr, run.stderr
     run = subprocess.run([*cli, "check", "dual-ur5", "--pose", "home", *remote, "--zenoh-config", listed],
-                         cwd=certs, env=env, capture_output=True, text=True, timeout=120)  # fmt: skip
+                         cwd=certs, capture_output=True, text=True, timeout=120)  # fmt: skip
     assert run.returncode == 0 and "VALID" in run.stdout, run.stderr
     assert server.alive()
 

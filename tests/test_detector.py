@@ -132,12 +132,15 @@ def test_pruned_sweep_lists_the_same_collisions_as_the_full_one(planar_cell):
     )
     for cell in (planar_cell, planar_cell.with_loads(big)):
         rng = np.random.default_rng(11)
+        colliding = 0
         for q in rng.uniform(cell.lower, cell.upper, size=(300, 6)):
             fast = check(cell, q)
             full = check(cell, q, explain=True)
             below = sorted(((p.a, p.b, p.distance) for p in full.pairs if p.distance < cell.margin), key=lambda t: t[2])
             assert [(c.a, c.b, c.distance) for c in fast.collisions] == below
             assert fast.min_distance == full.min_distance
+            colliding += bool(below)
+        assert 30 < colliding < 270, colliding  # both kinds of state were compared
 
 
 def test_status_enums_print_their_label():

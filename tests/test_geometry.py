@@ -640,6 +640,7 @@ def test_segment_box_matches_exact_rational_oracle():
     # world pose: the only error left is that of rotating the inputs (~1e-16 m).
     rng = np.random.default_rng(12)
     h = np.array([0.5, 0.3, 0.2])
+    checked = 0
     for i in range(150):
         p = rng.uniform(-1.2, 1.2, 3)
         if i % 3 == 0:  # nearly parallel to a face or an edge
@@ -655,6 +656,8 @@ def test_segment_box_matches_exact_rational_oracle():
         a, b = rot @ p + centre, rot @ (p + d) + centre
         ours = pair_distance(CAP, capsule(a, b, 0.0), BOX, box(centre, rot, h))
         assert ours == pytest.approx(exact, abs=EXACT_TOL)
+        checked += 1
+    assert checked > 50, checked  # the separated cases were not all skipped
 
 
 def test_box_pairs_match_hull_oracle():

@@ -3,10 +3,8 @@
 import json
 import struct
 
+import matplotlib  # noqa: F401  (a test extra: a missing one fails here, it does not skip the file)
 import pytest
-
-pytest.importorskip("matplotlib")
-
 from beatguard import check, load_cell
 from beatguard.service.cli import main
 from beatguard.viz import render_pose, write_report
