@@ -1,7 +1,7 @@
-"""`beatguard bench detector`: speed of the detector, and of coal on the same states.
+"""`beatguard bench detector`: speed of the detector, and of coal (the peer) on the same states.
 
 Figures (JSON keys):
-- `single_state_us`: median wall time of one `planner.check(cell, q)` call from Python
+- `single_state_us`: median wall time of one `beatguard.check(cell, q)` call from Python
   (full verdict: exact minimum distance, closest pair, collisions), random states.
 - `single_state_valid_us`: the same on valid states only (every pair cleared, no collision list).
 - `single_status_us`: median of `beatguard.state_status` (verdict only, the planner's path).
@@ -13,6 +13,8 @@ Figures (JSON keys):
   for coal's benefit: its transforms are set per state inside the timed loop, as a user would).
 - `ratio_vs_coal`: `batch_full_per_s / coal_states_per_s`; `ratio_single_vs_coal`: the
   single-thread, one-call-per-state ratio (`1e6 / single_state_us / coal_states_per_s`).
+- `peer`: "coal"; `peer_skipped`: null, or why the peer was not measured (coal is the `bench`
+  extra; without it the coal figures are null and beatguard's own figures are reported).
 """
 
 from __future__ import annotations
@@ -130,8 +132,20 @@ def _coal_min_distance(cell, states: np.ndarray, seconds: float) -> tuple[float,
     return len(states) / dt, worst
 
 
-def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool = False) -> dict:
-    """All detector figures for one cell."""
+PEER_MISSING = "coal is not installed (the bench extra: pip install -e '.[bench]' from a checkout)"
+
+
+def peer_missing() -> str | None:
+    """Why the peer cannot be measured here, or None when coal imports."""
+    try:
+        import coal  # noqa: F401
+    except ImportError:
+        return PEER_MISSING
+    return None
+
+
+def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool = False, peer: bool = True) -> dict:
+    """All detector figures for one cell; coal's too unless `peer` is False."""
     cell = load_cell(cell_id)
     states = random_states(cell, 200_000)
     batch = check_batch(cell, states)
@@ -147,15 +161,16 @@ def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool
         "verdicts": lambda: _rate(lambda: check_batch(cell, states), len(states), seconds),
         "verdicts_valid": lambda: _rate(lambda: check_batch(cell, valid_states), len(valid_states), seconds),
         "full": lambda: _rate(lambda: check_batch(cell, states, mode=CheckMode.MINIMUM), len(states), seconds),
-        "coal": lambda: _coal_min_distance(cell, states[:300], seconds),
     }
+    if peer:
+        phases["coal"] = lambda: _coal_min_distance(cell, states[:300], seconds)
     with Progress(len(phases), "bench detector", enabled=show_progress) as bar:
         for name, run in phases.items():
             figures[name] = run()
             bar.advance()
     single, single_valid, status = figures["single"], figures["single_valid"], figures["status"]
     verdicts, verdicts_valid, full = figures["verdicts"], figures["verdicts_valid"], figures["full"]
-    coal_rate, coal_diff = figures["coal"]
+    coal_rate, coal_diff = figures.get("coal", (None, None))
     return {
         "cell": cell_id,
         "pairs": int(len(cell.arrays.pairs)),
@@ -167,21 +182,20 @@ def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool
         "batch_verdicts_per_s": round(verdicts),
         "batch_verdicts_valid_per_s": round(verdicts_valid),
         "batch_full_per_s": round(full),
-        "coal_states_per_s": round(coal_rate, 1),
-        "ratio_vs_coal": round(full / coal_rate, 1),
-        "ratio_single_vs_coal": round(1e6 / single / coal_rate, 1),
+        "coal_states_per_s": None if coal_rate is None else round(coal_rate, 1),
+        "ratio_vs_coal": None if coal_rate is None else round(full / coal_rate, 1),
+        "ratio_single_vs_coal": None if coal_rate is None else round(1e6 / single / coal_rate, 1),
         "coal_max_abs_diff_m": coal_diff,
+        "peer": "coal",
+        "peer_skipped": None if peer else PEER_MISSING,
         "cores": os.cpu_count(),
         "python": platform.python_version(),
     }
 
 
 def main(json_out: bool = False, cell_id: str = "dual-ur5", seconds: float = 1.0) -> int:
-    try:
-        import coal  # noqa: F401
-    except ImportError:
-        raise BadInput("the benchmark compares against coal: pip install 'beatguard[bench]'", field="bench") from None
-    figures = measure(cell_id, seconds, show_progress=not json_out)
+    skipped = peer_missing()
+    figures = measure(cell_id, seconds, show_progress=not json_out, peer=skipped is None)
     if json_out:
         print(json.dumps(figures))
         return 0
@@ -193,6 +207,9 @@ def main(json_out: bool = False, cell_id: str = "dual-ur5", seconds: float = 1.0
     print(f"  batch verdicts:              {figures['batch_verdicts_per_s']:>12,} states/s")
     print(f"  batch verdicts, valid only:  {figures['batch_verdicts_valid_per_s']:>12,} states/s")
     print(f"  batch exact minimum:         {figures['batch_full_per_s']:>12,} states/s")
+    if skipped:
+        print(f"  coal, pair by pair:          skipped: {skipped}")
+        return 0
     print(f"  coal, pair by pair:          {figures['coal_states_per_s']:>12,.0f} states/s")
     print(f"  ratio vs coal:               {figures['ratio_vs_coal']:>12.1f} x (batch), "
           f"{figures['ratio_single_vs_coal']:.1f} x (one call per state)")  # fmt: skip

@@ -134,3 +134,21 @@ def test_console_script_no_traceback():
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "expected 6 joint values" in proc.stderr
+
+
+BENCH = "from beatguard.service.cli import main; sys.exit(main(['bench', 'detector', '--json', '--seconds', '0.05']))"
+
+
+@pytest.mark.parametrize("coal_missing", [True, False], ids=["without-coal", "with-coal"])
+def test_bench_detector_without_coal_reports_its_own_figures(tmp_path, coal_missing):
+    hide = "sys.modules['coal'] = None; " if coal_missing else ""  # importing coal then fails
+    proc = subprocess.run([sys.executable, "-c", f"import sys; {hide}{BENCH}"], capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    figures = json.loads(proc.stdout)
+    assert figures["single_state_us"] > 0 and figures["batch_full_per_s"] > 0 and figures["peer"] == "coal"
+    if coal_missing:
+        assert "coal is not installed" in figures["peer_skipped"] and "pip install -e '.[bench]'" in figures["peer_skipped"]
+        assert figures["coal_states_per_s"] is None and figures["ratio_vs_coal"] is None
+    else:
+        assert figures["peer_skipped"] is None and figures["coal_states_per_s"] > 0 and figures["ratio_vs_coal"] > 0
