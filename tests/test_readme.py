@@ -1,0 +1,127 @@
+"""The README's examples run as written: every ```python block, and the cheap, local commands of
+its ```sh blocks, each in a fresh process outside the checkout, against the installed package."""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from beatguard import load_cell
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+TIMEOUT = 300  # s: a cold numba cache compiles the kernels first
+
+
+def blocks(language: str) -> list[str]:
+    return re.findall(rf"^```{language}\n(.*?)^```$", README, flags=re.M | re.S)
+
+
+def commands(block: str) -> list[list[str]]:
+    """The block's command lines (backslash continuations joined), split as the shell does, comments dropped."""
+    return [shlex.split(line, comments=True) for line in block.replace("\\\n", " ").splitlines() if line.strip()]
+
+
+PYTHON = blocks("python")
+SHELL = [argv for block in blocks("sh") for argv in commands(block)]
+BEATGUARD = [argv for argv in SHELL if argv[0] == "beatguard"]
+
+# The `beatguard` commands of the README that run here, in README order (plan writes the plan.json
+# that approve reads), and their exit status. The others need a service (serve, --remote), take
+# long (bench) or are elided (`...`); a new command must be added to one of the two lists.
+RUN = {
+    "robots": 0,
+    "info dual-ur5 --json": 0,
+    "matrix dual-ur5": 0,
+    "check dual-ur5 --pose home": 0,
+    "check dual-ur5 --deg --q '54,-28.2,90,5,0,26.2, 54,25.2,-79.2,-46.8,0.2,3.7' --explain": 1,  # the paper's pose
+    "check sr10c --q-file states.txt --json": 1,  # states.txt below: home and a colliding pose
+    'check sr5a --pose home --loads \'[{"name":"load","shape":"box","size":[1.2,0.6,0.1],"xyz":[0,0,0.07]}]\'': 0,
+    "plan dual-ur5 --deg --start '0,0,0,0,0,0, 0,0,0,0,0,0' --goal '60,-20,40,0,30,0, -60,20,-40,0,-30,0' "
+    "--seed 1 --out plan.json": 0,
+    "approve dual-ur5 plan.json": 0,
+    "render dual-ur5 --pose paper-table2 -o pose.png": 1,
+}
+NOT_RUN = {"plan dual-ur5 ... --report out/", "bench detector", "bench plan", "serve --cell dual-ur5 --listen tcp/127.0.0.1:7447",
+           "check dual-ur5 --pose home --remote"}  # fmt: skip
+
+
+def key(argv: list[str]) -> str:
+    return shlex.join(argv[1:])
+
+
+def run(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT)
+
+
+# What each block prints first on its status lines: meanings, not codes (str of the status enums).
+PRINTED_STATUS = [["valid", "collision"], ["approved", "approved", "approved"]]
+STATUS_WORDS = {"valid", "collision", "joint_limit", "approved", "rejected", "no_path"}
+
+
+@pytest.mark.parametrize("k", range(len(PYTHON)), ids=[f"python-{k}" for k in range(len(PYTHON))])
+def test_python_block_runs(tmp_path, k):
+    proc = run([sys.executable, "-c", PYTHON[k]], tmp_path)
+    assert proc.returncode == 0, f"{proc.stderr[-3000:]}\n--- the block:\n{PYTHON[k]}"
+    assert "Traceback" not in proc.stderr
+    words = [line.split()[0] for line in proc.stdout.splitlines() if line.split()]
+    assert [w for w in words if w in STATUS_WORDS] == PRINTED_STATUS[k], proc.stdout
+
+
+def test_python_blocks_are_all_checked():
+    assert len(PYTHON) == len(PRINTED_STATUS) == 2
+
+
+NAMES_EXIST = """
+import beatguard, importlib.util, sys
+missing = [n for n in sys.argv[1:] if not hasattr(beatguard, n) and not importlib.util.find_spec("beatguard." + n)]
+assert not missing, missing
+"""
+
+
+def test_api_names_exist(tmp_path):
+    # Every `from beatguard... import name` of the README, and the API names of its prose
+    # (attributes of the core, or its subpackages).
+    imports = [f"from {m} import {names}" for m, names in re.findall(r"^from (beatguard[\w.]*) import (.+)$", README, flags=re.M)]
+    prose = set(re.findall(r"`beatguard\.(\w+)`", README)) | set(re.findall(r"`(\w+)\(", README))
+    assert len(imports) >= 3 and {"BadInput", "state_status", "Workspace", "service"} <= prose, (imports, prose)
+    proc = run([sys.executable, "-c", "\n".join(imports) + NAMES_EXIST, *sorted(prose)], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_every_command_is_run_or_listed():
+    assert [key(a) for a in BEATGUARD if key(a) in RUN] == list(RUN)  # all of them, in README order
+    assert {key(a) for a in BEATGUARD} == set(RUN) | NOT_RUN
+
+
+def test_commands_run_with_their_exit_status(tmp_path):
+    beatguard = shutil.which("beatguard", path=str(Path(sys.executable).parent))
+    assert beatguard, "the beatguard console script is not installed beside this interpreter"
+    sr10c = load_cell("sr10c")
+    states = [sr10c.home, sr10c.pose("paper-table3")]  # valid, colliding (rad)
+    (tmp_path / "states.txt").write_text("".join(",".join(map(repr, q.tolist())) + "\n" for q in states))
+    for argv in (a for a in BEATGUARD if key(a) in RUN):
+        proc = run([beatguard, *argv[1:]], tmp_path)
+        assert proc.returncode == RUN[key(argv)], f"{key(argv)}: exit {proc.returncode}\n{proc.stderr[-2000:]}"
+        assert "Traceback" not in proc.stderr, key(argv)
+        if "--json" in argv:
+            [json.loads(line) for line in proc.stdout.splitlines()]
+    info = json.loads(run([beatguard, "info", "dual-ur5", "--json"], tmp_path).stdout)
+    assert info["cell"] == "dual-ur5" and len(info["joints"]) == 12
+    assert json.loads((tmp_path / "plan.json").read_text())["status"] == "approved"
+    assert (tmp_path / "pose.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_ci_runs_the_readme_test_command():
+    # The set-up commands: install + serve, then install + tests; CI runs the latter's test command.
+    setups = [line for block in blocks("sh") for line in block.splitlines() if line.startswith("python3 -m venv")]
+    assert len(setups) == 2 and setups[0].endswith("pip install . && beatguard serve"), setups
+    assert setups[1].endswith("pip install -e '.[test]' && python -m pytest -q"), setups
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "pip install -q -e '.[test]'" in ci and re.search(r"&& python -m pytest -q$", ci, flags=re.M), ci
