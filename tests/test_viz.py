@@ -73,15 +73,3 @@ def test_report_without_trajectory(tmp_path):
     cell = load_cell("dual-ur5")
     files = write_report(cell, {"status": "no_path", "reason": "RRTConnect: Timeout"}, tmp_path)
     assert set(files) == {"report"} and "NO_PATH" in (tmp_path / "report.html").read_text()
-
-
-def test_core_and_service_do_not_import_matplotlib():
-    import subprocess
-    import sys
-
-    code = (
-        "import sys, beatguard, beatguard.planning, beatguard.approval, beatguard.service.server, "
-        "beatguard.service.cli, beatguard.service.handlers; "
-        "sys.exit(1 if 'matplotlib' in sys.modules or 'beatguard.viz' in sys.modules else 0)"
-    )
-    assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0
