@@ -119,9 +119,12 @@ def test_commands_run_with_their_exit_status(tmp_path):
 
 
 def test_ci_runs_the_readme_test_command():
-    # The set-up commands: install + serve, then install + tests; CI runs the latter's test command.
+    # The set-up commands: install + serve, then install + tests; CI makes its own venv, installs
+    # the same way, lints, then runs exactly the README's test command.
     setups = [line for block in blocks("sh") for line in block.splitlines() if line.startswith("python3 -m venv")]
     assert len(setups) == 2 and setups[0].endswith("pip install . && beatguard serve"), setups
-    assert setups[1].endswith("pip install -e '.[test]' && python -m pytest -q"), setups
-    ci = (ROOT / ".ci" / "run").read_text()
-    assert "pip install -q -e '.[test]'" in ci and re.search(r"&& python -m pytest -q$", ci, flags=re.M), ci
+    install, test = setups[1].rsplit(" && ", 1)
+    assert install == "python3 -m venv .venv && . .venv/bin/activate && pip install -e '.[test]'", install
+    assert test == "python -m pytest -q", test
+    ci = [line for line in (ROOT / ".ci" / "run").read_text().splitlines() if line and not line.startswith("#")]
+    assert ci[-4:] == [install.replace("pip install", "pip install -q"), "ruff check .", "ruff format --check .", test], ci
