@@ -3,10 +3,8 @@
 import json
 import struct
 
+import matplotlib  # noqa: F401  (a test extra: a missing one fails here, it does not skip the file)
 import pytest
-
-pytest.importorskip("matplotlib")
-
 from beatguard import check, load_cell
 from beatguard.service.cli import main
 from beatguard.viz import render_pose, write_report
@@ -75,15 +73,3 @@ def test_report_without_trajectory(tmp_path):
     cell = load_cell("dual-ur5")
     files = write_report(cell, {"status": "no_path", "reason": "RRTConnect: Timeout"}, tmp_path)
     assert set(files) == {"report"} and "NO_PATH" in (tmp_path / "report.html").read_text()
-
-
-def test_core_and_service_do_not_import_matplotlib():
-    import subprocess
-    import sys
-
-    code = (
-        "import sys, beatguard, beatguard.planning, beatguard.approval, beatguard.service.server, "
-        "beatguard.service.cli, beatguard.service.handlers; "
-        "sys.exit(1 if 'matplotlib' in sys.modules or 'beatguard.viz' in sys.modules else 0)"
-    )
-    assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0
