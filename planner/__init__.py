@@ -17,6 +17,9 @@ Public API:
 Units: metres, radians (prismatic joints in metres), seconds.
 """
 
+# First: installs the cache locator of the kernels before any kernel module is imported
+# (numba picks a function's cache when the function is decorated).
+from . import kernel_cache  # noqa: F401  isort: skip
 from .detector import (
     BatchResult,
     CheckMode,

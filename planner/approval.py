@@ -30,6 +30,7 @@ import numpy as np
 from . import kernels
 from .detector import validate_states
 from .errors import BadInput
+from .layout import MODE_MINIMUM, ROW_LENGTH, SPHERE_WIDTH, CertifyStatus, certification
 from .model import Cell, cell_digest
 from .timing import TimedPath, time_parametrize
 
@@ -145,7 +146,7 @@ def _sweep(cell: Cell, states: np.ndarray):
     pair = np.empty(n, dtype=np.int64)
     pair_d = np.empty((n, a.pairs.shape[0]))
     kernels.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
-                               kernels.MINIMUM, cell.margin, status, distance, pair, pair_d)  # fmt: skip
+                               MODE_MINIMUM, cell.margin, status, distance, pair, pair_d)  # fmt: skip
     return status, distance, pair, pair_d
 
 
@@ -194,20 +195,20 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
     end = int(hit[0]) + 1 if hit.size else len(knots_q)
     a_ = cell.arrays
     frames = a_.fixed_frames.copy()
-    world = np.zeros((a_.shape_i.shape[0], 16))
-    spheres = np.zeros((a_.shape_i.shape[0], 4))
-    out = np.zeros(5)
-    code = kernels.certify_polyline(knots_q[:end], pair_d[:end], a_.joint_i, a_.joint_f, a_.shape_i, a_.shape_f,
-                                    a_.pairs, a_.reach, frames, world, spheres, cell.margin, SUBDIVISION_BUDGET,
-                                    out)  # fmt: skip
-    checked = len(knots_q) + int(out[4])
-    certified = code == kernels.CERTIFIED and not hit.size
-    if code != kernels.CERTIFIED:
-        k, u, p = int(out[0]), float(out[1]), int(out[2])
+    world = np.zeros((a_.shape_i.shape[0], ROW_LENGTH))
+    spheres = np.zeros((a_.shape_i.shape[0], SPHERE_WIDTH))
+    scratch = kernels.certify_scratch(cell.n_joints, a_.pairs.shape[0], SUBDIVISION_BUDGET)
+    proof = certification(kernels.certify_polyline(knots_q[:end], pair_d[:end], a_.joint_i, a_.joint_f, a_.shape_i,
+                                                   a_.shape_f, a_.pairs, a_.reach, frames, world, spheres, cell.margin,
+                                                   *scratch))  # fmt: skip
+    checked = len(knots_q) + proof.configurations
+    certified = proof.certified and not hit.size
+    if not proof.certified:
+        k, u = proof.segment, proof.u
         tt = float(knots_t[k] + u * (knots_t[k + 1] - knots_t[k]))
-        a, b = names[p]
-        kind = ViolationKind.COLLISION if code == kernels.CERTIFY_COLLISION else ViolationKind.UNCERTIFIED
-        found.append(Violation(kind, tt, _sample_index(t, tt), a=a, b=b, distance=float(out[3])))
+        a, b = names[proof.pair]
+        kind = ViolationKind.COLLISION if proof.status == CertifyStatus.COLLISION else ViolationKind.UNCERTIFIED
+        found.append(Violation(kind, tt, _sample_index(t, tt), a=a, b=b, distance=proof.distance))
     elif hit.size:  # the first knot itself collides
         k = int(hit[0])
         a, b = names[pair[k]]

@@ -23,18 +23,42 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import kernels
+from . import kernel_cache, kernels
 from .errors import BadInput
 from .geometry import Relation, closest_points, relation
-from .model import Cell, ShapeKind
+from .layout import (
+    BOX_AXIS_X,
+    BOX_AXIS_Y,
+    BOX_AXIS_Z,
+    BOX_CENTER,
+    BOX_HALF_EXTENTS,
+    CHECK_COLLISION,
+    CHECK_JOINT_LIMIT,
+    CHECK_VALID,
+    JOINT_LOWER,
+    JOINT_UPPER,
+    MODE_ALL,
+    MODE_MINIMUM,
+    MODE_VERDICT,
+    PLANE_NORMAL,
+    PLANE_POINT,
+    ROUND_A,
+    ROUND_B,
+    ROUND_RADIUS,
+    ROW_LENGTH,
+    SHAPE_KIND,
+    SPHERE_WIDTH,
+    ShapeKind,
+)
+from .model import Cell
 
 
 class CheckStatus(IntEnum):
     """Verdict of one state (codes shared with the batch kernel)."""
 
-    VALID = kernels.STATUS_VALID
-    COLLISION = kernels.STATUS_COLLISION
-    JOINT_LIMIT = kernels.STATUS_JOINT_LIMIT
+    VALID = CHECK_VALID
+    COLLISION = CHECK_COLLISION
+    JOINT_LIMIT = CHECK_JOINT_LIMIT
 
     @property
     def label(self) -> str:
@@ -44,9 +68,9 @@ class CheckStatus(IntEnum):
 class CheckMode(IntEnum):
     """How much of the pair sweep a check computes exactly."""
 
-    VERDICT = kernels.VERDICT  # stop at the first pair below the margin
-    MINIMUM = kernels.MINIMUM  # exact minimum, exact distance of every pair below the margin
-    ALL = kernels.ALL  # exact distance of every pair
+    VERDICT = MODE_VERDICT  # stop at the first pair below the margin
+    MINIMUM = MODE_MINIMUM  # exact minimum, exact distance of every pair below the margin
+    ALL = MODE_ALL  # exact distance of every pair
 
 
 class PairResult(NamedTuple):
@@ -116,26 +140,79 @@ class BatchResult:
 
 
 class Workspace:
-    """Scratch arrays for checking states of one cell; not thread-safe, make one per worker."""
+    """Scratch arrays for checking states of one cell; not thread-safe, make one per worker.
 
-    __slots__ = ("arrays", "frames", "world", "spheres", "pair_d", "hits", "hit_relation", "hit_distance")
+    A workspace belongs to the cell it was made for (to its compiled arrays, as pinocchio's
+    `Data` to its `Model`): every function taking one refuses another cell's with BadInput.
+    It keeps only a weak reference to the arrays, so it keeps no cell alive.
+    """
+
+    __slots__ = ("_arrays", "frames", "world", "spheres", "pair_d", "hits", "hit_relation", "hit_distance",
+                 "_certify_scratch")  # fmt: skip
 
     def __init__(self, cell: Cell) -> None:
         arrays = cell.arrays
-        self.arrays = arrays
+        self._arrays = weakref.ref(arrays)
         self.frames = arrays.fixed_frames.copy()
         n_shapes = arrays.shape_i.shape[0]
-        self.world = np.zeros((n_shapes, 16))
-        self.spheres = np.zeros((n_shapes, 4))
-        self.pair_d = np.zeros(arrays.pairs.shape[0])
-        self.hits = np.zeros(arrays.pairs.shape[0], dtype=np.int64)
-        self.hit_relation = np.zeros(arrays.pairs.shape[0], dtype=np.int64)
-        self.hit_distance = np.zeros(arrays.pairs.shape[0])
+        n_pairs = arrays.pairs.shape[0]
+        self.world = np.zeros((n_shapes, ROW_LENGTH))
+        self.spheres = np.zeros((n_shapes, SPHERE_WIDTH))
+        self.pair_d = np.zeros(n_pairs)
+        self.hits = np.zeros(n_pairs, dtype=np.int64)
+        self.hit_relation = np.zeros(n_pairs, dtype=np.int64)
+        self.hit_distance = np.zeros(n_pairs)
+        self._certify_scratch: dict[int, tuple] = {}
         # Load (or compile) the kernels now, so that no check pays for it.
         kernels.report_kernel(cell.home, arrays.joint_i, arrays.joint_f, arrays.shape_i, arrays.shape_f, arrays.pairs,
-                              self.frames, self.world, self.spheres, self.pair_d, kernels.MINIMUM, cell.margin,
+                              self.frames, self.world, self.spheres, self.pair_d, MODE_MINIMUM, cell.margin,
                               self.hits, self.hit_relation, self.hit_distance)  # fmt: skip
-        relation(arrays.shape_i[0, 0], self.world[0], arrays.shape_i[0, 0], self.world[0])
+        relation(arrays.shape_i[0, SHAPE_KIND], self.world[0], arrays.shape_i[0, SHAPE_KIND], self.world[0])
+        _compile_all(cell, self)
+
+    def belongs_to(self, cell: Cell) -> bool:
+        """True when this workspace was made for `cell`'s compiled arrays."""
+        return self._arrays() is cell.arrays
+
+    def certify_scratch(self, budget: int) -> tuple:
+        """Certification scratch for `budget` subdivisions (`kernels.certify_scratch`), made on first use."""
+        scratch = self._certify_scratch.get(budget)
+        if scratch is None:
+            arrays = self._arrays()
+            scratch = kernels.certify_scratch(arrays.joint_i.shape[0], arrays.pairs.shape[0], budget)
+            self._certify_scratch[budget] = scratch
+        return scratch
+
+
+def _foreign(cell: Cell) -> BadInput:
+    return BadInput(f"workspace: made for another cell, not for cell {cell.id!r} (make one with Workspace(cell) "
+                    "or use workspace_for(cell))", field="workspace")  # fmt: skip
+
+
+_all_compiled = False
+
+
+def _compile_all(cell: Cell, ws: Workspace) -> None:
+    """When the kernels are not cached for the current sources (a first run after install or
+    update), compile every kernel now, so that the cache is complete after one run."""
+    global _all_compiled
+    if _all_compiled:
+        return
+    if not kernel_cache.kernels_cached():
+        a = cell.arrays
+        q = cell.home
+        scratch = kernels.certify_scratch(cell.n_joints, a.pairs.shape[0], 1)
+        kernels.segment_clear(q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.reach, ws.frames, ws.world,
+                              ws.spheres, cell.margin, *scratch)  # fmt: skip
+        knots = np.array([q, q])
+        kernels.certify_polyline(knots, np.full((2, a.pairs.shape[0]), np.inf), a.joint_i, a.joint_f, a.shape_i,
+                                 a.shape_f, a.pairs, a.reach, ws.frames, ws.world, ws.spheres, cell.margin,
+                                 *scratch)  # fmt: skip
+        check_batch(cell, q[None, :])
+        frame_poses(cell, q)
+        world_shapes(cell, q, ws)
+        closest_points(a.shape_i[0, SHAPE_KIND], ws.world[0], a.shape_i[0, SHAPE_KIND], ws.world[0], np.zeros(6))
+    _all_compiled = True
 
 
 _local = threading.local()
@@ -182,16 +259,14 @@ def validate_states(cell: Cell, states, field: str = "states") -> np.ndarray:
     return arr
 
 
-def _run(cell: Cell, q: np.ndarray, ws: Workspace, mode: int) -> tuple[float, int, int]:
-    a = cell.arrays
-    return kernels.check_kernel(q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs,
-                                ws.frames, ws.world, ws.spheres, ws.pair_d, mode, cell.margin)  # fmt: skip
-
-
 def state_status(cell: Cell, q: np.ndarray, workspace: Workspace | None = None) -> CheckStatus:
     """Fast verdict of one trusted state (float64 vector, already validated): stops at the first hit."""
     ws = workspace if workspace is not None else workspace_for(cell)
-    d, _, n_limit = _run(cell, q, ws, kernels.VERDICT)
+    a = cell.arrays
+    if ws._arrays() is not a:
+        raise _foreign(cell)
+    d, _, n_limit = kernels.check_kernel(q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, ws.frames, ws.world,
+                                         ws.spheres, ws.pair_d, MODE_VERDICT, cell.margin)  # fmt: skip
     if n_limit:
         return CheckStatus.JOINT_LIMIT
     return CheckStatus.COLLISION if d < cell.margin else CheckStatus.VALID
@@ -199,7 +274,7 @@ def state_status(cell: Cell, q: np.ndarray, workspace: Workspace | None = None) 
 
 def _pair_result(cell: Cell, ws: Workspace, p: int, distance: float) -> PairResult:
     i, j = cell.arrays.pairs[p]
-    rel = relation(cell.arrays.shape_i[i, 0], ws.world[i], cell.arrays.shape_i[j, 0], ws.world[j])
+    rel = relation(cell.arrays.shape_i[i, SHAPE_KIND], ws.world[i], cell.arrays.shape_i[j, SHAPE_KIND], ws.world[j])
     return PairResult(cell.shape_names[i], cell.shape_names[j], float(distance), _RELATIONS[rel])
 
 
@@ -227,9 +302,11 @@ def check(cell: Cell, q, *, workspace: Workspace | None = None, explain: bool = 
     start = time.perf_counter()
     q = _as_vector(cell, q)
     a = cell.arrays
+    if ws._arrays() is not a:
+        raise _foreign(cell)
     d, p, n_limit, n_hits, closest_rel = kernels.report_kernel(
         q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, ws.frames, ws.world, ws.spheres, ws.pair_d,
-        kernels.ALL if explain else kernels.MINIMUM, cell.margin, ws.hits, ws.hit_relation, ws.hit_distance)  # fmt: skip
+        MODE_ALL if explain else MODE_MINIMUM, cell.margin, ws.hits, ws.hit_relation, ws.hit_distance)  # fmt: skip
     if n_limit < 0:
         validate_state(cell, q)  # raises, naming the non-finite joints
     names = cell.pair_names
@@ -242,7 +319,7 @@ def check(cell: Cell, q, *, workspace: Workspace | None = None, explain: bool = 
                                 ws.hit_relation[:n_hits].tolist())])  # fmt: skip
     violations = ()
     if n_limit:
-        lower, upper = a.joint_f[:, 5], a.joint_f[:, 6]
+        lower, upper = a.joint_f[:, JOINT_LOWER], a.joint_f[:, JOINT_UPPER]
         violations = tuple(
             JointLimitViolation(cell.joint_names[k], float(q[k]), float(lower[k]), float(upper[k]))
             for k in range(cell.n_joints)
@@ -313,8 +390,8 @@ class WorldShape:
         return out
 
 
-def _vec(x) -> tuple:
-    return tuple(float(v) for v in x)
+def _vec3(row: np.ndarray, start: int) -> tuple:
+    return tuple(float(v) for v in row[start : start + 3])
 
 
 def world_shapes(cell: Cell, q, workspace: Workspace | None = None) -> list[WorldShape]:
@@ -322,19 +399,22 @@ def world_shapes(cell: Cell, q, workspace: Workspace | None = None) -> list[Worl
     q = validate_state(cell, q)
     ws = workspace if workspace is not None else workspace_for(cell)
     a = cell.arrays
+    if ws._arrays() is not a:
+        raise _foreign(cell)
     kernels.forward_kinematics(q, a.joint_i, a.joint_f, ws.frames)
     kernels.world_shapes_kernel(ws.frames, a.shape_i, a.shape_f, ws.world, ws.spheres)
     out = []
     for name, kind, w in zip(cell.shape_names, cell.shape_kinds, ws.world):
         if kind == ShapeKind.CAPSULE:
-            out.append(WorldShape(name, kind.label, a=_vec(w[0:3]), b=_vec(w[3:6]), radius=float(w[6])))
+            out.append(WorldShape(name, kind.label, a=_vec3(w, ROUND_A), b=_vec3(w, ROUND_B), radius=float(w[ROUND_RADIUS])))
         elif kind == ShapeKind.SPHERE:
-            out.append(WorldShape(name, kind.label, center=_vec(w[0:3]), radius=float(w[6])))
+            out.append(WorldShape(name, kind.label, center=_vec3(w, ROUND_A), radius=float(w[ROUND_RADIUS])))
         elif kind == ShapeKind.BOX:
-            axes = (_vec(w[3:6]), _vec(w[6:9]), _vec(w[9:12]))
-            out.append(WorldShape(name, kind.label, center=_vec(w[0:3]), axes=axes, half_extents=_vec(w[12:15])))
+            axes = (_vec3(w, BOX_AXIS_X), _vec3(w, BOX_AXIS_Y), _vec3(w, BOX_AXIS_Z))
+            out.append(WorldShape(name, kind.label, center=_vec3(w, BOX_CENTER), axes=axes,
+                                  half_extents=_vec3(w, BOX_HALF_EXTENTS)))  # fmt: skip
         else:
-            out.append(WorldShape(name, kind.label, point=_vec(w[0:3]), normal=_vec(w[3:6])))
+            out.append(WorldShape(name, kind.label, point=_vec3(w, PLANE_POINT), normal=_vec3(w, PLANE_NORMAL)))
     return out
 
 
@@ -345,7 +425,8 @@ def witness_points(cell: Cell, q, a: str, b: str) -> tuple[float, np.ndarray, np
     ws = workspace_for(cell)
     world_shapes(cell, q, ws)
     out = np.zeros(6)
-    d = closest_points(cell.arrays.shape_i[ia, 0], ws.world[ia], cell.arrays.shape_i[ib, 0], ws.world[ib], out)
+    kinds = cell.arrays.shape_i[:, SHAPE_KIND]
+    d = closest_points(kinds[ia], ws.world[ia], kinds[ib], ws.world[ib], out)
     return float(d), out[:3].copy(), out[3:].copy()
 
 

@@ -1,7 +1,8 @@
 """Exact signed distances between the solids of a robot cell.
 
-Every shape is one row of a float64 world-shape array (a 1-D view of length `ROW_LENGTH` = 16)
-plus an int kind. All lengths are metres, all coordinates world coordinates.
+Every shape is one row of a float64 world-shape array (a 1-D view of length `ROW_LENGTH`)
+plus an int kind; rows and kinds are defined in `layout.py`. All lengths are metres, all
+coordinates world coordinates.
 
     kind 0 CAPSULE    row[0:3] axis end A, row[3:6] axis end B, row[6] radius (A may equal B)
     kind 1 SPHERE     the capsule layout with A == B: row[0:3] centre, row[3:6] the same centre,
@@ -25,12 +26,7 @@ from enum import IntEnum
 
 from numba import njit
 
-ROW_LENGTH = 16
-
-KIND_CAPSULE = 0
-KIND_SPHERE = 1
-KIND_BOX = 2
-KIND_HALFSPACE = 3
+from .layout import KIND_BOX, KIND_CAPSULE, KIND_HALFSPACE, KIND_SPHERE, ROW_LENGTH  # the one definition
 
 # relation() codes; `Relation` below is the same table for Python code.
 _NON_COPLANAR = 0

@@ -3,7 +3,7 @@
 Every function here trusts its inputs (checked once in `detector.py`) and allocates nothing
 per state: results go into caller-owned workspace arrays. Units: m, rad.
 
-World-shape rows follow the layout of `geometry.py`. Each shape also gets a bounding sphere
+Tables, rows and codes follow `layout.py` (named columns, compile-time constants). Each shape also gets a bounding sphere
 (`spheres[s] = cx, cy, cz, R`) so that far-apart pairs are skipped with one distance: the
 sphere gap is a lower bound of the exact distance, so skipping never changes a verdict or a
 minimum.
@@ -17,33 +17,65 @@ import numpy as np
 from numba import njit, prange
 
 from .geometry import pair_distance, relation
-
-VERDICT = 0  # stop at the first pair below the margin
-MINIMUM = 1  # exact minimum distance, exact distance of every pair below the margin
-ALL = 2  # exact distance of every pair
-
-STATUS_VALID = 0
-STATUS_COLLISION = 1
-STATUS_JOINT_LIMIT = 2
+from .layout import (
+    BOX_AXIS_X,
+    BOX_AXIS_Y,
+    BOX_AXIS_Z,
+    BOX_CENTER,
+    BOX_HALF_EXTENTS,
+    CERTIFIED,
+    CERTIFY_BUDGET,
+    CERTIFY_COLLISION,
+    CHECK_COLLISION,
+    CHECK_JOINT_LIMIT,
+    CHECK_VALID,
+    DH_STANDARD,
+    JOINT_A,
+    JOINT_CHILD,
+    JOINT_CONVENTION,
+    JOINT_COS_ALPHA,
+    JOINT_D,
+    JOINT_LOWER,
+    JOINT_REVOLUTE,
+    JOINT_SIN_ALPHA,
+    JOINT_THETA,
+    JOINT_TYPE,
+    JOINT_UPPER,
+    KIND_BOX,
+    KIND_CAPSULE,
+    KIND_SPHERE,
+    MODE_MINIMUM,
+    MODE_VERDICT,
+    PLANE_NORMAL,
+    PLANE_POINT,
+    ROUND_A,
+    ROUND_B,
+    ROUND_RADIUS,
+    ROW_LENGTH,
+    SHAPE_FRAME,
+    SHAPE_FRAME_B,
+    SHAPE_KIND,
+    SPHERE_WIDTH,
+)
 
 
 @njit(cache=True, nogil=True)
 def forward_kinematics(q, joint_i, joint_f, frames):
     """Fill `frames[child]` (3x4 world poses) for every joint; fixed frames are left as they are."""
     for j in range(q.shape[0]):
-        child = joint_i[j, 0]
-        a = joint_f[j, 0]
-        ca = joint_f[j, 1]
-        sa = joint_f[j, 2]
-        d = joint_f[j, 3]
-        th = joint_f[j, 4]
-        if joint_i[j, 1] == 0:
+        child = joint_i[j, JOINT_CHILD]
+        a = joint_f[j, JOINT_A]
+        ca = joint_f[j, JOINT_COS_ALPHA]
+        sa = joint_f[j, JOINT_SIN_ALPHA]
+        d = joint_f[j, JOINT_D]
+        th = joint_f[j, JOINT_THETA]
+        if joint_i[j, JOINT_TYPE] == JOINT_REVOLUTE:
             th += q[j]
         else:
             d += q[j]
         ct = math.cos(th)
         st = math.sin(th)
-        if joint_i[j, 2] == 0:  # standard: RotZ(th) TransZ(d) TransX(a) RotX(alpha)
+        if joint_i[j, JOINT_CONVENTION] == DH_STANDARD:  # standard: RotZ(th) TransZ(d) TransX(a) RotX(alpha)
             m00, m01, m02, m03 = ct, -st * ca, st * sa, a * ct
             m10, m11, m12, m13 = st, ct * ca, -ct * sa, a * st
             m20, m21, m22, m23 = 0.0, sa, ca, d
@@ -81,39 +113,42 @@ def _vector(f, x, y, z, out, k):
 def world_shapes_kernel(frames, shape_i, shape_f, world, spheres):
     """Place every shape in the world (rows of `world`) and compute its bounding sphere."""
     for s in range(shape_i.shape[0]):
-        kind = shape_i[s, 0]
+        kind = shape_i[s, SHAPE_KIND]
         loc = shape_f[s]
         w = world[s]
-        fa = frames[shape_i[s, 1]]
-        if kind <= 1:  # capsule or sphere
-            _point(fa, loc[0], loc[1], loc[2], w, 0)
-            _point(frames[shape_i[s, 2]], loc[3], loc[4], loc[5], w, 3)
-            w[6] = loc[6]
-            dx = w[3] - w[0]
-            dy = w[4] - w[1]
-            dz = w[5] - w[2]
-            spheres[s, 0] = 0.5 * (w[0] + w[3])
-            spheres[s, 1] = 0.5 * (w[1] + w[4])
-            spheres[s, 2] = 0.5 * (w[2] + w[5])
-            spheres[s, 3] = 0.5 * math.sqrt(dx * dx + dy * dy + dz * dz) + loc[6]
-        elif kind == 2:  # box
-            _point(fa, loc[0], loc[1], loc[2], w, 0)
-            _vector(fa, loc[3], loc[4], loc[5], w, 3)
-            _vector(fa, loc[6], loc[7], loc[8], w, 6)
-            _vector(fa, loc[9], loc[10], loc[11], w, 9)
-            w[12] = loc[12]
-            w[13] = loc[13]
-            w[14] = loc[14]
-            spheres[s, 0] = w[0]
-            spheres[s, 1] = w[1]
-            spheres[s, 2] = w[2]
-            spheres[s, 3] = math.sqrt(loc[12] * loc[12] + loc[13] * loc[13] + loc[14] * loc[14])
+        fa = frames[shape_i[s, SHAPE_FRAME]]
+        if kind == KIND_CAPSULE or kind == KIND_SPHERE:
+            A, B, R = ROUND_A, ROUND_B, ROUND_RADIUS
+            _point(fa, loc[A], loc[A + 1], loc[A + 2], w, A)
+            _point(frames[shape_i[s, SHAPE_FRAME_B]], loc[B], loc[B + 1], loc[B + 2], w, B)
+            w[R] = loc[R]
+            dx = w[B] - w[A]
+            dy = w[B + 1] - w[A + 1]
+            dz = w[B + 2] - w[A + 2]
+            spheres[s, 0] = 0.5 * (w[A] + w[B])
+            spheres[s, 1] = 0.5 * (w[A + 1] + w[B + 1])
+            spheres[s, 2] = 0.5 * (w[A + 2] + w[B + 2])
+            spheres[s, 3] = 0.5 * math.sqrt(dx * dx + dy * dy + dz * dz) + loc[R]
+        elif kind == KIND_BOX:
+            C, H = BOX_CENTER, BOX_HALF_EXTENTS
+            _point(fa, loc[C], loc[C + 1], loc[C + 2], w, C)
+            _vector(fa, loc[BOX_AXIS_X], loc[BOX_AXIS_X + 1], loc[BOX_AXIS_X + 2], w, BOX_AXIS_X)
+            _vector(fa, loc[BOX_AXIS_Y], loc[BOX_AXIS_Y + 1], loc[BOX_AXIS_Y + 2], w, BOX_AXIS_Y)
+            _vector(fa, loc[BOX_AXIS_Z], loc[BOX_AXIS_Z + 1], loc[BOX_AXIS_Z + 2], w, BOX_AXIS_Z)
+            w[H] = loc[H]
+            w[H + 1] = loc[H + 1]
+            w[H + 2] = loc[H + 2]
+            spheres[s, 0] = w[C]
+            spheres[s, 1] = w[C + 1]
+            spheres[s, 2] = w[C + 2]
+            spheres[s, 3] = math.sqrt(loc[H] * loc[H] + loc[H + 1] * loc[H + 1] + loc[H + 2] * loc[H + 2])
         else:  # half-space: no finite bound
-            _point(fa, loc[0], loc[1], loc[2], w, 0)
-            _vector(fa, loc[3], loc[4], loc[5], w, 3)
-            spheres[s, 0] = w[0]
-            spheres[s, 1] = w[1]
-            spheres[s, 2] = w[2]
+            P, N = PLANE_POINT, PLANE_NORMAL
+            _point(fa, loc[P], loc[P + 1], loc[P + 2], w, P)
+            _vector(fa, loc[N], loc[N + 1], loc[N + 2], w, N)
+            spheres[s, 0] = w[P]
+            spheres[s, 1] = w[P + 1]
+            spheres[s, 2] = w[P + 2]
             spheres[s, 3] = np.inf
 
 
@@ -134,7 +169,7 @@ def joint_limit_count(q, joint_f):
     """Number of joints outside [lower, upper]."""
     n = 0
     for j in range(q.shape[0]):
-        if q[j] < joint_f[j, 5] or q[j] > joint_f[j, 6]:
+        if q[j] < joint_f[j, JOINT_LOWER] or q[j] > joint_f[j, JOINT_UPPER]:
             n += 1
     return n
 
@@ -143,26 +178,26 @@ def joint_limit_count(q, joint_f):
 def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
     """Distances of the collision-matrix pairs for shapes already placed in `world`.
 
-    Returns (distance, pair index): in VERDICT mode the first pair below `margin` (or
-    (inf, -1)) and `pair_d` is not written; otherwise the exact minimum. In MINIMUM mode
+    Returns (distance, pair index): in MODE_VERDICT the first pair below `margin` (or
+    (inf, -1)) and `pair_d` is not written; otherwise the exact minimum. In MODE_MINIMUM
     `pair_d[p]` is the exact signed distance of every pair that could be below the margin or
-    the minimum, and a lower bound (>= both) for the pairs skipped; in ALL mode it is exact.
+    the minimum, and a lower bound (>= both) for the pairs skipped; in MODE_ALL it is exact.
     """
     n_pairs = pairs.shape[0]
-    if mode == VERDICT:
+    if mode == MODE_VERDICT:
         for p in range(n_pairs):
             i = pairs[p, 0]
             j = pairs[p, 1]
             if _lower_bound(spheres, i, j) >= margin:
                 continue
-            d = pair_distance(shape_i[i, 0], world[i], shape_i[j, 0], world[j])
+            d = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
             if d < margin:
                 return d, p
         return np.inf, -1
     best = np.inf
     arg = -1
     first = -1
-    prune = mode == MINIMUM
+    prune = mode == MODE_MINIMUM
     if prune:
         # Start from the pair with the smallest lower bound: usually the closest, so the
         # running minimum prunes most of the others.
@@ -176,7 +211,7 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
         if first >= 0:
             i = pairs[first, 0]
             j = pairs[first, 1]
-            best = pair_distance(shape_i[i, 0], world[i], shape_i[j, 0], world[j])
+            best = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
             pair_d[first] = best
             arg = first
     for p in range(n_pairs):
@@ -188,7 +223,7 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
                 continue  # pair_d[p] keeps the lower bound
         i = pairs[p, 0]
         j = pairs[p, 1]
-        d = pair_distance(shape_i[i, 0], world[i], shape_i[j, 0], world[j])
+        d = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
         pair_d[p] = d
         if d < best:
             best = d
@@ -200,10 +235,10 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
 def check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margin):
     """One state: kinematics, shapes, pair sweep. Returns (distance, pair index, joint-limit count).
 
-    In VERDICT mode a joint-limit violation ends the check early (distance NaN, pair -1).
+    In MODE_VERDICT a joint-limit violation ends the check early (distance NaN, pair -1).
     """
     n_limit = joint_limit_count(q, joint_f)
-    if mode == VERDICT and n_limit > 0:
+    if mode == MODE_VERDICT and n_limit > 0:
         return np.nan, -1, n_limit
     forward_kinematics(q, joint_i, joint_f, frames)
     world_shapes_kernel(frames, shape_i, shape_f, world, spheres)
@@ -238,11 +273,13 @@ def report_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, s
         k = hits[m]
         i = pairs[k, 0]
         j = pairs[k, 1]
-        hit_relation[m] = relation(shape_i[i, 0], world[i], shape_i[j, 0], world[j])
+        hit_relation[m] = relation(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
         hit_distance[m] = pair_d[k]
     closest = -1
     if p >= 0:
-        closest = relation(shape_i[pairs[p, 0], 0], world[pairs[p, 0]], shape_i[pairs[p, 1], 0], world[pairs[p, 1]])
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        closest = relation(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
     return d, p, n_limit, n, closest
 
 
@@ -251,9 +288,9 @@ def check_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f,
                        out_status, out_distance, out_pair, out_pair_d):  # fmt: skip
     """Many states in parallel chunks, one workspace per chunk.
 
-    out_status[k]: STATUS_VALID / STATUS_COLLISION / STATUS_JOINT_LIMIT (a joint-limit
-    violation wins). out_distance[k], out_pair[k]: as `sweep_pairs` returns them (in VERDICT
-    mode inf/-1 for a valid state; NaN/-1 for a joint-limit violation). `out_pair_d` (N, P)
+    out_status[k]: CHECK_VALID / CHECK_COLLISION / CHECK_JOINT_LIMIT (a joint-limit
+    violation wins). out_distance[k], out_pair[k]: as `sweep_pairs` returns them (in
+    MODE_VERDICT inf/-1 for a valid state; NaN/-1 for a joint-limit violation). `out_pair_d` (N, P)
     keeps every state's pair distances (as `sweep_pairs` leaves them); pass shape (0, P) to
     keep none.
     """
@@ -265,8 +302,8 @@ def check_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f,
         start = c * n // n_chunks
         stop = (c + 1) * n // n_chunks
         frames = fixed_frames.copy()
-        world = np.zeros((n_shapes, 16))
-        spheres = np.zeros((n_shapes, 4))
+        world = np.zeros((n_shapes, ROW_LENGTH))
+        spheres = np.zeros((n_shapes, SPHERE_WIDTH))
         scratch = np.empty(pairs.shape[0])
         for k in range(start, stop):
             pair_d = out_pair_d[k] if keep else scratch
@@ -275,16 +312,13 @@ def check_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f,
             out_distance[k] = d
             out_pair[k] = p
             if n_limit > 0:
-                out_status[k] = STATUS_JOINT_LIMIT
+                out_status[k] = CHECK_JOINT_LIMIT
             elif d < margin:
-                out_status[k] = STATUS_COLLISION
+                out_status[k] = CHECK_COLLISION
             else:
-                out_status[k] = STATUS_VALID
+                out_status[k] = CHECK_VALID
 
 
-CERTIFIED = 0
-CERTIFY_COLLISION = 1  # a configuration on the path is below the margin
-CERTIFY_BUDGET = 2  # the subdivision budget ran out before every pair was certified
 MIN_WIDTH = 1e-7  # fraction of a segment below which a bisection stops
 
 
@@ -318,37 +352,45 @@ def _uncertified(pairs, reach, qa, qb, da, db, margin):
     return -1
 
 
+def certify_scratch(n_joints: int, n_pairs: int, budget: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Scratch of the certification kernels for `budget` subdivisions per segment:
+    (pool_q (budget + 2, n), pool_d (budget + 2, P), pool_u (budget + 2,), stack (2 budget + 4, 2)).
+    Made once per workspace (or per approval) and passed to every call."""
+    return (np.empty((budget + 2, n_joints)), np.empty((budget + 2, n_pairs)), np.empty(budget + 2),
+            np.empty((2 * budget + 4, 2), dtype=np.int64))  # fmt: skip
+
+
 @njit(cache=True, nogil=True)
 def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres,
-                     margin, budget, out):  # fmt: skip
+                     margin, pool_q, pool_d, pool_u, stack):  # fmt: skip
     """Prove that the joint-space polyline through `knots` (M, n) keeps every pair >= margin.
 
-    `knot_d` (M, P): each knot's pair distances (MINIMUM-mode sweep: exact, or a lower bound
-    >= margin). Segments whose bound does not clear the margin are bisected, at most `budget`
-    new configurations per segment. Returns CERTIFIED, CERTIFY_COLLISION or CERTIFY_BUDGET;
-    `out` gets (segment index, parameter u in [0, 1] along it, pair index, distance, number
-    of configurations checked by the subdivision).
+    `knot_d` (M, P): each knot's pair distances (MODE_MINIMUM sweep: exact, or a lower bound
+    >= margin). Segments whose bound does not clear the margin are bisected, at most
+    budget = len(pool_u) - 2 new configurations per segment (scratch from `certify_scratch`).
+    Returns (CertifyStatus code, segment index, parameter u in [0, 1] along it, pair index,
+    distance, number of configurations checked by the subdivision); `layout.certification`
+    makes it a `Certification`. When CERTIFIED: segment -1, u 0, pair -1, distance inf.
     """
     n = knots.shape[1]
     n_pairs = pairs.shape[0]
-    pool_q = np.empty((budget + 2, n))
-    pool_d = np.empty((budget + 2, n_pairs))
-    pool_u = np.empty(budget + 2)
-    stack = np.empty((2 * budget + 4, 2), dtype=np.int64)
+    budget = pool_u.shape[0] - 2
     checked = 0
     for k in range(knots.shape[0] - 1):
         p = _uncertified(pairs, reach, knots[k], knots[k + 1], knot_d[k], knot_d[k + 1], margin)
         if p < 0:
             continue
-        # Subdivide this segment depth-first; pool rows 0 and 1 are its ends.
-        pool_q[0] = knots[k]
-        pool_q[1] = knots[k + 1]
-        pool_d[0] = knot_d[k]
-        pool_d[1] = knot_d[k + 1]
+        # Subdivide this segment depth-first; pool rows 0 and 1 are its ends (element loops:
+        # an array assignment would copy to a temporary first, the rows may be the same memory).
+        for j in range(n):
+            pool_q[0, j] = knots[k, j]
+            pool_q[1, j] = knots[k + 1, j]
+        for j in range(n_pairs):
+            pool_d[0, j] = knot_d[k, j]
+            pool_d[1, j] = knot_d[k + 1, j]
         pool_u[0] = 0.0
         pool_u[1] = 1.0
         used = 2
-        top = 0
         stack[0, 0] = 0
         stack[0, 1] = 1
         top = 1
@@ -369,12 +411,9 @@ def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, r
                     if pool_d[b, q] < margin:
                         e = q
                         break
-                out[0] = k
-                out[1] = pool_u[b] if e >= 0 else 0.5 * (pool_u[a] + pool_u[b])
-                out[2] = e if e >= 0 else p
-                out[3] = pool_d[b, e] if e >= 0 else min(pool_d[a, p], pool_d[b, p])
-                out[4] = checked
-                return CERTIFY_COLLISION if e >= 0 else CERTIFY_BUDGET
+                if e >= 0:
+                    return CERTIFY_COLLISION, k, pool_u[b], e, pool_d[b, e], checked
+                return CERTIFY_BUDGET, k, 0.5 * (pool_u[a] + pool_u[b]), p, min(pool_d[a, p], pool_d[b, p]), checked
             m = used
             used += 1
             for j in range(n):
@@ -382,36 +421,31 @@ def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, r
             pool_u[m] = 0.5 * (pool_u[a] + pool_u[b])
             forward_kinematics(pool_q[m], joint_i, joint_f, frames)
             world_shapes_kernel(frames, shape_i, shape_f, world, spheres)
-            sweep_pairs(shape_i, pairs, world, spheres, pool_d[m], MINIMUM, margin)
+            sweep_pairs(shape_i, pairs, world, spheres, pool_d[m], MODE_MINIMUM, margin)
             checked += 1
             stack[top, 0] = m
             stack[top, 1] = b
             stack[top + 1, 0] = a
             stack[top + 1, 1] = m
             top += 2
-    out[4] = checked
-    return CERTIFIED
+    return CERTIFIED, -1, 0.0, -1, np.inf, checked
 
 
 @njit(cache=True, nogil=True)
-def segment_clear(qa, qb, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres, ends_d,
-                  margin, budget, out):  # fmt: skip
-    """Certify the straight joint-space motion qa -> qb (both ends included): CERTIFIED,
-    CERTIFY_COLLISION (an end or a configuration between them is below the margin or outside
-    the joint ranges) or CERTIFY_BUDGET. `ends_d` (2, P) is scratch for the ends' distances."""
+def segment_clear(qa, qb, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres, margin,
+                  pool_q, pool_d, pool_u, stack):  # fmt: skip
+    """Certify the straight joint-space motion qa -> qb (both ends included): returns what
+    `certify_polyline` does, COLLISION also when an end is below the margin or outside the
+    joint ranges (segment 0, u 0 or 1 for the end). Scratch from `certify_scratch`."""
+    knots = pool_q[:2]  # certify_polyline copies a segment's ends into pool rows 0 and 1 anyway
+    ends_d = pool_d[:2]
     for e in range(2):
         q = qa if e == 0 else qb
         d, p, n_limit = check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres,
-                                     ends_d[e], MINIMUM, margin)  # fmt: skip
+                                     ends_d[e], MODE_MINIMUM, margin)  # fmt: skip
         if n_limit > 0 or d < margin:
-            out[0] = 0
-            out[1] = float(e)
-            out[2] = p
-            out[3] = d
-            out[4] = 0
-            return CERTIFY_COLLISION
-    knots = np.empty((2, qa.shape[0]))
-    knots[0] = qa
-    knots[1] = qb
+            return CERTIFY_COLLISION, 0, float(e), p, d, 0
+        for j in range(q.shape[0]):
+            knots[e, j] = q[j]
     return certify_polyline(knots, ends_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres,
-                            margin, budget, out)  # fmt: skip
+                            margin, pool_q, pool_d, pool_u, stack)  # fmt: skip

@@ -17,40 +17,9 @@ from enum import IntEnum
 
 import numpy as np
 
+from . import layout
 from .errors import ModelError, UnknownName
-
-
-class JointType(IntEnum):
-    REVOLUTE = 0
-    PRISMATIC = 1
-
-    @property
-    def label(self) -> str:
-        return self.name.lower()
-
-
-class Convention(IntEnum):
-    """Denavit–Hartenberg convention of a robot's rows."""
-
-    STANDARD = 0  # T = RotZ(theta) TransZ(d) TransX(a) RotX(alpha)  (the paper's eq. 1)
-    MODIFIED = 1  # Craig: T = RotX(alpha) TransX(a) RotZ(theta) TransZ(d)
-
-    @property
-    def label(self) -> str:
-        return self.name.lower()
-
-
-class ShapeKind(IntEnum):
-    """Shape codes shared with the kernels (`geometry.py` row layout)."""
-
-    CAPSULE = 0
-    SPHERE = 1
-    BOX = 2
-    PLANE = 3
-
-    @property
-    def label(self) -> str:
-        return self.name.lower()
+from .layout import Convention, JointType, ShapeKind
 
 
 class Role(IntEnum):
@@ -184,12 +153,13 @@ class Load:
 class CellArrays:
     """The flat tables the kernels read; built once per cell by `compile_cell`.
 
-    joint_i (n, 3) int64: child frame index, JointType, Convention.
-    joint_f (n, 7) float64: a, cos(alpha), sin(alpha), d, theta, lower, upper.
+    Columns and row layouts are named in `layout.py` (and docs/LAYOUT.md):
+    joint_i (n, JOINT_I_WIDTH) int64: child frame index, JointType, Convention.
+    joint_f (n, JOINT_F_WIDTH) float64: a, cos(alpha), sin(alpha), d, theta, lower, upper.
     fixed_frames (F, 3, 4) float64: world poses of frames that never move (world, bases);
         frames driven by joints are overwritten per query.
-    shape_i (S, 3) int64: ShapeKind, frame of A end / centre, frame of B end.
-    shape_f (S, 16) float64: local geometry (see `kernels.world_shapes_kernel`).
+    shape_i (S, SHAPE_I_WIDTH) int64: ShapeKind, frame of A end / centre, frame of B end.
+    shape_f (S, ROW_LENGTH) float64: local geometry, one shape row each.
     pairs (P, 2) int64: shape index pairs of the collision matrix.
     reach (S, n) float64: how far any point of shape s can move per unit motion of joint j
         (m/rad for revolute joints: a bound on its distance to the joint axis over every
@@ -271,15 +241,15 @@ class Cell:
 
     @property
     def lower(self) -> np.ndarray:
-        return self.arrays.joint_f[:, 5].copy()
+        return self.arrays.joint_f[:, layout.JOINT_LOWER].copy()
 
     @property
     def upper(self) -> np.ndarray:
-        return self.arrays.joint_f[:, 6].copy()
+        return self.arrays.joint_f[:, layout.JOINT_UPPER].copy()
 
     @property
     def revolute_mask(self) -> np.ndarray:
-        return self.arrays.joint_i[:, 1] == JointType.REVOLUTE
+        return self.arrays.joint_i[:, layout.JOINT_TYPE] == JointType.REVOLUTE
 
     def frame_index(self, robot: str, frame: int) -> int:
         """Global frame index of `robot`'s local frame (0 = base, i = after joint i)."""
@@ -398,32 +368,33 @@ def compile_cell(cell: Cell) -> Cell:
     n_frames = 1 + sum(r.robot.n_joints + 1 for r in cell.robots)
     fixed = np.zeros((n_frames, 3, 4))
     fixed[:, :3, :3] = np.eye(3)
-    joint_i, joint_f = [], []
+    n_joints = sum(r.robot.n_joints for r in cell.robots)
+    joint_i = np.zeros((n_joints, layout.JOINT_I_WIDTH), dtype=np.int64)
+    joint_f = np.zeros((n_joints, layout.JOINT_F_WIDTH))
+    k = 0
     for inst, off in zip(cell.robots, offsets):
         fixed[off] = inst.base.matrix()[:3, :]
-        for k, j in enumerate(inst.robot.joints):
-            joint_i.append((off + k + 1, int(j.type), int(inst.robot.convention)))
-            joint_f.append((j.a, np.cos(j.alpha), np.sin(j.alpha), j.d, j.theta, j.lower, j.upper))
+        for m, j in enumerate(inst.robot.joints):
+            joint_i[k, layout.JOINT_CHILD] = off + m + 1
+            joint_i[k, layout.JOINT_TYPE] = j.type
+            joint_i[k, layout.JOINT_CONVENTION] = inst.robot.convention
+            row = joint_f[k]
+            row[layout.JOINT_A] = j.a
+            row[layout.JOINT_COS_ALPHA] = np.cos(j.alpha)
+            row[layout.JOINT_SIN_ALPHA] = np.sin(j.alpha)
+            row[layout.JOINT_D] = j.d
+            row[layout.JOINT_THETA] = j.theta
+            row[layout.JOINT_LOWER] = j.lower
+            row[layout.JOINT_UPPER] = j.upper
+            k += 1
 
-    shape_i = np.zeros((len(specs), 3), dtype=np.int64)
-    shape_f = np.zeros((len(specs), 16))
+    shape_i = np.zeros((len(specs), layout.SHAPE_I_WIDTH), dtype=np.int64)
+    shape_f = np.zeros((len(specs), layout.ROW_LENGTH))
     for s, (_, spec, _, _, _) in enumerate(specs):
-        shape_i[s] = (int(spec.kind), spec.frame, spec.frame_b)
-        row = shape_f[s]
-        if spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE):
-            row[0:3] = spec.xyz
-            row[3:6] = spec.xyz_b if spec.kind == ShapeKind.CAPSULE else spec.xyz
-            row[6] = spec.radius
-            if spec.kind == ShapeKind.SPHERE:
-                shape_i[s, 2] = spec.frame
-        elif spec.kind == ShapeKind.BOX:
-            row[0:3] = spec.xyz
-            rot = np.asarray(spec.rotation).reshape(3, 3)
-            row[3:6], row[6:9], row[9:12] = rot[:, 0], rot[:, 1], rot[:, 2]
-            row[12:15] = spec.half_extents
-        else:
-            row[0:3] = spec.xyz
-            row[3:6] = spec.normal
+        shape_i[s, layout.SHAPE_KIND] = spec.kind
+        shape_i[s, layout.SHAPE_FRAME] = spec.frame
+        shape_i[s, layout.SHAPE_FRAME_B] = spec.frame if spec.kind == ShapeKind.SPHERE else spec.frame_b
+        _put_shape_row(shape_f[s], spec)
 
     reach = _reach_table(cell, specs, offsets)
 
@@ -433,8 +404,8 @@ def compile_cell(cell: Cell) -> Cell:
         return a
 
     arrays = CellArrays(
-        joint_i=frozen(np.array(joint_i, dtype=np.int64).reshape(-1, 3), np.int64),
-        joint_f=frozen(np.array(joint_f, dtype=np.float64).reshape(-1, 7), np.float64),
+        joint_i=frozen(joint_i, np.int64),
+        joint_f=frozen(joint_f, np.float64),
         fixed_frames=frozen(fixed, np.float64),
         shape_i=frozen(shape_i, np.int64),
         shape_f=frozen(shape_f, np.float64),
@@ -451,6 +422,26 @@ def compile_cell(cell: Cell) -> Cell:
         frame_offsets=tuple(offsets),
         dof=sum(r.robot.n_joints for r in cell.robots),
     )
+
+
+def _put_shape_row(row: np.ndarray, spec: ShapeSpec) -> None:
+    """Write `spec`'s local geometry into a shape row (`layout.py`: one layout per kind)."""
+    if spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE):
+        row[layout.ROUND_A : layout.ROUND_A + 3] = spec.xyz
+        row[layout.ROUND_B : layout.ROUND_B + 3] = spec.xyz_b if spec.kind == ShapeKind.CAPSULE else spec.xyz
+        row[layout.ROUND_RADIUS] = spec.radius
+    elif spec.kind == ShapeKind.BOX:
+        rot = np.asarray(spec.rotation).reshape(3, 3)
+        row[layout.BOX_CENTER : layout.BOX_CENTER + 3] = spec.xyz
+        row[layout.BOX_AXIS_X : layout.BOX_AXIS_X + 3] = rot[:, 0]
+        row[layout.BOX_AXIS_Y : layout.BOX_AXIS_Y + 3] = rot[:, 1]
+        row[layout.BOX_AXIS_Z : layout.BOX_AXIS_Z + 3] = rot[:, 2]
+        row[layout.BOX_HALF_EXTENTS : layout.BOX_HALF_EXTENTS + 3] = spec.half_extents
+    elif spec.kind == ShapeKind.PLANE:
+        row[layout.PLANE_POINT : layout.PLANE_POINT + 3] = spec.xyz
+        row[layout.PLANE_NORMAL : layout.PLANE_NORMAL + 3] = spec.normal
+    else:
+        raise ModelError(f"shape {spec.name!r}: no row layout for kind {spec.kind!r}", field="kind")
 
 
 def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:

@@ -30,6 +30,7 @@ from . import kernels
 from .approval import Approval, approve_path, approve_timed_path, validate_beat
 from .detector import CheckStatus, check, check_batch, state_status, validate_state, workspace_for
 from .errors import BadInput
+from .layout import Certification, certification
 from .model import Cell
 from .timing import TimedPath, time_parametrize, validate_speed_scale
 
@@ -76,9 +77,11 @@ class DetectorValidityChecker(ob.StateValidityChecker):
         self.cell = cell
         self.n = cell.n_joints
         self.checks = 0
+        self._lock = threading.Lock()  # OMPL calls from several threads (PRM): counts stay exact
 
     def isValid(self, state) -> bool:
-        self.checks += 1
+        with self._lock:
+            self.checks += 1
         q = _state_array(state, self.n)
         return state_status(self.cell, q, workspace_for(self.cell)) == CheckStatus.VALID
 
@@ -88,7 +91,11 @@ class DetectorValidityChecker(ob.StateValidityChecker):
 
 class CertifiedMotionValidator(ob.MotionValidator):
     """OMPL motion validator: a straight joint-space motion is valid only when it is proven
-    clear (both ends valid, every pair's sweep bound cleared, bisecting where needed)."""
+    clear (both ends valid, every pair's sweep bound cleared, bisecting where needed).
+
+    Thread-safe, as OMPL requires: each thread certifies with its own workspace and scratch;
+    the counts `motions` and `configurations` are kept under a lock.
+    """
 
     def __init__(self, si, cell: Cell, budget: int = MOTION_BUDGET) -> None:
         super().__init__(si)
@@ -97,21 +104,24 @@ class CertifiedMotionValidator(ob.MotionValidator):
         self.budget = budget
         self.motions = 0
         self.configurations = 0
-        self._ends = np.zeros((2, cell.arrays.pairs.shape[0]))
-        self._out = np.zeros(5)
-        self._certify(cell.home, cell.home)  # load (or compile) the kernel now, not inside a planning time limit
+        self._lock = threading.Lock()
+        self.certify(cell.home, cell.home)  # load (or compile) the kernel now, not inside a planning time limit
 
-    def _certify(self, qa: np.ndarray, qb: np.ndarray) -> int:
-        a = self.cell.arrays
-        ws = workspace_for(self.cell)
-        code = kernels.segment_clear(qa, qb, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.reach, ws.frames,
-                                     ws.world, ws.spheres, self._ends, self.cell.margin, self.budget, self._out)  # fmt: skip
-        self.configurations += 2 + int(self._out[4])
-        return code
+    def certify(self, qa: np.ndarray, qb: np.ndarray) -> Certification:
+        """Certify the straight motion qa -> qb (float64 vectors, rad / m) with this thread's workspace."""
+        cell = self.cell
+        a = cell.arrays
+        ws = workspace_for(cell)
+        result = kernels.segment_clear(qa, qb, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.reach, ws.frames,
+                                       ws.world, ws.spheres, cell.margin, *ws.certify_scratch(self.budget))  # fmt: skip
+        return certification(result)
 
     def checkMotion(self, s1, s2) -> bool:
-        self.motions += 1
-        return self._certify(_state_array(s1, self.n), _state_array(s2, self.n)) == kernels.CERTIFIED
+        found = self.certify(_state_array(s1, self.n), _state_array(s2, self.n))
+        with self._lock:
+            self.motions += 1
+            self.configurations += 2 + found.configurations
+        return found.certified
 
 
 def state_space(cell: Cell) -> ob.RealVectorStateSpace:

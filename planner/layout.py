@@ -1,0 +1,195 @@
+"""The compiled layout: the one definition of the flat tables the kernels read and write.
+
+`model.compile_cell` writes these tables (`CellArrays`), the kernels (`kernels.py`,
+`geometry.py`) read them, and Python code that looks into them (`detector.py`, the service's
+shape descriptions) names their columns from here. The kernels use the module-level integer
+constants as compile-time constants (numba freezes module globals), so a named column costs
+nothing at run time. docs/LAYOUT.md has the same specification and the checklist for adding a
+joint or shape kind.
+
+Tables of a compiled cell (n joints, F frames, S shapes, P pairs):
+
+    joint_i (n, JOINT_I_WIDTH) int64      JOINT_CHILD      frame the joint drives (its parent is
+                                                           frame JOINT_CHILD - 1: a chain per robot)
+                                          JOINT_TYPE       JointType code
+                                          JOINT_CONVENTION Convention code of the robot's DH rows
+    joint_f (n, JOINT_F_WIDTH) float64    JOINT_A, JOINT_COS_ALPHA, JOINT_SIN_ALPHA, JOINT_D,
+                                          JOINT_THETA      the DH row (m, rad; alpha as cos/sin)
+                                          JOINT_LOWER, JOINT_UPPER   the joint range (rad / m)
+    fixed_frames (F, 3, 4) float64        world poses of frames no joint drives (world, bases)
+    shape_i (S, SHAPE_I_WIDTH) int64      SHAPE_KIND       ShapeKind code
+                                          SHAPE_FRAME      frame of end A / the centre / the point
+                                          SHAPE_FRAME_B    frame of end B (capsule; a sphere's own frame)
+    shape_f (S, ROW_LENGTH) float64       the shape's geometry in its frame(s): a shape row
+    pairs (P, 2) int64                    shape indices of the collision matrix
+    reach (S, n) float64                  motion bound of shape s per unit motion of joint j
+
+Shape rows (`shape_f` in the shape's frames, the kernels' world rows `world` (S, ROW_LENGTH)
+in world coordinates; lengths in metres; unused entries are zero):
+
+    CAPSULE  ROUND_A:+3 axis end A, ROUND_B:+3 axis end B, ROUND_RADIUS radius
+    SPHERE   the capsule row with A == B (centre), ROUND_RADIUS radius
+    BOX      BOX_CENTER:+3 centre, BOX_AXIS_X, BOX_AXIS_Y, BOX_AXIS_Z:+3 the box's unit axes
+             (columns of its rotation), BOX_HALF_EXTENTS:+3 half extents along them
+    PLANE    PLANE_POINT:+3 a point on the plane, PLANE_NORMAL:+3 its unit normal; the solid
+             is the half-space opposite the normal (geometry's "half-space")
+
+Results of the kernels: `check_kernel` returns (distance, pair, joint-limit count); the batch
+kernel writes `CHECK_*` status codes; certification returns a tuple that Python wraps into a
+`Certification` with a `CertifyStatus`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+# --- joint kinds and DH conventions -------------------------------------------------------
+
+JOINT_REVOLUTE = 0  # q adds to theta (rad)
+JOINT_PRISMATIC = 1  # q adds to d (m)
+
+DH_STANDARD = 0  # T = RotZ(theta) TransZ(d) TransX(a) RotX(alpha)  (the paper's eq. 1)
+DH_MODIFIED = 1  # Craig: T = RotX(alpha) TransX(a) RotZ(theta) TransZ(d)
+
+
+class JointType(IntEnum):
+    REVOLUTE = JOINT_REVOLUTE
+    PRISMATIC = JOINT_PRISMATIC
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+class Convention(IntEnum):
+    """Denavit–Hartenberg convention of a robot's rows."""
+
+    STANDARD = DH_STANDARD
+    MODIFIED = DH_MODIFIED
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+# --- shape kinds ---------------------------------------------------------------------------
+
+KIND_CAPSULE = 0
+KIND_SPHERE = 1
+KIND_BOX = 2
+KIND_HALFSPACE = 3  # ShapeKind.PLANE: the solid behind a plane
+
+
+class ShapeKind(IntEnum):
+    """Shape codes of `shape_i[:, SHAPE_KIND]`, as the kernels dispatch on them."""
+
+    CAPSULE = KIND_CAPSULE
+    SPHERE = KIND_SPHERE
+    BOX = KIND_BOX
+    PLANE = KIND_HALFSPACE
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+# --- joint tables ----------------------------------------------------------------------------
+
+JOINT_CHILD = 0
+JOINT_TYPE = 1
+JOINT_CONVENTION = 2
+JOINT_I_WIDTH = 3
+
+JOINT_A = 0
+JOINT_COS_ALPHA = 1
+JOINT_SIN_ALPHA = 2
+JOINT_D = 3
+JOINT_THETA = 4
+JOINT_LOWER = 5
+JOINT_UPPER = 6
+JOINT_F_WIDTH = 7
+
+# --- shape tables ----------------------------------------------------------------------------
+
+SHAPE_KIND = 0
+SHAPE_FRAME = 1
+SHAPE_FRAME_B = 2
+SHAPE_I_WIDTH = 3
+
+ROW_LENGTH = 16  # floats per shape row (local and world)
+
+ROUND_A = 0  # capsule and sphere
+ROUND_B = 3
+ROUND_RADIUS = 6
+
+BOX_CENTER = 0
+BOX_AXIS_X = 3
+BOX_AXIS_Y = 6
+BOX_AXIS_Z = 9
+BOX_HALF_EXTENTS = 12
+
+PLANE_POINT = 0
+PLANE_NORMAL = 3
+
+SPHERE_WIDTH = 4  # bounding spheres (S, 4): centre x, y, z, radius (inf: unbounded)
+
+# --- check results ---------------------------------------------------------------------------
+
+CHECK_VALID = 0
+CHECK_COLLISION = 1
+CHECK_JOINT_LIMIT = 2
+
+MODE_VERDICT = 0  # stop at the first pair below the margin
+MODE_MINIMUM = 1  # exact minimum distance, exact distance of every pair below the margin
+MODE_ALL = 2  # exact distance of every pair
+
+# --- certification results ---------------------------------------------------------------
+
+CERTIFIED = 0
+CERTIFY_COLLISION = 1  # a configuration on the path is below the margin
+CERTIFY_BUDGET = 2  # the subdivision budget ran out before every pair was certified
+
+
+class CertifyStatus(IntEnum):
+    """Outcome of certifying a joint-space polyline (codes returned by the kernels)."""
+
+    CERTIFIED = CERTIFIED
+    COLLISION = CERTIFY_COLLISION
+    BUDGET = CERTIFY_BUDGET
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+@dataclass(frozen=True, slots=True)
+class Certification:
+    """What a certification found.
+
+    `status`; where it stopped (COLLISION / BUDGET; -1, 0.0, -1, inf when CERTIFIED):
+    `segment` index along the polyline, `u` in [0, 1] along that segment, `pair` index into
+    the collision matrix, `distance` (m) of that pair there; `configurations` checked by the
+    subdivision (the knots themselves not included).
+    """
+
+    status: CertifyStatus
+    segment: int
+    u: float
+    pair: int
+    distance: float
+    configurations: int
+
+    @property
+    def certified(self) -> bool:
+        return self.status == CertifyStatus.CERTIFIED
+
+
+_STATUSES = tuple(CertifyStatus)
+
+
+def certification(result: tuple) -> Certification:
+    """The `Certification` of a certification kernel's result tuple
+    (status, segment, u, pair, distance, configurations)."""
+    code, segment, u, pair, distance, configurations = result
+    return Certification(_STATUSES[code], int(segment), float(u), int(pair), float(distance), int(configurations))

@@ -1,0 +1,156 @@
+"""Compiled kernels are never stale: their cache is keyed by every kernel source, and a first
+run says once, on stderr, that it compiles them."""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import beatguard
+import beatguard.robots
+import pytest
+from beatguard import kernel_cache
+from beatguard.kernel_cache import kernel_sources, source_key
+
+PACKAGE = Path(beatguard.__file__).parent
+
+
+@pytest.fixture
+def package_copy(tmp_path):
+    """The core's modules copied to a folder of their own."""
+    copy = tmp_path / "core"
+    copy.mkdir()
+    for path in PACKAGE.glob("*.py"):
+        shutil.copy(path, copy / path.name)
+    return copy
+
+
+def test_kernel_sources_are_the_kernel_modules_and_what_they_import(package_copy):
+    names = [p.name for p in kernel_sources(package_copy)]
+    assert {"kernels.py", "geometry.py", "layout.py"} <= set(names)
+    assert "planning.py" not in names and "approval.py" not in names  # no kernels, not imported by kernels
+    # a new kernel module counts without an edit anywhere, and so do the modules it imports
+    (package_copy / "batch_kernels.py").write_text("from numba import njit\n\nfrom .transforms import rpy_to_rotation\n\n\n"
+                                                   "@njit(cache=True)\ndef twice(x):\n    return 2 * x\n")  # fmt: skip
+    names = [p.name for p in kernel_sources(package_copy)]
+    assert "batch_kernels.py" in names and "transforms.py" in names
+
+
+@pytest.mark.parametrize("name", ["geometry.py", "kernels.py", "layout.py"])
+def test_key_changes_when_a_kernel_source_changes(package_copy, name):
+    before = source_key(kernel_sources(package_copy))
+    path = package_copy / name
+    path.write_text(path.read_text() + "\n# a change\n")
+    after = source_key(kernel_sources(package_copy))
+    assert after != before
+    assert source_key(kernel_sources(package_copy)) == after  # the key is a function of the sources
+
+
+def test_key_ignores_modules_the_kernels_do_not_use(package_copy):
+    before = source_key(kernel_sources(package_copy))
+    path = package_copy / "planning.py"
+    path.write_text(path.read_text() + "\n# a change\n")
+    assert source_key(kernel_sources(package_copy)) == before
+
+
+def test_beatguard_kernels_are_cached_under_the_key_and_nobody_elses_code_moves(tmp_path):
+    from beatguard import kernels
+    from numba import njit
+
+    directory = kernel_cache.cache_directory()
+    assert directory.name.endswith(kernel_cache.kernel_key())
+    assert Path(kernels.check_kernel._cache.cache_path) == directory
+    module = tmp_path / "someone_else.py"
+    module.write_text("from numba import njit\n\n@njit(cache=True)\ndef f(x):\n    return x + 1\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        import someone_else
+    finally:
+        sys.path.remove(str(tmp_path))
+    assert Path(someone_else.f._cache.cache_path) != directory  # numba's own locators decide for other code
+    assert njit  # imported for the module above
+
+
+def _run(code: str, env: dict, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], env=env, cwd=cwd, capture_output=True, text=True, timeout=600)
+
+
+def _environment(cache: Path, pythonpath: Path | None = None) -> dict:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    env["NUMBA_CACHE_DIR"] = str(cache)
+    if pythonpath is not None:
+        env["PYTHONPATH"] = str(pythonpath)
+    return env
+
+
+ANNOUNCE = """
+import beatguard
+from beatguard.kernel_cache import announce_compile
+from beatguard.planning import warm_up
+compiling = announce_compile()
+announce_compile()  # once per process
+warm_up(beatguard.load_cell("sr5a"))
+print(compiling)
+"""
+
+
+@pytest.fixture(scope="module")
+def compiled_cache(tmp_path_factory):
+    """A NUMBA_CACHE_DIR filled by a first run; the runs' outputs."""
+    cache = tmp_path_factory.mktemp("numba-cache")
+    env = _environment(cache)
+    first = _run(ANNOUNCE, env, cache)
+    second = _run(ANNOUNCE, env, cache)
+    return cache, first, second
+
+
+def test_first_run_announces_compiling_once_and_a_cached_run_says_nothing(compiled_cache):
+    cache, first, second = compiled_cache
+    assert first.returncode == 0, first.stderr
+    assert first.stdout.strip() == "True"
+    assert first.stderr.count("compiling the collision kernels") == 1, first.stderr
+    assert [p.name for p in cache.iterdir()] == [f"beatguard-kernels-{kernel_cache.kernel_key()}"]
+    assert second.returncode == 0, second.stderr
+    assert second.stdout.strip() == "False"
+    assert "compiling" not in second.stderr, second.stderr
+
+
+PROBE = """
+import numpy as np, beatguard
+from beatguard import kernels
+from beatguard.layout import MODE_ALL
+assert beatguard.__file__.startswith({site!r}), beatguard.__file__
+cell = beatguard.load_cell("sr5a")
+a = cell.arrays
+n = len(a.pairs)
+frames, world, spheres = a.fixed_frames.copy(), np.zeros((len(a.shape_i), 16)), np.zeros((len(a.shape_i), 4))
+hits, relations = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+kernels.report_kernel(cell.home, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres,
+                      np.zeros(n), MODE_ALL, 1e6, hits, relations, np.zeros(n))
+print(int((relations == int(beatguard.Relation.POINT)).sum()))
+"""
+
+
+def test_a_changed_kernel_source_is_compiled_again_not_loaded_stale(tmp_path, compiled_cache):
+    """End to end, with the cache of a first run: a copy of the package with one constant of
+    geometry.py changed (kernels.py inlines geometry.py) shows the changed behaviour at once."""
+    cache, first, _ = compiled_cache
+    assert first.returncode == 0, first.stderr
+    site = tmp_path / "site"
+    package = site / "beatguard"
+    shutil.copytree(PACKAGE, package, ignore=shutil.ignore_patterns("__pycache__"))
+    robots = Path(beatguard.robots.__file__).parent
+    shutil.copytree(robots, package / "robots", ignore=shutil.ignore_patterns("__pycache__"), dirs_exist_ok=True)
+    env = _environment(cache, site)
+    probe = PROBE.format(site=str(site))
+    before = _run(probe, env, tmp_path)
+    assert before.returncode == 0, before.stderr
+    geometry = package / "geometry.py"
+    text = geometry.read_text()
+    assert text.count("LENGTH_TOLERANCE = 1e-9") == 1
+    # relation() calls every capsule axis a POINT when the length tolerance exceeds every link
+    geometry.write_text(text.replace("LENGTH_TOLERANCE = 1e-9", "LENGTH_TOLERANCE = 1e3"))
+    after = _run(probe, env, tmp_path)
+    assert after.returncode == 0, after.stderr
+    assert int(after.stdout) > int(before.stdout), (before.stdout, after.stdout)
