@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import zenoh
 from beatguard import BadInput, Cell, load_cell
+from beatguard.kernel_cache import announce_compile
 from beatguard.planning import warm_up
 
 from .handlers import OPS, handle
@@ -292,7 +293,7 @@ def serve(config: ServiceConfig, ready: threading.Event | None = None) -> int:
     server = Server(config)
     with stop_on_signals() as stop:
         try:
-            print("beatguard: loading the compiled kernels (the first start compiles them: about 15 s)", flush=True)
+            announce_compile()  # on stderr, only when the kernels are not cached yet
             server.start()
             print(f"beatguard serving {', '.join(server.cells)} as instance {config.instance_id}; "
                   f"{endpoints(server.zenoh_config)}", flush=True)  # fmt: skip

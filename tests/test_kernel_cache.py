@@ -119,12 +119,13 @@ def test_first_run_announces_compiling_once_and_a_cached_run_says_nothing(compil
 PROBE = """
 import numpy as np, beatguard
 from beatguard import kernels
-from beatguard.layout import MODE_ALL
+from beatguard.layout import MODE_ALL, ROW_LENGTH, SPHERE_WIDTH
 assert beatguard.__file__.startswith({site!r}), beatguard.__file__
 cell = beatguard.load_cell("sr5a")
 a = cell.arrays
 n = len(a.pairs)
-frames, world, spheres = a.fixed_frames.copy(), np.zeros((len(a.shape_i), 16)), np.zeros((len(a.shape_i), 4))
+frames, world = a.fixed_frames.copy(), np.zeros((len(a.shape_i), ROW_LENGTH))
+spheres = np.zeros((len(a.shape_i), SPHERE_WIDTH))
 hits, relations = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
 kernels.report_kernel(cell.home, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres,
                       np.zeros(n), MODE_ALL, 1e6, hits, relations, np.zeros(n))
