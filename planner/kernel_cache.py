@@ -11,15 +11,14 @@ loaded.
 The directory is `beatguard-kernels-<key>` under NUMBA_CACHE_DIR when that is set, else
 `kernels-<key>` under the package's `__pycache__`, else (not writable) under the user's cache
 directory. Only functions defined in this package's own folder are placed there: numba caches
-everybody else's code where it always does. `register()` (run by the package's `__init__`,
-before any kernel module is imported) installs the locator; importing this module calls it.
+everybody else's code where it always does. Importing this module installs the locator
+(`register()`); the package's `__init__` imports it before any kernel module.
 
 `announce_compile()` tells a user once, on stderr, that the kernels are being compiled.
 """
 
 from __future__ import annotations
 
-import ast
 import hashlib
 import importlib
 import os
@@ -54,15 +53,18 @@ def kernel_sources(package_dir: Path = PACKAGE_DIR) -> list[Path]:
     return sorted((modules[n] for n in found), key=lambda p: p.name)
 
 
+_RELATIVE_IMPORT = re.compile(rb"^[ \t]*from \.(\w*) import[ \t]*(\([^)]*\)|[^\n]*)", re.M)
+
+
 def _package_imports(path: Path) -> set[str]:
     """Names of the sibling modules `path` imports relatively (`from .x import`, `from . import x`)."""
     names = set()
-    for node in ast.walk(ast.parse(path.read_bytes(), filename=str(path))):
-        if isinstance(node, ast.ImportFrom) and node.level == 1:
-            if node.module:
-                names.add(node.module.split(".")[0])
-            else:
-                names.update(alias.name for alias in node.names)
+    for module, imported in _RELATIVE_IMPORT.findall(path.read_bytes()):
+        if module:
+            names.add(module.decode())
+        else:
+            text = imported.decode().split("#")[0].strip("()")
+            names.update(n.split()[0] for n in text.replace("\n", ",").split(",") if n.strip())
     return names
 
 
@@ -77,9 +79,14 @@ def source_key(files: Iterable[Path]) -> str:
 
 
 @lru_cache(maxsize=1)
+def _package_kernel_sources() -> tuple[Path, ...]:
+    return tuple(kernel_sources())
+
+
+@lru_cache(maxsize=1)
 def kernel_key() -> str:
     """`source_key` of this package's kernel sources."""
-    return source_key(kernel_sources())
+    return source_key(_package_kernel_sources())
 
 
 def _writable(path: Path) -> bool:
@@ -148,7 +155,7 @@ def _kernel_dispatchers() -> list:
     from numba.core.registry import CPUDispatcher
 
     out = []
-    for path in kernel_sources():
+    for path in _package_kernel_sources():
         if not _KERNEL_DECORATOR.search(path.read_bytes()):
             continue  # a module the kernels import, with no kernels of its own
         module = importlib.import_module(f"{__package__}.{path.stem}")
