@@ -10,7 +10,7 @@ loaded.
 
 The directory is `beatguard-kernels-<key>` under NUMBA_CACHE_DIR when that is set, else
 `kernels-<key>` under the package's `__pycache__`, else (not writable) under the user's cache
-directory. Only functions defined in this package's own folder are placed there: numba caches
+directory (see `cache_directory`). Only functions defined in this package's own folder are placed there: numba caches
 everybody else's code where it always does. Importing this module installs the locator
 (`register()`); the package's `__init__` imports it before any kernel module.
 
@@ -19,10 +19,12 @@ everybody else's code where it always does. Importing this module installs the l
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import importlib
 import os
 import re
+import shutil
 import sys
 import tempfile
 from collections.abc import Iterable
@@ -99,20 +101,25 @@ def _writable(path: Path) -> bool:
 
 
 @lru_cache(maxsize=1)
-def cache_directory() -> Path | None:
-    """The directory of beatguard's compiled kernels for the current sources (created), or
-    None when no candidate is writable (numba then falls back to its own locations)."""
+def cache_directory() -> Path:
+    """The directory of beatguard's compiled kernels for the current sources (created).
+
+    NUMBA_CACHE_DIR when set, else the package's `__pycache__`, else the user's cache
+    directory; when none is writable, a temporary directory removed at exit (the kernels are
+    then compiled by every process, but never loaded stale from numba's own locations).
+    """
     key = kernel_key()
     candidates = []
     if config.CACHE_DIR:
         candidates.append(Path(config.CACHE_DIR) / f"beatguard-kernels-{key}")
-    else:
-        candidates.append(PACKAGE_DIR / "__pycache__" / f"kernels-{key}")
-        candidates.append(Path(AppDirs(appname="beatguard", appauthor=False).user_cache_dir) / f"kernels-{key}")
+    candidates.append(PACKAGE_DIR / "__pycache__" / f"kernels-{key}")
+    candidates.append(Path(AppDirs(appname="beatguard", appauthor=False).user_cache_dir) / f"kernels-{key}")
     for path in candidates:
         if _writable(path):
             return path
-    return None
+    path = Path(tempfile.mkdtemp(prefix=f"beatguard-kernels-{key}-"))
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    return path
 
 
 class KernelCacheLocator(caching._CacheLocator):
@@ -137,10 +144,7 @@ class KernelCacheLocator(caching._CacheLocator):
     def from_function(cls, py_func, py_file: str):
         if Path(py_file).resolve().parent != PACKAGE_DIR:
             return None  # not beatguard's: numba's own locators decide
-        path = cache_directory()
-        if path is None:
-            return None
-        return cls(py_func, py_file, path)
+        return cls(py_func, py_file, cache_directory())
 
 
 def register() -> None:

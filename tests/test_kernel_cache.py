@@ -84,6 +84,16 @@ def _environment(cache: Path, pythonpath: Path | None = None) -> dict:
     return env
 
 
+def test_an_unwritable_numba_cache_dir_falls_back_to_a_keyed_directory(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    code = "from beatguard import kernel_cache as k; print(k.cache_directory()); print(k.kernel_key())"
+    done = _run(code, _environment(blocker / "numba"), tmp_path)
+    assert done.returncode == 0, done.stderr
+    directory, key = done.stdout.split()
+    assert not directory.startswith(str(blocker)) and Path(directory).name.startswith(f"kernels-{key}")
+
+
 ANNOUNCE = """
 import beatguard
 from beatguard.kernel_cache import announce_compile
