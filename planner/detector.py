@@ -194,7 +194,8 @@ _all_compiled = False
 
 def _compile_all(cell: Cell, ws: Workspace) -> None:
     """When the kernels are not cached for the current sources (a first run after install or
-    update), compile every kernel now, so that the cache is complete after one run."""
+    update), compile every kernel now, so that the cache is complete after one run. Every
+    public kernel (`kernel_cache.kernels_cached` looks for each) is called here."""
     global _all_compiled
     if _all_compiled:
         return
@@ -398,9 +399,9 @@ def world_shapes(cell: Cell, q, workspace: Workspace | None = None) -> list[Worl
     """Every shape of the cell placed at state `q`, in `cell.shape_names` order."""
     q = validate_state(cell, q)
     ws = workspace if workspace is not None else workspace_for(cell)
-    a = cell.arrays
-    if ws._arrays() is not a:
+    if not ws.belongs_to(cell):
         raise _foreign(cell)
+    a = cell.arrays
     kernels.forward_kinematics(q, a.joint_i, a.joint_f, ws.frames)
     kernels.world_shapes_kernel(ws.frames, a.shape_i, a.shape_f, ws.world, ws.spheres)
     out = []

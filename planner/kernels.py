@@ -3,10 +3,10 @@
 Every function here trusts its inputs (checked once in `detector.py`) and allocates nothing
 per state: results go into caller-owned workspace arrays. Units: m, rad.
 
-Tables, rows and codes follow `layout.py` (named columns, compile-time constants). Each shape also gets a bounding sphere
-(`spheres[s] = cx, cy, cz, R`) so that far-apart pairs are skipped with one distance: the
-sphere gap is a lower bound of the exact distance, so skipping never changes a verdict or a
-minimum.
+Tables, rows and codes follow `layout.py` (named columns, compile-time constants). Each shape
+also gets a bounding sphere (`spheres[s] = cx, cy, cz, R`) so that far-apart pairs are skipped
+with one distance: the sphere gap is a lower bound of the exact distance, so skipping never
+changes a verdict or a minimum.
 """
 
 from __future__ import annotations

@@ -16,6 +16,7 @@ def cells():
 def test_workspace_of_another_cell_is_bad_input(cells):
     dual, sr5a = cells
     foreign = Workspace(sr5a)  # fewer shapes and pairs than dual-ur5 needs: writing past them corrupts memory
+    assert foreign.belongs_to(sr5a) and not foreign.belongs_to(dual)
     q = dual.home
     for call in (
         lambda: check(dual, q, workspace=foreign),
