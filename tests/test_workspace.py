@@ -54,18 +54,30 @@ def test_workspace_keeps_no_cell_alive(cells):
         state_status(dual, dual.home, ws)
 
 
-def test_many_recompiled_cells_do_not_grow_the_workspace_cache(cells):
-    """A cell per request (`with_loads`) must not leave its workspace behind."""
+def test_many_recompiled_cells_leave_nothing_behind(cells):
+    """A cell per request (`with_loads`), checked with this thread's workspace: a workspace
+    holding its cell's arrays kept about 18 KiB per cell (7 MiB here); the bound is 1 MiB."""
+    import tracemalloc
+
     import beatguard.detector as detector
 
     dual, _ = cells
-    workspace_for(dual)
-    before = len(detector._local.cache)
-    for _ in range(50):
-        copy = dual.with_loads(dual.loads)
-        assert check(copy, np.array(copy.home)).valid
+    check(dual, dual.home)
+    cached = len(detector._local.cache)
     gc.collect()
-    assert len(detector._local.cache) <= before + 1
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        for _ in range(400):
+            copy = dual.with_loads(dual.loads)
+            assert check(copy, copy.home).valid
+        del copy
+        gc.collect()
+        grown = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    assert grown < 1024 * 1024, f"{grown / 400:.0f} bytes per cell"
+    assert len(detector._local.cache) <= cached + 1
 
 
 def _nrt_allocations(call, repeat: int = 20) -> float:
