@@ -1,8 +1,8 @@
 """The compiled layout: the one definition of the flat tables the kernels read and write.
 
 `model.compile_cell` writes these tables (`CellArrays`), the kernels (`kernels.py`,
-`geometry.py`) read them, and Python code that looks into them (`detector.py`, the service's
-shape descriptions) names their columns from here. The kernels use the module-level integer
+`geometry.py`) read them, and Python code that looks into them (`detector.py`) names their
+columns from here. The kernels use the module-level integer
 constants as compile-time constants (numba freezes module globals), so a named column costs
 nothing at run time. docs/LAYOUT.md has the same specification and the checklist for adding a
 joint or shape kind.
