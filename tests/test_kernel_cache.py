@@ -56,7 +56,6 @@ def test_key_ignores_modules_the_kernels_do_not_use(package_copy):
 
 def test_beatguard_kernels_are_cached_under_the_key_and_nobody_elses_code_moves(tmp_path):
     from beatguard import kernels
-    from numba import njit
 
     directory = kernel_cache.cache_directory()
     assert directory.name.endswith(kernel_cache.kernel_key())
@@ -69,7 +68,6 @@ def test_beatguard_kernels_are_cached_under_the_key_and_nobody_elses_code_moves(
     finally:
         sys.path.remove(str(tmp_path))
     assert Path(someone_else.f._cache.cache_path) != directory  # numba's own locators decide for other code
-    assert njit  # imported for the module above
 
 
 def _run(code: str, env: dict, cwd: Path) -> subprocess.CompletedProcess:
