@@ -54,6 +54,9 @@ class ViolationKind(Enum):
     ACCELERATION_LIMIT = "acceleration_limit"
     UNCERTIFIED = "uncertified"  # clearance could not be proven between two samples
 
+    def __str__(self) -> str:
+        return self.value
+
 
 @dataclass(frozen=True, slots=True)
 class Violation:

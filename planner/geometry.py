@@ -59,6 +59,9 @@ class Relation(IntEnum):
         """Lower-case name for JSON, e.g. "non_coplanar"."""
         return self.name.lower()
 
+    def __str__(self) -> str:
+        return self.label
+
 
 # ---------------------------------------------------------------------------------------------
 # 3-vectors are tuples of floats: numba keeps them in registers (no allocation).

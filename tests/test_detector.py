@@ -155,3 +155,8 @@ def test_status_enums_print_their_label():
     assert CheckStatus.COLLISION == 1 and str(CheckStatus(2)) == "joint_limit"
     assert [str(s) for s in ApprovalStatus] == [s.value for s in ApprovalStatus] == ["approved", "rejected"]
     assert [str(s) for s in PlanStatus] == [s.value for s in PlanStatus] == ["approved", "rejected", "no_path"]
+    from beatguard import Relation
+    from beatguard.approval import ViolationKind
+
+    assert [str(r) for r in Relation] == [r.label for r in Relation] and str(Relation(0)) == "non_coplanar"
+    assert str(ViolationKind.UNCERTIFIED) == "uncertified"
