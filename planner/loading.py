@@ -7,6 +7,7 @@ Every value is checked here, once, with errors naming the file and the field
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import replace
 from functools import lru_cache
@@ -34,6 +35,11 @@ from .model import (
 from .transforms import rpy_to_rotation
 
 _MISSING = object()
+
+# A cell id is one zenoh key chunk of `beatguard/<cell>/<op>` (docs/ROBOT_FORMAT.md); `instance`
+# is taken by the per-instance keys `beatguard/instance/<id>/...`.
+CELL_ID = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+RESERVED_CELL_IDS = ("instance",)
 
 
 class _Table:
@@ -139,6 +145,10 @@ def _read_toml(path: Path) -> dict:
         raise ModelError("file not found", file=str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"not valid TOML: {exc}", file=str(path)) from None
+    except UnicodeDecodeError as exc:
+        line = exc.object[: exc.start].count(b"\n") + 1
+        raise ModelError(f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} on line {line}); save the file as UTF-8",
+                         file=str(path)) from None  # fmt: skip
     except OSError as exc:
         raise ModelError(f"cannot read: {exc.strerror}", file=str(path)) from None
 
@@ -213,9 +223,15 @@ def _link(t: _Table, scale: float, n_joints: int) -> ShapeSpec:
                      half_extents=half)  # fmt: skip
 
 
+def is_path(name_or_path: str | Path) -> bool:
+    """Whether a robot or cell argument names a file (`x.toml`, `dir/x`) rather than a built-in id."""
+    text = str(name_or_path)
+    return isinstance(name_or_path, Path) or text.endswith(".toml") or "/" in text or "\\" in text
+
+
 def _resolve(name_or_path: str | Path, kind: str, lookup, base_dir: Path | None = None) -> tuple[str, Path]:
     text = str(name_or_path)
-    if text.endswith(".toml") or "/" in text or "\\" in text:
+    if is_path(name_or_path):
         path = Path(text)
         if not path.is_absolute() and base_dir is not None:
             path = base_dir / path
@@ -326,19 +342,34 @@ def _check_load_names(loads: tuple[Load, ...], field: str, file: str) -> None:
 
 
 def load_cell(name_or_path: str | Path) -> Cell:
-    """Load and compile a cell by built-in id (`"dual-ur5"`) or from a `.toml` path."""
-    cell_id, path = _resolve(name_or_path, "cell", robot_files.cell_file)
+    """Load and compile a cell by built-in id (`"dual-ur5"`) or from a `.toml` path. The cell's
+    id is its `[cell] name` (default: the file name without `.toml`), a valid `CELL_ID`."""
+    _, path = _resolve(name_or_path, "cell", robot_files.cell_file)
     path = path.resolve() if path.exists() else path
     mtime = path.stat().st_mtime_ns if path.exists() else 0
-    return _load_cell_file(cell_id, str(path), mtime)
+    return _load_cell_file(str(path), mtime)
+
+
+def _cell_id(head: _Table, path: str) -> str:
+    stem = Path(path).stem
+    cell_id = head.string("name", stem)
+    if CELL_ID.fullmatch(cell_id) and cell_id not in RESERVED_CELL_IDS:
+        return cell_id
+    given = "" if "name" in head.data else f" (no name given: the file name {stem!r})"
+    rule = "up to 64 letters, digits, '-', '_' and '.', not starting with '-' or '.'"
+    if cell_id in RESERVED_CELL_IDS:
+        rule = f"{cell_id!r} is reserved"
+    raise head.error("name", f"{cell_id!r}{given} is not a valid cell id ({rule}); the id names the cell in every "
+                             "command and service key (beatguard/<cell>/<op>)")  # fmt: skip
 
 
 @lru_cache(maxsize=64)
-def _load_cell_file(cell_id: str, path: str, _mtime: int) -> Cell:
+def _load_cell_file(path: str, _mtime: int) -> Cell:
     top = _Table(_read_toml(Path(path)), "", path,
                  ("angle_unit", "cell", "platform", "robots", "loads", "obstacles", "collision", "poses"))  # fmt: skip
     scale = _angle_scale(top)
     head = top.table("cell", ("name", "description", "margin", "beat"))
+    cell_id = _cell_id(head, path)
     instances = []
     for t in top.tables("robots", ("name", "model", "xyz", "rpy")):
         name = t.string("name")
@@ -381,7 +412,7 @@ def _load_cell_file(cell_id: str, path: str, _mtime: int) -> Cell:
     beat = head.number("beat", 0.004, positive=True)
     cell = Cell(
         id=cell_id,
-        name=head.string("name", cell_id),
+        name=cell_id,
         description=head.string("description", ""),
         file=path,
         margin=margin,

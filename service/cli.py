@@ -1,6 +1,15 @@
 """The `beatguard` command line.
 
-Exit status: 0 valid, 1 collision or joint-limit violation, 2 bad input, 3 internal error.
+Exit status (the same list is in `beatguard --help` and README.md):
+
+- 0: valid: every state checked is valid, the plan or trajectory is approved;
+- 1: invalid: a collision or joint-limit violation, a rejection, or no path found;
+- 2: bad input (arguments, files, cell ids): the message names the file and the field;
+- 3: internal error, or a beatguard service that answered with an error (`busy`, `timeout`,
+  `unavailable`, `internal`): never a verdict;
+- 4: no beatguard service answered at the `--remote` endpoint (nothing accepts connections
+  there, or nothing there serves the cell): never a verdict;
+- 130: interrupted.
 """
 
 from __future__ import annotations
@@ -21,7 +30,15 @@ from .server import DEFAULT_LISTEN
 
 Q_FILE_CHUNK = 5000  # states per request when checking a file (one request each, in order)
 
-EXIT_VALID, EXIT_INVALID, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+EXIT_VALID, EXIT_INVALID, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_NO_SERVICE = 0, 1, 2, 3, 4
+EXIT_STATUS_HELP = """exit status:
+  0  valid: every state checked is valid, the plan or trajectory is approved
+  1  invalid: a collision or joint-limit violation, a rejection, or no path found
+  2  bad input: the message names the file and the field
+  3  internal error, or a beatguard service that answered with an error (never a verdict)
+  4  no beatguard service answered at the --remote endpoint (never a verdict)
+  130 interrupted"""
+EXPLAIN_CLOSEST = 10  # clear pairs listed by --explain after the collisions (--all-pairs: every pair)
 
 
 def parse_state_text(text: str, where: str) -> list[float]:
@@ -39,7 +56,11 @@ def parse_state_text(text: str, where: str) -> list[float]:
 
 
 class ServiceFailure(Exception):
-    """A remote request that got no usable answer (exit status 3: never a verdict)."""
+    """A remote request that got an error for an answer (exit status 3: never a verdict)."""
+
+
+class NoService(Exception):
+    """No beatguard service answered at the --remote endpoint (exit status 4: never a verdict)."""
 
 
 class Backend:
@@ -53,21 +74,42 @@ class Backend:
             from .client import Client, RemoteError
 
             self._remote_error = RemoteError
+            config_file = getattr(args, "zenoh_config", None)
+            if config_file is not None:
+                _read_text(config_file, f"--zenoh-config: {config_file}", "zenoh-config")
             try:
-                self.client = Client(self.remote, zenoh_config_file=getattr(args, "zenoh_config", None))
+                self.client = Client(self.remote, zenoh_config_file=config_file)
             except RemoteError as exc:
+                if exc.code == "bad_config":
+                    flag = "--zenoh-config" if exc.field == "zenoh_config" else "--remote"
+                    raise BadInput(f"{flag}: {exc.message}", field=flag.lstrip("-")) from None
+                if exc.code == "unreachable":
+                    raise NoService(exc.message) from None
                 raise ServiceFailure(str(exc)) from None
+
+    def cell_id(self, cell_arg: str) -> str:
+        """The id CELL stands for: the `[cell] name` of a file (docs/ROBOT_FORMAT.md), a built-in
+        cell's id; with --remote, a name that is not a path is the service's id as given."""
+        from beatguard.loading import is_path
+
+        if self.client is not None and not is_path(cell_arg):
+            return cell_arg
+        return load_cell(cell_arg).id
 
     def request(self, cell_arg: str, op: str, body: dict) -> dict:
         if self.client is None:
             from .handlers import handle
 
             return handle(load_cell(cell_arg), op, body)[0]
+        cell_id = self.cell_id(cell_arg)
         try:
-            return self.client.request(cell_arg, op, body)
+            return self.client.request(cell_id, op, body)
         except self._remote_error as exc:
             if exc.code in ("bad_request", "unknown_cell", "too_large"):
                 raise BadInput(exc.message, field=exc.field) from None
+            if exc.code == "no_reply":
+                raise NoService(f"no beatguard service answered at {self.remote} for {cell_id}/{op}: nothing there "
+                                f"serves the cell {cell_id!r}, access was denied, or the service stopped") from None  # fmt: skip
             raise ServiceFailure(str(exc)) from None
 
     def close(self) -> None:
@@ -75,18 +117,80 @@ class Backend:
             self.client.close()
 
 
+def _read_text(path: str, label: str, field: str) -> str:
+    """The UTF-8 text of a file; BadInput starting with `label` when it cannot be read."""
+    try:
+        data = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise BadInput(f"{label}: no such file", field=field) from None
+    except IsADirectoryError:
+        raise BadInput(f"{label}: is a directory, not a file", field=field) from None
+    except OSError as exc:
+        raise BadInput(f"{label}: cannot read: {exc.strerror}", field=field) from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise BadInput(f"{label}: not UTF-8 text (byte 0x{data[exc.start]:02x} on line {line})", field=field) from None
+
+
+def _json_error(exc: json.JSONDecodeError) -> str:
+    return f"not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})"
+
+
 def _loads_arg(args):
-    """--loads: a JSON list, or a file holding one; None when not given."""
+    """--loads: a JSON list, or a file holding one; None when not given. Text that starts like
+    JSON is JSON; otherwise an existing path is read, and anything else must be JSON."""
     text = getattr(args, "loads", None)
     if text is None:
         return None
-    path = Path(text)
-    if not text.lstrip().startswith("[") and path.is_file():
-        text = path.read_text()
+    looks_json = text.lstrip().startswith(("[", "{"))
+    if not looks_json and text and Path(text).exists():
+        label = f"--loads: {text}"
+        content = _read_text(text, label, "loads")
+        try:
+            return json.loads(content)
+        except json.JSONDecodeError as exc:
+            raise BadInput(f"{label}: {_json_error(exc)}", field="loads") from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise BadInput(f"--loads: not valid JSON ({exc.msg} at position {exc.pos})", field="loads") from None
+        if looks_json:
+            raise BadInput(f"--loads: {_json_error(exc)}", field="loads") from None
+        raise BadInput(f"--loads: no such file: {text!r} (and not a JSON list of loads either)", field="loads") from None
+
+
+def _cell_with_loads(args):
+    """The local cell of CELL with --loads (when given) in place of its own loads."""
+    cell = load_cell(args.cell)
+    loads = _loads_arg(args)
+    if loads is not None:
+        cell = cell.with_loads(parse_loads(loads, cell, angle_unit="deg" if args.deg else "rad"))
+    return cell
+
+
+def _check_output(path: str | None, flag: str, *, directory: bool = False) -> None:
+    """Refuse an output file (or folder, created when missing) that cannot be written, before any work is done."""
+    if path is None:
+        return
+    field = flag.lstrip("-")
+    target = Path(path)
+    if directory:
+        if target.exists() and not target.is_dir():
+            raise BadInput(f"{flag}: {path} exists and is not a directory", field=field)
+        existing = target
+        while not existing.exists() and existing != existing.parent:
+            existing = existing.parent
+        if not existing.is_dir():
+            raise BadInput(f"{flag}: cannot create {path}: {existing} is not a directory", field=field)
+    else:
+        if target.is_dir():
+            raise BadInput(f"{flag}: {path} is a directory; give a file name", field=field)
+        existing = target.parent
+        if not existing.is_dir():
+            raise BadInput(f"{flag}: cannot write {path}: no directory {existing}", field=field)
+    if not os.access(existing, os.W_OK):
+        raise BadInput(f"{flag}: cannot write {path}: {existing} is not writable", field=field)
 
 
 def _base_request(args) -> dict:
@@ -101,7 +205,33 @@ def _fmt_m(x: float | None) -> str:
     return "n/a" if x is None or not math.isfinite(x) else f"{x:.4f} m"
 
 
-def _print_verdict(data: dict, explain: bool) -> None:
+def _pair_line(p: dict, margin: float) -> str:
+    warn = 0 if p["distance"] is not None and p["distance"] >= margin else 1
+    return f"{p['a']} and {p['b']}: {p['relation']}, distance {_fmt_m(p['distance'])}, WARN {warn}"
+
+
+def _print_pairs(data: dict, all_pairs: bool) -> None:
+    """--explain: the pairs below the margin, then the closest clear ones; --all-pairs: every pair in matrix order."""
+    pairs, margin = data.get("pairs", []), data["margin"]
+    if all_pairs:
+        print(f"  every pair, in collision-matrix order ({len(pairs)}):")
+        for p in pairs:
+            print(f"    {_pair_line(p, margin)}")
+        return
+    by_distance = sorted(pairs, key=lambda p: -math.inf if p["distance"] is None else p["distance"])
+    below = [p for p in by_distance if p["distance"] is None or p["distance"] < margin]
+    clear = by_distance[len(below) :]
+    print(f"  pairs below the margin {margin} m: {len(below)}")
+    for p in below:
+        print(f"    {_pair_line(p, margin)}")
+    print(f"  closest clear pairs ({min(EXPLAIN_CLOSEST, len(clear))} of {len(clear)}):")
+    for p in clear[:EXPLAIN_CLOSEST]:
+        print(f"    {_pair_line(p, margin)}")
+    if len(clear) > EXPLAIN_CLOSEST:
+        print(f"  {len(clear) - EXPLAIN_CLOSEST} more clear pairs: --all-pairs lists all {len(pairs)} in matrix order")
+
+
+def _print_verdict(data: dict, explain: bool, all_pairs: bool = False) -> None:
     head = data["status"].upper().replace("_", " ")
     closest = data["closest"]
     where = f" ({closest['a']} - {closest['b']}, {closest['relation']})" if closest else ""
@@ -113,9 +243,7 @@ def _print_verdict(data: dict, explain: bool) -> None:
         lo, hi = v["range"]
         print(f"  joint limit: {v['joint']} = {v['value']:.6g} outside [{lo:.6g}, {hi:.6g}]")
     if explain:
-        for p in data.get("pairs", []):
-            warn = 1 if p["distance"] is not None and p["distance"] < data["margin"] else 0
-            print(f"  {p['a']} and {p['b']}: {p['relation']}, distance {_fmt_m(p['distance'])}, WARN {warn}")
+        _print_pairs(data, all_pairs)
 
 
 def _read_q_file(path: str) -> list[tuple[int, list[float]]]:
@@ -134,6 +262,7 @@ def _read_q_file(path: str) -> list[tuple[int, list[float]]]:
 
 
 def cmd_check(args, backend: Backend) -> int:
+    args.explain = args.explain or args.all_pairs
     if sum(x is not None for x in (args.q, args.q_file, args.pose)) != 1:
         raise BadInput("give exactly one of --q, --q-file or --pose", field="q")
     body = {**_base_request(args), "explain": args.explain}
@@ -164,7 +293,7 @@ def cmd_check(args, backend: Backend) -> int:
         if args.json:
             print(json.dumps(data))
         else:
-            _print_verdict(data, args.explain)
+            _print_verdict(data, args.explain, args.all_pairs)
     return EXIT_VALID if all(d["valid"] for d in results) else EXIT_INVALID
 
 
@@ -201,14 +330,16 @@ def _print_plan_human(data: dict, cell_id: str) -> None:
     if data.get("approval_id"):
         print(f"  approval_id {data['approval_id']}")
     if data.get("violation"):
-        print(f"  violation: {json.dumps(data['violation'])}")
+        from .schema import violation_text
+
+        print(f"  violation: {violation_text(data['violation'])}")
     timing = ", ".join(f"{k} {v:.1f} ms" for k, v in data["timing_ms"].items())
     print(f"  {timing}")
 
 
-def _emit(args, data: dict) -> int:
+def _emit(args, data: dict, cell_id: str) -> int:
+    """Write --out, print the result, then write --report (the result is out before the pictures are drawn)."""
     data = {k: v for k, v in data.items() if k != "request_id"}  # the same output locally and remotely
-    _report(args, data)
     if getattr(args, "out", None):
         try:
             Path(args.out).write_text(json.dumps(data) + "\n")
@@ -217,24 +348,32 @@ def _emit(args, data: dict) -> int:
     if args.json:
         print(json.dumps(data))
     else:
-        _print_plan_human(data, args.cell)
+        _print_plan_human(data, cell_id)
+    sys.stdout.flush()
+    _report(args, data)
     return EXIT_VALID if data["status"] == "approved" else EXIT_INVALID
 
 
+def _check_plan_outputs(args) -> None:
+    _check_output(args.out, "--out")
+    _check_output(args.report, "--report", directory=True)
+    if args.report:
+        _viz()
+
+
 def cmd_plan(args, backend: Backend) -> int:
+    _check_plan_outputs(args)
     body = {**_base_request(args), "start": parse_state_text(args.start, "--start"),
             "goal": parse_state_text(args.goal, "--goal"), "planner": args.planner, "time_limit": args.time_limit,
             "beat": args.beat, "speed_scale": args.speed_scale, "seed": args.seed}  # fmt: skip
-    return _emit(args, backend.request(args.cell, "plan", body))
+    return _emit(args, backend.request(args.cell, "plan", body), backend.cell_id(args.cell))
 
 
 def _approve_body(args, path: str) -> dict:
     try:
-        data = json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise BadInput(f"{path}: cannot read: {exc.strerror}", field="file") from None
+        data = json.loads(_read_text(path, path, "file"))
     except json.JSONDecodeError as exc:
-        raise BadInput(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})", field="file") from None
+        raise BadInput(f"{path}: {_json_error(exc)}", field="file") from None
     if not isinstance(data, dict):
         raise BadInput(f'{path}: expected a JSON object with "path" or "trajectory"', field="file")
     body = dict(data)
@@ -249,12 +388,14 @@ def _approve_body(args, path: str) -> dict:
 def cmd_approve(args, backend: Backend) -> int:
     if len(args.file) > 1 and (args.out or args.report):
         raise BadInput("--out and --report take one FILE", field="file")
+    _check_plan_outputs(args)
+    cell_id = backend.cell_id(args.cell)
     bodies = [_approve_body(args, path) for path in args.file]  # every file is read before any is approved
     worst = EXIT_VALID
     with Progress(len(bodies), "approving", enabled=not args.json) as bar:
         for path, body in zip(args.file, bodies):
             try:
-                code = _emit(args, backend.request(args.cell, "approve", body))
+                code = _emit(args, backend.request(args.cell, "approve", body), cell_id)
             except BadInput as exc:
                 raise BadInput(f"{path}: {exc}", field=exc.field) from None
             worst = max(worst, code)
@@ -304,16 +445,24 @@ def cmd_info(args, backend: Backend) -> int:
             unit = "m"
         print(f"  {j['name']:<10} {j['type']:<9} [{lo:.6g}, {hi:.6g}] {unit}")
     for shape in info["shapes"]:
-        size = shape.get("radius", shape.get("half_extents", ""))
-        print(f"  shape {shape['name']:<18} {shape['kind']:<8} {shape['role']:<9} {size}")
+        if "radius" in shape:
+            size = f"radius {shape['radius']:.6g} m"
+        elif "half_extents" in shape:
+            size = "size " + " x ".join(f"{2 * h:.6g}" for h in shape["half_extents"]) + " m"
+        else:
+            size = ""
+        print(f"  shape {shape['name']:<18} {shape['kind']:<8} {shape['role']:<9} {size}".rstrip())
+    revolute = [j["type"] == "revolute" for j in info["joints"]]
+    units = "deg" if all(revolute) else ("m" if not any(revolute) else "deg for revolute joints, m for prismatic")
+    print(f"  poses ({units}):")
+    for name, values in info["poses"].items():
+        shown = ", ".join(f"{math.degrees(v) if rev else v:.6g}" for v, rev in zip(values, revolute))
+        print(f"    {name:<20} {shown}")
     return EXIT_VALID
 
 
 def cmd_matrix(args, backend: Backend) -> int:
-    cell = load_cell(args.cell)
-    loads = _loads_arg(args)
-    if loads is not None:
-        cell = cell.with_loads(parse_loads(loads, cell, angle_unit="deg" if args.deg else "rad"))
+    cell = _cell_with_loads(args)
     data = matrix_json(cell)
     if args.json:
         print(json.dumps(data))
@@ -340,10 +489,8 @@ def _viz():
 
 def cmd_render(args, backend: Backend) -> int:
     viz = _viz()
-    cell = load_cell(args.cell)
-    loads = _loads_arg(args)
-    if loads is not None:
-        cell = cell.with_loads(parse_loads(loads, cell, angle_unit="deg" if args.deg else "rad"))
+    cell = _cell_with_loads(args)
+    _check_output(args.output, "--output")
     if (args.q is None) == (args.pose is None):
         raise BadInput("give exactly one of --q or --pose", field="q")
     if args.pose is not None:
@@ -352,7 +499,11 @@ def cmd_render(args, backend: Backend) -> int:
         from beatguard.service.requests import joint_vector
 
         q = joint_vector(cell, parse_state_text(args.q, "--q"), "--q", "deg" if args.deg else "rad")
-    info = viz.render_pose(cell, q, args.output, views=tuple(args.views.split(",")))
+    views = tuple(v.strip() for v in args.views.split(",") if v.strip())
+    try:
+        info = viz.render_pose(cell, q, args.output, views=views)
+    except OSError as exc:
+        raise BadInput(f"--output: cannot write {args.output}: {exc.strerror}", field="output") from None
     print(f"{info.path}: " + ("; ".join(f"{a} - {b} {d * 1000:.1f} mm" for a, b, d in info.highlighted) or "no pairs"))
     return EXIT_VALID if not info.colliding else EXIT_INVALID
 
@@ -360,35 +511,65 @@ def cmd_render(args, backend: Backend) -> int:
 def _report(args, data: dict) -> None:
     if getattr(args, "report", None):
         viz = _viz()
-        cell = load_cell(args.cell)
-        loads = _loads_arg(args)
-        if loads is not None:
-            cell = cell.with_loads(parse_loads(loads, cell, angle_unit="deg" if args.deg else "rad"))
-        files = viz.write_report(cell, data, args.report)
+        try:
+            files = viz.write_report(_cell_with_loads(args), data, args.report)
+        except OSError as exc:
+            raise BadInput(f"--report: cannot write {args.report}: {exc.strerror}", field="report") from None
         print(f"report: {files['report']}", file=sys.stderr)
 
 
 def cmd_serve(args, backend: Backend) -> int:
     from .server import ServiceConfig, serve
 
+    seen = {}
     for n in args.cells or []:
-        load_cell(n)  # a bad cell name is bad input before anything opens
+        cell = load_cell(n)  # a bad cell is bad input before anything opens
+        if seen.setdefault(cell.id, cell.file) != cell.file:
+            raise BadInput(f"--cell: two cells with the id {cell.id!r}: {seen[cell.id]} and {cell.file}", field="cell")
     if args.workers < 1:
         raise BadInput("--workers: expected at least 1", field="workers")
     config = ServiceConfig(cells=args.cells or [], listen=args.listen or ([] if args.config else [DEFAULT_LISTEN]),
                            connect=args.connect, zenoh_config=args.config, workers=args.workers)  # fmt: skip
+    _check_zenoh_args(config.listen, config.connect, args.config)
     if args.instance:
         config.instance_id = args.instance
     return serve(config)
 
 
+def _check_zenoh_args(listen: list[str], connect: list[str], config_file: str | None) -> None:
+    """--listen, --connect and --config of serve and router: bad ones are bad input before anything opens."""
+    from .client import _plain
+    from .server import zenoh_config
+
+    if config_file is not None:
+        _read_text(config_file, f"--config: {config_file}", "config")
+    import zenoh
+
+    try:
+        zenoh_config("peer", [], [], config_file)
+    except zenoh.ZError as exc:
+        raise BadInput(f"--config: {config_file}: not a usable zenoh configuration ({_plain(exc)})", field="config") from None
+    for flag, endpoints in (("--listen", listen), ("--connect", connect)):
+        for endpoint in endpoints:
+            try:
+                zenoh_config("peer", [endpoint], [])
+            except zenoh.ZError:
+                raise BadInput(f"{flag}: {endpoint!r} is not a zenoh endpoint (expected <protocol>/<address>, e.g. "
+                               "tcp/127.0.0.1:7447)", field=flag.lstrip("-")) from None  # fmt: skip
+
+
 def cmd_router(args, backend: Backend) -> int:
     from .router import run_router
 
-    return run_router(args.listen or ([] if args.config else ["tcp/127.0.0.1:7448"]), args.connect, args.config)
+    listen = args.listen or ([] if args.config else ["tcp/127.0.0.1:7448"])
+    _check_zenoh_args(listen, args.connect, args.config)
+    return run_router(listen, args.connect, args.config)
 
 
 def cmd_bench(args, backend: Backend) -> int:
+    for flag, value in (("--seconds", args.seconds), ("--time-limit", args.time_limit)):
+        if not (math.isfinite(value) and value > 0):
+            raise BadInput(f"{flag}: expected a positive number of seconds, got {value}", field=flag.lstrip("-"))
     if args.what == "detector":
         from beatguard.bench.detector import main as bench_main
 
@@ -410,12 +591,14 @@ REMOTE_COMMANDS = ()  # filled below: the commands that take --remote
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="beatguard", description="Collision checks for robot cells.")
+    parser = argparse.ArgumentParser(prog="beatguard", description="Collision checks for robot cells.",
+                                     epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     sub = parser.add_subparsers(dest="command", required=True)
 
     def cell_command(name: str, help_text: str, remote: bool = True) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help_text)
-        p.add_argument("cell", help="built-in cell id (see `beatguard robots`) or path to a cell .toml")
+        p = sub.add_parser(name, help=help_text, epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+        p.add_argument("cell", help="built-in cell id (see `beatguard robots`) or path to a cell .toml (its id is its "
+                                    "[cell] name); with --remote, the id of a cell the service serves")  # fmt: skip
         p.add_argument("--json", action="store_true", help="machine-readable output")
         p.add_argument("--loads", help="replace the cell's loads: JSON list (or a file holding it)")
         p.add_argument("--deg", action="store_true", help="angles in degrees (revolute joints, load rpy)")
@@ -434,7 +617,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--q", help='joint values "v1,v2,..." (rad, or deg with --deg; prismatic in m)')
     p.add_argument("--q-file", help="file with one state per line (comma- or space-separated)")
     p.add_argument("--pose", help="a named pose of the cell file (`home` always exists)")
-    p.add_argument("--explain", action="store_true", help="every pair's distance and relation, shapes")
+    p.add_argument("--explain", action="store_true",
+                   help=f"pair distances: the pairs below the margin, then the {EXPLAIN_CLOSEST} closest clear ones "
+                        "(--json: every pair and every shape)")  # fmt: skip
+    p.add_argument("--all-pairs", action="store_true", help="with --explain (implied): every pair, in collision-matrix order")
     p.set_defaults(func=cmd_check)
 
     p = cell_command("plan", "plan a collision-free path with OMPL, time it with ruckig, approve it at the beat")
@@ -465,7 +651,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = cell_command("render", "draw the cell at a state, the contact highlighted (viz extra)", remote=False)
     p.add_argument("--q", help="joint values (rad, or deg with --deg)")
     p.add_argument("--pose", help="a named pose of the cell file")
-    p.add_argument("-o", "--output", required=True, help="PNG file to write")
+    p.add_argument("-o", "--output", required=True, help="picture file to write (PNG; .svg and .pdf too)")
     p.add_argument("--views", default="front,side,top,iso", help="comma-separated: front, side, top, iso")
     p.set_defaults(func=cmd_render)
 
@@ -511,7 +697,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--regenerate", action="store_true", help="plan: make a new problem suite first")
     p.add_argument("--port", type=int, default=7570, help="service: first of 3 loopback ports used (default 7570)")
     p.set_defaults(func=cmd_bench)
+    parser.value_options = {name: _value_options(p) for name, p in sub.choices.items()}
     return parser
+
+
+def _value_options(parser: argparse.ArgumentParser) -> frozenset[str]:
+    """The option strings of `parser` that take exactly one value."""
+    return frozenset(s for a in parser._actions if a.option_strings and a.nargs is None for s in a.option_strings)
+
+
+def join_negative_values(argv: list[str], value_options: dict[str, frozenset[str]]) -> list[str]:
+    """`--q -90,-60,...` as `--q=-90,-60,...`: argparse takes a value that starts with `-` and
+    is not a plain negative number (`-90,-60`, `-1e-3`, `-inf`) for an option and stops with
+    "expected one argument". Joined only after an option of the subcommand that takes one value,
+    and only when the value looks numeric."""
+    import re
+
+    numeric = re.compile(r"-\s*(\d|\.\d|inf|nan)", re.IGNORECASE)
+    out, command, k = [], None, 0
+    while k < len(argv):
+        token = argv[k]
+        if token == "--":
+            return out + argv[k:]
+        if command is None and token in value_options:
+            command = token
+        elif command and token in value_options[command] and k + 1 < len(argv) and numeric.match(argv[k + 1]):
+            out.append(f"{token}={argv[k + 1]}")
+            k += 2
+            continue
+        out.append(token)
+        k += 1
+    return out
 
 
 REMOTE_COMMANDS = (cmd_check, cmd_plan, cmd_approve, cmd_info)
@@ -519,7 +735,8 @@ REMOTE_COMMANDS = (cmd_check, cmd_plan, cmd_approve, cmd_info)
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser.parse_args(join_negative_values(argv, parser.value_options))
     backend = None
     try:
         backend = Backend(args)
@@ -532,6 +749,9 @@ def main(argv: list[str] | None = None) -> int:
     except ServiceFailure as exc:
         print(f"beatguard: service error: {exc}", file=sys.stderr)
         return EXIT_INTERNAL
+    except NoService as exc:
+        print(f"beatguard: {exc}", file=sys.stderr)
+        return EXIT_NO_SERVICE
     except BrokenPipeError:
         return EXIT_VALID
     except Exception as exc:  # fail closed: never exit 0 or 1 on an unexpected failure

@@ -5,9 +5,10 @@
         result = bg.plan("dual-ur5", start=..., goal=..., seed=7)
 
 Replies are the JSON objects of docs/PROTOCOL.md. Failures raise `RemoteError` with the
-service's error code (`bad_request`, `unknown_cell`, `timeout`, `busy`, `internal`, ...) or
-`no_reply` when nothing answered: no server for that key, an access-control denial (zenoh
-answers those with silence), or a server that died. Nothing unanswered is ever taken as an
+service's error code (`bad_request`, `unknown_cell`, `timeout`, `busy`, `internal`, ...),
+`unreachable` when nothing accepts connections at the endpoint, or `no_reply` when nothing
+answered: no server for that key, an access-control denial (zenoh answers those with
+silence), or a server that died. Nothing unanswered is ever taken as an
 approval.
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import threading
 import time
 
@@ -27,11 +29,18 @@ REDISCOVER_S = 1.0  # s: the balancing client refreshes its list of live instanc
 
 
 class RemoteError(Exception):
-    """The service answered with an error, or nobody answered (`code == "no_reply"`)."""
+    """The service answered with an error, or nobody answered: `code` is `"unreachable"` (nothing
+    accepts connections at the endpoint) or `"no_reply"` (nothing there answers the key);
+    `"bad_config"` for an endpoint or zenoh config file that cannot be used."""
 
     def __init__(self, code: str, message: str, field: str | None = None) -> None:
         super().__init__(f"{code}: {message}")
         self.code, self.message, self.field = code, message, field
+
+
+def _plain(exc: Exception) -> str:
+    """A zenoh error message without the library's source locations (` at /.../x.rs:447.`)."""
+    return re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(exc)).strip()
 
 
 _VERDICT_KEYS = ("valid", "status", "approval_id", "results")
@@ -59,10 +68,27 @@ class Client:
     def __init__(self, connect: str | list[str] = DEFAULT_LISTEN, *, timeout: float = 30.0,
                  zenoh_config_file: str | None = None, mode: str = "client", balance: bool = False) -> None:  # fmt: skip
         endpoints = [connect] if isinstance(connect, str) else list(connect)
+        where = ", ".join(endpoints) or "the configured endpoints"
         try:
-            self.session = zenoh.open(zenoh_config(mode, [], endpoints, zenoh_config_file))
+            config = zenoh_config(mode, [], [], zenoh_config_file)
         except zenoh.ZError as exc:
-            raise RemoteError("unreachable", f"cannot reach beatguard at {', '.join(endpoints)}: {exc}") from None
+            raise RemoteError("bad_config", f"{zenoh_config_file}: not a usable zenoh configuration ({_plain(exc)})",
+                              "zenoh_config") from None  # fmt: skip
+        for endpoint in endpoints:
+            try:
+                zenoh_config(mode, [], [endpoint])
+            except zenoh.ZError:
+                raise RemoteError("bad_config", f"{endpoint!r} is not a zenoh endpoint (expected <protocol>/<address>, "
+                                                "e.g. tcp/127.0.0.1:7447)", "endpoint") from None  # fmt: skip
+        if endpoints:
+            config.insert_json5("connect/endpoints", json.dumps(endpoints))
+        try:
+            self.session = zenoh.open(config)
+        except zenoh.ZError:
+            refused = f", or it refused the TLS or credentials of {zenoh_config_file}" if zenoh_config_file else ""
+            raise RemoteError("unreachable", f"no beatguard service answered at {where}: nothing accepts connections "
+                                             f"there{refused} (is `beatguard serve` running and listening there?)"
+                              ) from None  # fmt: skip
         self.timeout = timeout
         self.balance = balance
         self._instances: list[str] = []

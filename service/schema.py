@@ -84,6 +84,8 @@ def cell_info_json(cell: Cell) -> dict:
         "margin": cell.margin,
         "beat": cell.beat,
         "pairs": len(cell.arrays.pairs),
+        "checked_pairs": [list(p) for p in cell.pair_names],
+        "poses": {"home": [float(v) for v in cell.home], **{name: [float(v) for v in q] for name, q in cell.poses}},
         "digest": cell_digest(cell),
     }  # fmt: skip
 
@@ -134,6 +136,40 @@ def approval_json(approval, *, planner: str | None = None, seed: int | None = No
     if violation is not None:
         out["violation"] = violation
     return out
+
+
+def _number(x, unit: str = "") -> str:
+    return "n/a" if not isinstance(x, (int, float)) or not math.isfinite(x) else f"{x:.4g}{unit}"
+
+
+def violation_text(v: dict) -> str:
+    """One line for the `violation` object of a plan or approve reply, e.g.
+    `collision at t = 0.2506 s (sample 62): right/L3 - right/box, distance -0.0123 m`."""
+    kind = str(v.get("kind", "violation")).replace("_", " ")
+    if v.get("at") is not None:
+        when = f" at the {v['at']} state"
+    elif isinstance(v.get("t"), (int, float)):
+        sample = f"sample {v['sample']}" if v.get("sample") is not None else "between samples"
+        when = f" at t = {v['t']:.4f} s ({sample})"
+    else:
+        when = ""
+    if v.get("a") is not None:
+        what = f"{v['a']} - {v.get('b')}"
+        if v.get("distance") is not None:
+            what += f", distance {_number(v['distance'], ' m')}"
+    elif v.get("joint") is not None:
+        limit = v.get("limit")
+        if isinstance(limit, (list, tuple)) and len(limit) == 2:
+            bound = f"outside [{_number(limit[0])}, {_number(limit[1])}]"
+        elif v.get("kind") == "joint_limit":
+            bound = f"beyond its limit {_number(limit)}"
+        else:
+            bound = f"exceeds the limit {_number(limit)}"
+        unit = {"velocity_limit": "/s", "acceleration_limit": "/s²"}.get(v.get("kind"), "")
+        what = f"{v['joint']} = {_number(v.get('value'))} {bound} (rad{unit} or m{unit})"
+    else:
+        what = ""
+    return f"{kind}{when}" + (f": {what}" if what else "")
 
 
 def plan_json(result) -> dict:

@@ -89,6 +89,8 @@ class Server:
         self.cells: dict[str, Cell] = {}
         for cell_id in config.cells:
             cell = load_cell(cell_id)
+            if cell.id in self.cells and self.cells[cell.id].file != cell.file:
+                raise BadInput(f"two cells with the id {cell.id!r}: {self.cells[cell.id].file} and {cell.file}", field="cell")
             self.cells[cell.id] = cell
         self.session: zenoh.Session | None = None
         self._queue: queue.Queue = queue.Queue(config.queue_size)

@@ -53,7 +53,7 @@ def test_check_collision_exit_1_and_explain(capsys):
 
 
 def test_human_explain_lines(capsys):
-    code, out, _ = run(capsys, "check", CELL, "--q", UP_DEG, "--deg", "--explain")
+    code, out, _ = run(capsys, "check", CELL, "--q", UP_DEG, "--deg", "--explain", "--all-pairs")
     assert code == 0
     assert "VALID" in out.splitlines()[0]
     assert "a/L3 and b/L3: parallel, distance 1.4000 m, WARN 0" in out

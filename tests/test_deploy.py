@@ -322,14 +322,14 @@ def test_secure_example_tls_mtls_and_access_control(certs, procs, monkeypatch):
             Client(ep, timeout=5.0, zenoh_config_file=config).close()
         assert refused.value.code == "unreachable"
 
-    # What a user of the command line sees for a denial: a service error, exit 3, never a verdict.
+    # What a user of the command line sees for a denial: no service answered, exit 4, never a verdict.
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cli = [sys.executable, "-m", "beatguard.service.cli"]
     remote = ["--remote", endpoint]
     run = subprocess.run([*cli, "plan", "dual-ur5", "--start", ",".join(["0"] * 12), "--goal", "0.3" + ",0" * 11,
                           *remote, "--zenoh-config", unlisted], cwd=certs, env=env, capture_output=True, text=True,
                          timeout=120)  # fmt: skip
-    assert run.returncode == 3 and "no_reply" in run.stderr and "access was denied" in run.stderr, run.stderr
+    assert run.returncode == 4 and "no beatguard service answered" in run.stderr and "access was denied" in run.stderr, run.stderr
     run = subprocess.run([*cli, "check", "dual-ur5", "--pose", "home", *remote, "--zenoh-config", listed],
                          cwd=certs, env=env, capture_output=True, text=True, timeout=120)  # fmt: skip
     assert run.returncode == 0 and "VALID" in run.stdout, run.stderr

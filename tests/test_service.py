@@ -291,10 +291,10 @@ def test_cli_remote_q_file(server, capsys, tmp_path):
     assert remote_result == local_result and local_result[0] == 2 and f"{qfile}:2" in local_result[2]
 
 
-def test_cli_remote_without_server_is_exit_3(capsys):
+def test_cli_remote_without_server_is_exit_4(capsys):
     code = cli_main(["check", CELL, "--q", ",".join(map(str, HOME)), "--json", "--remote", endpoint(7569)])
     out, err = capsys.readouterr()
-    assert code == 3 and out == "" and "service error" in err
+    assert code == 4 and out == "" and f"no beatguard service answered at {endpoint(7569)}" in err
 
 
 # --------------------------------------------------------------------------- 2. bad input

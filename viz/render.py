@@ -13,6 +13,7 @@ Units: metres.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import matplotlib
 
@@ -20,7 +21,8 @@ matplotlib.use("Agg")  # files only; no screen needed
 
 import matplotlib.pyplot as plt
 import numpy as np
-from beatguard import Cell, check, witness_points, world_shapes
+from beatguard import BadInput, Cell, check, witness_points, world_shapes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
@@ -111,7 +113,17 @@ def _floor(ax, shape, centre, half) -> None:
 
 def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("front", "side", "top", "iso"),
                 dpi: int = 110) -> RenderInfo:  # fmt: skip
-    """Draw `cell` at state `q` (rad / m) into the PNG `path`; see the module docstring."""
+    """Draw `cell` at state `q` (rad / m) into the picture file `path` (PNG, or the format its
+    suffix names: svg, pdf, ...); see the module docstring. BadInput for unknown views or formats."""
+    unknown = [v for v in views if v not in VIEWS]
+    if unknown or not views:
+        given = f"unknown view {unknown[0]!r}" if unknown else "no view given"
+        raise BadInput(f"views: {given}; views: {', '.join(VIEWS)}", field="views")
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    formats = FigureCanvasAgg.get_supported_filetypes()
+    if fmt not in formats:
+        raise BadInput(f"output: {path}: unknown picture format {fmt!r}; formats: {', '.join(sorted(formats))}",
+                       field="output")  # fmt: skip
     verdict = check(cell, q)
     shapes = world_shapes(cell, q)
     pairs = list(verdict.collisions) or ([verdict.closest] if verdict.closest else [])
@@ -175,7 +187,9 @@ def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("f
     fig.suptitle(title or f"{cell.id}: {status}, min distance {verdict.min_distance * 1000:.1f} mm "
                           f"(margin {cell.margin * 1000:.0f} mm)", fontsize=12)  # fmt: skip
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.1, top=0.93, wspace=0.0, hspace=0.08)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    try:
+        fig.savefig(path, dpi=dpi, format=fmt)  # the file is `path` as given, with or without a suffix
+    finally:
+        plt.close(fig)
     return RenderInfo(path=str(path), highlighted=highlighted, colliding=bool(verdict.collisions),
                       legend=tuple(h.get_label() for h in legend))  # fmt: skip

@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import html
-import json
 from pathlib import Path
 
 import matplotlib
@@ -20,6 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from beatguard import Cell, CheckMode, check_batch
+from beatguard.service.schema import violation_text
 
 from .render import HIT, render_pose
 
@@ -108,12 +108,17 @@ def _joints_png(cell, t, q, qd, violation, path) -> str:
 def _html(cell: Cell, data: dict, files: dict, path: Path) -> str:
     status = data.get("status", "?")
     colour = {"approved": "#2ca02c"}.get(status, HIT)
+    traj = data.get("trajectory") or {}
+    at = data.get("min_distance_at")
+    violation = data.get("violation")
     rows = [("status", status), ("reason", data.get("reason")), ("planner", data.get("planner")),
-            ("seed", data.get("seed")), ("min distance (m)", data.get("min_distance")),
-            ("at", json.dumps(data.get("min_distance_at"))), ("certified", data.get("certified")),
-            ("approval_id", data.get("approval_id")), ("violation", json.dumps(data.get("violation"))),
-            ("duration (s)", (data.get("trajectory") or {}).get("duration")),
-            ("timing (ms)", json.dumps(data.get("timing_ms")))]  # fmt: skip
+            ("seed", data.get("seed")), ("min distance", _metres(data.get("min_distance"))),
+            ("at", f"t = {at['t']:.4f} s: {at['a']} - {at['b']}" if at else None),
+            ("certified", data.get("certified")), ("approval_id", data.get("approval_id")),
+            ("violation", violation_text(violation) if violation else None),
+            ("duration", f"{traj['duration']:.3f} s" if traj.get("duration") is not None else None),
+            ("samples", f"{len(traj['t'])} at a beat of {traj['beat']} s" if traj.get("t") else None),
+            ("timing", ", ".join(f"{k} {v:.1f} ms" for k, v in (data.get("timing_ms") or {}).items()) or None)]  # fmt: skip
     table = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows
                       if v is not None)  # fmt: skip
     images = "\n".join(f'<h2>{name}</h2><img src="{Path(p).name}" alt="{name}">' for name, p in files.items())
@@ -127,3 +132,7 @@ th{{text-align:left;padding-right:1em}} .status{{color:{colour}}}</style></head>
 </body></html>
 """)
     return str(path)
+
+
+def _metres(x) -> str | None:
+    return None if x is None else f"{x:.4f} m"
