@@ -138,8 +138,8 @@ def approval_json(approval, *, planner: str | None = None, seed: int | None = No
     return out
 
 
-def _number(x, unit: str = "") -> str:
-    return "n/a" if not isinstance(x, (int, float)) or not math.isfinite(x) else f"{x:.4g}{unit}"
+def _number(x, spec: str = ".4g") -> str:
+    return "n/a" if not isinstance(x, (int, float)) or not math.isfinite(x) else format(x, spec)
 
 
 def violation_text(v: dict) -> str:
@@ -156,7 +156,7 @@ def violation_text(v: dict) -> str:
     if v.get("a") is not None:
         what = f"{v['a']} - {v.get('b')}"
         if v.get("distance") is not None:
-            what += f", distance {_number(v['distance'], ' m')}"
+            what += f", distance {_number(v['distance'], '.4f')} m"
     elif v.get("joint") is not None:
         limit = v.get("limit")
         if isinstance(limit, (list, tuple)) and len(limit) == 2:

@@ -133,3 +133,63 @@ def test_console_script_no_traceback():
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "expected 6 joint values" in proc.stderr
+
+
+def test_explain_lists_collisions_first_then_the_closest_pairs(capsys):
+    code, out, _ = run(capsys, "check", "dual-ur5", "--pose", "paper-table2", "--explain", "--json")
+    data = json.loads(out)
+    pairs = data["pairs"]
+    assert code == 1 and len(pairs) == data["pairs_checked"] == 113  # JSON: every pair, in matrix order
+    code, out, _ = run(capsys, "check", "dual-ur5", "--pose", "paper-table2", "--explain")
+    lines = [line.strip() for line in out.splitlines()]
+    listed = [line for line in lines if " WARN " in line]
+    below = sorted((p for p in pairs if p["distance"] < data["margin"]), key=lambda p: p["distance"])
+    clear = sorted((p for p in pairs if p["distance"] >= data["margin"]), key=lambda p: p["distance"])
+    assert below and len(listed) == len(below) + 10
+    assert [line.split(":")[0] for line in listed] == [f"{p['a']} and {p['b']}" for p in below + clear[:10]]
+    assert all(line.endswith("WARN 1") for line in listed[: len(below)])
+    assert all(line.endswith("WARN 0") for line in listed[len(below) :])
+    assert lines.index(f"pairs below the margin {data['margin']} m: {len(below)}") < lines.index(listed[0])
+    assert f"{len(clear) - 10} more clear pairs: --all-pairs lists all 113 in matrix order" in lines
+    code, out, _ = run(capsys, "check", "dual-ur5", "--pose", "paper-table2", "--all-pairs")
+    listed = [line.strip() for line in out.splitlines() if " WARN " in line]
+    assert [line.split(":")[0] for line in listed] == [f"{p['a']} and {p['b']}" for p in pairs]
+
+
+def test_info_text_labels_sizes_and_lists_poses(capsys):
+    code, out, _ = run(capsys, "info", "sr10c")
+    words = [line.split() for line in out.splitlines()]
+    assert code == 0
+    assert ["shape", "arm/load", "box", "load", "size", "0.8", "x", "0.1", "x", "1.2", "m"] in words
+    assert ["shape", "arm/L1", "capsule", "link", "radius", "0.2", "m"] in words
+    assert "poses (deg):" in out
+    assert ["paper-table2", "20.4,", "-154,", "77,", "-31.5,", "135,", "0"] in words
+    assert "[0.4, 0.05, 0.6]" not in out  # no unlabelled half-extents
+
+
+def test_info_json_names_poses_and_checked_pairs(capsys):
+    from beatguard import load_cell
+
+    cell = load_cell("dual-ur5")
+    code, out, _ = run(capsys, "info", "dual-ur5", "--json")
+    info = json.loads(out)
+    assert code == 0 and info["pairs"] == 113 == len(info["checked_pairs"])
+    code, out, _ = run(capsys, "matrix", "dual-ur5", "--json")
+    assert info["checked_pairs"] == json.loads(out)["pairs"]
+    assert list(info["poses"]) == ["home", "paper-table2", "paper-table3"]
+    for name, values in info["poses"].items():
+        assert values == pytest.approx(list(cell.pose(name)), abs=1e-15)  # rad
+
+
+def test_plan_text_shows_a_readable_violation(capsys, tmp_path):
+    path = tmp_path / "path.json"
+    path.write_text(json.dumps({"path": [[90, 0, 0, -90, 0, 0], [-90, 0, 0, -90, 0, 0]], "units": "deg"}))
+    code, out, _ = run(capsys, "approve", CELL, str(path), "--json")
+    violation = json.loads(out)["violation"]
+    assert code == 1 and violation["kind"] == "collision"
+    code, out, _ = run(capsys, "approve", CELL, str(path))
+    line = next(line.strip() for line in out.splitlines() if line.strip().startswith("violation:"))
+    sample = f"sample {violation['sample']}" if violation["sample"] is not None else "between samples"
+    assert line == (f"violation: collision at t = {violation['t']:.4f} s ({sample}): {violation['a']} - {violation['b']}, "
+                    f"distance {violation['distance']:.4f} m")  # fmt: skip
+    assert out.startswith("planar-pair: REJECTED")

@@ -1,6 +1,7 @@
 """Pictures of verdicts: valid PNGs for every built-in cell, the highlighted pair is the detector's."""
 
 import json
+import re
 import struct
 
 import pytest
@@ -87,3 +88,30 @@ def test_core_and_service_do_not_import_matplotlib():
         "sys.exit(1 if 'matplotlib' in sys.modules or 'beatguard.viz' in sys.modules else 0)"
     )
     assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0
+
+
+def test_report_page_is_rounded_and_labelled(tmp_path, capsys):
+    cell = str(DATA / "planar_cell.toml")
+    path = tmp_path / "path.json"
+    path.write_text(json.dumps({"path": [[90, 0, 0, -90, 0, 0], [-90, 0, 0, -90, 0, 0]], "units": "deg"}))
+    assert main(["approve", cell, str(path), "--json", "--report", str(tmp_path / "r")]) == 1
+    data = json.loads(capsys.readouterr().out)
+    page = (tmp_path / "r" / "report.html").read_text()
+    table = page[page.index("<table>") : page.index("</table>")]
+    v, at = data["violation"], data["min_distance_at"]
+    assert f"<th>violation</th><td>collision at t = {v['t']:.4f} s" in table and f"distance {v['distance']:.4f} m" in table
+    assert f"<th>min distance</th><td>{data['min_distance']:.4f} m</td>" in table
+    assert f"<th>at</th><td>t = {at['t']:.4f} s: {at['a']} - {at['b']}</td>" in table
+    assert "{" not in table and "&quot;" not in table  # no JSON dicts
+    assert not re.search(r"\d\.\d{6,}", table), table  # no 17-digit floats
+
+
+def test_render_refuses_unknown_views_and_formats(tmp_path):
+    from beatguard import BadInput
+
+    cell = load_cell("sr10c")
+    with pytest.raises(BadInput, match="views: unknown view 'bogus'"):
+        render_pose(cell, cell.home, tmp_path / "x.png", views=("iso", "bogus"))
+    with pytest.raises(BadInput, match="unknown picture format 'txt'"):
+        render_pose(cell, cell.home, tmp_path / "x.txt")
+    assert list(tmp_path.iterdir()) == []
