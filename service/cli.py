@@ -533,12 +533,24 @@ def cmd_serve(args, backend: Backend) -> int:
     _check_zenoh_args(config.listen, config.connect, args.config)
     if args.instance:
         config.instance_id = args.instance
-    return serve(config)
+    return _opening(serve, config)
+
+
+def _opening(run, *args) -> int:
+    """`run(*args)`, with a zenoh session that cannot open (an address in use) as bad input."""
+    import zenoh
+
+    from .client import zenoh_message
+
+    try:
+        return run(*args)
+    except zenoh.ZError as exc:
+        raise BadInput(f"--listen: cannot open the zenoh session: {zenoh_message(exc)}", field="listen") from None
 
 
 def _check_zenoh_args(listen: list[str], connect: list[str], config_file: str | None) -> None:
     """--listen, --connect and --config of serve and router: bad ones are bad input before anything opens."""
-    from .client import _plain
+    from .client import endpoint_problem, zenoh_message
     from .server import zenoh_config
 
     if config_file is not None:
@@ -548,14 +560,13 @@ def _check_zenoh_args(listen: list[str], connect: list[str], config_file: str | 
     try:
         zenoh_config("peer", [], [], config_file)
     except zenoh.ZError as exc:
-        raise BadInput(f"--config: {config_file}: not a usable zenoh configuration ({_plain(exc)})", field="config") from None
+        raise BadInput(f"--config: {config_file}: not a usable zenoh configuration ({zenoh_message(exc)})",
+                       field="config") from None  # fmt: skip
     for flag, endpoints in (("--listen", listen), ("--connect", connect)):
         for endpoint in endpoints:
-            try:
-                zenoh_config("peer", [endpoint], [])
-            except zenoh.ZError:
-                raise BadInput(f"{flag}: {endpoint!r} is not a zenoh endpoint (expected <protocol>/<address>, e.g. "
-                               "tcp/127.0.0.1:7447)", field=flag.lstrip("-")) from None  # fmt: skip
+            problem = endpoint_problem(endpoint)
+            if problem:
+                raise BadInput(f"{flag}: {problem}", field=flag.lstrip("-"))
 
 
 def cmd_router(args, backend: Backend) -> int:
@@ -563,7 +574,7 @@ def cmd_router(args, backend: Backend) -> int:
 
     listen = args.listen or ([] if args.config else ["tcp/127.0.0.1:7448"])
     _check_zenoh_args(listen, args.connect, args.config)
-    return run_router(listen, args.connect, args.config)
+    return _opening(run_router, listen, args.connect, args.config)
 
 
 def cmd_bench(args, backend: Backend) -> int:

@@ -38,9 +38,21 @@ class RemoteError(Exception):
         self.code, self.message, self.field = code, message, field
 
 
-def _plain(exc: Exception) -> str:
+def zenoh_message(exc: Exception) -> str:
     """A zenoh error message without the library's source locations (` at /.../x.rs:447.`)."""
     return re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(exc)).strip()
+
+
+def endpoint_problem(endpoint: str) -> str | None:
+    """Why `endpoint` is not a usable zenoh endpoint, or None."""
+    try:
+        zenoh_config("peer", [endpoint], [])
+    except zenoh.ZError:
+        return f"{endpoint!r} is not a zenoh endpoint (expected <protocol>/<address>, e.g. tcp/127.0.0.1:7447)"
+    port = re.fullmatch(r"(?:tcp|udp|tls|quic|ws)/.+:([^:/?#\]]*)(?:[?#].*)?", endpoint)
+    if port and not (port.group(1).isdigit() and int(port.group(1)) <= 65535):
+        return f"{endpoint!r}: the port must be a number in [0, 65535]"
+    return None
 
 
 _VERDICT_KEYS = ("valid", "status", "approval_id", "results")
@@ -72,14 +84,12 @@ class Client:
         try:
             config = zenoh_config(mode, [], [], zenoh_config_file)
         except zenoh.ZError as exc:
-            raise RemoteError("bad_config", f"{zenoh_config_file}: not a usable zenoh configuration ({_plain(exc)})",
+            raise RemoteError("bad_config", f"{zenoh_config_file}: not a usable zenoh configuration ({zenoh_message(exc)})",
                               "zenoh_config") from None  # fmt: skip
         for endpoint in endpoints:
-            try:
-                zenoh_config(mode, [], [endpoint])
-            except zenoh.ZError:
-                raise RemoteError("bad_config", f"{endpoint!r} is not a zenoh endpoint (expected <protocol>/<address>, "
-                                                "e.g. tcp/127.0.0.1:7447)", "endpoint") from None  # fmt: skip
+            problem = endpoint_problem(endpoint)
+            if problem:
+                raise RemoteError("bad_config", problem, "endpoint")
         if endpoints:
             config.insert_json5("connect/endpoints", json.dumps(endpoints))
         try:

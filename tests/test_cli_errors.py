@@ -141,7 +141,9 @@ PLAN = ["plan", CELL, "--start", "90,0,0,-90,0,0", "--goal", "90,0,0,-100,0,0", 
         (["approve", CELL, "path.json", "--out", "adir"], "--out: adir is a directory"),
         (["check", CELL, "--pose", "home", "--remote", "--zenoh-config", "missing.json5"], "--zenoh-config: missing.json5"),
         (["check", CELL, "--pose", "home", "--remote", "bogus"], "--remote: 'bogus' is not a zenoh endpoint"),
+        (["check", CELL, "--pose", "home", "--remote", "tcp/127.0.0.1:99999"], "the port must be a number in [0, 65535]"),
         (["serve", "--listen", "bogus"], "--listen: 'bogus' is not a zenoh endpoint"),
+        (["serve", "--listen", "tcp/127.0.0.1:99999"], "--listen: 'tcp/127.0.0.1:99999': the port must be a number"),
         (["serve", "--connect", "tcp"], "--connect: 'tcp' is not a zenoh endpoint"),
         (["serve", "--config", "missing.json5"], "--config: missing.json5: no such file"),
         (["router", "--config", "binary.json"], "--config: binary.json: not UTF-8 text"),
@@ -152,6 +154,17 @@ def test_user_errors_are_bad_input(capsys, files, argv, message):
     assert code == 2, err
     assert message in err and "internal error" not in err and "Traceback" not in err
     assert out == ""  # refused before anything was checked or planned
+
+
+def test_listening_on_an_address_in_use_is_bad_input():
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        endpoint = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        proc = subprocess.run([sys.executable, "-m", "beatguard.service.cli", "router", "--listen", endpoint],
+                              capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert proc.returncode == 2 and "--listen: cannot open the zenoh session" in proc.stderr
+    assert "Address already in use" in proc.stderr and ".rs" not in proc.stderr
 
 
 def test_render_writes_the_path_given(capsys, files):
