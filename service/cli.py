@@ -70,6 +70,8 @@ class Backend:
     def __init__(self, args) -> None:
         self.remote = getattr(args, "remote", None) if args.func in REMOTE_COMMANDS else None
         self.client = None
+        if getattr(args, "zenoh_config", None) is not None and not self.remote:
+            raise BadInput("--zenoh-config: only with --remote (without it, nothing goes over zenoh)", field="zenoh-config")
         if self.remote:
             from .client import Client, RemoteError
 
@@ -455,7 +457,7 @@ def cmd_info(args, backend: Backend) -> int:
     revolute = [j["type"] == "revolute" for j in info["joints"]]
     units = "deg" if all(revolute) else ("m" if not any(revolute) else "deg for revolute joints, m for prismatic")
     print(f"  poses ({units}):")
-    for name, values in info["poses"].items():
+    for name, values in info.get("poses", {}).items():  # a service before poses were in info has none
         shown = ", ".join(f"{math.degrees(v) if rev else v:.6g}" for v, rev in zip(values, revolute))
         print(f"    {name:<20} {shown}")
     return EXIT_VALID
