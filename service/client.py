@@ -21,6 +21,7 @@ import threading
 import time
 
 import zenoh
+from beatguard.loading import CELL_ID, RESERVED_CELL_IDS
 
 from .server import DEFAULT_LISTEN, zenoh_config
 
@@ -123,6 +124,9 @@ class Client:
         return sorted(str(r.ok.key_expr).rsplit("/", 1)[1] for r in replies if r.ok is not None)
 
     def _key(self, cell: str, op: str) -> str:
+        if not isinstance(cell, str) or not CELL_ID.fullmatch(cell) or cell in RESERVED_CELL_IDS:
+            # A wildcard or a `/` would make the key address other cells, or none.
+            raise RemoteError("bad_request", f"cell: {cell!r} is not a valid cell id (docs/ROBOT_FORMAT.md)", "cell")
         if not self.balance:
             return f"beatguard/{cell}/{op}"
         with self._lock:

@@ -211,6 +211,13 @@ def test_remote_with_no_beatguard_behind_the_endpoint_is_exit_4(capsys, bare_pee
     assert f"no beatguard service answered at {endpoint} for sr10c/check" in err
 
 
+@pytest.mark.parametrize("cell", ["*", "**", "a b", "instance", "$*"])
+def test_remote_cell_must_be_a_cell_id(capsys, bare_peer, cell):
+    endpoint, _ = bare_peer
+    code, out, err = run(capsys, "check", cell, "--pose", "home", "--remote", endpoint)
+    assert code == 2 and out == "" and f"cell: {cell!r} is not a valid cell id" in err
+
+
 def test_remote_service_answering_with_an_error_is_exit_3(capsys, bare_peer):
     endpoint, session = bare_peer
     asked = threading.Event()
