@@ -92,11 +92,13 @@ class Backend:
     def cell_id(self, cell_arg: str) -> str:
         """The id CELL stands for: the `[cell] name` of a file (docs/ROBOT_FORMAT.md), a built-in
         cell's id; with --remote, a name that is not a path is the service's id as given."""
-        from beatguard.loading import is_path
+        from beatguard.loading import CELL_ID, RESERVED_CELL_IDS, is_path
 
-        if self.client is not None and not is_path(cell_arg):
-            return cell_arg
-        return load_cell(cell_arg).id
+        if self.client is None or is_path(cell_arg):
+            return load_cell(cell_arg).id
+        if not CELL_ID.fullmatch(cell_arg) or cell_arg in RESERVED_CELL_IDS:
+            raise BadInput(f"cell: {cell_arg!r} is not a valid cell id (docs/ROBOT_FORMAT.md)", field="cell")
+        return cell_arg
 
     def request(self, cell_arg: str, op: str, body: dict) -> dict:
         if self.client is None:

@@ -21,7 +21,6 @@ import threading
 import time
 
 import zenoh
-from beatguard.loading import CELL_ID, RESERVED_CELL_IDS
 
 from .server import DEFAULT_LISTEN, zenoh_config
 
@@ -124,8 +123,8 @@ class Client:
         return sorted(str(r.ok.key_expr).rsplit("/", 1)[1] for r in replies if r.ok is not None)
 
     def _key(self, cell: str, op: str) -> str:
-        if not isinstance(cell, str) or not CELL_ID.fullmatch(cell) or cell in RESERVED_CELL_IDS:
-            # A wildcard or a `/` would make the key address other cells, or none.
+        if not isinstance(cell, str) or any(c in cell for c in "*$?#") or "" in cell.split("/"):
+            # A wildcard would make the key address other cells too.
             raise RemoteError("bad_request", f"cell: {cell!r} is not a valid cell id (docs/ROBOT_FORMAT.md)", "cell")
         if not self.balance:
             return f"beatguard/{cell}/{op}"

@@ -218,6 +218,21 @@ def test_remote_cell_must_be_a_cell_id(capsys, bare_peer, cell):
     assert code == 2 and out == "" and f"cell: {cell!r} is not a valid cell id" in err
 
 
+@pytest.mark.parametrize("cell", ["*", "**", "sr10c/*", "$*", ""])
+def test_client_refuses_wildcard_cells(bare_peer, cell):
+    from beatguard.service.client import Client, RemoteError
+
+    endpoint, session = bare_peer
+    asked = threading.Event()
+    queryable = session.declare_queryable("beatguard/**", lambda query: asked.set(), complete=True)
+    try:
+        with Client(endpoint, timeout=2.0) as client, pytest.raises(RemoteError) as refused:
+            client.request(cell, "check", {"pose": "home"})
+    finally:
+        queryable.undeclare()
+    assert refused.value.code == "bad_request" and refused.value.field == "cell" and not asked.is_set()
+
+
 def test_remote_service_answering_with_an_error_is_exit_3(capsys, bare_peer):
     endpoint, session = bare_peer
     asked = threading.Event()
