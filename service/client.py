@@ -5,9 +5,10 @@
         result = bg.plan("dual-ur5", start=..., goal=..., seed=7)
 
 Replies are the JSON objects of docs/PROTOCOL.md. Failures raise `RemoteError` with the
-service's error code (`bad_request`, `unknown_cell`, `timeout`, `busy`, `internal`, ...) or
-`no_reply` when nothing answered: no server for that key, an access-control denial (zenoh
-answers those with silence), or a server that died. Nothing unanswered is ever taken as an
+service's error code (`bad_request`, `unknown_cell`, `timeout`, `busy`, `internal`, ...),
+`unreachable` when nothing accepts connections at the endpoint, or `no_reply` when nothing
+answered: no server for that key, an access-control denial (zenoh answers those with
+silence), or a server that died. Nothing unanswered is ever taken as an
 approval.
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import threading
 import time
 
@@ -27,11 +29,30 @@ REDISCOVER_S = 1.0  # s: the balancing client refreshes its list of live instanc
 
 
 class RemoteError(Exception):
-    """The service answered with an error, or nobody answered (`code == "no_reply"`)."""
+    """The service answered with an error, or nobody answered: `code` is `"unreachable"` (nothing
+    accepts connections at the endpoint) or `"no_reply"` (nothing there answers the key);
+    `"bad_config"` for an endpoint or zenoh config file that cannot be used."""
 
     def __init__(self, code: str, message: str, field: str | None = None) -> None:
         super().__init__(f"{code}: {message}")
         self.code, self.message, self.field = code, message, field
+
+
+def zenoh_message(exc: Exception) -> str:
+    """A zenoh error message without the library's source locations (` at /.../x.rs:447.`)."""
+    return re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(exc)).strip()
+
+
+def endpoint_problem(endpoint: str) -> str | None:
+    """Why `endpoint` is not a usable zenoh endpoint, or None."""
+    try:
+        zenoh_config("peer", [endpoint], [])
+    except zenoh.ZError:
+        return f"{endpoint!r} is not a zenoh endpoint (expected <protocol>/<address>, e.g. tcp/127.0.0.1:7447)"
+    port = re.fullmatch(r"(?:tcp|udp|tls|quic|ws)/.+:([^:/?#\]]*)(?:[?#].*)?", endpoint)
+    if port and not (port.group(1).isdigit() and int(port.group(1)) <= 65535):
+        return f"{endpoint!r}: the port must be a number in [0, 65535]"
+    return None
 
 
 _VERDICT_KEYS = ("valid", "status", "approval_id", "results")
@@ -59,10 +80,25 @@ class Client:
     def __init__(self, connect: str | list[str] = DEFAULT_LISTEN, *, timeout: float = 30.0,
                  zenoh_config_file: str | None = None, mode: str = "client", balance: bool = False) -> None:  # fmt: skip
         endpoints = [connect] if isinstance(connect, str) else list(connect)
+        where = ", ".join(endpoints) or "the configured endpoints"
         try:
-            self.session = zenoh.open(zenoh_config(mode, [], endpoints, zenoh_config_file))
+            config = zenoh_config(mode, [], [], zenoh_config_file)
         except zenoh.ZError as exc:
-            raise RemoteError("unreachable", f"cannot reach beatguard at {', '.join(endpoints)}: {exc}") from None
+            raise RemoteError("bad_config", f"{zenoh_config_file}: not a usable zenoh configuration ({zenoh_message(exc)})",
+                              "zenoh_config") from None  # fmt: skip
+        for endpoint in endpoints:
+            problem = endpoint_problem(endpoint)
+            if problem:
+                raise RemoteError("bad_config", problem, "endpoint")
+        if endpoints:
+            config.insert_json5("connect/endpoints", json.dumps(endpoints))
+        try:
+            self.session = zenoh.open(config)
+        except zenoh.ZError:
+            refused = f", or it refused the TLS or credentials of {zenoh_config_file}" if zenoh_config_file else ""
+            raise RemoteError("unreachable", f"no beatguard service answered at {where}: nothing accepts connections "
+                                             f"there{refused} (is `beatguard serve` running and listening there?)"
+                              ) from None  # fmt: skip
         self.timeout = timeout
         self.balance = balance
         self._instances: list[str] = []
@@ -87,6 +123,9 @@ class Client:
         return sorted(str(r.ok.key_expr).rsplit("/", 1)[1] for r in replies if r.ok is not None)
 
     def _key(self, cell: str, op: str) -> str:
+        if not isinstance(cell, str) or any(c in cell for c in "*$?#") or "" in cell.split("/"):
+            # A wildcard would make the key address other cells too.
+            raise RemoteError("bad_request", f"cell: {cell!r} is not a valid cell id (docs/ROBOT_FORMAT.md)", "cell")
         if not self.balance:
             return f"beatguard/{cell}/{op}"
         with self._lock:
