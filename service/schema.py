@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 from beatguard import Cell, JointType, ShapeKind, Verdict, WorldShape, cell_digest
+from beatguard.layout import BOX_HALF_EXTENTS, ROUND_RADIUS
 
 
 def _num(x: float) -> float | None:
@@ -49,9 +50,9 @@ def shape_description(cell: Cell) -> list[dict]:
         row = arrays.shape_f[s]
         item = {"name": name, "kind": kind.label, "role": role.name.lower()}
         if kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE):
-            item["radius"] = float(row[6])
+            item["radius"] = float(row[ROUND_RADIUS])
         elif kind == ShapeKind.BOX:
-            item["half_extents"] = [float(v) for v in row[12:15]]
+            item["half_extents"] = [float(v) for v in row[BOX_HALF_EXTENTS : BOX_HALF_EXTENTS + 3]]
         out.append(item)
     return out
 
