@@ -4,11 +4,19 @@ from __future__ import annotations
 
 
 class BadInput(ValueError):
-    """A request or argument the detector cannot accept; the message names the field."""
+    """A request or argument the detector cannot accept; the message names the field.
 
-    def __init__(self, message: str, *, field: str | None = None) -> None:
+    For an item of a list (`states[k]`, a path's waypoint k) `index` is k and `detail` the
+    message without its location, so that a caller can name the item its own way (a file's
+    line); `detail` is the whole message otherwise.
+    """
+
+    def __init__(self, message: str, *, field: str | None = None, index: int | None = None,
+                 detail: str | None = None) -> None:  # fmt: skip
         super().__init__(message)
         self.field = field
+        self.index = index
+        self.detail = message if detail is None else detail
 
 
 class ModelError(BadInput):

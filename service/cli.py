@@ -1,41 +1,33 @@
 """The `beatguard` command line.
 
 Exit status: 0 valid, 1 collision or joint-limit violation, 2 bad input, 3 internal error.
+Output cut off (standard output a pipe closed early by its reader): the run stops at once and
+exits 1 if any state computed so far was invalid, else 141 (128 + SIGPIPE); never 0.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import sys
 from pathlib import Path
 
+import numpy as np
 from beatguard import BadInput, load_cell, load_robot, parse_loads
 from beatguard.progress import Progress
 from beatguard.service.schema import matrix_json
 
+from . import outcome
+from .defaults import DEFAULT_LISTEN
 from .handlers import MAX_EXPLAIN_STATES
-from .server import DEFAULT_LISTEN
+from .statetext import parse_state_text
 
 Q_FILE_CHUNK = 5000  # states per request when checking a file (one request each, in order)
 
 EXIT_VALID, EXIT_INVALID, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
-
-
-def parse_state_text(text: str, where: str) -> list[float]:
-    """Numbers separated by commas and/or spaces; BadInput naming `where` and the position."""
-    parts = [p for p in text.replace(",", " ").split()]
-    if not parts:
-        raise BadInput(f"{where}: no joint values given", field=where)
-    values = []
-    for k, part in enumerate(parts, start=1):
-        try:
-            values.append(float(part))
-        except ValueError:
-            raise BadInput(f"{where}: value {k} {part!r} is not a number", field=where) from None
-    return values
 
 
 class ServiceFailure(Exception):
@@ -59,6 +51,11 @@ class Backend:
                 raise ServiceFailure(str(exc)) from None
 
     def request(self, cell_arg: str, op: str, body: dict) -> dict:
+        reply = self._request(cell_arg, op, body)
+        outcome.note_reply(op, reply)  # before anything is printed: the exit status of a cut-off output
+        return reply
+
+    def _request(self, cell_arg: str, op: str, body: dict) -> dict:
         if self.client is None:
             from .handlers import handle
 
@@ -118,19 +115,72 @@ def _print_verdict(data: dict, explain: bool) -> None:
             print(f"  {p['a']} and {p['b']}: {p['relation']}, distance {_fmt_m(p['distance'])}, WARN {warn}")
 
 
-def _read_q_file(path: str) -> list[tuple[int, list[float]]]:
+def _read_q_file(args, backend: Backend):
+    """The --q-file, every line validated (`qfile.StateFile`), and the cell when checked here
+    (None when --remote: the service's `info` gives the joints for the validation)."""
+    from .qfile import StateFile
+    from .requests import cell_for_request
+
+    cell = None
+    if backend.client is None:
+        cell = cell_for_request(load_cell(args.cell), _base_request(args), "deg" if args.deg else "rad")
+        cell_id, joint_names = cell.id, cell.joint_names
+    else:
+        info = backend.request(args.cell, "info", {})
+        cell_id, joint_names = info["cell"], [j["name"] for j in info["joints"]]
+    states = StateFile(args.q_file, cell_id, joint_names)
     try:
-        lines = Path(path).read_text().splitlines()
-    except OSError as exc:
-        raise BadInput(f"--q-file: cannot read {path}: {exc.strerror}", field="q-file") from None
-    states = []
-    for lineno, line in enumerate(lines, start=1):
-        text = line.split("#", 1)[0].strip()
-        if text:
-            states.append((lineno, parse_state_text(text, f"{path}:{lineno}")))
-    if not states:
-        raise BadInput(f"--q-file: {path} holds no states", field="q-file")
-    return states
+        states.validate()
+    except BaseException:
+        states.close()
+        raise
+    return states, cell
+
+
+def _check_q_file(args, backend: Backend, body: dict) -> int:
+    """Every line is validated before any state is checked (a bad line: no verdict printed,
+    exit 2); then the file is checked block by block, each block's verdicts printed as it is
+    done. Locally without --explain in batches (`qfile.BatchReporter`); otherwise in requests
+    of Q_FILE_CHUNK states (MAX_EXPLAIN_STATES with --explain), one state at a time."""
+    states, cell = _read_q_file(args, backend)
+    valid = True
+    with states, Progress(states.count, "checking", enabled=not args.json) as bar:
+        if cell is not None and not args.explain:
+            from .qfile import BatchReporter
+
+            reporter = BatchReporter(cell)
+            for _, q in states.blocks():
+                if args.deg:
+                    q = np.where(cell.revolute_mask, np.radians(q), q)
+                for report in reporter.reports(q):
+                    outcome.note(report.all_valid)  # before printing: the status of a cut-off output
+                    valid = valid and report.all_valid
+                    if args.json:
+                        sys.stdout.write("\n".join(reporter.json_lines(report)) + "\n")
+                    else:
+                        for data in reporter.dicts(report):
+                            _print_verdict(data, False)
+                    bar.advance(len(report.states))
+            return EXIT_VALID if valid else EXIT_INVALID
+        size = MAX_EXPLAIN_STATES if args.explain else Q_FILE_CHUNK
+        for lines, q in states.blocks():
+            for first in range(0, len(q), size):
+                chunk = q[first : first + size]
+                try:
+                    results = backend.request(args.cell, "check", {**body, "states": chunk.tolist()})["results"]
+                except BadInput as exc:
+                    if exc.index is None:
+                        raise BadInput(f"{args.q_file}: lines {lines[first]}-{lines[first + len(chunk) - 1]}: {exc}",
+                                       field="q-file") from None  # fmt: skip
+                    raise BadInput(f"{args.q_file}:{lines[first + exc.index]}: {exc.detail}", field="q-file") from None
+                for data in results:
+                    valid = valid and data["valid"]
+                    if args.json:
+                        print(json.dumps(data))
+                    else:
+                        _print_verdict(data, args.explain)
+                bar.advance(len(chunk))
+    return EXIT_VALID if valid else EXIT_INVALID
 
 
 def cmd_check(args, backend: Backend) -> int:
@@ -144,22 +194,7 @@ def cmd_check(args, backend: Backend) -> int:
         body["pose"] = args.pose
         results = [backend.request(args.cell, "check", body)]
     else:
-        # Verdicts are printed only once every chunk is checked: a bad line stops the run before any is.
-        rows = _read_q_file(args.q_file)
-        results = []
-        with Progress(len(rows), "checking", enabled=not args.json) as bar:
-            size = MAX_EXPLAIN_STATES if args.explain else Q_FILE_CHUNK
-            for first in range(0, len(rows), size):
-                chunk = rows[first : first + size]
-                try:
-                    results += backend.request(args.cell, "check", {**body, "states": [v for _, v in chunk]})["results"]
-                except BadInput as exc:
-                    message = str(exc)
-                    if message.startswith("states["):  # name the file's line, not the list index
-                        index = int(message[7 : message.index("]")])
-                        message = f"{args.q_file}:{chunk[index][0]}" + message[message.index("]") + 1 :]
-                    raise BadInput(message, field="q-file") from None
-                bar.advance(len(chunk))
+        return _check_q_file(args, backend, body)
     for data in results:
         if args.json:
             print(json.dumps(data))
@@ -353,6 +388,7 @@ def cmd_render(args, backend: Backend) -> int:
 
         q = joint_vector(cell, parse_state_text(args.q, "--q"), "--q", "deg" if args.deg else "rad")
     info = viz.render_pose(cell, q, args.output, views=tuple(args.views.split(",")))
+    outcome.note(not info.colliding)
     print(f"{info.path}: " + ("; ".join(f"{a} - {b} {d * 1000:.1f} mm" for a, b, d in info.highlighted) or "no pairs"))
     return EXIT_VALID if not info.colliding else EXIT_INVALID
 
@@ -521,9 +557,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     backend = None
+    outcome.reset()
     try:
         backend = Backend(args)
-        return args.func(args, backend)
+        code = args.func(args, backend)
+        sys.stdout.flush()  # a closed pipe shows here at the latest, not at interpreter exit
+        return code
     except KeyboardInterrupt:
         return 130
     except BadInput as exc:
@@ -532,8 +571,11 @@ def main(argv: list[str] | None = None) -> int:
     except ServiceFailure as exc:
         print(f"beatguard: service error: {exc}", file=sys.stderr)
         return EXIT_INTERNAL
-    except BrokenPipeError:
-        return EXIT_VALID
+    except BrokenPipeError:  # output cut off: never 0 (see the module docstring)
+        # Python's advice: point stdout at devnull so that the exit's flush cannot fail again.
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_INVALID if outcome.any_invalid() else outcome.EXIT_CUT_OFF
     except Exception as exc:  # fail closed: never exit 0 or 1 on an unexpected failure
         print(f"beatguard: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_INTERNAL

@@ -52,12 +52,20 @@ def joint_vector(cell: Cell, value, field: str, units: str) -> np.ndarray:
 
 
 def joint_matrix(cell: Cell, value, field: str, units: str, *, min_rows: int = 1) -> np.ndarray:
-    """Many states (K, n) from a JSON list of lists."""
+    """Many states (K, n) from a JSON list of lists; a bad row is a BadInput with `index` = its position."""
     if not isinstance(value, (list, tuple)):
         raise BadInput(f"{field}: expected a list of states, got {type(value).__name__}", field=field)
     if not min_rows <= len(value) <= MAX_STATES:
         raise BadInput(f"{field}: expected {min_rows} to {MAX_STATES} states, got {len(value)}", field=field)
-    return np.array([joint_vector(cell, row, f"{field}[{k}]", units) for k, row in enumerate(value)])
+    rows = []
+    for k, row in enumerate(value):
+        where = f"{field}[{k}]"
+        try:
+            rows.append(joint_vector(cell, row, where, units))
+        except BadInput as exc:
+            detail = str(exc).removeprefix(where).removeprefix(": ")
+            raise BadInput(str(exc), field=exc.field, index=k, detail=detail) from None
+    return np.array(rows)
 
 
 def cell_for_request(cell: Cell, data: dict, units: str) -> Cell:

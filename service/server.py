@@ -34,8 +34,8 @@ from dataclasses import dataclass, field
 
 import zenoh
 from beatguard import BadInput, Cell, load_cell
-from beatguard.planning import warm_up
 
+from .defaults import DEFAULT_LISTEN
 from .handlers import OPS, handle
 
 log = logging.getLogger("beatguard.service")
@@ -43,7 +43,6 @@ log = logging.getLogger("beatguard.service")
 JSON = "application/json"
 MAX_PAYLOAD = 4 * 1024 * 1024  # bytes of one request; larger ones get `too_large`
 PLAN_GRACE = 5.0  # s beyond a plan's time limit before the client gets `timeout`
-DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
 @dataclass
@@ -104,6 +103,8 @@ class Server:
         return f"beatguard/instance/{self.config.instance_id}"
 
     def start(self) -> None:
+        from beatguard.planning import warm_up  # here, not at import: a client does not load OMPL and ruckig
+
         c = self.config
         for cell in self.cells.values():
             warm_up(cell)  # compile/load the kernels before the first request can arrive
