@@ -156,7 +156,8 @@ def _check_q_file(args, backend: Backend, body: dict) -> int:
                     outcome.note(report.all_valid)  # before printing: the status of a cut-off output
                     valid = valid and report.all_valid
                     if args.json:
-                        sys.stdout.write("\n".join(reporter.json_lines(report)) + "\n")
+                        sys.stdout.flush()
+                        sys.stdout.buffer.write(reporter.json_bytes(report))
                     else:
                         for data in reporter.dicts(report):
                             _print_verdict(data, False)

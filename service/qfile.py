@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from beatguard import BadInput, Cell, CheckStatus, Relation
+from beatguard import batch_kernels as bk
 from beatguard.batch_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines, report_batch_kernel
 
 from .statetext import parse_state_line
@@ -62,7 +63,7 @@ class StateFile:
     def validate(self) -> int:
         """Parse every line (BadInput for the first bad one); the number of states."""
         self.count = 0
-        for _, states in self._parsed(self._file, self._spool):
+        for _, states in self._parsed(self._file, self._spool, convert=False):
             self.count += len(states)
         if not self.count:
             raise BadInput(f"--q-file: {self.path} holds no states", field="q-file")
@@ -74,23 +75,25 @@ class StateFile:
         source.seek(0)
         yield from self._parsed(source, None)
 
-    def _parsed(self, source, copy) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    def _parsed(self, source, copy, convert: bool = True) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         first = 1
         try:
             for block in _line_blocks(source, copy):
-                lines, states, n_lines = self._parse(block, first)
+                lines, states, n_lines = self._parse(block, first, convert)
                 first += n_lines
                 yield lines, states
         except OSError as exc:
             raise BadInput(f"--q-file: cannot read {self.path}: {exc.strerror}", field="q-file") from None
 
-    def _parse(self, block: bytes, first: int) -> tuple[np.ndarray, np.ndarray, int]:
+    def _parse(self, block: bytes, first: int, convert: bool) -> tuple[np.ndarray, np.ndarray, int]:
+        """Line numbers, states and the number of lines of a block (without `convert`, the states'
+        values are not computed, except for the lines Python reads)."""
         buf = np.frombuffer(block, dtype=np.uint8)
         starts = np.concatenate(([0], np.flatnonzero(buf == 10) + 1)).astype(np.int64)
         n_lines = len(starts) - 1
         values = np.empty((n_lines, len(self.joint_names)))
         kind = np.empty(n_lines, dtype=np.int8)
-        parse_state_lines(buf, starts, values, kind)
+        parse_state_lines(buf, starts, values, kind, convert)
         for k in np.flatnonzero(kind == LINE_OTHER).tolist():  # errors, and forms left to Python's float
             line = block[starts[k] : starts[k + 1] - 1].decode("utf-8", errors="replace")
             text = line.split("#", 1)[0]
@@ -101,6 +104,9 @@ class StateFile:
             kind[k] = LINE_OK
         ok = kind == LINE_OK
         return first + np.flatnonzero(ok), values[ok], n_lines
+
+
+_RELATION_LABELS = tuple(r.label for r in Relation)
 
 
 def _line_blocks(source, copy) -> Iterator[bytes]:
@@ -153,25 +159,47 @@ class BatchReporter:
         a = cell.arrays
         self.n_pairs = a.pairs.shape[0]
         self.batch = max(256, HIT_ENTRIES // max(self.n_pairs, 1))
-        d = json.dumps
-        self._head = {int(s): f'{{"cell": {d(cell.id)}, "valid": {d(s == CheckStatus.VALID)}, "status": {d(s.label)}, '
-                      f'"min_distance": ' for s in CheckStatus}  # fmt: skip
-        self._mid = f', "margin": {d(cell.margin)}, "closest": '
-        self._pair_head = [f'{{"a": {d(x)}, "b": {d(y)}, "distance": ' for x, y in cell.pair_names]
-        self._relation_tail = [f', "relation": {d(r.label)}}}' for r in Relation]
         self._pairs_checked = len(cell.pair_names)
+        self._joint_names = cell.joint_names
+        self._out = self._text = None  # arrays reused from batch to batch
+        d = json.dumps
+        heads = [f'{{"cell": {d(cell.id)}, "valid": {d(s == CheckStatus.VALID)}, "status": {d(s.label)}, "min_distance": '
+                 for s in sorted(CheckStatus)]  # fmt: skip
+        fixed = heads + [  # in F_* order; F_TAIL is set per batch
+            f', "margin": {d(cell.margin)}, "closest": ',
+            "null",
+            ', "collisions": [',
+            '], "joint_limit_violations": ',
+            "[]",
+            "",
+            ", ",
+        ]
+        pair_heads = [f'{{"a": {d(x)}, "b": {d(y)}, "distance": ' for x, y in cell.pair_names]
+        relation_tails = [f', "relation": {d(r.label)}}}' for r in Relation]
+        self._fragments = [f.encode() for f in fixed + pair_heads + relation_tails]
+        longest_pair = max(map(len, pair_heads + [""])) + max(map(len, relation_tails))
+        self._line_bound = sum(map(len, self._fragments[: bk.F_PAIR])) + longest_pair + 2 * 25 + 100  # bytes
+        self._hit_bound = longest_pair + 25 + 2
 
     def reports(self, states: np.ndarray) -> Iterator[BatchReport]:
-        """Reports of `states` (K, n), in batches of at most `self.batch` states."""
+        """Reports of `states` (K, n), in batches of at most `self.batch` states. Each report's
+        arrays are reused by the next one: use a report before asking for the next."""
         for first in range(0, len(states), self.batch):
             yield self._report(np.ascontiguousarray(states[first : first + self.batch]))
 
+    def _arrays(self, n: int) -> dict:
+        """The kernel's output arrays for n <= self.batch states (allocated once: no page faults per batch)."""
+        if self._out is None:
+            b, p = self.batch, self.n_pairs
+            self._out = dict(status=np.empty(b, dtype=np.int8), distance=np.empty(b), pair=np.empty(b, dtype=np.int64),
+                             relation=np.empty(b, dtype=np.int64), n_limit=np.empty(b, dtype=np.int64),
+                             n_hits=np.empty(b, dtype=np.int64), hits=np.empty((b, p), dtype=np.int64),
+                             hit_relation=np.empty((b, p), dtype=np.int64), hit_distance=np.empty((b, p)))  # fmt: skip
+        return {key: value[:n] for key, value in self._out.items()}
+
     def _report(self, q: np.ndarray) -> BatchReport:
-        a, n, p = self.cell.arrays, len(q), self.n_pairs
-        out = dict(status=np.empty(n, dtype=np.int8), distance=np.empty(n), pair=np.empty(n, dtype=np.int64),
-                   relation=np.empty(n, dtype=np.int64), n_limit=np.empty(n, dtype=np.int64),
-                   n_hits=np.empty(n, dtype=np.int64), hits=np.empty((n, p), dtype=np.int64),
-                   hit_relation=np.empty((n, p), dtype=np.int64), hit_distance=np.empty((n, p)))  # fmt: skip
+        a, n = self.cell.arrays, len(q)
+        out = self._arrays(n)
         start = time.perf_counter()
         report_batch_kernel(q, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, self.cell.margin,
                             *out.values())  # fmt: skip
@@ -180,41 +208,76 @@ class BatchReporter:
             raise RuntimeError("non-finite state in a checked batch")
         return BatchReport(states=q, elapsed_us=elapsed, **out)
 
-    def _hit_texts(self, r: BatchReport) -> list[str]:
-        """Every state's collisions as JSON objects, state after state."""
-        mask = np.arange(self.n_pairs) < r.n_hits[:, None]
-        heads, tails = self._pair_head, self._relation_tail
-        return [heads[k] + repr(d) + tails[rel] for k, d, rel in
-                zip(r.hits[mask].tolist(), r.hit_distance[mask].tolist(), r.hit_relation[mask].tolist())]  # fmt: skip
-
-    def _limits_json(self, q: np.ndarray) -> str:
+    def _limits(self, q: np.ndarray) -> list[dict]:
         lower, upper = self.cell.arrays.joint_f[:, 5], self.cell.arrays.joint_f[:, 6]
-        items = [{"joint": self.cell.joint_names[k], "value": float(q[k]), "range": [float(lower[k]), float(upper[k])]}
-                 for k in range(len(q)) if not lower[k] <= q[k] <= upper[k]]  # fmt: skip
-        return json.dumps(items)
+        return [{"joint": self._joint_names[k], "value": float(q[k]), "range": [float(lower[k]), float(upper[k])]}
+                for k in range(len(q)) if not lower[k] <= q[k] <= upper[k]]  # fmt: skip
 
-    def json_lines(self, r: BatchReport) -> list[str]:
-        """One JSON object per state, as `beatguard check --json` prints it."""
-        hits = self._hit_texts(r)
-        head, mid, pair_head, relation_tail = self._head, self._mid, self._pair_head, self._relation_tail
-        tail = f', "pairs_checked": {self._pairs_checked}, "elapsed_us": {round(r.elapsed_us, 3)!r}}}'
-        out = []
-        at = 0
-        for k, (s, d, p, rel, n_limit, n_hits) in enumerate(zip(r.status.tolist(), r.distance.tolist(), r.pair.tolist(),
-                                                                r.relation.tolist(), r.n_limit.tolist(),
-                                                                r.n_hits.tolist())):  # fmt: skip
-            dist = repr(d) if math.isfinite(d) else "null"
-            closest = pair_head[p] + dist + relation_tail[rel] if p >= 0 else "null"
-            collisions = ", ".join(hits[at : at + n_hits]) if n_hits else ""
-            at += n_hits
-            limits = self._limits_json(r.states[k]) if n_limit else "[]"
-            out.append(f'{head[s]}{dist}{mid}{closest}, "collisions": [{collisions}], "joint_limit_violations": {limits}'
-                       f"{tail}")  # fmt: skip
-        return out
+    def state_dict(self, r: BatchReport, k: int) -> dict:
+        """State k's object, as `schema.verdict_json` makes it (elapsed_us: the batch's share)."""
+        names, relations = self.cell.pair_names, _RELATION_LABELS
+
+        def pair(p: int, d: float, rel: int) -> dict:
+            return {"a": names[p][0], "b": names[p][1], "distance": d if math.isfinite(d) else None,
+                    "relation": relations[rel]}  # fmt: skip
+
+        d, p, n_hits = float(r.distance[k]), int(r.pair[k]), int(r.n_hits[k])
+        status = CheckStatus(int(r.status[k]))
+        return {
+            "cell": self.cell.id,
+            "valid": status == CheckStatus.VALID,
+            "status": status.label,
+            "min_distance": d if math.isfinite(d) else None,
+            "margin": self.cell.margin,
+            "closest": pair(p, d, int(r.relation[k])) if p >= 0 else None,
+            "collisions": [
+                pair(h, dist, rel)
+                for h, dist, rel in zip(
+                    r.hits[k, :n_hits].tolist(), r.hit_distance[k, :n_hits].tolist(), r.hit_relation[k, :n_hits].tolist()
+                )
+            ],  # fmt: skip
+            "joint_limit_violations": self._limits(r.states[k]) if r.n_limit[k] else [],
+            "pairs_checked": self._pairs_checked,
+            "elapsed_us": round(r.elapsed_us, 3),
+        }
+
+    def json_bytes(self, r: BatchReport) -> bytes:
+        """Every state's `json.dumps(state_dict)` line, each ending with '\\n', written by
+        `batch_kernels.report_json_kernel` (a line with a number it leaves to Python's repr: here)."""
+        n = len(r.states)
+        frags = list(self._fragments)
+        frags[bk.F_TAIL] = f', "pairs_checked": {self._pairs_checked}, "elapsed_us": {round(r.elapsed_us, 3)!r}}}\n'.encode()
+        frag_at = np.zeros(len(frags) + 1, dtype=np.int64)
+        frag_at[1:] = np.cumsum([len(f) for f in frags])
+        limited = np.flatnonzero(r.n_limit).tolist()
+        limit_len = np.zeros(n, dtype=np.int64)
+        limit_text = [json.dumps(self._limits(r.states[k])).encode() for k in limited]
+        limit_len[limited] = [len(t) for t in limit_text]
+        limits_at = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(limit_len, out=limits_at[1:])
+        slot_at = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(self._line_bound + self._hit_bound * r.n_hits + limit_len, out=slot_at[1:])
+        if self._text is None or len(self._text) < slot_at[-1]:
+            self._text = np.empty(max(slot_at[-1], 2 * (self._text.size if self._text is not None else 0)), dtype=np.uint8)
+        out = self._text
+        line_at = np.empty(n + 1, dtype=np.int64)
+        left = bk.report_json_kernel(r.status, r.distance, r.pair, r.relation, r.n_hits, r.hits, r.hit_relation,
+                                     r.hit_distance, np.frombuffer(b"".join(frags), dtype=np.uint8), frag_at,
+                                     self.n_pairs, np.frombuffer(b"".join(limit_text) or b" ", dtype=np.uint8),
+                                     limits_at, slot_at, out, line_at)  # fmt: skip
+        if not left:
+            return out[: line_at[-1]].tobytes()
+        empty = np.flatnonzero(line_at[1:] == line_at[:-1]).tolist()
+        parts, at = [], 0
+        for k in empty:
+            parts += [out[at : line_at[k]].tobytes(), json.dumps(self.state_dict(r, k)).encode(), b"\n"]
+            at = line_at[k + 1]
+        parts.append(out[at : line_at[-1]].tobytes())
+        return b"".join(parts)
 
     def dicts(self, r: BatchReport) -> list[dict]:
-        """The same objects decoded (for the text output)."""
-        return [json.loads(line) for line in self.json_lines(r)]
+        """Every state's object (for the text output)."""
+        return [self.state_dict(r, k) for k in range(len(r.states))]
 
 
 __all__ = ["BLOCK_BYTES", "BatchReport", "BatchReporter", "StateFile"]

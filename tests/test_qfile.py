@@ -129,3 +129,42 @@ def test_memory_stays_bounded(tmp_path):
     code, peak_kb = map(int, proc.stdout.split())
     assert code == 1
     assert peak_kb < 300_000, f"peak RSS {peak_kb} KB"
+
+
+def test_kernel_json_is_json_dumps_of_the_state_objects():
+    """The compiled lines equal the Python objects' json.dumps (the path of a line with a number
+    that the compiled repr leaves to Python), and their floats are Python's repr."""
+    cell = load_cell("dual-ur5")
+    reporter = qfile.BatchReporter(cell)
+    states = _mixed_states(cell, 3000, np.random.default_rng(9))
+    for report in reporter.reports(states):
+        lines = reporter.json_bytes(report).decode().splitlines()
+        assert lines == [json.dumps(reporter.state_dict(report, k)) for k in range(len(report.states))]
+
+
+def test_compiled_repr_is_python_repr():
+    from beatguard.batch_kernels import write_repr
+    from numba import njit
+
+    @njit
+    def write_all(xs, out, at):
+        pos = 0
+        for k in range(xs.shape[0]):
+            end = write_repr(xs[k], out, pos)
+            at[k + 1] = pos if end < 0 else end
+            pos = max(pos, end)
+
+    rng = np.random.default_rng(2)
+    wide = 10 ** rng.uniform(-8, 17, 100_000) * rng.choice([-1, 1], 100_000)
+    short = [round(v, 3) for v in rng.uniform(-5, 5, 10_000).tolist()]
+    xs = np.concatenate([rng.uniform(-0.05, 0.05, 100_000), wide, short, [0.0, -0.0, 1e-4, 1e-5, 0.1, 1e15, 0.5, 5e-7]])
+    out = np.empty(len(xs) * 25, dtype=np.uint8)
+    at = np.zeros(len(xs) + 1, dtype=np.int64)
+    write_all(xs, out, at)
+    text = out.tobytes()
+    written = 0
+    for k, x in enumerate(xs.tolist()):
+        if at[k + 1] > at[k]:
+            assert text[at[k] : at[k + 1]].decode() == repr(x)
+            written += 1
+    assert written > 0.9 * len(xs)  # left to Python: |x| outside [1e-6, 2**52), powers of two, ties

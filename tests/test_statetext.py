@@ -97,20 +97,20 @@ def test_explain_q_file_goes_through_per_state_requests(capsys, tmp_path):
     assert all("pairs" in json.loads(line) for line in out.splitlines())
 
 
-def _kernel_parse(text: str, n: int):
+def _kernel_parse(text: str, n: int, convert: bool = True):
     data = text.encode()
     buf = np.frombuffer(data, dtype=np.uint8)
     starts = np.concatenate(([0], np.flatnonzero(buf == 10) + 1)).astype(np.int64)
     values = np.zeros((len(starts) - 1, n))
     kind = np.zeros(len(starts) - 1, dtype=np.int8)
-    parse_state_lines(buf, starts, values, kind)
+    parse_state_lines(buf, starts, values, kind, convert)
     return kind, values
 
 
 def test_parse_kernel_accepts_only_plain_numbers_and_matches_float():
     rng = np.random.default_rng(7)
-    x = np.concatenate([rng.uniform(-7, 7, 3000), rng.normal(0, 1e-9, 300), 10.0 ** rng.uniform(-300, 300, 300)])
-    tokens = [repr(v) for v in x.tolist()] + ["1e-320", "2.4703282292062328e-324", "1.7976931348623157e308", "+1.5",
+    x = np.concatenate([rng.uniform(-7, 7, 3000), rng.normal(0, 1e-9, 300), 10.0 ** rng.uniform(-320, 290, 300)])
+    tokens = [repr(v) for v in x.tolist()] + ["1e-320", "2.4703282292062328e-324", "1.7976931348623157e299", "+1.5",
                                                ".5", "5.", "-0.0", "1E5", "0.1000000000000000055511151231257827"]  # fmt: skip
     tokens += ["9" * 40, "0." + "3" * 60, "1e+0007"]
     rows = [tokens[k : k + 3] for k in range(0, len(tokens) - 2, 3)]
@@ -119,10 +119,26 @@ def test_parse_kernel_accepts_only_plain_numbers_and_matches_float():
     assert (kind == LINE_OK).all()
     expected = np.array([[float(t) for t in r] for r in rows])
     assert np.array_equal(values.view(np.int64), expected.view(np.int64))  # bit for bit as Python's float
-    odd = ["1,,2,3", ",1,2,3", "1,2,3,", "1 2", "1 2 3 4", "1_0 2 3", "nan 1 2", "1e999 1 2", "0x1p3 1 2", "1e 2 3",
-           "1\r2 3", "1\x0b2 3", "١ 2 3"]  # fmt: skip
+    odd = [
+        "1,,2,3",
+        ",1,2,3",
+        "1,2,3,",
+        "1 2",
+        "1 2 3 4",
+        "1_0 2 3",
+        "nan 1 2",
+        "1e999 1 2",
+        "0x1p3 1 2",
+        "1e 2 3",
+        "1\r2 3",
+        "1\x0b2 3",
+        "١ 2 3",
+        "1.7976931348623157e308 0 0",
+    ]  # fmt: skip (the last: perhaps too large)
     kind, _ = _kernel_parse("".join(line + "\n" for line in odd), 3)
     assert (kind == LINE_OTHER).all()
+    kind, _ = _kernel_parse("".join(line + "\n" for line in odd + ["1 2 3", "1e299 0 0", "0.001e301 0 0"]), 3, convert=False)
+    assert kind.tolist() == [LINE_OTHER] * len(odd) + [LINE_OK, LINE_OK, LINE_OTHER]  # classified alike without converting
     kind, values = _kernel_parse("\n  \t\n# only a comment\n1 2 3 # and a comment\r\n1,2\t,3#x\n", 3)
     assert kind.tolist() == [LINE_BLANK, LINE_BLANK, LINE_BLANK, LINE_OK, LINE_OK]
     assert values[3:].tolist() == [[1, 2, 3], [1, 2, 3]]
