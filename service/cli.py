@@ -586,14 +586,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> None:
-    """Console entry point. After OMPL was used, exit without interpreter finalization: its
-    bindings print reference-leak warnings at shutdown that are no concern of the user's."""
+    """Console entry point. Once main() has returned (its sessions closed, its files written),
+    exit without interpreter finalization: that would only cost time (~60 ms of tearing down
+    numba's compiled code) and, after OMPL was used, print its bindings' reference-leak warnings."""
     code = main()
-    if "ompl" in sys.modules:
+    with contextlib.suppress(OSError, ValueError):
         sys.stdout.flush()
+    with contextlib.suppress(OSError, ValueError):
         sys.stderr.flush()
-        os._exit(code)
-    sys.exit(code)
+    os._exit(code)
 
 
 if __name__ == "__main__":
