@@ -74,6 +74,7 @@ def report_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f
 
 
 _strtod = types.ExternalFunction("strtod", types.float64(types.voidptr, types.voidptr))
+_memmove = types.ExternalFunction("memmove", types.voidptr(types.voidptr, types.voidptr, types.intp))
 
 
 @intrinsic
@@ -423,10 +424,9 @@ F_PAIR = 10  # + pair index: '{"a": ..., "b": ..., "distance": '; then + n_pairs
 
 @njit(cache=True, nogil=True, inline="always")
 def _put(frag, frag_at, f, out, pos):
-    for j in range(frag_at[f], frag_at[f + 1]):
-        out[pos] = frag[j]
-        pos += 1
-    return pos
+    n = frag_at[f + 1] - frag_at[f]
+    _memmove(_address(out, pos), _address(frag, frag_at[f]), n)
+    return pos + n
 
 
 @njit(cache=True, nogil=True)
@@ -494,8 +494,8 @@ def report_json_kernel(status, distance, pair, relation, n_hits, hits, hit_relat
         if ends[k] < 0:
             left += 1
         else:
-            for j in range(slot_at[k], ends[k]):  # moves down: front to back
-                out[pos] = out[j]
-                pos += 1
+            size = ends[k] - slot_at[k]
+            _memmove(_address(out, pos), _address(out, slot_at[k]), size)
+            pos += size
         line_at[k + 1] = pos
     return left
