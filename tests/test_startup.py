@@ -66,3 +66,14 @@ def test_cut_off_output_of_valid_states_exits_141(files):
 def test_cut_off_explained_states_exits_141(files):
     code, err = _cut_off(["check", "dual-ur5", "--q-file", str(files[1]), "--json", "--explain"])
     assert code == 141 and err == ""
+
+
+def test_cut_off_approvals_exit_141(tmp_path):
+    """Several approved files whose output (~200 KB each) is cut off after the first 100 bytes."""
+    from conftest import DATA
+
+    path = tmp_path / "path.json"
+    path.write_text(json.dumps({"units": "deg", "path": [[90, 0, 0, -90, 0, 0], [60, 10, 0, -60, -10, 0]] * 2
+                                + [[90, 0, 0, -90, 0, 0]]}))  # fmt: skip
+    code, err = _cut_off(["approve", str(DATA / "planar_cell.toml"), str(path), str(path), str(path), "--json"])
+    assert code == 141 and err == ""
