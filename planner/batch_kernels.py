@@ -1,9 +1,11 @@
-"""Compiled batch paths (numba): full reports of many states, and state text to numbers.
+"""Compiled batch paths (numba): full reports of many states, state text to numbers, reports to JSON.
 
 `report_batch_kernel` gives, for each of many states, everything `detector.check` reports
 (MINIMUM mode, the same `kernels.report_kernel` per state), in parallel chunks with one
 workspace per chunk. `parse_state_lines` turns lines of state text into numbers in parallel;
-a line it does not accept outright is left to the caller's exact parser.
+a line it does not accept outright is left to the caller's exact parser. `report_json_kernel`
+writes the reports' JSON lines from text fragments, its floats by `write_repr` (Python's repr;
+a number it does not decide is left to the caller).
 
 numba's cache tracks this file only: after editing `kernels.py` or `geometry.py`, delete
 `planner/__pycache__/*.nb*` (as for `kernels.py` itself).
@@ -480,13 +482,17 @@ def report_json_kernel(status, distance, pair, relation, n_hits, hits, hit_relat
     state k's joint-limit list (empty: '[]'). State k is first written into its slot
     out[slot_at[k]:slot_at[k + 1]] (an upper bound of its length), then the lines are moved
     together: line k is out[line_at[k]:line_at[k + 1]]. A line with a number that `write_repr`
-    leaves to Python's repr is left empty (no line is empty otherwise). Returns their number.
+    leaves to Python's repr is left empty (no line is empty otherwise). Returns their number
+    (-1 if a line overran its slot).
     """
     n = status.shape[0]
     ends = np.empty(n, dtype=np.int64)
     for k in prange(n):
         ends[k] = _report_line(k, status, distance, pair, relation, n_hits, hits, hit_relation, hit_distance, frag,
                                frag_at, n_pairs, limits, limits_at, out, slot_at[k])  # fmt: skip
+    for k in range(n):
+        if ends[k] > slot_at[k + 1]:
+            return -1  # a slot was too small (never, by its bound): the caller fails
     pos = 0
     left = 0
     line_at[0] = 0

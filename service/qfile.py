@@ -42,12 +42,12 @@ class StateFile:
         self.count = 0  # states, known after validate()
         self._spool = None
         try:
-            self._file = open(path, "rb")  # noqa: SIM115 (closed by close())
+            self._file = open(path, "rb")  # closed by close()
             regular = stat.S_ISREG(os.fstat(self._file.fileno()).st_mode)
         except OSError as exc:
             raise BadInput(f"--q-file: cannot read {path}: {exc.strerror}", field="q-file") from None
         if not regular:
-            self._spool = tempfile.TemporaryFile()  # noqa: SIM115
+            self._spool = tempfile.TemporaryFile()
 
     def __enter__(self) -> StateFile:
         return self
@@ -230,12 +230,9 @@ class BatchReporter:
             "min_distance": d if math.isfinite(d) else None,
             "margin": self.cell.margin,
             "closest": pair(p, d, int(r.relation[k])) if p >= 0 else None,
-            "collisions": [
-                pair(h, dist, rel)
-                for h, dist, rel in zip(
-                    r.hits[k, :n_hits].tolist(), r.hit_distance[k, :n_hits].tolist(), r.hit_relation[k, :n_hits].tolist()
-                )
-            ],  # fmt: skip
+            "collisions": list(
+                map(pair, r.hits[k, :n_hits].tolist(), r.hit_distance[k, :n_hits].tolist(), r.hit_relation[k, :n_hits].tolist())
+            ),  # fmt: skip
             "joint_limit_violations": self._limits(r.states[k]) if r.n_limit[k] else [],
             "pairs_checked": self._pairs_checked,
             "elapsed_us": round(r.elapsed_us, 3),
@@ -265,6 +262,8 @@ class BatchReporter:
                                      r.hit_distance, np.frombuffer(b"".join(frags), dtype=np.uint8), frag_at,
                                      self.n_pairs, np.frombuffer(b"".join(limit_text) or b" ", dtype=np.uint8),
                                      limits_at, slot_at, out, line_at)  # fmt: skip
+        if left < 0:
+            raise RuntimeError("a JSON line overran its bound")
         if not left:
             return out[: line_at[-1]].tobytes()
         empty = np.flatnonzero(line_at[1:] == line_at[:-1]).tolist()
