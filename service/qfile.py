@@ -238,9 +238,10 @@ class BatchReporter:
             "elapsed_us": round(r.elapsed_us, 3),
         }
 
-    def json_bytes(self, r: BatchReport) -> bytes:
+    def json_bytes(self, r: BatchReport) -> bytes | memoryview:
         """Every state's `json.dumps(state_dict)` line, each ending with '\\n', written by
-        `batch_kernels.report_json_kernel` (a line with a number it leaves to Python's repr: here)."""
+        `batch_kernels.report_json_kernel` (a line with a number it leaves to Python's repr: here);
+        bytes-like, valid until the next call."""
         n = len(r.states)
         frags = list(self._fragments)
         frags[bk.F_TAIL] = f', "pairs_checked": {self._pairs_checked}, "elapsed_us": {round(r.elapsed_us, 3)!r}}}\n'.encode()
@@ -265,7 +266,7 @@ class BatchReporter:
         if left < 0:
             raise RuntimeError("a JSON line overran its bound")
         if not left:
-            return out[: line_at[-1]].tobytes()
+            return memoryview(out[: line_at[-1]])  # no copy: valid until the next call
         empty = np.flatnonzero(line_at[1:] == line_at[:-1]).tolist()
         parts, at = [], 0
         for k in empty:

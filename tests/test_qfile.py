@@ -138,7 +138,7 @@ def test_kernel_json_is_json_dumps_of_the_state_objects():
     reporter = qfile.BatchReporter(cell)
     states = _mixed_states(cell, 3000, np.random.default_rng(9))
     for report in reporter.reports(states):
-        lines = reporter.json_bytes(report).decode().splitlines()
+        lines = bytes(reporter.json_bytes(report)).decode().splitlines()
         assert lines == [json.dumps(reporter.state_dict(report, k)) for k in range(len(report.states))]
 
 
