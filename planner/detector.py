@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import kernel_cache, kernels
+from . import batch_kernels, kernel_cache, kernels
 from .errors import BadInput
 from .geometry import Relation, closest_points, relation
 from .layout import (
@@ -217,6 +217,7 @@ def _compile_all(cell: Cell, ws: Workspace) -> None:
         frame_poses(cell, q)
         world_shapes(cell, q, ws)
         closest_points(a.shape_i[0, SHAPE_KIND], ws.world[0], a.shape_i[0, SHAPE_KIND], ws.world[0], np.zeros(6))
+        batch_kernels.warm_up(cell)
     _all_compiled = True
 
 

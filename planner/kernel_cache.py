@@ -35,7 +35,7 @@ from numba.core import caching, config
 from numba.misc.appdirs import AppDirs
 
 PACKAGE_DIR = Path(__file__).resolve().parent
-COMPILE_SECONDS = "about 20 s"  # a first compile of every kernel on a 2-core machine: 16-23 s
+COMPILE_SECONDS = "about 25 s"  # a first compile of every kernel on a 2-core machine: 20-25 s
 
 _KERNEL_DECORATOR = re.compile(rb"^\s*@(?:numba\.)?(?:njit|jit|vectorize|guvectorize|cfunc|stencil)\b", re.M)
 

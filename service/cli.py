@@ -9,24 +9,30 @@ Exit status (the same list is in `beatguard --help` and README.md):
   `unavailable`, `internal`): never a verdict;
 - 4: no beatguard service answered at the `--remote` endpoint (nothing accepts connections
   there, or nothing there serves the cell): never a verdict;
-- 130: interrupted.
+- 130: interrupted;
+- 141: the output was cut off (a pipe its reader closed early, as `| head` does) and every
+  state computed so far was valid; with an invalid one the status is 1. Never 0: the run stops at once.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import sys
 from pathlib import Path
 
+import numpy as np
 from beatguard import BadInput, load_cell, load_robot, parse_loads
 from beatguard.progress import Progress
 from beatguard.service.schema import matrix_json
 
+from . import outcome
+from .defaults import DEFAULT_LISTEN
 from .handlers import MAX_EXPLAIN_STATES
-from .server import DEFAULT_LISTEN
+from .statetext import parse_state_text
 
 Q_FILE_CHUNK = 5000  # states per request when checking a file (one request each, in order)
 
@@ -37,22 +43,9 @@ EXIT_STATUS_HELP = """exit status:
   2  bad input: the message names the file and the field
   3  internal error, or a beatguard service that answered with an error (never a verdict)
   4  no beatguard service answered at the --remote endpoint (never a verdict)
-  130 interrupted"""
+  130 interrupted
+  141 output cut off (a pipe closed early) with every state computed so far valid (1 if one was not)"""
 EXPLAIN_CLOSEST = 10  # clear pairs listed by --explain after the collisions (--all-pairs: every pair)
-
-
-def parse_state_text(text: str, where: str) -> list[float]:
-    """Numbers separated by commas and/or spaces; BadInput naming `where` and the position."""
-    parts = [p for p in text.replace(",", " ").split()]
-    if not parts:
-        raise BadInput(f"{where}: no joint values given", field=where)
-    values = []
-    for k, part in enumerate(parts, start=1):
-        try:
-            values.append(float(part))
-        except ValueError:
-            raise BadInput(f"{where}: value {k} {part!r} is not a number", field=where) from None
-    return values
 
 
 class ServiceFailure(Exception):
@@ -101,6 +94,11 @@ class Backend:
         return cell_arg
 
     def request(self, cell_arg: str, op: str, body: dict) -> dict:
+        reply = self._request(cell_arg, op, body)
+        outcome.note_reply(op, reply)  # before anything is printed: the exit status of a cut-off output
+        return reply
+
+    def _request(self, cell_arg: str, op: str, body: dict) -> dict:
         if self.client is None:
             from .handlers import handle
 
@@ -250,19 +248,73 @@ def _print_verdict(data: dict, explain: bool, all_pairs: bool = False) -> None:
         _print_pairs(data, all_pairs)
 
 
-def _read_q_file(path: str) -> list[tuple[int, list[float]]]:
+def _read_q_file(args, backend: Backend):
+    """The --q-file, every line validated (`qfile.StateFile`), and the cell when checked here
+    (None when --remote: the service's `info` gives the joints for the validation)."""
+    from .qfile import StateFile
+    from .requests import cell_for_request
+
+    cell = None
+    if backend.client is None:
+        cell = cell_for_request(load_cell(args.cell), _base_request(args), "deg" if args.deg else "rad")
+        cell_id, joint_names = cell.id, cell.joint_names
+    else:
+        info = backend.request(args.cell, "info", {})
+        cell_id, joint_names = info["cell"], [j["name"] for j in info["joints"]]
+    states = StateFile(args.q_file, cell_id, joint_names)
     try:
-        lines = Path(path).read_text().splitlines()
-    except OSError as exc:
-        raise BadInput(f"--q-file: cannot read {path}: {exc.strerror}", field="q-file") from None
-    states = []
-    for lineno, line in enumerate(lines, start=1):
-        text = line.split("#", 1)[0].strip()
-        if text:
-            states.append((lineno, parse_state_text(text, f"{path}:{lineno}")))
-    if not states:
-        raise BadInput(f"--q-file: {path} holds no states", field="q-file")
-    return states
+        states.validate()
+    except BaseException:
+        states.close()
+        raise
+    return states, cell
+
+
+def _check_q_file(args, backend: Backend, body: dict) -> int:
+    """Every line is validated before any state is checked (a bad line: no verdict printed,
+    exit 2); then the file is checked block by block, each block's verdicts printed as it is
+    done. Locally without --explain in batches (`qfile.BatchReporter`); otherwise in requests
+    of Q_FILE_CHUNK states (MAX_EXPLAIN_STATES with --explain), one state at a time."""
+    states, cell = _read_q_file(args, backend)
+    valid = True
+    with states, Progress(states.count, "checking", enabled=not args.json) as bar:
+        if cell is not None and not args.explain:
+            from .qfile import BatchReporter
+
+            reporter = BatchReporter(cell)
+            for _, q in states.blocks():
+                if args.deg:
+                    q = np.where(cell.revolute_mask, np.radians(q), q)
+                for report in reporter.reports(q):
+                    outcome.note(report.all_valid)  # before printing: the status of a cut-off output
+                    valid = valid and report.all_valid
+                    if args.json:
+                        sys.stdout.flush()
+                        sys.stdout.buffer.write(reporter.json_bytes(report))
+                    else:
+                        for data in reporter.dicts(report):
+                            _print_verdict(data, False)
+                    bar.advance(len(report.states))
+            return EXIT_VALID if valid else EXIT_INVALID
+        size = MAX_EXPLAIN_STATES if args.explain else Q_FILE_CHUNK
+        for lines, q in states.blocks():
+            for first in range(0, len(q), size):
+                chunk = q[first : first + size]
+                try:
+                    results = backend.request(args.cell, "check", {**body, "states": chunk.tolist()})["results"]
+                except BadInput as exc:
+                    if exc.index is None:
+                        raise BadInput(f"{args.q_file}: lines {lines[first]}-{lines[first + len(chunk) - 1]}: {exc}",
+                                       field="q-file") from None  # fmt: skip
+                    raise BadInput(f"{args.q_file}:{lines[first + exc.index]}: {exc.detail}", field="q-file") from None
+                for data in results:
+                    valid = valid and data["valid"]
+                    if args.json:
+                        print(json.dumps(data))
+                    else:
+                        _print_verdict(data, args.explain)
+                bar.advance(len(chunk))
+    return EXIT_VALID if valid else EXIT_INVALID
 
 
 def cmd_check(args, backend: Backend) -> int:
@@ -277,22 +329,7 @@ def cmd_check(args, backend: Backend) -> int:
         body["pose"] = args.pose
         results = [backend.request(args.cell, "check", body)]
     else:
-        # Verdicts are printed only once every chunk is checked: a bad line stops the run before any is.
-        rows = _read_q_file(args.q_file)
-        results = []
-        with Progress(len(rows), "checking", enabled=not args.json) as bar:
-            size = MAX_EXPLAIN_STATES if args.explain else Q_FILE_CHUNK
-            for first in range(0, len(rows), size):
-                chunk = rows[first : first + size]
-                try:
-                    results += backend.request(args.cell, "check", {**body, "states": [v for _, v in chunk]})["results"]
-                except BadInput as exc:
-                    message = str(exc)
-                    if message.startswith("states["):  # name the file's line, not the list index
-                        index = int(message[7 : message.index("]")])
-                        message = f"{args.q_file}:{chunk[index][0]}" + message[message.index("]") + 1 :]
-                    raise BadInput(message, field="q-file") from None
-                bar.advance(len(chunk))
+        return _check_q_file(args, backend, body)
     for data in results:
         if args.json:
             print(json.dumps(data))
@@ -317,7 +354,7 @@ def cmd_demo(args, backend: Backend) -> int:
             print(f"{cell_id:<10} {name:<14} {data['status'].upper():<12} "
                   f"min {_fmt_m(data['min_distance']):>10}  {pair}, {len(data['collisions'])} pair(s) below "
                   f"{data['margin']} m, {data['elapsed_us']:.0f} us")  # fmt: skip
-    return EXIT_VALID
+    return EXIT_INVALID if outcome.any_invalid() else EXIT_VALID  # the paper's poses collide: 1
 
 
 def _print_plan_human(data: dict, cell_id: str) -> None:
@@ -508,6 +545,7 @@ def cmd_render(args, backend: Backend) -> int:
         info = viz.render_pose(cell, q, args.output, views=views)
     except OSError as exc:
         raise BadInput(f"--output: cannot write {args.output}: {exc.strerror}", field="output") from None
+    outcome.note(not info.colliding)
     print(f"{info.path}: " + ("; ".join(f"{a} - {b} {d * 1000:.1f} mm" for a, b, d in info.highlighted) or "no pairs"))
     return EXIT_VALID if not info.colliding else EXIT_INVALID
 
@@ -753,6 +791,7 @@ def join_negative_values(argv: list[str], value_options: dict[str, frozenset[str
 
 
 REMOTE_COMMANDS = (cmd_check, cmd_plan, cmd_approve, cmd_info)
+KERNEL_COMMANDS = (cmd_check, cmd_plan, cmd_approve, cmd_demo, cmd_render, cmd_bench)  # local: they run the kernels
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -760,9 +799,16 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(join_negative_values(argv, parser.value_options))
     backend = None
+    outcome.reset()
     try:
         backend = Backend(args)
-        return args.func(args, backend)
+        if backend.client is None and args.func in KERNEL_COMMANDS:
+            from beatguard.kernel_cache import announce_compile
+
+            announce_compile()  # once, on stderr, when the kernels are not cached yet
+        code = args.func(args, backend)
+        sys.stdout.flush()  # a closed pipe shows here at the latest, not at interpreter exit
+        return code
     except KeyboardInterrupt:
         return 130
     except BadInput as exc:
@@ -774,8 +820,11 @@ def main(argv: list[str] | None = None) -> int:
     except NoService as exc:
         print(f"beatguard: {exc}", file=sys.stderr)
         return EXIT_NO_SERVICE
-    except BrokenPipeError:
-        return EXIT_VALID
+    except BrokenPipeError:  # output cut off: never 0 (see the module docstring)
+        # Python's advice: point stdout at devnull so that the exit's flush cannot fail again.
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_INVALID if outcome.any_invalid() else outcome.EXIT_CUT_OFF
     except Exception as exc:  # fail closed: never exit 0 or 1 on an unexpected failure
         print(f"beatguard: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_INTERNAL
@@ -785,14 +834,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> None:
-    """Console entry point. After OMPL was used, exit without interpreter finalization: its
-    bindings print reference-leak warnings at shutdown that are no concern of the user's."""
+    """Console entry point. Once main() has returned (its sessions closed, its files written),
+    exit without interpreter finalization: that would only cost time (~60 ms of tearing down
+    numba's compiled code) and, after OMPL was used, print its bindings' reference-leak warnings."""
     code = main()
-    if "ompl" in sys.modules:
+    with contextlib.suppress(OSError, ValueError):
         sys.stdout.flush()
+    with contextlib.suppress(OSError, ValueError):
         sys.stderr.flush()
-        os._exit(code)
-    sys.exit(code)
+    os._exit(code)
 
 
 if __name__ == "__main__":

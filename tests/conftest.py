@@ -10,3 +10,12 @@ def planar_cell():
     from beatguard import load_cell
 
     return load_cell(DATA / "planar_cell.toml")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels():
+    """Compile (or load) every kernel before the first test: a fresh checkout's first command
+    would otherwise print the one-time compile notice into the output a test reads."""
+    from beatguard import Workspace, load_cell
+
+    Workspace(load_cell("dual-ur5"))

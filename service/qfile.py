@@ -1,0 +1,283 @@
+"""A file of states (`beatguard check --q-file`): read in blocks, checked in batches.
+
+`StateFile` reads the file twice, block by block, so that memory stays bounded whatever the
+file's size: `validate()` parses every line first (a bad line is BadInput naming the line and
+the column, before any state is checked or printed), then `blocks()` parses it again for
+checking. A file that cannot be read twice (a pipe) is copied to a temporary file by the
+first pass. Lines end at '\\n'; '#' starts a comment; blank lines are skipped; each state
+line follows `statetext` (exactly one finite number per joint).
+
+`BatchReporter` checks the states of a block with `batch_kernels.report_batch_kernel` and
+writes each state's JSON exactly as `schema.verdict_json` + `json.dumps` do, except
+`elapsed_us`: there it is the kernel's wall time for the batch divided by its number of states.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import stat
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from beatguard import BadInput, Cell, CheckStatus, Relation
+from beatguard import batch_kernels as bk
+from beatguard.batch_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines, report_batch_kernel
+
+from .statetext import parse_state_line
+
+BLOCK_BYTES = 1 << 20  # bytes of the file parsed at once
+HIT_ENTRIES = 1_000_000  # states x pairs of one batch's hit arrays (the batch size follows; 24 MB)
+
+
+class StateFile:
+    """The states of a file for a cell with `joint_names` (`cell_id` names it in messages)."""
+
+    def __init__(self, path: str, cell_id: str, joint_names) -> None:
+        self.path, self.cell_id, self.joint_names = path, cell_id, tuple(joint_names)
+        self.count = 0  # states, known after validate()
+        self._spool = None
+        try:
+            self._file = open(path, "rb")  # closed by close()
+            regular = stat.S_ISREG(os.fstat(self._file.fileno()).st_mode)
+        except OSError as exc:
+            raise BadInput(f"--q-file: cannot read {path}: {exc.strerror}", field="q-file") from None
+        if not regular:
+            self._spool = tempfile.TemporaryFile()
+
+    def __enter__(self) -> StateFile:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._file.close()
+        if self._spool is not None:
+            self._spool.close()
+
+    def validate(self) -> int:
+        """Parse every line (BadInput for the first bad one); the number of states."""
+        self.count = 0
+        for _, states in self._parsed(self._file, self._spool, convert=False):
+            self.count += len(states)
+        if not self.count:
+            raise BadInput(f"--q-file: {self.path} holds no states", field="q-file")
+        return self.count
+
+    def blocks(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """(line numbers (K,), states (K, n)) per block, in file order (after validate())."""
+        source = self._spool if self._spool is not None else self._file
+        source.seek(0)
+        yield from self._parsed(source, None)
+
+    def _parsed(self, source, copy, convert: bool = True) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        first = 1
+        try:
+            for block in _line_blocks(source, copy):
+                lines, states, n_lines = self._parse(block, first, convert)
+                first += n_lines
+                yield lines, states
+        except OSError as exc:
+            raise BadInput(f"--q-file: cannot read {self.path}: {exc.strerror}", field="q-file") from None
+
+    def _parse(self, block: bytes, first: int, convert: bool) -> tuple[np.ndarray, np.ndarray, int]:
+        """Line numbers, states and the number of lines of a block (without `convert`, the states'
+        values are not computed, except for the lines Python reads)."""
+        buf = np.frombuffer(block, dtype=np.uint8)
+        starts = np.concatenate(([0], np.flatnonzero(buf == 10) + 1)).astype(np.int64)
+        n_lines = len(starts) - 1
+        values = np.empty((n_lines, len(self.joint_names)))
+        kind = np.empty(n_lines, dtype=np.int8)
+        parse_state_lines(buf, starts, values, kind, convert)
+        for k in np.flatnonzero(kind == LINE_OTHER).tolist():  # errors, and forms left to Python's float
+            line = block[starts[k] : starts[k + 1] - 1].decode("utf-8", errors="replace")
+            text = line.split("#", 1)[0]
+            if not text.strip():
+                kind[k] = LINE_BLANK
+                continue
+            values[k] = parse_state_line(text, f"{self.path}:{first + k}", self.cell_id, self.joint_names)
+            kind[k] = LINE_OK
+        ok = kind == LINE_OK
+        return first + np.flatnonzero(ok), values[ok], n_lines
+
+
+_RELATION_LABELS = tuple(r.label for r in Relation)
+
+
+def _line_blocks(source, copy) -> Iterator[bytes]:
+    """Blocks of whole lines, each ending with '\\n' (one is added at the end when missing);
+    every block read is also written to `copy` when given."""
+    rest = b""
+    while True:
+        data = source.read(BLOCK_BYTES)
+        if copy is not None and data:
+            copy.write(data)
+        if not data:
+            if rest:
+                yield rest + b"\n"
+            return
+        data = rest + data
+        cut = data.rfind(b"\n") + 1
+        if cut == 0:
+            rest = data  # one line longer than a block so far
+            continue
+        rest = data[cut:]
+        yield data[:cut]
+
+
+@dataclass(frozen=True, slots=True)
+class BatchReport:
+    """What `report_batch_kernel` found for `states` (see its docstring); `elapsed_us` per state."""
+
+    states: np.ndarray
+    status: np.ndarray
+    distance: np.ndarray
+    pair: np.ndarray
+    relation: np.ndarray
+    n_limit: np.ndarray
+    n_hits: np.ndarray
+    hits: np.ndarray
+    hit_relation: np.ndarray
+    hit_distance: np.ndarray
+    elapsed_us: float
+
+    @property
+    def all_valid(self) -> bool:
+        return not self.status.any()
+
+
+class BatchReporter:
+    """Full reports of many states of `cell` (rad / m, finite), and their JSON lines."""
+
+    def __init__(self, cell: Cell) -> None:
+        self.cell = cell
+        a = cell.arrays
+        self.n_pairs = a.pairs.shape[0]
+        self.batch = max(256, HIT_ENTRIES // max(self.n_pairs, 1))
+        self._pairs_checked = len(cell.pair_names)
+        self._joint_names = cell.joint_names
+        self._out = self._text = None  # arrays reused from batch to batch
+        d = json.dumps
+        heads = [f'{{"cell": {d(cell.id)}, "valid": {d(s == CheckStatus.VALID)}, "status": {d(s.label)}, "min_distance": '
+                 for s in sorted(CheckStatus)]  # fmt: skip
+        fixed = heads + [  # in F_* order; F_TAIL is set per batch
+            f', "margin": {d(cell.margin)}, "closest": ',
+            "null",
+            ', "collisions": [',
+            '], "joint_limit_violations": ',
+            "[]",
+            "",
+            ", ",
+        ]
+        pair_heads = [f'{{"a": {d(x)}, "b": {d(y)}, "distance": ' for x, y in cell.pair_names]
+        relation_tails = [f', "relation": {d(r.label)}}}' for r in Relation]
+        self._fragments = [f.encode() for f in fixed + pair_heads + relation_tails]
+        longest_pair = max(map(len, pair_heads + [""])) + max(map(len, relation_tails))
+        self._line_bound = sum(map(len, self._fragments[: bk.F_PAIR])) + longest_pair + 2 * 25 + 100  # bytes
+        self._hit_bound = longest_pair + 25 + 2
+
+    def reports(self, states: np.ndarray) -> Iterator[BatchReport]:
+        """Reports of `states` (K, n), in batches of at most `self.batch` states. Each report's
+        arrays are reused by the next one: use a report before asking for the next."""
+        for first in range(0, len(states), self.batch):
+            yield self._report(np.ascontiguousarray(states[first : first + self.batch]))
+
+    def _arrays(self, n: int) -> dict:
+        """The kernel's output arrays for n <= self.batch states (allocated once: no page faults per batch)."""
+        if self._out is None:
+            b, p = self.batch, self.n_pairs
+            self._out = dict(status=np.empty(b, dtype=np.int8), distance=np.empty(b), pair=np.empty(b, dtype=np.int64),
+                             relation=np.empty(b, dtype=np.int64), n_limit=np.empty(b, dtype=np.int64),
+                             n_hits=np.empty(b, dtype=np.int64), hits=np.empty((b, p), dtype=np.int64),
+                             hit_relation=np.empty((b, p), dtype=np.int64), hit_distance=np.empty((b, p)))  # fmt: skip
+        return {key: value[:n] for key, value in self._out.items()}
+
+    def _report(self, q: np.ndarray) -> BatchReport:
+        a, n = self.cell.arrays, len(q)
+        out = self._arrays(n)
+        start = time.perf_counter()
+        report_batch_kernel(q, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, self.cell.margin,
+                            *out.values())  # fmt: skip
+        elapsed = (time.perf_counter() - start) * 1e6 / n
+        if (out["n_limit"] < 0).any():  # a non-finite value got past the parser: never a verdict
+            raise RuntimeError("non-finite state in a checked batch")
+        return BatchReport(states=q, elapsed_us=elapsed, **out)
+
+    def _limits(self, q: np.ndarray) -> list[dict]:
+        lower, upper = self.cell.arrays.joint_f[:, 5], self.cell.arrays.joint_f[:, 6]
+        return [{"joint": self._joint_names[k], "value": float(q[k]), "range": [float(lower[k]), float(upper[k])]}
+                for k in range(len(q)) if not lower[k] <= q[k] <= upper[k]]  # fmt: skip
+
+    def state_dict(self, r: BatchReport, k: int) -> dict:
+        """State k's object, as `schema.verdict_json` makes it (elapsed_us: the batch's share)."""
+        names, relations = self.cell.pair_names, _RELATION_LABELS
+
+        def pair(p: int, d: float, rel: int) -> dict:
+            return {"a": names[p][0], "b": names[p][1], "distance": d if math.isfinite(d) else None,
+                    "relation": relations[rel]}  # fmt: skip
+
+        d, p, n_hits = float(r.distance[k]), int(r.pair[k]), int(r.n_hits[k])
+        status = CheckStatus(int(r.status[k]))
+        return {
+            "cell": self.cell.id,
+            "valid": status == CheckStatus.VALID,
+            "status": status.label,
+            "min_distance": d if math.isfinite(d) else None,
+            "margin": self.cell.margin,
+            "closest": pair(p, d, int(r.relation[k])) if p >= 0 else None,
+            "collisions": list(
+                map(pair, r.hits[k, :n_hits].tolist(), r.hit_distance[k, :n_hits].tolist(), r.hit_relation[k, :n_hits].tolist())
+            ),  # fmt: skip
+            "joint_limit_violations": self._limits(r.states[k]) if r.n_limit[k] else [],
+            "pairs_checked": self._pairs_checked,
+            "elapsed_us": round(r.elapsed_us, 3),
+        }
+
+    def json_bytes(self, r: BatchReport) -> bytes | memoryview:
+        """Every state's `json.dumps(state_dict)` line, each ending with '\\n', written by
+        `batch_kernels.report_json_kernel` (a line with a number it leaves to Python's repr: here);
+        bytes-like, valid until the next call."""
+        n = len(r.states)
+        frags = list(self._fragments)
+        frags[bk.F_TAIL] = f', "pairs_checked": {self._pairs_checked}, "elapsed_us": {round(r.elapsed_us, 3)!r}}}\n'.encode()
+        frag_at = np.zeros(len(frags) + 1, dtype=np.int64)
+        frag_at[1:] = np.cumsum([len(f) for f in frags])
+        limited = np.flatnonzero(r.n_limit).tolist()
+        limit_len = np.zeros(n, dtype=np.int64)
+        limit_text = [json.dumps(self._limits(r.states[k])).encode() for k in limited]
+        limit_len[limited] = [len(t) for t in limit_text]
+        limits_at = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(limit_len, out=limits_at[1:])
+        slot_at = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(self._line_bound + self._hit_bound * r.n_hits + limit_len, out=slot_at[1:])
+        if self._text is None or len(self._text) < slot_at[-1]:
+            self._text = np.empty(max(slot_at[-1], 2 * (self._text.size if self._text is not None else 0)), dtype=np.uint8)
+        out = self._text
+        line_at = np.empty(n + 1, dtype=np.int64)
+        left = bk.report_json_kernel(r.status, r.distance, r.pair, r.relation, r.n_hits, r.hits, r.hit_relation,
+                                     r.hit_distance, np.frombuffer(b"".join(frags), dtype=np.uint8), frag_at,
+                                     self.n_pairs, np.frombuffer(b"".join(limit_text) or b" ", dtype=np.uint8),
+                                     limits_at, slot_at, out, line_at)  # fmt: skip
+        if left < 0:
+            raise RuntimeError("a JSON line overran its bound")
+        if not left:
+            return memoryview(out[: line_at[-1]])  # no copy: valid until the next call
+        empty = np.flatnonzero(line_at[1:] == line_at[:-1]).tolist()
+        parts, at = [], 0
+        for k in empty:
+            parts += [out[at : line_at[k]].tobytes(), json.dumps(self.state_dict(r, k)).encode(), b"\n"]
+            at = line_at[k + 1]
+        parts.append(out[at : line_at[-1]].tobytes())
+        return b"".join(parts)
+
+    def dicts(self, r: BatchReport) -> list[dict]:
+        """Every state's object (for the text output)."""
+        return [self.state_dict(r, k) for k in range(len(r.states))]
+
+
+__all__ = ["BLOCK_BYTES", "BatchReport", "BatchReporter", "StateFile"]
