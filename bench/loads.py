@@ -29,12 +29,12 @@ CELL = "dual-ur5"
 
 def loads_request(n_joints: int, k: int) -> dict:
     """A check request at home whose two loads (a box on the right arm, a ball on the left)
-    differ from every other k's by tenths of a micrometre."""
+    differ from every other k's by tenths of a nanometre."""
     return {
         "q": [0.0] * n_joints,
         "loads": [
-            {"name": "box", "robot": "right", "shape": "box", "size": [0.2 + 1e-7 * k, 0.15, 0.1], "xyz": [0, 0, 0.07]},
-            {"name": "ball", "robot": "left", "shape": "sphere", "radius": 0.05 + 1e-7 * k, "xyz": [0, 0, 0.06]},
+            {"name": "box", "robot": "right", "shape": "box", "size": [0.2 + 1e-10 * k, 0.15, 0.1], "xyz": [0, 0, 0.07]},
+            {"name": "ball", "robot": "left", "shape": "sphere", "radius": 0.05 + 1e-10 * k, "xyz": [0, 0, 0.06]},
         ],
     }
 

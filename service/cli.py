@@ -631,6 +631,12 @@ def cmd_bench(args, backend: Backend) -> int:
         from beatguard.bench.plan import main as bench_main
 
         return bench_main(json_out=args.json, time_limit=args.time_limit, regenerate=args.regenerate)
+    if args.what == "startup":
+        from beatguard.bench.startup import main as bench_main
+
+        if args.rounds < 1:
+            raise BadInput(f"--rounds: expected at least 1, got {args.rounds}", field="rounds")
+        return bench_main(json_out=args.json, rounds=args.rounds)
     if args.what == "loads":
         from beatguard.bench.loads import main as bench_main
 
@@ -748,12 +754,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_robots)
 
     p = sub.add_parser("bench", help="benchmarks")
-    p.add_argument("what", choices=["detector", "plan", "loads", "service"])
+    p.add_argument("what", choices=["detector", "plan", "loads", "service", "startup"])
     p.add_argument("--json", action="store_true")
     p.add_argument("--cell", default="dual-ur5", help="detector: the cell to measure")
     p.add_argument("--seconds", type=float, default=1.0, help="detector: time budget per measured figure")
     p.add_argument("--time-limit", type=float, default=2.0, help="plan: planning time limit per problem, s")
     p.add_argument("--regenerate", action="store_true", help="plan: make a new problem suite first")
+    p.add_argument("--rounds", type=int, default=10, help="startup: rounds of the three commands")
     p.add_argument("--requests", type=int, default=100_000, help="loads: requests with new loads for the memory figure")
     p.add_argument("--port", type=int, default=7570, help="service: first of 3 loopback ports used (default 7570)")
     p.set_defaults(func=cmd_bench)

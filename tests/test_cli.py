@@ -212,3 +212,15 @@ def test_plan_text_shows_a_readable_violation(capsys, tmp_path):
     assert line == (f"violation: collision at t = {violation['t']:.4f} s ({sample}): {violation['a']} - {violation['b']}, "
                     f"distance {violation['distance']:.4f} m")  # fmt: skip
     assert out.startswith("planar-pair: REJECTED")
+
+
+def test_bench_loads_and_startup_report_their_figures(capsys):
+    code, out, _ = run(capsys, "bench", "loads", "--json", "--requests", "200")
+    figures = json.loads(out)
+    assert code == 0 and figures["requests"] == 200 and figures["last_reply_valid"] is True
+    assert figures["new_loads_check_us"] > 0 and figures["new_loads_ratio"] > 0 and figures["repeated_loads_ratio"] > 0
+    code, out, _ = run(capsys, "bench", "startup", "--json", "--rounds", "1")
+    figures = json.loads(out)
+    assert code == 0 and figures["rounds"] == 1 and figures["check_s"] > 0 and figures["ratio_vs_numba_kernel"] > 0
+    for what, flag in (("loads", "--requests"), ("startup", "--rounds")):
+        assert run(capsys, "bench", what, flag, "0")[0] == 2
