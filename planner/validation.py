@@ -42,8 +42,12 @@ def validate_states(cell: Cell, states, field: str = "states") -> np.ndarray:
     if arr.ndim != 2 or arr.shape[1] != cell.n_joints:
         raise BadInput(f"{field}: expected shape (N, {cell.n_joints}), got {arr.shape}", field=field)
     if not np.isfinite(arr).all():
-        rows = sorted(set(np.argwhere(~np.isfinite(arr))[:, 0].tolist()))[:5]
-        raise BadInput(f"{field}: non-finite values in state(s) {rows}", field=field)
+        rows = sorted(set(np.argwhere(~np.isfinite(arr))[:, 0].tolist()))
+        k = rows[0]
+        bad = [cell.joint_names[j] for j in np.flatnonzero(~np.isfinite(arr[k]))]
+        detail = f"non-finite value for joint(s) {', '.join(bad)}"
+        more = f" (non-finite values in {len(rows)} states)" if len(rows) > 1 else ""
+        raise BadInput(f"{field}[{k}]: {detail}{more}", field=field, index=k, detail=detail)
     return arr
 
 

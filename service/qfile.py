@@ -209,7 +209,7 @@ class BatchReporter:
         return BatchReport(states=q, elapsed_us=elapsed, **out)
 
     def _limits(self, q: np.ndarray) -> list[dict]:
-        lower, upper = self.cell.arrays.joint_f[:, 5], self.cell.arrays.joint_f[:, 6]
+        lower, upper = self.cell.lower, self.cell.upper
         return [{"joint": self._joint_names[k], "value": float(q[k]), "range": [float(lower[k]), float(upper[k])]}
                 for k in range(len(q)) if not lower[k] <= q[k] <= upper[k]]  # fmt: skip
 

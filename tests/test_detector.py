@@ -110,8 +110,13 @@ def test_modes_and_batch_agree(planar_cell):
 def test_batch_rejects_bad_shapes(planar_cell):
     with pytest.raises(BadInput, match=r"expected shape \(N, 6\)"):
         check_batch(planar_cell, np.zeros((3, 5)))
-    with pytest.raises(BadInput, match="non-finite values in state"):
+    with pytest.raises(BadInput, match=r"states\[0\]: non-finite value for joint\(s\) .*\(non-finite values in 2 states\)"):
         check_batch(planar_cell, np.full((2, 6), np.nan))
+    states = np.zeros((4, 6))
+    states[2, 1] = np.inf
+    with pytest.raises(BadInput) as info:
+        check_batch(planar_cell, states)
+    assert info.value.index == 2 and info.value.detail == f"non-finite value for joint(s) {planar_cell.joint_names[1]}"
 
 
 def test_world_shapes_and_frames(planar_cell):
