@@ -10,12 +10,16 @@ both the CLI and the service, in microseconds):
   `repeated_loads_ratio` likewise.
 - `memory_growth_mb`: growth of the process's resident set over `requests` check requests,
   every one with new loads, after a warm-up of 2,000 (Linux /proc; null elsewhere).
+- with `served` (`--served`), `served_memory_growth_mb`: the same through a `beatguard serve`
+  process on loopback (its resident set, after a warm-up of 5,000), from 8 client threads;
+  `served_requests_per_s` their rate.
 """
 
 from __future__ import annotations
 
 import gc
 import json
+import threading
 import time
 from pathlib import Path
 
@@ -40,13 +44,7 @@ def loads_request(n_joints: int, k: int) -> dict:
 
 
 def _rss_mb() -> float | None:
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return None
+    return _rss_mb_of("self")
 
 
 def _medians_us(requests: dict[str, list[dict]], cell) -> dict[str, float]:
@@ -101,8 +99,60 @@ def measure(requests: int = 100_000, show_progress: bool = False) -> dict:
     }
 
 
-def main(json_out: bool = False, requests: int = 100_000) -> int:
+def measure_served(requests: int, port: int, threads: int = 8) -> dict:
+    """`served_*` figures: a `beatguard serve` child on 127.0.0.1:`port`, always stopped."""
+    from beatguard.bench.service import _endpoint, _info_answers, _serve
+    from beatguard.service.client import Client
+
+    server = _serve(port, "bench-loads")
+    try:
+        server.wait_ready(_endpoint(port), _info_answers)
+        n = load_cell(CELL).n_joints
+        invalid = []
+
+        def run(first: int, stop: int) -> None:
+            with Client(_endpoint(port), timeout=20.0) as c:
+                for k in range(first, stop, threads):
+                    if c.request(CELL, "check", loads_request(n, k))["valid"] is not True:
+                        invalid.append(k)
+
+        def burst(first: int, count: int) -> float:
+            workers = [threading.Thread(target=run, args=(first + i, first + count)) for i in range(threads)]
+            start = time.perf_counter()
+            for w in workers:
+                w.start()
+            for w in workers:
+                w.join()
+            return time.perf_counter() - start
+
+        burst(0, 5_000)
+        before = _rss_mb_of(server.proc.pid)
+        seconds = burst(5_000, requests)
+        after = _rss_mb_of(server.proc.pid)
+    finally:
+        server.stop()
+    return {
+        "served_requests": requests,
+        "served_memory_growth_mb": None if before is None else round(after - before, 2),
+        "served_requests_per_s": round(requests / seconds),
+        "served_all_valid": not invalid,
+    }
+
+
+def _rss_mb_of(pid: int | str) -> float | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+def main(json_out: bool = False, requests: int = 100_000, served: bool = False, port: int = 7570) -> int:
     figures = measure(requests, show_progress=not json_out)
+    if served:
+        figures.update(measure_served(requests, port))
     if json_out:
         print(json.dumps(figures))
         return 0
@@ -114,4 +164,9 @@ def main(json_out: bool = False, requests: int = 100_000) -> int:
     growth = figures["memory_growth_mb"]
     print(f"  memory over {figures['requests']:,} requests with new loads: "
           + ("n/a" if growth is None else f"{growth:+.1f} MB"))  # fmt: skip
+    if served:
+        growth = figures["served_memory_growth_mb"]
+        print(f"  served, memory over {figures['served_requests']:,} requests with new loads: "
+              + ("n/a" if growth is None else f"{growth:+.1f} MB")
+              + f" ({figures['served_requests_per_s']:,} requests/s)")  # fmt: skip
     return 0

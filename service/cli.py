@@ -642,7 +642,9 @@ def cmd_bench(args, backend: Backend) -> int:
 
         if args.requests < 1:
             raise BadInput(f"--requests: expected at least 1, got {args.requests}", field="requests")
-        return bench_main(json_out=args.json, requests=args.requests)
+        if args.served and not 1024 <= args.port <= 65535:
+            raise BadInput(f"--port: expected a port in [1024, 65535], got {args.port}", field="port")
+        return bench_main(json_out=args.json, requests=args.requests, served=args.served, port=args.port)
     if args.what == "service":
         from beatguard.bench.service import main as bench_main
 
@@ -761,8 +763,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, default=2.0, help="plan: planning time limit per problem, s")
     p.add_argument("--regenerate", action="store_true", help="plan: make a new problem suite first")
     p.add_argument("--rounds", type=int, default=10, help="startup: rounds of the three commands")
+    p.add_argument("--served", action="store_true", help="loads: also through a `beatguard serve` on loopback (--port)")
     p.add_argument("--requests", type=int, default=100_000, help="loads: requests with new loads for the memory figure")
-    p.add_argument("--port", type=int, default=7570, help="service: first of 3 loopback ports used (default 7570)")
+    p.add_argument("--port", type=int, default=7570, help="service: first of 3 loopback ports used; loads --served: the server's (default 7570)")
     p.set_defaults(func=cmd_bench)
     parser.value_options = {name: _value_options(p) for name, p in sub.choices.items()}
     return parser

@@ -224,3 +224,4 @@ def test_bench_loads_and_startup_report_their_figures(capsys):
     assert code == 0 and figures["rounds"] == 1 and figures["check_s"] > 0 and figures["ratio_vs_numba_kernel"] > 0
     for what, flag in (("loads", "--requests"), ("startup", "--rounds")):
         assert run(capsys, "bench", what, flag, "0")[0] == 2
+    assert run(capsys, "bench", "loads", "--served", "--port", "80")[0] == 2
