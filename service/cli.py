@@ -765,7 +765,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rounds", type=int, default=10, help="startup: rounds of the three commands")
     p.add_argument("--served", action="store_true", help="loads: also through a `beatguard serve` on loopback (--port)")
     p.add_argument("--requests", type=int, default=100_000, help="loads: requests with new loads for the memory figure")
-    p.add_argument("--port", type=int, default=7570, help="service: first of 3 loopback ports used; loads --served: the server's (default 7570)")
+    p.add_argument("--port", type=int, default=7570,
+                   help="service: first of 3 loopback ports; loads --served: its server's (default 7570)")  # fmt: skip
     p.set_defaults(func=cmd_bench)
     parser.value_options = {name: _value_options(p) for name, p in sub.choices.items()}
     return parser
