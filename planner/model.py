@@ -469,6 +469,16 @@ def _norm3(v) -> float:
     return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
+def _frame_steps(robot: Robot) -> list[float]:
+    """The largest distance between the origins of frames i-1 and i, per joint i (m):
+    sqrt(a^2 + d^2), with d at its largest over the range for a prismatic row."""
+    steps = []
+    for j in robot.joints:
+        d = max(abs(j.d + j.lower), abs(j.d + j.upper)) if j.type == JointType.PRISMATIC else abs(j.d)
+        steps.append(float(np.hypot(j.a, d)))
+    return steps
+
+
 def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:
     """`CellArrays.reach`: configuration-independent motion bounds (see there).
 
@@ -489,10 +499,7 @@ def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:
         if owner is None:
             continue  # obstacles and the platform never move
         first, off, robot = starts[owner]
-        lengths = []
-        for j in robot.joints:
-            d = max(abs(j.d + j.lower), abs(j.d + j.upper)) if j.type == JointType.PRISMATIC else abs(j.d)
-            lengths.append(float(np.hypot(j.a, d)))
+        lengths = _frame_steps(robot)
         if spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE):
             extent = spec.radius
             points = [(spec.frame - off, spec.xyz), (spec.frame_b - off, spec.xyz_b)]
@@ -594,8 +601,7 @@ def _flange_reach(cell: Cell, robot: str) -> tuple[np.ndarray, np.ndarray, np.nd
         if inst.name == robot:
             joints = inst.robot.joints
             frame = inst.robot.flange_frame
-            ext = [float(np.hypot(j.a, max(abs(j.d + j.lower), abs(j.d + j.upper)) if j.type == JointType.PRISMATIC
-                                           else abs(j.d))) for j in joints]  # fmt: skip
+            ext = _frame_steps(inst.robot)
             for i, j in enumerate(joints[:frame], start=1):
                 if j.type == JointType.PRISMATIC:
                     prismatic[first + i - 1] = 1.0
