@@ -15,6 +15,25 @@ Figures (JSON keys):
   single-thread, one-call-per-state ratio (`1e6 / single_state_us / coal_states_per_s`).
 - `peer`: "coal"; `peer_skipped`: null, or why the peer was not measured (coal is the `bench`
   extra; without it the coal figures are null and beatguard's own figures are reported).
+- `pinocchio_coal_us`: median wall time of one `pin.computeDistances(model, data, geom_model,
+  geom_data, q)` call from Python (C++: pinocchio's kinematics, then coal on every pair) on the
+  cell rebuilt in pinocchio (`bench/pinocchio_peer.py`), on the same random states as
+  `single_state_us`, in the same run. `ratio_check_vs_pinocchio` = `pinocchio_coal_us /
+  single_state_us`, `ratio_status_vs_pinocchio` = `pinocchio_coal_us / single_status_us` (above
+  1: beatguard is faster). `pinocchio_max_abs_diff_m`: the largest |beatguard pair distance -
+  pinocchio/coal pair distance| over every pair of valid states where both report separation
+  (coal's GJK tolerance set to `pinocchio_peer.GJK_TOLERANCE`, so its box distances are exact too).
+  `pinocchio_skipped`: null, or why not measured (pinocchio, `pin`, is in the `bench` extra).
+- `scaling_pairs`: per-state `check()` time against the number of pairs, one row per cell
+  (one arm, two arms, four arms with loads: `bench/quad-ur5.toml`): `check_us` median on
+  random states, `check_valid_us` on valid ones (every pair computed), `us_per_pair`
+  (`check_valid_us / pairs`), and `pinocchio_coal_us` on the same random states (null without
+  pinocchio).
+- `scaling_samples`: approval time against trajectory length: one straight, slow dual-ur5 motion
+  between two valid near-home states (`SCALING_MOTION`), stretched to each of
+  `SCALING_DURATIONS` s and approved at the cell's beat with `approve_trajectory`; per row the
+  beat `samples` (duration / beat + 1), `approve_ms` (median wall time of the call), and
+  `us_per_sample`; `approved` must be true (a rejection would stop early and time nothing).
 """
 
 from __future__ import annotations
@@ -23,10 +42,18 @@ import json
 import os
 import platform
 import time
+from importlib.resources import files
 
 import numpy as np
 from beatguard import BadInput, CheckMode, check, check_batch, load_cell, state_status, workspace_for, world_shapes
+from beatguard.approval import approve_trajectory
 from beatguard.progress import Progress
+
+SCALING_CELLS = ("sr5a", "dual-ur5", "quad-ur5.toml")  # built-in ids, or a file of this package
+SCALING_DURATIONS = (1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0)  # s
+# The approval benchmark's motion on dual-ur5, rad: from home (both arms down) to a state the
+# straight joint-space line to which stays valid (left arm's six joints, then the right's).
+SCALING_MOTION = ("dual-ur5", (0.0,) * 12, (0.5, -0.3, 0.4, 0.3, 0.5, 0.5) * 2)
 
 
 def random_states(cell, n: int, seed: int = 7) -> np.ndarray:
@@ -135,8 +162,11 @@ def _coal_min_distance(cell, states: np.ndarray, seconds: float) -> tuple[float,
 PEER_MISSING = "coal is not installed (the bench extra: pip install -e '.[bench]' from a checkout)"
 
 
+PINOCCHIO_MISSING = "pinocchio is not installed (pin, the bench extra: pip install -e '.[bench]' from a checkout)"
+
+
 def peer_missing() -> str | None:
-    """Why the peer cannot be measured here, or None when coal imports."""
+    """Why the coal peer cannot be measured here, or None when coal imports."""
     try:
         import coal  # noqa: F401
     except ImportError:
@@ -144,8 +174,106 @@ def peer_missing() -> str | None:
     return None
 
 
-def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool = False, peer: bool = True) -> dict:
-    """All detector figures for one cell; coal's too unless `peer` is False."""
+def pinocchio_missing() -> str | None:
+    """Why the pinocchio peer cannot be measured here, or None when pinocchio and coal import."""
+    try:
+        import coal  # noqa: F401
+        import pinocchio  # noqa: F401
+    except ImportError:
+        return PINOCCHIO_MISSING
+    return None
+
+
+def _scaling_cell(cell_id: str):
+    """A built-in cell by id, or a cell file shipped with this package."""
+    if cell_id.endswith(".toml"):
+        return load_cell(str(files("beatguard.bench").joinpath(cell_id)))
+    return load_cell(cell_id)
+
+
+def _pinocchio_us(peer, states: np.ndarray, seconds: float) -> float:
+    """Median wall time (us) of one `pin.computeDistances` call from Python on the states."""
+    import pinocchio as pin
+
+    model, data, geom_model, geom_data = peer.model, peer.data, peer.geom_model, peer.geom_data
+    return _median_call_us(lambda q: pin.computeDistances(model, data, geom_model, geom_data, q), states, seconds)
+
+
+def _pinocchio_agreement(cell, peer, states: np.ndarray) -> float:
+    """The largest |beatguard - pinocchio/coal| pair distance (m) on the valid ones of `states`,
+    over the pairs both report separated."""
+    worst = 0.0
+    ws = workspace_for(cell)
+    for q in states:
+        verdict = check(cell, q, workspace=ws, explain=True)
+        if not verdict.valid:
+            continue
+        ours = np.array([p.distance for p in verdict.pairs])
+        theirs = peer.distances(q)
+        both = (ours > 0) & (theirs > 0)
+        if both.any():
+            worst = max(worst, float(np.max(np.abs(ours - theirs)[both])))
+    return worst
+
+
+def _valid_random_states(cell, n: int = 200_000) -> tuple[np.ndarray, np.ndarray, float]:
+    states = random_states(cell, n)
+    valid = check_batch(cell, states).valid
+    return states, states[valid], float(valid.mean())
+
+
+def scaling_pairs(seconds: float, pinocchio: bool) -> list[dict]:
+    """Per-state `check()` time of each of `SCALING_CELLS` against its number of pairs."""
+    rows = []
+    for cell_id in SCALING_CELLS:
+        cell = _scaling_cell(cell_id)
+        states, valid_states, fraction = _valid_random_states(cell)
+        if len(valid_states) == 0:
+            raise BadInput(f"cell {cell.id!r}: no valid random state to benchmark", field="cell")
+        ws = workspace_for(cell)
+        check_us = _median_call_us(lambda q, cell=cell, ws=ws: check(cell, q, workspace=ws), states, seconds)
+        valid_us = _median_call_us(lambda q, cell=cell, ws=ws: check(cell, q, workspace=ws), valid_states, seconds)
+        peer_us = None
+        if pinocchio:
+            from beatguard.bench.pinocchio_peer import build
+
+            peer_us = round(_pinocchio_us(build(cell), states, seconds), 3)
+        rows.append({
+            "cell": cell.id, "robots": len(cell.robots), "joints": cell.n_joints, "loads": len(cell.loads),
+            "pairs": int(len(cell.arrays.pairs)), "valid_fraction": round(fraction, 4),
+            "check_us": round(check_us, 3), "check_valid_us": round(valid_us, 3),
+            "us_per_pair": round(valid_us / len(cell.arrays.pairs), 4), "pinocchio_coal_us": peer_us,
+        })  # fmt: skip
+    return rows
+
+
+def scaling_samples(seconds: float) -> list[dict]:
+    """Approval time of `SCALING_MOTION` stretched to each of `SCALING_DURATIONS`."""
+    cell_id, start, goal = SCALING_MOTION
+    cell = load_cell(cell_id)
+    q = np.array([start, goal], dtype=np.float64)
+    rows = []
+    for duration in SCALING_DURATIONS:
+        t = np.array([0.0, duration])
+        approval = approve_trajectory(cell, t, q)  # warm up
+        times = []
+        deadline = time.perf_counter() + seconds
+        while len(times) < 3 or time.perf_counter() < deadline:
+            t0 = time.perf_counter()
+            approval = approve_trajectory(cell, t, q)
+            times.append(time.perf_counter() - t0)
+        ms = float(np.median(times)) * 1e3
+        rows.append({
+            "cell": cell.id, "duration_s": duration, "beat_s": cell.beat, "samples": len(approval.t),
+            "approved": approval.approved, "approve_ms": round(ms, 3), "us_per_sample": round(ms * 1e3 / len(approval.t), 3),
+        })  # fmt: skip
+    return rows
+
+
+def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool = False, peer: bool = True,
+            pinocchio: bool = True) -> dict:  # fmt: skip
+    """All detector figures for one cell and the scaling tables; coal's pair by pair unless
+    `peer` is False, pinocchio + coal's unless `pinocchio` is False."""
     cell = load_cell(cell_id)
     states = random_states(cell, 200_000)
     batch = check_batch(cell, states)
@@ -164,6 +292,14 @@ def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool
     }
     if peer:
         phases["coal"] = lambda: _coal_min_distance(cell, states[:300], seconds)
+    if pinocchio:
+        from beatguard.bench.pinocchio_peer import build
+
+        rebuilt = build(cell)
+        phases["pinocchio"] = lambda: _pinocchio_us(rebuilt, states, seconds)
+        phases["pinocchio_diff"] = lambda: _pinocchio_agreement(cell, rebuilt, valid_states[:300])
+    phases["scaling_pairs"] = lambda: scaling_pairs(seconds, pinocchio)
+    phases["scaling_samples"] = lambda: scaling_samples(seconds)
     with Progress(len(phases), "bench detector", enabled=show_progress) as bar:
         for name, run in phases.items():
             figures[name] = run()
@@ -171,6 +307,7 @@ def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool
     single, single_valid, status = figures["single"], figures["single_valid"], figures["status"]
     verdicts, verdicts_valid, full = figures["verdicts"], figures["verdicts_valid"], figures["full"]
     coal_rate, coal_diff = figures.get("coal", (None, None))
+    pin_us = figures.get("pinocchio")
     return {
         "cell": cell_id,
         "pairs": int(len(cell.arrays.pairs)),
@@ -188,17 +325,24 @@ def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool
         "coal_max_abs_diff_m": coal_diff,
         "peer": "coal",
         "peer_skipped": None if peer else PEER_MISSING,
+        "pinocchio_coal_us": None if pin_us is None else round(pin_us, 3),
+        "ratio_check_vs_pinocchio": None if pin_us is None else round(pin_us / single, 2),
+        "ratio_status_vs_pinocchio": None if pin_us is None else round(pin_us / status, 2),
+        "pinocchio_max_abs_diff_m": figures.get("pinocchio_diff"),
+        "pinocchio_skipped": None if pinocchio else PINOCCHIO_MISSING,
+        "scaling_pairs": figures["scaling_pairs"],
+        "scaling_samples": figures["scaling_samples"],
         "cores": os.cpu_count(),
         "python": platform.python_version(),
     }
 
 
 def main(json_out: bool = False, cell_id: str = "dual-ur5", seconds: float = 1.0) -> int:
-    skipped = peer_missing()
-    figures = measure(cell_id, seconds, show_progress=not json_out, peer=skipped is None)
+    skipped, pin_skipped = peer_missing(), pinocchio_missing()
+    figures = measure(cell_id, seconds, show_progress=not json_out, peer=skipped is None, pinocchio=pin_skipped is None)
     if json_out:
         print(json.dumps(figures))
-        return 0
+        return _status(figures)
     print(f"detector benchmark, cell {figures['cell']} ({figures['pairs']} pairs, loads {', '.join(figures['loads'])}),"
           f" {figures['cores']} cores; random states, {figures['valid_fraction']:.0%} valid")  # fmt: skip
     print(f"  one state, check():          {figures['single_state_us']:>12.2f} us median")
@@ -209,8 +353,33 @@ def main(json_out: bool = False, cell_id: str = "dual-ur5", seconds: float = 1.0
     print(f"  batch exact minimum:         {figures['batch_full_per_s']:>12,} states/s")
     if skipped:
         print(f"  coal, pair by pair:          skipped: {skipped}")
-        return 0
-    print(f"  coal, pair by pair:          {figures['coal_states_per_s']:>12,.0f} states/s")
-    print(f"  ratio vs coal:               {figures['ratio_vs_coal']:>12.1f} x (batch), "
-          f"{figures['ratio_single_vs_coal']:.1f} x (one call per state)")  # fmt: skip
-    return 0
+    else:
+        print(f"  coal, pair by pair:          {figures['coal_states_per_s']:>12,.0f} states/s")
+        print(f"  ratio vs coal:               {figures['ratio_vs_coal']:>12.1f} x (batch), "
+              f"{figures['ratio_single_vs_coal']:.1f} x (one call per state)")  # fmt: skip
+    if pin_skipped:
+        print(f"  pinocchio + coal:            skipped: {pin_skipped}")
+    else:
+        print(f"  pinocchio + coal, one state: {figures['pinocchio_coal_us']:>12.2f} us median (computeDistances)")
+        print(f"  ratio vs pinocchio + coal:   {figures['ratio_check_vs_pinocchio']:>12.2f} x (check), "
+              f"{figures['ratio_status_vs_pinocchio']:.2f} x (state_status); pair distances agree to "
+              f"{figures['pinocchio_max_abs_diff_m']:.1e} m on valid states")  # fmt: skip
+    print("check() per state against pairs (random states; valid: every pair computed):")
+    print(f"  {'cell':<10} {'robots':>6} {'loads':>5} {'pairs':>5} {'check us':>9} {'valid us':>9} {'us/pair':>8}"
+          f" {'pin+coal us':>11}")  # fmt: skip
+    for row in figures["scaling_pairs"]:
+        peer_us = "-" if row["pinocchio_coal_us"] is None else f"{row['pinocchio_coal_us']:.2f}"
+        print(f"  {row['cell']:<10} {row['robots']:>6} {row['loads']:>5} {row['pairs']:>5} {row['check_us']:>9.2f}"
+              f" {row['check_valid_us']:>9.2f} {row['us_per_pair']:>8.3f} {peer_us:>11}")  # fmt: skip
+    print(f"approval against trajectory length ({figures['scaling_samples'][0]['cell']}, one straight slow motion):")
+    print(f"  {'duration s':>10} {'samples':>8} {'approve ms':>11} {'us/sample':>10}  verdict")
+    for row in figures["scaling_samples"]:
+        verdict = "approved" if row["approved"] else "REJECTED"
+        print(f"  {row['duration_s']:>10g} {row['samples']:>8} {row['approve_ms']:>11.2f} {row['us_per_sample']:>10.2f}"
+              f"  {verdict}")  # fmt: skip
+    return _status(figures)
+
+
+def _status(figures: dict) -> int:
+    """0, or 1 when an approval benchmark motion was rejected (its time measures a rejection)."""
+    return 0 if all(row["approved"] for row in figures["scaling_samples"]) else 1
