@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from beatguard import check, load_cell
+from beatguard import check
 
 HAVE_PIN = importlib.util.find_spec("pinocchio") is not None and importlib.util.find_spec("coal") is not None
 BENCH = "from beatguard.service.cli import main; sys.exit(main(['bench', 'detector', '--json', '--seconds', '0.01']))"
@@ -60,11 +60,13 @@ def test_bench_detector_without_pinocchio_names_the_extra(tmp_path):
 
 
 @pytest.mark.skipif(not HAVE_PIN, reason="pinocchio (pin) is not installed")
-@pytest.mark.parametrize("cell_id", ["sr5a", "sr10c", "dual-ur5", "zu3-g10"])
+@pytest.mark.parametrize("cell_id", ["sr5a", "sr10c", "dual-ur5", "zu3-g10", "quad-ur5.toml"])
 def test_pinocchio_rebuild_reproduces_the_cell(cell_id):
+    """Every pair's distance of the rebuilt cell equals beatguard's on valid states."""
+    from beatguard.bench.detector import _scaling_cell
     from beatguard.bench.pinocchio_peer import build
 
-    cell = load_cell(cell_id)
+    cell = _scaling_cell(cell_id)
     peer = build(cell)
     assert peer.model.nq == cell.n_joints and len(peer.geom_model.collisionPairs) == len(cell.arrays.pairs)
     rng = np.random.default_rng(5)
@@ -78,4 +80,4 @@ def test_pinocchio_rebuild_reproduces_the_cell(cell_id):
         if verdict.valid:
             assert np.max(np.abs(ours - theirs)) < 1e-9
             compared += 1
-    assert compared >= 10
+    assert compared >= (2 if cell.id == "quad-ur5" else 10)
