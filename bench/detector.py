@@ -217,6 +217,7 @@ def _pinocchio_agreement(cell, peer, states: np.ndarray) -> float:
 
 
 def _valid_random_states(cell, n: int = 200_000) -> tuple[np.ndarray, np.ndarray, float]:
+    """`n` random states, the valid ones among them, and their fraction."""
     states = random_states(cell, n)
     valid = check_batch(cell, states).valid
     return states, states[valid], float(valid.mean())
@@ -275,9 +276,7 @@ def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool
     """All detector figures for one cell and the scaling tables; coal's pair by pair unless
     `peer` is False, pinocchio + coal's unless `pinocchio` is False."""
     cell = load_cell(cell_id)
-    states = random_states(cell, 200_000)
-    batch = check_batch(cell, states)
-    valid_states = states[batch.valid]
+    states, valid_states, valid_fraction = _valid_random_states(cell)
     if len(valid_states) < 1000:
         raise BadInput(f"cell {cell_id!r}: too few valid random states to benchmark", field="cell")
     ws = workspace_for(cell)
@@ -312,7 +311,7 @@ def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool
         "cell": cell_id,
         "pairs": int(len(cell.arrays.pairs)),
         "loads": [f"{ld.robot}/{ld.name}" for ld in cell.loads],
-        "valid_fraction": float(batch.valid.mean()),
+        "valid_fraction": valid_fraction,
         "single_state_us": round(single, 3),
         "single_state_valid_us": round(single_valid, 3),
         "single_status_us": round(status, 3),
