@@ -1,15 +1,38 @@
-"""`beatguard bench plan`: the planning pipeline on a fixed suite of problems for every built-in cell.
+"""`beatguard bench plan`: the planning pipeline on two problem suites for every built-in cell.
 
-The suite (`bench/problems.json`) is made once by `beatguard bench plan --regenerate`: seeded
-random start/goal pairs near each cell's home pose, valid at both ends, most of them chosen
+**The confirmed suite** (`bench/problems.json`) is made once by `beatguard bench plan --regenerate`:
+seeded random start/goal pairs near each cell's home pose, valid at both ends, most of them chosen
 so that the straight joint-space line between them collides (the planner must detour past
 the other arm, the loads or the obstacles), each confirmed solvable once with a long time
-limit. The benchmark then plans every problem with the benchmark time limit and reports per
-cell (JSON `{"cells": {cell: {...}}}`):
+limit. Its problems were kept *because* the planner solved them, so its success rate says
+little about problems nobody looked at.
+
+**The untuned suite** is drawn at every run by a seeded procedure that never consults the
+planner (`untuned_problem`). Problem `index` of cell `cell_id` with suite seed `seed`:
+
+1. `rng = numpy.random.default_rng([seed, zlib.crc32(cell_id.encode()), index])` (PCG64);
+2. the box: each revolute joint within `spread` (default `UNTUNED_SPREAD_RAD`, 1 rad) of the
+   home pose, each prismatic joint within `UNTUNED_SPREAD_STROKE` (a quarter) of its stroke per
+   rad of `spread` (the G10's 0.18 m shaft at 1 rad: +-0.045 m), clipped to the joint range;
+3. draw `start = rng.uniform(lo, hi)`, then `goal = rng.uniform(lo, hi)`; keep the pair when
+   `beatguard.check` finds both valid, else draw the next pair from the same generator.
+
+Every problem is valid at both ends and nothing else is filtered: the suite keeps whatever the
+planner cannot solve. Each problem depends only on (seed, cell id, index, spread), so the first
+n problems of a larger suite are the smaller suite. `--untuned N` sets the count per cell,
+`--untuned-seed S` the seed, `--untuned-spread RAD` the spread. A failure is reported with its
+index, the planner's seed, the status and reason, and its start and goal (JSON), so anyone can
+replay it with `beatguard plan CELL --start=... --goal=... --seed SEED --time-limit LIMIT`.
+A failure is not a proof that the problem is unsolvable (start and goal may lie in different
+free-space components, but that is not shown here).
+
+Every problem `k` of either suite is planned with the planner seed `k + 1` and the benchmark
+time limit. Per cell (JSON `{"cells": {cell: {...}}}`), the confirmed suite's figures, and the
+same figures for the untuned suite under `"untuned"` (with `"failures"`):
 
 - `success_rate`: fraction approved within the time limit,
-- `plan_ms`, `parametrize_ms`, `approve_ms`, `total_ms`: `{"median", "p95"}` over the problems
-  (`plan_ms` includes simplification),
+- `plan_ms`, `parametrize_ms`, `approve_ms`, `total_ms`: `{"median", "p95"}` over the approved
+  problems (`plan_ms` includes simplification),
 - `checks_per_plan`: median configurations checked by the planner (states and motion subdivisions),
 - `duration_s`: median trajectory duration (rest-to-rest at every waypoint, what is approved),
 - `duration_blended_s`, `blended_vs_stop_ratio`: the same paths timed through the waypoints
@@ -19,19 +42,40 @@ cell (JSON `{"cells": {cell: {...}}}`):
 - `detour_fraction`: fraction of problems whose straight line collides.
 
 Also `approve_10s_ms`: approving a planned dual-UR5 trajectory slowed to 10 s (2,500 beat samples).
+
+**`--ompl-log FILE`** writes OMPL's benchmark log format, one experiment per cell and suite
+(`FILE` with `.<cell>.<suite>` before its suffix; OMPL's parser reads one experiment per file),
+for Planner Arena (`ompl/_benchmark_statistics.py` turns the files into its SQLite database).
+Experiment properties: `cell`, `suite`, `suite_seed`, `spread` (rad). One run per problem, in
+problem order. OMPL's standard run properties: `time` (the planner's
+solve time, s), `solved` and `approximate solution` (OMPL's planner status: exact or
+approximate), `status` (OMPL's status enum), `simplified solution length` (joint space, rad / m)
+and `simplified solution segments` (beatguard simplifies every solution before it returns it,
+so the unsimplified length is not known), `simplification time`, `correct solution` (approved)
+and `correct solution strict` (also valid at a 10x finer beat). beatguard's: `problem` (index),
+`planner seed`, `detour`, `configurations checked` (by the planner), `parametrize time`,
+`approve time`, `total time` (s), `approval configurations checked`, `certified` (every motion
+between beat samples proven clear), `budget exhausted` (the certification's subdivision budget
+ran out), `approved`, `duration` (s). A value that does not exist for a run (no path, no
+approval) is `nan`, which the parser stores as NULL.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import platform
 import time
+import zlib
+from datetime import UTC, datetime
+from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
-from beatguard import check_batch, load_cell
+from beatguard import BadInput, JointType, check, check_batch, load_cell
 from beatguard import robots as robot_files
-from beatguard.approval import approve_path, approve_timed_path, beat_times
-from beatguard.planning import PlanStatus, plan
+from beatguard.approval import ViolationKind, approve_path, approve_timed_path, beat_times
+from beatguard.planning import PLANNER_RANGE, PlanStatus, plan
 from beatguard.progress import Progress
 from beatguard.timing import time_parametrize
 
@@ -39,6 +83,11 @@ SUITE = Path(__file__).with_name("problems.json")
 PER_CELL = 30
 CONFIRM_TIME_LIMIT = 10.0  # s, once, when the suite is made
 SPREAD = 1.5  # rad (or m, within the ranges) around home
+UNTUNED_PER_CELL = 100
+UNTUNED_SEED = 1
+UNTUNED_SPREAD_RAD = 1.0  # revolute joints: +- this around home, rad
+UNTUNED_SPREAD_STROKE = 0.25  # prismatic joints: +- this fraction of the stroke around home, per rad of spread
+UNTUNED_MAX_DRAWS = 100_000  # pairs drawn for one problem before the box is declared empty
 
 
 def _candidates(cell, rng, n: int) -> np.ndarray:
@@ -70,6 +119,35 @@ def generate(per_cell: int = PER_CELL, seed: int = 2024, progress=print) -> dict
         suite["cells"][cell_id] = problems
         progress(f"{cell_id}: {len(problems)} problems, {detours} detours")
     return suite
+
+
+def untuned_box(cell, spread: float = UNTUNED_SPREAD_RAD) -> tuple[np.ndarray, np.ndarray]:
+    """The box the untuned suite draws from (rad / m): home +- `spread` rad per revolute joint,
+    +- `spread` quarters of the stroke per prismatic joint, clipped to the joint ranges."""
+    half = np.array([spread * UNTUNED_SPREAD_STROKE * (j.upper - j.lower) if j.type == JointType.PRISMATIC
+                     else spread for j in cell.joints])  # fmt: skip
+    return np.maximum(cell.lower, cell.home - half), np.minimum(cell.upper, cell.home + half)
+
+
+def untuned_problem(cell, cell_id: str, seed: int, index: int, spread: float = UNTUNED_SPREAD_RAD) -> dict:
+    """Problem `index` of the untuned suite (the procedure in the module docstring): the first
+    pair drawn from `default_rng([seed, crc32(cell_id), index])` whose start and goal are
+    both valid. `draws`: pairs drawn; `detour`: the straight line between them collides."""
+    rng = np.random.default_rng([seed, zlib.crc32(cell_id.encode()), index])
+    lo, hi = untuned_box(cell, spread)
+    for draws in range(1, UNTUNED_MAX_DRAWS + 1):
+        start = rng.uniform(lo, hi)
+        goal = rng.uniform(lo, hi)
+        if check(cell, start).valid and check(cell, goal).valid:
+            detour = not approve_path(cell, [start, goal]).approved
+            return {"index": index, "start": start.tolist(), "goal": goal.tolist(), "draws": draws, "detour": detour}
+    raise RuntimeError(f"{cell_id}: no valid start/goal pair in {UNTUNED_MAX_DRAWS} draws around the home pose")
+
+
+def untuned_suite(cell, cell_id: str, per_cell: int = UNTUNED_PER_CELL, seed: int = UNTUNED_SEED,
+                  spread: float = UNTUNED_SPREAD_RAD) -> list[dict]:  # fmt: skip
+    """The first `per_cell` problems of the untuned suite of one cell."""
+    return [untuned_problem(cell, cell_id, seed, k, spread) for k in range(per_cell)]
 
 
 def blended_duration(cell, path: np.ndarray, timed) -> float:
@@ -120,43 +198,145 @@ def _strict_ok(cell, result) -> bool:
     return bool(check_batch(cell, result.timed.sample(fine)[0]).valid.all())
 
 
-def run_cell(cell_id: str, problems: list[dict], time_limit: float, show_progress: bool = False) -> dict:
-    cell = load_cell(cell_id)
-    plan(cell, problems[0]["start"], problems[0]["goal"], time_limit=time_limit, seed=1)  # warm up the kernels
-    rows = {"plan": [], "parametrize": [], "approve": [], "total": [], "checks": [], "duration": [], "blended": []}
-    approved = strict = 0
-    with Progress(len(problems), f"{cell_id:<9}", enabled=show_progress) as bar:
-        for k, problem in enumerate(problems):
-            result = plan(cell, problem["start"], problem["goal"], time_limit=time_limit, seed=k + 1)
-            bar.advance()
-            if result.status != PlanStatus.APPROVED:
-                continue
-            approved += 1
-            strict += _strict_ok(cell, result)
-            timing = result.timing_ms
-            rows["plan"].append(timing["plan"] + timing["simplify"])
-            rows["parametrize"].append(timing["parametrize"])
-            rows["approve"].append(timing["approve"])
-            rows["total"].append(timing["total"])
-            rows["checks"].append(result.checks)
-            rows["duration"].append(result.approval.duration)
-            rows["blended"].append(blended_duration(cell, result.path, result.timed))
+def _ompl_status(result) -> str:
+    """OMPL's planner status of a plan, as `PlannerStatus.asString()` spells it: an approved or
+    rejected path was an exact solution; `no_path` carries OMPL's status in its reason
+    ("<planner>: <status> within <limit> s"); an invalid end was refused before planning."""
+    if result.path is not None:
+        return "Exact solution"
+    if result.status == PlanStatus.NO_PATH:
+        return result.reason.split(": ", 1)[-1].rsplit(" within ", 1)[0]
+    return "Invalid goal" if (result.violation or {}).get("at") == "goal" else "Invalid start"
+
+
+def plan_run(cell, problem: dict, index: int, time_limit: float) -> dict:
+    """Plan one problem with the planner seed `index + 1`: what happened, per run (s, m, rad)."""
+    seed = index + 1
+    result = plan(cell, problem["start"], problem["goal"], time_limit=time_limit, seed=seed)
+    timing, approval = result.timing_ms, result.approval
+    status = _ompl_status(result)
+    run = {"problem": index, "planner_seed": seed, "detour": bool(problem["detour"]), "status": str(result.status),
+           "reason": result.reason, "ompl_status": status, "solved": status in ("Exact solution", "Approximate solution"),
+           "approximate": status == "Approximate solution", "approved": result.status == PlanStatus.APPROVED,
+           "checks": result.checks, "plan_s": timing["plan"] / 1e3, "total_s": timing["total"] / 1e3,
+           "simplify_s": None, "parametrize_s": None, "approve_s": None, "length": None, "segments": None,
+           "approval_checks": None, "certified": None, "budget_exhausted": None, "strict": None, "duration_s": None,
+           "blended_s": None}  # fmt: skip
+    if result.path is not None:
+        run.update(simplify_s=timing["simplify"] / 1e3, parametrize_s=timing["parametrize"] / 1e3,
+                   approve_s=timing["approve"] / 1e3, segments=len(result.path) - 1,
+                   length=float(np.linalg.norm(np.diff(result.path, axis=0), axis=1).sum()),
+                   approval_checks=approval.configurations_checked, certified=approval.certified,
+                   budget_exhausted=approval.violation is not None and approval.violation.kind == ViolationKind.UNCERTIFIED,
+                   duration_s=approval.duration, strict=False)  # fmt: skip
+    if run["approved"]:
+        run.update(strict=_strict_ok(cell, result), blended_s=blended_duration(cell, result.path, result.timed))
+    return run
+
+
+def summarize(problems: list[dict], runs: list[dict]) -> dict:
+    """The per-cell figures of one suite from its runs (module docstring)."""
+    ok = [r for r in runs if r["approved"]]
+
+    def ms(key):
+        return _stats([1e3 * (r[key] if key != "plan_s" else r["plan_s"] + r["simplify_s"]) for r in ok])
+
+    duration = np.array([r["duration_s"] for r in ok])
+    blended = np.array([r["blended_s"] for r in ok])
     return {
         "problems": len(problems),
-        "detour_fraction": round(sum(p["detour"] for p in problems) / len(problems), 3),
-        "success_rate": round(approved / len(problems), 3),
-        "plan_ms": _stats(rows["plan"]),
-        "parametrize_ms": _stats(rows["parametrize"]),
-        "approve_ms": _stats(rows["approve"]),
-        "total_ms": _stats(rows["total"]),
-        "checks_per_plan": int(np.median(rows["checks"])) if rows["checks"] else None,
-        "duration_s": round(float(np.median(rows["duration"])), 3) if rows["duration"] else None,
-        "duration_blended_s": round(float(np.nanmedian(rows["blended"])), 3) if rows["blended"] else None,
-        "blended_vs_stop_ratio": round(float(np.nanmedian(np.array(rows["blended"]) / np.array(rows["duration"]))), 3)
-        if rows["duration"]
-        else None,
-        "strict_correct_rate": round(strict / approved, 3) if approved else None,
+        "detour_fraction": round(sum(p["detour"] for p in problems) / len(problems), 3) if problems else None,
+        "success_rate": round(len(ok) / len(runs), 3) if runs else None,
+        "plan_ms": ms("plan_s"),
+        "parametrize_ms": ms("parametrize_s"),
+        "approve_ms": ms("approve_s"),
+        "total_ms": ms("total_s"),
+        "checks_per_plan": int(np.median([r["checks"] for r in ok])) if ok else None,
+        "duration_s": round(float(np.median(duration)), 3) if ok else None,
+        "duration_blended_s": round(float(np.nanmedian(blended)), 3) if ok else None,
+        "blended_vs_stop_ratio": round(float(np.nanmedian(blended / duration)), 3) if ok else None,
+        "strict_correct_rate": round(sum(r["strict"] for r in ok) / len(ok), 3) if ok else None,
     }
+
+
+def failures(problems: list[dict], runs: list[dict]) -> list[dict]:
+    """The runs that were not approved, with what it takes to replay them."""
+    return [{"index": r["problem"], "planner_seed": r["planner_seed"], "status": r["status"], "ompl_status": r["ompl_status"],
+             "reason": r["reason"], "detour": r["detour"], "start": p["start"], "goal": p["goal"]}
+            for p, r in zip(problems, runs) if not r["approved"]]  # fmt: skip
+
+
+def run_suite(cell, label: str, problems: list[dict], time_limit: float, show_progress: bool = False) -> list[dict]:
+    """Every problem of a suite, in order (`plan_run`)."""
+    with Progress(len(problems), label, enabled=show_progress) as bar:
+        runs = []
+        for k, problem in enumerate(problems):
+            runs.append(plan_run(cell, problem, k, time_limit))
+            bar.advance()
+    return runs
+
+
+# --- OMPL's benchmark log (Planner Arena) ----------------------------------------------------
+
+# (name as OMPL's parser reads it: words, then the SQL type; the run's key; how to write it)
+_LOG_PROPERTIES = (
+    ("time REAL", "plan_s"), ("solved BOOLEAN", "solved"), ("approximate solution BOOLEAN", "approximate"),
+    ("status ENUM", "ompl_status"), ("simplification time REAL", "simplify_s"),
+    ("simplified solution length REAL", "length"), ("simplified solution segments INTEGER", "segments"),
+    ("correct solution BOOLEAN", "approved"), ("correct solution strict BOOLEAN", "strict"),
+    ("problem INTEGER", "problem"), ("planner seed INTEGER", "planner_seed"), ("detour BOOLEAN", "detour"),
+    ("configurations checked INTEGER", "checks"), ("parametrize time REAL", "parametrize_s"),
+    ("approve time REAL", "approve_s"), ("total time REAL", "total_s"),
+    ("approval configurations checked INTEGER", "approval_checks"), ("certified BOOLEAN", "certified"),
+    ("budget exhausted BOOLEAN", "budget_exhausted"), ("approved BOOLEAN", "approved"), ("duration REAL", "duration_s"),
+)  # fmt: skip
+
+
+def _ompl_statuses() -> list[str]:
+    """OMPL's planner status enum, in its order (the `status` enum of OMPL's own logs)."""
+    from ompl import base as ob
+
+    kind = type(ob.PlannerStatus.TYPE_COUNT)
+    return [ob.PlannerStatus(kind(i)).asString() for i in range(ob.PlannerStatus.TYPE_COUNT.value)]
+
+
+def _log_value(value, statuses: list[str]) -> str:
+    if value is None:
+        return "nan"
+    if isinstance(value, str):
+        return str(statuses.index(value))
+    if isinstance(value, bool | np.bool_):
+        return str(int(value))
+    return repr(float(value)) if isinstance(value, float) else str(value)
+
+
+def ompl_log_path(base: Path, cell_id: str, suite: str) -> Path:
+    """The log of one cell and suite: `base` with `.<cell>.<suite>` before its suffix."""
+    return base.with_name(f"{base.stem}.{cell_id}.{suite}{base.suffix}")
+
+
+def write_ompl_log(path: Path, cell, cell_id: str, suite: str, problems: list[dict], runs: list[dict],
+                   time_limit: float, seed: int, spread: float, elapsed_s: float, started: datetime) -> None:  # fmt: skip
+    """One experiment in OMPL's benchmark log format (grammar: OMPL's benchmark documentation;
+    parser: `ompl/_benchmark_statistics.py`): the cell and suite, one planner, one run per problem."""
+    statuses = _ompl_statuses()
+    setup = [f"beatguard bench plan: cell {cell_id}, {suite} suite, {len(problems)} problems, one run each",
+             f"state space: {cell.n_joints} joints (rad / m), bounded by the joint ranges",
+             "validity: beatguard detector (margin plus planning padding); motions: certified (CertifiedMotionValidator)",
+             "after planning: simplified, timed with ruckig (rest to rest), approved at the cell's beat"]  # fmt: skip
+    lines = [f"beatguard version {version('beatguard')}", f"Experiment beatguard-{cell_id}-{suite}",
+             "4 experiment properties", f"cell VARCHAR(64) = {cell_id}", f"suite VARCHAR(16) = {suite}",
+             f"suite_seed INTEGER = {seed}", f"spread REAL = {spread!r}",
+             f"Running on {platform.node() or 'localhost'}", f"Starting at {started.strftime('%Y-%m-%d %H:%M:%S')}",
+             "<<<|", *setup, "|>>>", "<<<|", f"{platform.machine()} {platform.processor()}".strip(), "|>>>",
+             "1 is the random seed", f"{time_limit!r} seconds per run", "0 MB per run", f"{len(runs)} runs per planner",
+             f"{elapsed_s!r} seconds spent to collect the data", "1 enum types", "|".join(["status", *statuses]),
+             "1 planners", "geometric_RRTConnect", "1 common properties", f"range = {PLANNER_RANGE!r}",
+             f"{len(_LOG_PROPERTIES)} properties for each run", *(name for name, _ in _LOG_PROPERTIES),
+             f"{len(runs)} runs"]  # fmt: skip
+    lines += ["".join(_log_value(run[key], statuses) + "; " for _, key in _LOG_PROPERTIES) for run in runs]
+    lines.append(".")
+    path.write_text("\n".join(lines) + "\n")
 
 
 def approve_10s(suite: dict) -> dict:
@@ -175,26 +355,81 @@ def approve_10s(suite: dict) -> dict:
             "approve_10s_approved": approval.approved}  # fmt: skip
 
 
-def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = False) -> int:
+def _human_line(label: str, c: dict) -> str:
+    return (f"{label:<19} success {c['success_rate']:.0%} of {c['problems']} ({c['detour_fraction']:.0%} detours);"
+            f" total median {c['total_ms']['median']} ms, p95 {c['total_ms']['p95']} ms; plan+simplify "
+            f"{c['plan_ms']['median']} ms, parametrize {c['parametrize_ms']['median']} ms, approve "
+            f"{c['approve_ms']['median']} ms; {c['checks_per_plan']} checks; {c['duration_s']} s "
+            f"(blended {c['duration_blended_s']} s); strict {c['strict_correct_rate']}")  # fmt: skip
+
+
+def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = False, cell_id: str | None = None,
+         untuned: int = UNTUNED_PER_CELL, untuned_seed: int = UNTUNED_SEED, untuned_spread: float = UNTUNED_SPREAD_RAD,
+         ompl_log: str | None = None) -> int:  # fmt: skip
+    """`cell_id`: only this cell (default every cell of the suite); `untuned`: problems per cell
+    of the untuned suite (0: none); `ompl_log`: write OMPL benchmark logs next to this path."""
+    if untuned < 0:
+        raise BadInput(f"--untuned: expected a count of at least 0, got {untuned}", field="untuned")
+    if untuned_seed < 0:
+        raise BadInput(f"--untuned-seed: expected a seed of at least 0, got {untuned_seed}", field="untuned-seed")
+    if not (math.isfinite(untuned_spread) and untuned_spread > 0):
+        raise BadInput(f"--untuned-spread: expected a positive number of radians, got {untuned_spread}",
+                       field="untuned-spread")  # fmt: skip
+    if ompl_log is not None and not Path(ompl_log).parent.is_dir():
+        raise BadInput(f"--ompl-log: no directory {str(Path(ompl_log).parent)!r} to write into", field="ompl-log")
     if regenerate or not SUITE.exists():
         suite = generate(progress=(lambda *_: None) if json_out else print)
         SUITE.write_text(json.dumps(suite, indent=1) + "\n")
     suite = json.loads(SUITE.read_text())
-    report = {"time_limit_s": time_limit, "cells": {}}
-    for cell_id, problems in suite["cells"].items():
-        report["cells"][cell_id] = run_cell(cell_id, problems, time_limit, show_progress=not json_out)
+    if cell_id is not None and cell_id not in suite["cells"]:
+        raise BadInput(f"--cell: no problems for {cell_id!r}; cells: {', '.join(suite['cells'])}", field="cell")
+    report = {"time_limit_s": time_limit,
+              "untuned": {"per_cell": untuned, "seed": untuned_seed, "spread_rad": untuned_spread,
+                          "spread_stroke": untuned_spread * UNTUNED_SPREAD_STROKE}, "cells": {}}  # fmt: skip
+    logs = []
+    for cid, confirmed in suite["cells"].items():
+        if cell_id is not None and cid != cell_id:
+            continue
+        cell = load_cell(cid)
+        plan(cell, confirmed[0]["start"], confirmed[0]["goal"], time_limit=time_limit, seed=1)  # warm up the kernels
+        fresh = untuned_suite(cell, cid, untuned, untuned_seed, untuned_spread)
+        c = {}
+        for suite_name, problems, seed, spread in (
+            ("confirmed", confirmed, suite["seed"], SPREAD),
+            ("untuned", fresh, untuned_seed, untuned_spread),
+        ):
+            if not problems:
+                continue
+            started, t0 = datetime.now(UTC), time.perf_counter()
+            runs = run_suite(cell, f"{cid} {suite_name}", problems, time_limit, show_progress=not json_out)
+            figures = summarize(problems, runs)
+            if suite_name == "confirmed":
+                c.update(figures)
+            else:
+                c["untuned"] = {**figures, "failures": failures(problems, runs)}
+            if ompl_log:
+                path = ompl_log_path(Path(ompl_log), cid, suite_name)
+                elapsed = time.perf_counter() - t0
+                write_ompl_log(path, cell, cid, suite_name, problems, runs, time_limit, seed, spread, elapsed, started)
+                logs.append(str(path))
+        report["cells"][cid] = c
         if not json_out:
-            c = report["cells"][cell_id]
-            print(f"{cell_id:<9} success {c['success_rate']:.0%} of {c['problems']} ({c['detour_fraction']:.0%} detours);"
-                  f" total median {c['total_ms']['median']} ms, p95 {c['total_ms']['p95']} ms; plan+simplify "
-                  f"{c['plan_ms']['median']} ms, parametrize {c['parametrize_ms']['median']} ms, approve "
-                  f"{c['approve_ms']['median']} ms; {c['checks_per_plan']} checks; {c['duration_s']} s "
-                  f"(blended {c['duration_blended_s']} s); "
-                  f"strict {c['strict_correct_rate']}")  # fmt: skip
-    report.update(approve_10s(suite))
+            print(_human_line(f"{cid} confirmed", c))
+            if "untuned" in c:
+                print(_human_line(f"{cid} untuned", c["untuned"]))
+                for f in c["untuned"]["failures"]:
+                    print(f"  untuned problem {f['index']} (planner seed {f['planner_seed']}, "
+                          f"{'detour' if f['detour'] else 'direct'}): {f['status']}: {f['reason']}")  # fmt: skip
+    if logs:
+        report["ompl_logs"] = logs
+    if "dual-ur5" in report["cells"]:
+        report.update(approve_10s(suite))
     if json_out:
         print(json.dumps(report))
     else:
-        print(f"approval of a 10 s trajectory ({report['approve_10s_samples']} samples at 0.004 s): "
-              f"{report['approve_10s_ms']} ms median")  # fmt: skip
+        for path in logs:
+            print(f"OMPL benchmark log: {path}")
+        if "approve_10s_ms" in report:
+            print(f"approval of a 10 s trajectory ({report['approve_10s_samples']} samples at 0.004 s): "
+                  f"{report['approve_10s_ms']} ms median")  # fmt: skip
     return 0

@@ -626,11 +626,13 @@ def cmd_bench(args, backend: Backend) -> int:
     if args.what == "detector":
         from beatguard.bench.detector import main as bench_main
 
-        return bench_main(json_out=args.json, cell_id=args.cell, seconds=args.seconds)
+        return bench_main(json_out=args.json, cell_id=args.cell or "dual-ur5", seconds=args.seconds)
     if args.what == "plan":
         from beatguard.bench.plan import main as bench_main
 
-        return bench_main(json_out=args.json, time_limit=args.time_limit, regenerate=args.regenerate)
+        return bench_main(json_out=args.json, time_limit=args.time_limit, regenerate=args.regenerate, cell_id=args.cell,
+                          untuned=args.untuned, untuned_seed=args.untuned_seed,
+                          untuned_spread=args.untuned_spread, ompl_log=args.ompl_log)  # fmt: skip
     if args.what == "startup":
         from beatguard.bench.startup import main as bench_main
 
@@ -758,10 +760,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks")
     p.add_argument("what", choices=["detector", "plan", "loads", "service", "startup"])
     p.add_argument("--json", action="store_true")
-    p.add_argument("--cell", default="dual-ur5", help="detector: the cell to measure")
+    p.add_argument("--cell", help="detector: the cell to measure (default dual-ur5); plan: only this cell (default all)")
     p.add_argument("--seconds", type=float, default=1.0, help="detector: time budget per measured figure")
     p.add_argument("--time-limit", type=float, default=2.0, help="plan: planning time limit per problem, s")
     p.add_argument("--regenerate", action="store_true", help="plan: make a new problem suite first")
+    p.add_argument("--untuned", type=int, default=100, help="plan: problems per cell of the untuned suite (default 100)")
+    p.add_argument("--untuned-seed", type=int, default=1, help="plan: seed of the untuned suite (default 1)")
+    p.add_argument("--untuned-spread", type=float, default=1.0, help="plan: untuned suite within this of home, rad (default 1)")
+    p.add_argument("--ompl-log", metavar="FILE", help="plan: also write OMPL benchmark logs, FILE.<cell>.<suite>")
     p.add_argument("--rounds", type=int, default=10, help="startup: rounds of the three commands")
     p.add_argument("--served", action="store_true", help="loads: also through a `beatguard serve` on loopback (--port)")
     p.add_argument("--requests", type=int, default=100_000, help="loads: requests with new loads for the memory figure")
