@@ -205,7 +205,8 @@ def _ompl_status(result) -> str:
     if result.path is not None:
         return "Exact solution"
     if result.status == PlanStatus.NO_PATH:
-        return result.reason.split(": ", 1)[-1].rsplit(" within ", 1)[0]
+        status = result.reason.split(": ", 1)[-1].rsplit(" within ", 1)[0]
+        return status if status in _ompl_statuses() else "Unknown status"
     return "Invalid goal" if (result.violation or {}).get("at") == "goal" else "Invalid start"
 
 
@@ -218,10 +219,10 @@ def plan_run(cell, problem: dict, index: int, time_limit: float) -> dict:
     run = {"problem": index, "planner_seed": seed, "detour": bool(problem["detour"]), "status": str(result.status),
            "reason": result.reason, "ompl_status": status, "solved": status in ("Exact solution", "Approximate solution"),
            "approximate": status == "Approximate solution", "approved": result.status == PlanStatus.APPROVED,
-           "checks": result.checks, "plan_s": timing["plan"] / 1e3, "total_s": timing["total"] / 1e3,
-           "simplify_s": None, "parametrize_s": None, "approve_s": None, "length": None, "segments": None,
-           "approval_checks": None, "certified": None, "budget_exhausted": None, "strict": None, "duration_s": None,
-           "blended_s": None}  # fmt: skip
+           "checks": result.checks, "plan_s": timing["plan"] / 1e3 if "plan" in timing else None,
+           "total_s": timing["total"] / 1e3, "simplify_s": None, "parametrize_s": None, "approve_s": None,
+           "length": None, "segments": None, "approval_checks": None, "certified": None, "budget_exhausted": None,
+           "strict": None, "duration_s": None, "blended_s": None}  # fmt: skip
     if result.path is not None:
         run.update(simplify_s=timing["simplify"] / 1e3, parametrize_s=timing["parametrize"] / 1e3,
                    approve_s=timing["approve"] / 1e3, segments=len(result.path) - 1,
@@ -278,7 +279,7 @@ def run_suite(cell, label: str, problems: list[dict], time_limit: float, show_pr
 
 # --- OMPL's benchmark log (Planner Arena) ----------------------------------------------------
 
-# (name as OMPL's parser reads it: words, then the SQL type; the run's key; how to write it)
+# (the property as OMPL's parser reads it: its name's words, then its SQL type; the key in `plan_run`'s record)
 _LOG_PROPERTIES = (
     ("time REAL", "plan_s"), ("solved BOOLEAN", "solved"), ("approximate solution BOOLEAN", "approximate"),
     ("status ENUM", "ompl_status"), ("simplification time REAL", "simplify_s"),

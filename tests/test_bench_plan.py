@@ -153,3 +153,29 @@ def test_bench_plan_refuses_bad_options(capsys, tmp_path):
                         (["--ompl-log", str(tmp_path / "missing" / "x.log")], "--ompl-log")):  # fmt: skip
         code, _, err = run(capsys, "bench", "plan", *argv)
         assert code == 2 and field in err
+
+
+def test_a_problem_with_an_invalid_end_is_a_logged_failure(tmp_path):
+    """A confirmed problem whose goal no longer passes the detector is refused before planning:
+    the benchmark records it (OMPL status "Invalid goal", no plan time) instead of stopping."""
+    cell = load_cell("dual-ur5")
+    rng = np.random.default_rng(0)
+    goal = next(q for q in rng.uniform(-2.0, 2.0, size=(200, cell.n_joints)) if not check(cell, q).valid)
+    problem = {"start": cell.home.tolist(), "goal": goal.tolist(), "detour": True}
+    run_ = bench_plan.plan_run(cell, problem, 0, time_limit=0.1)
+    assert (run_["status"], run_["ompl_status"], run_["solved"], run_["approved"]) == ("rejected", "Invalid goal", False, False)
+    assert run_["plan_s"] is None and bench_plan.failures([problem], [run_])[0]["reason"].startswith("goal state is invalid")
+    log = tmp_path / "one.log"
+    bench_plan.write_ompl_log(log, cell, "dual-ur5", "confirmed", [problem], [run_], 0.1, 2024, 1.5, 0.1,
+                              bench_plan.datetime.now(bench_plan.UTC))  # fmt: skip
+    from ompl._benchmark_statistics import readBenchmarkLog
+
+    readBenchmarkLog(str(tmp_path / "one.db"), [str(log)], False)
+    row = (
+        sqlite3.connect(tmp_path / "one.db")
+        .execute(
+            "SELECT r.time, r.solved, r.approved, e.description FROM runs r JOIN enums e ON e.name = 'status' AND e.value = r.status"
+        )
+        .fetchall()
+    )
+    assert row == [(None, 0, 0, "Invalid goal")]
