@@ -23,8 +23,9 @@ n problems of a larger suite are the smaller suite. `--untuned N` sets the count
 `--untuned-seed S` the seed, `--untuned-spread RAD` the spread. A failure is reported with its
 index, the planner's seed, the status and reason, and its start and goal (JSON), so anyone can
 replay it with `beatguard plan CELL --start=... --goal=... --seed SEED --time-limit LIMIT`.
-A failure is not a proof that the problem is unsolvable (start and goal may lie in different
-free-space components, but that is not shown here).
+Each failure is planned once more with `--retry-time-limit` (default 10 s, same planner seed):
+solved then, it failed for the time limit; not solved is still no proof that the problem is
+unsolvable (start and goal may lie in different free-space components; that is not shown here).
 
 Every problem `k` of either suite is planned with the planner seed `k + 1` and the benchmark
 time limit. Per cell (JSON `{"cells": {cell: {...}}}`), the confirmed suite's figures, and the
@@ -87,6 +88,7 @@ UNTUNED_PER_CELL = 100
 UNTUNED_SEED = 1
 UNTUNED_SPREAD_RAD = 1.0  # revolute joints: +- this around home, rad
 UNTUNED_SPREAD_STROKE = 0.25  # prismatic joints: +- this fraction of the stroke around home, per rad of spread
+RETRY_TIME_LIMIT = 10.0  # s: an untuned failure is planned once more with this limit
 UNTUNED_MAX_DRAWS = 100_000  # pairs drawn for one problem before the box is declared empty
 
 
@@ -260,11 +262,22 @@ def summarize(problems: list[dict], runs: list[dict]) -> dict:
     }
 
 
-def failures(problems: list[dict], runs: list[dict]) -> list[dict]:
-    """The runs that were not approved, with what it takes to replay them."""
-    return [{"index": r["problem"], "planner_seed": r["planner_seed"], "status": r["status"], "ompl_status": r["ompl_status"],
-             "reason": r["reason"], "detour": r["detour"], "start": p["start"], "goal": p["goal"]}
-            for p, r in zip(problems, runs) if not r["approved"]]  # fmt: skip
+def failures(problems: list[dict], runs: list[dict], cell=None, retry_time_limit: float = 0.0) -> list[dict]:
+    """The runs that were not approved, with what it takes to replay them. With a positive
+    `retry_time_limit` (s), each is planned once more with that limit and the same planner seed:
+    `retry` says whether it is solvable with more time (not approved again is no proof of
+    unsolvability)."""
+    out = []
+    for p, r in zip(problems, runs):
+        if r["approved"]:
+            continue
+        f = {"index": r["problem"], "planner_seed": r["planner_seed"], "status": r["status"], "ompl_status": r["ompl_status"],
+             "reason": r["reason"], "detour": r["detour"], "start": p["start"], "goal": p["goal"]}  # fmt: skip
+        if retry_time_limit > 0 and r["ompl_status"] not in ("Invalid start", "Invalid goal"):
+            again = plan(cell, p["start"], p["goal"], time_limit=retry_time_limit, seed=r["planner_seed"])
+            f["retry"] = {"time_limit_s": retry_time_limit, "status": str(again.status), "reason": again.reason}
+        out.append(f)
+    return out
 
 
 def run_suite(cell, label: str, problems: list[dict], time_limit: float, show_progress: bool = False) -> list[dict]:
@@ -366,7 +379,7 @@ def _human_line(label: str, c: dict) -> str:
 
 def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = False, cell_id: str | None = None,
          untuned: int = UNTUNED_PER_CELL, untuned_seed: int = UNTUNED_SEED, untuned_spread: float = UNTUNED_SPREAD_RAD,
-         ompl_log: str | None = None) -> int:  # fmt: skip
+         ompl_log: str | None = None, retry_time_limit: float = RETRY_TIME_LIMIT) -> int:  # fmt: skip
     """`cell_id`: only this cell (default every cell of the suite); `untuned`: problems per cell
     of the untuned suite (0: none); `ompl_log`: write OMPL benchmark logs next to this path."""
     if untuned < 0:
@@ -376,6 +389,8 @@ def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = Fal
     if not (math.isfinite(untuned_spread) and untuned_spread > 0):
         raise BadInput(f"--untuned-spread: expected a positive number of radians, got {untuned_spread}",
                        field="untuned-spread")  # fmt: skip
+    if not (math.isfinite(retry_time_limit) and retry_time_limit >= 0):
+        raise BadInput(f"--retry-time-limit: expected seconds, at least 0, got {retry_time_limit}", field="retry-time-limit")
     if ompl_log is not None and not Path(ompl_log).parent.is_dir():
         raise BadInput(f"--ompl-log: no directory {str(Path(ompl_log).parent)!r} to write into", field="ompl-log")
     if regenerate or not SUITE.exists():
@@ -407,7 +422,7 @@ def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = Fal
             if suite_name == "confirmed":
                 c.update(figures)
             else:
-                c["untuned"] = {**figures, "failures": failures(problems, runs)}
+                c["untuned"] = {**figures, "failures": failures(problems, runs, cell, retry_time_limit)}
             if ompl_log:
                 path = ompl_log_path(Path(ompl_log), cid, suite_name)
                 elapsed = time.perf_counter() - t0
@@ -419,8 +434,9 @@ def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = Fal
             if "untuned" in c:
                 print(_human_line(f"{cid} untuned", c["untuned"]))
                 for f in c["untuned"]["failures"]:
+                    retry = f" (retry: {f['retry']['status']} within {f['retry']['time_limit_s']:g} s)" if "retry" in f else ""
                     print(f"  untuned problem {f['index']} (planner seed {f['planner_seed']}, "
-                          f"{'detour' if f['detour'] else 'direct'}): {f['status']}: {f['reason']}")  # fmt: skip
+                          f"{'detour' if f['detour'] else 'direct'}): {f['status']}: {f['reason']}{retry}")  # fmt: skip
     if logs:
         report["ompl_logs"] = logs
     if "dual-ur5" in report["cells"]:

@@ -632,7 +632,8 @@ def cmd_bench(args, backend: Backend) -> int:
 
         return bench_main(json_out=args.json, time_limit=args.time_limit, regenerate=args.regenerate, cell_id=args.cell,
                           untuned=args.untuned, untuned_seed=args.untuned_seed,
-                          untuned_spread=args.untuned_spread, ompl_log=args.ompl_log)  # fmt: skip
+                          untuned_spread=args.untuned_spread, ompl_log=args.ompl_log,
+                          retry_time_limit=args.retry_time_limit)  # fmt: skip
     if args.what == "startup":
         from beatguard.bench.startup import main as bench_main
 
@@ -767,6 +768,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--untuned", type=int, default=100, help="plan: problems per cell of the untuned suite (default 100)")
     p.add_argument("--untuned-seed", type=int, default=1, help="plan: seed of the untuned suite (default 1)")
     p.add_argument("--untuned-spread", type=float, default=1.0, help="plan: untuned suite within this of home, rad (default 1)")
+    p.add_argument("--retry-time-limit", type=float, default=10.0,
+                   help="plan: each untuned failure is planned again with this limit, s (0: not; default 10)")  # fmt: skip
     p.add_argument("--ompl-log", metavar="FILE", help="plan: also write OMPL benchmark logs, FILE.<cell>.<suite>")
     p.add_argument("--rounds", type=int, default=10, help="startup: rounds of the three commands")
     p.add_argument("--served", action="store_true", help="loads: also through a `beatguard serve` on loopback (--port)")

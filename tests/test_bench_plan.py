@@ -81,7 +81,8 @@ def tiny_benchmark(tmp_path_factory):
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         code = main(["bench", "plan", "--json", "--cell", "sr10c", "--untuned", "3", "--untuned-seed", "5",
-                     "--untuned-spread", "0.7", "--time-limit", "0.5", "--ompl-log", str(log)])  # fmt: skip
+                     "--untuned-spread", "0.7", "--time-limit", "0.5", "--retry-time-limit", "0",
+                     "--ompl-log", str(log)])  # fmt: skip
     assert code == 0
     return json.loads(out.getvalue()), tmp
 
@@ -125,18 +126,20 @@ def test_ompl_log_parses_into_planner_arena_schema(tiny_benchmark):
 
 
 def test_ompl_log_of_runs_that_found_nothing(tmp_path, capsys):
-    """Within a microsecond no problem is solved: every run is listed as a failure in the JSON,
-    and the log says timeout, not solved, not approved, with NULL where no path or approval exists."""
+    """Within a microsecond no problem is solved: every run is listed as a failure in the JSON
+    (and planned again with a retry limit, which solves these easy ones), and the log says
+    timeout, not solved, not approved, with NULL where no path or approval exists."""
     from ompl._benchmark_statistics import readBenchmarkLog
 
     code, out, _ = run(capsys, "bench", "plan", "--json", "--cell", "dual-ur5", "--untuned", "2",
-                       "--time-limit", "1e-6", "--ompl-log", str(tmp_path / "none.log"))  # fmt: skip
+                       "--time-limit", "1e-6", "--retry-time-limit", "10", "--ompl-log", str(tmp_path / "none.log"))  # fmt: skip
     assert code == 0
     report = json.loads(out)
     untuned = report["cells"]["dual-ur5"]["untuned"]
     assert untuned["success_rate"] == 0.0 and untuned["total_ms"] == {"median": None, "p95": None}
     assert [(f["index"], f["planner_seed"], f["status"], f["ompl_status"]) for f in untuned["failures"]] == [
         (0, 1, "no_path", "Timeout"), (1, 2, "no_path", "Timeout")]  # fmt: skip
+    assert [(f["retry"]["time_limit_s"], f["retry"]["status"]) for f in untuned["failures"]] == [(10.0, "approved")] * 2
     db = tmp_path / "none.db"
     readBenchmarkLog(str(db), [str(tmp_path / "none.dual-ur5.untuned.log")], False)
     con = sqlite3.connect(db)
@@ -149,6 +152,7 @@ def test_ompl_log_of_runs_that_found_nothing(tmp_path, capsys):
 def test_bench_plan_refuses_bad_options(capsys, tmp_path):
     for argv, field in ((["--untuned", "-1"], "--untuned"), (["--untuned-seed", "-2"], "--untuned-seed"),
                         (["--untuned-spread", "0"], "--untuned-spread"), (["--untuned-spread", "nan"], "--untuned-spread"),
+                        (["--retry-time-limit", "-1"], "--retry-time-limit"),
                         (["--cell", "nope"], "--cell"),
                         (["--ompl-log", str(tmp_path / "missing" / "x.log")], "--ompl-log")):  # fmt: skip
         code, _, err = run(capsys, "bench", "plan", *argv)
@@ -174,7 +178,8 @@ def test_a_problem_with_an_invalid_end_is_a_logged_failure(tmp_path):
     row = (
         sqlite3.connect(tmp_path / "one.db")
         .execute(
-            "SELECT r.time, r.solved, r.approved, e.description FROM runs r JOIN enums e ON e.name = 'status' AND e.value = r.status"
+            "SELECT r.time, r.solved, r.approved, e.description FROM runs r "
+            "JOIN enums e ON e.name = 'status' AND e.value = r.status"
         )
         .fetchall()
     )
