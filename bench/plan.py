@@ -401,7 +401,8 @@ def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = Fal
         raise BadInput(f"--cell: no problems for {cell_id!r}; cells: {', '.join(suite['cells'])}", field="cell")
     report = {"time_limit_s": time_limit,
               "untuned": {"per_cell": untuned, "seed": untuned_seed, "spread_rad": untuned_spread,
-                          "spread_stroke": untuned_spread * UNTUNED_SPREAD_STROKE}, "cells": {}}  # fmt: skip
+                          "spread_stroke": untuned_spread * UNTUNED_SPREAD_STROKE,
+                          "retry_time_limit_s": retry_time_limit}, "cells": {}}  # fmt: skip
     logs = []
     for cid, confirmed in suite["cells"].items():
         if cell_id is not None and cid != cell_id:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from beatguard import JointType, check, load_cell
 from beatguard.bench import plan as bench_plan
-from beatguard.service.cli import main
+from beatguard.service.cli import build_parser, main
 
 
 def run(capsys, *argv):
@@ -184,3 +184,11 @@ def test_a_problem_with_an_invalid_end_is_a_logged_failure(tmp_path):
         .fetchall()
     )
     assert row == [(None, 0, 0, "Invalid goal")]
+
+
+def test_cli_defaults_are_the_benchmarks():
+    """`beatguard bench plan` without options runs the suite the module documents."""
+    args = build_parser().parse_args(["bench", "plan"])
+    assert (args.cell, args.untuned, args.untuned_seed, args.untuned_spread, args.retry_time_limit, args.ompl_log) == (
+        None, bench_plan.UNTUNED_PER_CELL, bench_plan.UNTUNED_SEED, bench_plan.UNTUNED_SPREAD_RAD,
+        bench_plan.RETRY_TIME_LIMIT, None)  # fmt: skip
