@@ -8,9 +8,17 @@ A trajectory is approved only when
    between consecutive samples/waypoints, no point of any shape can move further than
    sum_j reach[s, j] |dq_j| (`CellArrays.reach`), so a pair whose distances at both ends
    exceed the margin by more than that sweep is proven clear; pieces that are not proven are
-   bisected (up to a budget) until they are, or a colliding configuration is found.
+   bisected until they are, or a colliding configuration is found, or their largest joint
+   step is below `kernels.RESOLUTION` (then they stay unproven, and the search goes on).
 
-Anything not proven is a rejection (fail closed). Units: rad / m, seconds, metres.
+Anything not proven is a rejection (fail closed). Which one is reported: every sample is
+checked first, and the first colliding sample bounds where the first contact can be; the
+motion up to it is searched in time order, so the first contact found, in time, is the
+collision reported (pair, time, distance), even when a piece before it stayed unproven. Only
+a motion with no contact found is `uncertified`: at its first piece left unproven (no
+configuration below the margin found down to the resolution), or where the work budget of
+APPROVAL_BUDGET new configurations ran out (a colliding sample after that point is still
+reported as the collision it is). Units: rad / m, seconds, metres.
 
 Motion model between samples: for planned paths the ruckig segments run exactly along the
 straight lines between waypoints; for a timed trajectory given by a caller (`t`, `q`), the
@@ -35,7 +43,7 @@ from .timing import TimedPath, time_parametrize
 from .validation import validate_beat, validate_path, validate_states
 
 LIMIT_TOLERANCE = 1e-6  # relative slack on velocity/acceleration limits (rounding of ruckig's samples)
-SUBDIVISION_BUDGET = 4096  # new configurations per piece before a piece counts as unprovable
+APPROVAL_BUDGET = 65_536  # new configurations per approval (~0.5 s) before the certification gives up
 MAX_SAMPLES = 100_000  # beat samples of one trajectory (the request limit on states)
 
 
@@ -52,7 +60,7 @@ class ViolationKind(Enum):
     JOINT_LIMIT = "joint_limit"
     VELOCITY_LIMIT = "velocity_limit"
     ACCELERATION_LIMIT = "acceleration_limit"
-    UNCERTIFIED = "uncertified"  # clearance could not be proven between two samples
+    UNCERTIFIED = "uncertified"  # clearance could not be proven between two samples, and no contact was found
 
     def __str__(self) -> str:
         return self.value
@@ -194,23 +202,15 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
     frames = a_.fixed_frames.copy()
     world = np.zeros((a_.shape_i.shape[0], ROW_LENGTH))
     spheres = np.zeros((a_.shape_i.shape[0], SPHERE_WIDTH))
-    scratch = kernels.certify_scratch(cell.n_joints, a_.pairs.shape[0], SUBDIVISION_BUDGET)
+    scratch = kernels.certify_scratch(cell.n_joints, a_.pairs.shape[0], APPROVAL_BUDGET)
     proof = certification(kernels.certify_polyline(knots_q[:end], pair_d[:end], a_.joint_i, a_.joint_f, a_.shape_i,
                                                    a_.shape_f, a_.pairs, a_.reach, frames, world, spheres, cell.margin,
                                                    *scratch))  # fmt: skip
     checked = len(knots_q) + proof.configurations
     certified = proof.certified and not hit.size
-    if not proof.certified:
-        k, u = proof.segment, proof.u
-        tt = float(knots_t[k] + u * (knots_t[k + 1] - knots_t[k]))
-        a, b = names[proof.pair]
-        kind = ViolationKind.COLLISION if proof.status == CertifyStatus.COLLISION else ViolationKind.UNCERTIFIED
-        found.append(Violation(kind, tt, _sample_index(t, tt), a=a, b=b, distance=proof.distance))
-    elif hit.size:  # the first knot itself collides
-        k = int(hit[0])
-        a, b = names[pair[k]]
-        found.append(Violation(ViolationKind.COLLISION, float(knots_t[k]), _sample_index(t, knots_t[k]),
-                                    a=a, b=b, distance=float(distance[k])))  # fmt: skip
+    mine, why = _motion_violation(cell, proof, hit, knots_t, t, distance, pair)
+    if mine is not None:
+        found.append(mine)
 
     k_min = int(np.argmin(distance)) if len(distance) else 0
     min_at = None
@@ -224,11 +224,46 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
         first = min(found, key=lambda v: v.t)
         where = f"{first.a} - {first.b}" if first.a else first.joint
         reason = f"{first.kind.value} at t = {first.t:.4f} s ({where})"
+        if first is mine and why is not None:
+            reason = why
         return Approval(ApprovalStatus.REJECTED, reason, beat, t, q, qd, min_distance, min_at, certified, None, first,
                         checked, (time.perf_counter() - start) * 1e3)  # fmt: skip
     return Approval(ApprovalStatus.APPROVED, "every beat sample checked and the motion between them certified",
                     beat, t, q, qd, min_distance, min_at, True, approval_id(cell, t, q), None, checked,
                     (time.perf_counter() - start) * 1e3)  # fmt: skip
+
+
+def _motion_violation(cell: Cell, proof, hit, knots_t, t, distance, pair) -> tuple[Violation | None, str | None]:
+    """The violation of the motion (from the certification of the knots up to the first colliding
+    knot `hit[0]`, and the knots' sweep) and, when it needs one, the reason's text that says why."""
+    names = cell.pair_names
+
+    def at(k, u):
+        return float(knots_t[k] + u * (knots_t[k + 1] - knots_t[k]))
+
+    def knot_collision(k):
+        a, b = names[pair[k]]
+        return Violation(ViolationKind.COLLISION, float(knots_t[k]), _sample_index(t, knots_t[k]), a=a, b=b,
+                         distance=float(distance[k]))  # fmt: skip
+
+    if proof.status == CertifyStatus.CERTIFIED or (proof.status == CertifyStatus.UNPROVEN and hit.size):
+        # the motion up to the first colliding knot has no contact found: that knot is the first
+        return (knot_collision(int(hit[0])), None) if hit.size else (None, None)
+    tt = at(proof.segment, proof.u)
+    a, b = names[proof.pair]
+    if proof.status == CertifyStatus.COLLISION:
+        return Violation(ViolationKind.COLLISION, tt, _sample_index(t, tt), a=a, b=b, distance=proof.distance), None
+    uncertified = Violation(ViolationKind.UNCERTIFIED, tt, _sample_index(t, tt), a=a, b=b, distance=proof.distance)
+    if proof.status == CertifyStatus.UNPROVEN:
+        return uncertified, (f"uncertified: clearance of {a} - {b} not proven between t = {tt:.7f} and "
+                             f"{at(proof.segment, proof.u_end):.7f} s (no configuration below the margin found down "
+                             f"to a joint step of {kernels.RESOLUTION:g} rad / m)")  # fmt: skip
+    budget = (f"the work budget of {proof.configurations} configurations ran out at t = {tt:.7f} s with the "
+              f"clearance of {a} - {b} not proven")  # fmt: skip
+    if hit.size:  # the contact at that knot is a fact; one before it is not excluded
+        v = knot_collision(int(hit[0]))
+        return v, f"collision at t = {v.t:.4f} s ({v.a} - {v.b}); an earlier one is not excluded: {budget}"
+    return uncertified, f"uncertified: {budget}"
 
 
 def _sample_index(t: np.ndarray, tt: float) -> int | None:

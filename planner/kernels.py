@@ -26,6 +26,7 @@ from .layout import (
     CERTIFIED,
     CERTIFY_BUDGET,
     CERTIFY_COLLISION,
+    CERTIFY_UNPROVEN,
     CHECK_COLLISION,
     CHECK_JOINT_LIMIT,
     CHECK_VALID,
@@ -319,7 +320,8 @@ def check_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f,
                 out_status[k] = CHECK_VALID
 
 
-MIN_WIDTH = 1e-7  # fraction of a segment below which a bisection stops
+RESOLUTION = 1e-6  # rad / m: a piece whose largest joint step is below this is not bisected further
+POOL_ROWS = 66  # configurations alive in one depth-first bisection: 64 levels, 2^64 resolutions
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -329,6 +331,15 @@ def _motion(reach, s, qa, qb):
         r = reach[s, j]
         if r != 0.0:
             m += r * abs(qb[j] - qa[j])
+    return m
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _step(qa, qb):
+    """The largest joint step |qb_j - qa_j| of a piece (rad / m)."""
+    m = 0.0
+    for j in range(qa.shape[0]):
+        m = max(m, abs(qb[j] - qa[j]))
     return m
 
 
@@ -352,36 +363,38 @@ def _uncertified(pairs, reach, qa, qb, da, db, margin):
     return -1
 
 
-def certify_scratch(n_joints: int, n_pairs: int, budget: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Scratch of the certification kernels for `budget` subdivisions per segment:
-    (pool_q (budget + 2, n), pool_d (budget + 2, P), pool_u (budget + 2,), stack (2 budget + 4, 2)).
+def certify_scratch(n_joints: int, n_pairs: int, budget: int) -> tuple:
+    """Scratch of the certification kernels, with a work budget of `budget` new configurations
+    per call: (pool_q (POOL_ROWS, n), pool_d (POOL_ROWS, P), pool_u (POOL_ROWS,),
+    stack (POOL_ROWS, 2) int64, budget (1,) int64). Its size does not depend on the budget.
     Made once per workspace (or per approval) and passed to every call."""
-    return (np.empty((budget + 2, n_joints)), np.empty((budget + 2, n_pairs)), np.empty(budget + 2),
-            np.empty((2 * budget + 4, 2), dtype=np.int64))  # fmt: skip
+    return (np.empty((POOL_ROWS, n_joints)), np.empty((POOL_ROWS, n_pairs)), np.empty(POOL_ROWS),
+            np.empty((POOL_ROWS, 2), dtype=np.int64), np.array([budget], dtype=np.int64))  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
-def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres,
-                     margin, pool_q, pool_d, pool_u, stack):  # fmt: skip
-    """Prove that the joint-space polyline through `knots` (M, n) keeps every pair >= margin.
-
-    `knot_d` (M, P): each knot's pair distances (MODE_MINIMUM sweep: exact, or a lower bound
-    >= margin). Segments whose bound does not clear the margin are bisected, at most
-    budget = len(pool_u) - 2 new configurations per segment (scratch from `certify_scratch`).
-    Returns (CertifyStatus code, segment index, parameter u in [0, 1] along it, pair index,
-    distance, number of configurations checked by the subdivision); `layout.certification`
-    makes it a `Certification`. When CERTIFIED: segment -1, u 0, pair -1, distance inf.
-    """
+def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres, margin,
+             pool_q, pool_d, pool_u, stack, budget, stop_unproven):  # fmt: skip
+    """`certify_polyline`; with `stop_unproven`, the first piece unproven down to RESOLUTION ends
+    the search (UNPROVEN) instead of being remembered while the rest is searched."""
     n = knots.shape[1]
     n_pairs = pairs.shape[0]
-    budget = pool_u.shape[0] - 2
+    limit = budget[0]
     checked = 0
+    # the first piece left unproven at the resolution: segment, u0, u1, pair, distance
+    un_k = -1
+    un_u0 = 0.0
+    un_u1 = 0.0
+    un_p = -1
+    un_d = np.inf
     for k in range(knots.shape[0] - 1):
         p = _uncertified(pairs, reach, knots[k], knots[k + 1], knot_d[k], knot_d[k + 1], margin)
         if p < 0:
             continue
-        # Subdivide this segment depth-first; pool rows 0 and 1 are its ends (element loops:
-        # an array assignment would copy to a temporary first, the rows may be the same memory).
+        # Bisect this segment depth-first, left half first. The live configurations form a
+        # chain from the segment's end (stack[0, 0]) to the left end of the current piece
+        # (stack[top - 1, 0]); stack[:, 1] lists the free pool rows. Element loops: an array
+        # assignment would copy to a temporary first, and knots may be pool rows 0 and 1.
         for j in range(n):
             pool_q[0, j] = knots[k, j]
             pool_q[1, j] = knots[k + 1, j]
@@ -390,32 +403,50 @@ def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, r
             pool_d[1, j] = knot_d[k + 1, j]
         pool_u[0] = 0.0
         pool_u[1] = 1.0
-        used = 2
-        stack[0, 0] = 0
-        stack[0, 1] = 1
-        top = 1
-        while top > 0:
-            top -= 1
-            a = stack[top, 0]
-            b = stack[top, 1]
+        stack[0, 0] = 1
+        stack[1, 0] = 0
+        top = 2
+        n_free = 0
+        for r in range(pool_u.shape[0] - 1, 1, -1):
+            stack[n_free, 1] = r
+            n_free += 1
+        while top >= 2:
+            a = stack[top - 1, 0]
+            b = stack[top - 2, 0]
             p = _uncertified(pairs, reach, pool_q[a], pool_q[b], pool_d[a], pool_d[b], margin)
-            if p < 0:
+            if p < 0:  # proven: the next piece starts at b
+                stack[n_free, 1] = a
+                n_free += 1
+                top -= 1
                 continue
-            # Left halves are searched first and a right half is only reached once its left
-            # neighbour is proven clear, so the left end of every interval here is clear
-            # (the segment's first knot is checked by the caller). A contact at the right end
-            # is located by bisecting down to MIN_WIDTH.
-            if pool_u[b] - pool_u[a] < MIN_WIDTH or used == budget + 2:
+            # Every configuration left of this piece is proven clear or was checked and found
+            # clear, so its left end a is not below the margin (the segment's first knot is
+            # checked by the caller): a contact shows at the right end b of a piece at the
+            # resolution, the first contact in time.
+            if _step(pool_q[a], pool_q[b]) < RESOLUTION or n_free == 0:
                 e = -1
                 for q in range(n_pairs):
                     if pool_d[b, q] < margin:
                         e = q
                         break
                 if e >= 0:
-                    return CERTIFY_COLLISION, k, pool_u[b], e, pool_d[b, e], checked
-                return CERTIFY_BUDGET, k, 0.5 * (pool_u[a] + pool_u[b]), p, min(pool_d[a, p], pool_d[b, p]), checked
-            m = used
-            used += 1
+                    return CERTIFY_COLLISION, k, pool_u[b], e, pool_d[b, e], checked, pool_u[b]
+                if un_k < 0:
+                    un_k = k
+                    un_u0 = pool_u[a]
+                    un_u1 = pool_u[b]
+                    un_p = p
+                    un_d = min(pool_d[a, p], pool_d[b, p])
+                    if stop_unproven:
+                        return CERTIFY_UNPROVEN, un_k, un_u0, un_p, un_d, checked, un_u1
+                stack[n_free, 1] = a
+                n_free += 1
+                top -= 1
+                continue
+            if checked >= limit:
+                return CERTIFY_BUDGET, k, pool_u[a], p, min(pool_d[a, p], pool_d[b, p]), checked, pool_u[b]
+            n_free -= 1
+            m = stack[n_free, 1]
             for j in range(n):
                 pool_q[m, j] = 0.5 * (pool_q[a, j] + pool_q[b, j])
             pool_u[m] = 0.5 * (pool_u[a] + pool_u[b])
@@ -423,29 +454,56 @@ def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, r
             world_shapes_kernel(frames, shape_i, shape_f, world, spheres)
             sweep_pairs(shape_i, pairs, world, spheres, pool_d[m], MODE_MINIMUM, margin)
             checked += 1
-            stack[top, 0] = m
-            stack[top, 1] = b
-            stack[top + 1, 0] = a
-            stack[top + 1, 1] = m
-            top += 2
-    return CERTIFIED, -1, 0.0, -1, np.inf, checked
+            stack[top - 1, 0] = m  # the chain ... b, m, a: the left half (a, m) comes next
+            stack[top, 0] = a
+            top += 1
+    if un_k >= 0:
+        return CERTIFY_UNPROVEN, un_k, un_u0, un_p, un_d, checked, un_u1
+    return CERTIFIED, -1, 0.0, -1, np.inf, checked, 0.0
+
+
+@njit(cache=True, nogil=True)
+def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres,
+                     margin, pool_q, pool_d, pool_u, stack, budget):  # fmt: skip
+    """Prove that the joint-space polyline through `knots` (M, n) keeps every pair >= margin,
+    or find its first contact in time.
+
+    `knot_d` (M, P): each knot's pair distances (MODE_MINIMUM sweep: exact, or a lower bound
+    >= margin); the first knot must not be below the margin. Segments are searched in order;
+    one whose sweep bound does not clear the margin is bisected depth-first, left half first,
+    until every piece is proven, or a piece's largest joint step is below RESOLUTION: then a
+    right end below the margin is the first contact (COLLISION, located to RESOLUTION), and
+    otherwise the piece stays unproven and the search goes on, for a contact later in the
+    polyline wins over an unproven piece before it. At most budget[0] new configurations per
+    call (scratch from `certify_scratch`).
+
+    Returns (CertifyStatus code, segment index, parameter u in [0, 1] along it, pair index,
+    distance, number of configurations checked by the subdivision, u_end); `layout.certification`
+    makes it a `Certification`. COLLISION: where (u_end = u), the pair and its distance there.
+    UNPROVEN (no contact anywhere, a piece not proven): the first such piece u..u_end, its
+    pair and the smaller of its ends' distances. BUDGET: the piece u..u_end being bisected when
+    the budget ran out. CERTIFIED: segment -1, u 0, pair -1, distance inf, u_end 0.
+    """
+    return _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres, margin,
+                    pool_q, pool_d, pool_u, stack, budget, False)  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
 def segment_clear(qa, qb, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres, margin,
-                  pool_q, pool_d, pool_u, stack):  # fmt: skip
+                  pool_q, pool_d, pool_u, stack, budget):  # fmt: skip
     """Certify the straight joint-space motion qa -> qb (both ends included): returns what
     `certify_polyline` does, COLLISION also when an end is below the margin or outside the
-    joint ranges (segment 0, u 0 or 1 for the end). Scratch from `certify_scratch`."""
-    knots = pool_q[:2]  # certify_polyline copies a segment's ends into pool rows 0 and 1 anyway
+    joint ranges (segment 0, u 0 or 1 for the end), but a yes/no is all it is for: the first
+    piece unproven at the resolution ends the search (UNPROVEN). Scratch from `certify_scratch`."""
+    knots = pool_q[:2]  # the search copies a segment's ends into pool rows 0 and 1 anyway
     ends_d = pool_d[:2]
     for e in range(2):
         q = qa if e == 0 else qb
         d, p, n_limit = check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres,
                                      ends_d[e], MODE_MINIMUM, margin)  # fmt: skip
         if n_limit > 0 or d < margin:
-            return CERTIFY_COLLISION, 0, float(e), p, d, 0
+            return CERTIFY_COLLISION, 0, float(e), p, d, 0, float(e)
         for j in range(q.shape[0]):
             knots[e, j] = q[j]
-    return certify_polyline(knots, ends_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres,
-                            margin, pool_q, pool_d, pool_u, stack)  # fmt: skip
+    return _certify(knots, ends_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres, margin,
+                    pool_q, pool_d, pool_u, stack, budget, True)  # fmt: skip

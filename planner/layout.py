@@ -148,7 +148,8 @@ MODE_ALL = 2  # exact distance of every pair
 
 CERTIFIED = 0
 CERTIFY_COLLISION = 1  # a configuration on the path is below the margin
-CERTIFY_BUDGET = 2  # the subdivision budget ran out before every pair was certified
+CERTIFY_BUDGET = 2  # the work budget ran out before every piece was proven or a contact found
+CERTIFY_UNPROVEN = 3  # no contact found, but a piece stayed unproven down to the resolution
 
 
 class CertifyStatus(IntEnum):
@@ -157,6 +158,7 @@ class CertifyStatus(IntEnum):
     CERTIFIED = CERTIFIED
     COLLISION = CERTIFY_COLLISION
     BUDGET = CERTIFY_BUDGET
+    UNPROVEN = CERTIFY_UNPROVEN
 
     @property
     def label(self) -> str:
@@ -167,10 +169,11 @@ class CertifyStatus(IntEnum):
 class Certification:
     """What a certification found.
 
-    `status`; where it stopped (COLLISION / BUDGET; -1, 0.0, -1, inf when CERTIFIED):
-    `segment` index along the polyline, `u` in [0, 1] along that segment, `pair` index into
-    the collision matrix, `distance` (m) of that pair there; `configurations` checked by the
-    subdivision (the knots themselves not included).
+    `status`; where (-1, 0.0, -1, inf, 0.0 when CERTIFIED): `segment` index along the
+    polyline, `u` in [0, 1] along that segment, `pair` index into the collision matrix,
+    `distance` (m) of that pair there; `configurations` checked by the subdivision (the knots
+    themselves not included); `u_end`: for UNPROVEN the unproven piece is `u`..`u_end`, for
+    BUDGET the piece being bisected when the budget ran out, for COLLISION `u_end` = `u`.
     """
 
     status: CertifyStatus
@@ -179,6 +182,7 @@ class Certification:
     pair: int
     distance: float
     configurations: int
+    u_end: float = 0.0
 
     @property
     def certified(self) -> bool:
@@ -190,6 +194,7 @@ _STATUSES = tuple(CertifyStatus)
 
 def certification(result: tuple) -> Certification:
     """The `Certification` of a certification kernel's result tuple
-    (status, segment, u, pair, distance, configurations)."""
-    code, segment, u, pair, distance, configurations = result
-    return Certification(_STATUSES[code], int(segment), float(u), int(pair), float(distance), int(configurations))
+    (status, segment, u, pair, distance, configurations, u_end)."""
+    code, segment, u, pair, distance, configurations, u_end = result
+    return Certification(_STATUSES[code], int(segment), float(u), int(pair), float(distance), int(configurations),
+                         float(u_end))  # fmt: skip

@@ -29,7 +29,12 @@ def test_kinds_and_codes_are_the_kernels_constants():
     assert [int(c) for c in Convention] == [layout.DH_STANDARD, layout.DH_MODIFIED]
     assert [int(s) for s in CheckStatus] == [layout.CHECK_VALID, layout.CHECK_COLLISION, layout.CHECK_JOINT_LIMIT]
     assert [int(m) for m in CheckMode] == [layout.MODE_VERDICT, layout.MODE_MINIMUM, layout.MODE_ALL]
-    assert [int(s) for s in CertifyStatus] == [layout.CERTIFIED, layout.CERTIFY_COLLISION, layout.CERTIFY_BUDGET]
+    assert [int(s) for s in CertifyStatus] == [
+        layout.CERTIFIED,
+        layout.CERTIFY_COLLISION,
+        layout.CERTIFY_BUDGET,
+        layout.CERTIFY_UNPROVEN,
+    ]
 
 
 def test_row_offsets_fit_the_row_and_do_not_overlap():
