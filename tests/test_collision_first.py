@@ -112,11 +112,17 @@ def test_path_through_a_deep_collision_is_rejected_as_that_collision(ur5):
 
 
 def test_a_clear_motion_is_still_approved_and_certified(ur5):
+    """A pass 2 mm outside the margin, tangent to it: the bisection proves it clear."""
+    for qa, qb, _, _ in grazes(ur5, ur5.margin + 2e-3, 3):
+        line = qa[None, :] + np.linspace(0.0, 1.0, 2001)[:, None] * (qb - qa)
+        assert check_batch(ur5, line, mode=CheckMode.MINIMUM).distance.min() > ur5.margin
+        result = approve_trajectory(ur5, [0.0, BEAT], [qa, qb], beat=BEAT)
+        assert result.approved and result.certified and result.violation is None, result.reason
+        assert result.configurations_checked > len(result.t) + 2  # the motion needed bisecting to be proven
     goal = ur5.home.copy()
     goal[[0, 6]] += [0.4, -0.4]  # both arms turn their base joint away from each other's side
     result = approve_path(ur5, [ur5.home, goal])
     assert result.approved and result.certified and result.violation is None, result.reason
-    assert result.configurations_checked >= len(result.t)
 
 
 def certify(cell, knots, budget):
