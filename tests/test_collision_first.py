@@ -90,25 +90,54 @@ B = [-0.13544180256567095, 0.4526691068420283, 0.746693439459734, -2.73358736770
      -1.5364252616430567, -2.269988709934382]  # fmt: skip
 
 
-def test_path_through_a_deep_collision_is_rejected_as_that_collision(ur5):
-    """Two valid waypoints whose straight line sweeps right/box 14 cm into right/L3: rejected as the
-    collision where the motion first goes below the margin, not as an unproven graze before it."""
-    assert check(ur5, A).valid and check(ur5, B).valid
-    result = approve_path(ur5, [A, B])
+def first_contact(cell, path, n=200_001):
+    """Ground truth by brute force for the timed straight `path`: the first of n evenly spaced
+    instants below the margin, its pair, the spacing (s), and the smallest distance before it."""
+    timed = time_parametrize(cell, np.array(path))
+    times = np.linspace(0.0, timed.duration, n)
+    dense = check_batch(cell, timed.sample(times)[0], mode=CheckMode.MINIMUM)
+    k = int(np.argmax(~dense.valid))
+    assert not dense.valid[k]
+    return times[k], set(cell.pair_names[dense.pair[k]]), times[1], dense.distance[:k].min()
+
+
+def assert_rejected_as_the_first_contact(cell, path):
+    result = approve_path(cell, path)
     v = result.violation
     assert not result.approved and v.kind == ViolationKind.COLLISION, result.reason
-    assert v.distance < ur5.margin
-    samples = check_batch(ur5, result.q, mode=CheckMode.MINIMUM)
+    assert v.distance < cell.margin and result.reason.startswith("collision at t = ")
+    samples = check_batch(cell, result.q, mode=CheckMode.MINIMUM)
     first_bad = int(np.argmax(~samples.valid))
     assert samples.distance.min() < -0.1  # the samples penetrate by more than 10 cm
-    # ground truth: the first of 200,001 instants below the margin
-    timed = time_parametrize(ur5, np.array([A, B]))
-    times = np.linspace(0.0, timed.duration, 200_001)
-    dense = check_batch(ur5, timed.sample(times)[0], mode=CheckMode.MINIMUM)
-    t_contact = times[int(np.argmax(~dense.valid))]
-    assert result.t[first_bad] - ur5.beat <= v.t <= result.t[first_bad]
-    assert abs(v.t - t_contact) <= times[1]
-    assert {v.a, v.b} == set(ur5.pair_names[dense.pair[int(np.argmax(~dense.valid))]]) == {"right/L3", "right/box"}
+    assert result.t[first_bad] - cell.beat <= v.t <= result.t[first_bad]
+    t_contact, pair, spacing, before = first_contact(cell, path)
+    assert abs(v.t - t_contact) <= spacing and {v.a, v.b} == pair
+    return v, before
+
+
+def test_path_through_a_deep_collision_is_rejected_as_that_collision(ur5):
+    """Two valid waypoints whose straight line sweeps right/box 14 cm into right/L3: rejected as the
+    collision where the motion first goes below the margin, not as the unprovable approach to it."""
+    assert check(ur5, A).valid and check(ur5, B).valid
+    v, _ = assert_rejected_as_the_first_contact(ur5, [A, B])
+    assert {v.a, v.b} == {"right/L3", "right/box"}
+
+
+START = [0.8065933265573324, -0.0736109813535182, 1.0467567384766803, -0.6252213040304515, 0.2575565057375517,
+         0.947608977363201, 0.22968932415592747, -1.8504275878039973, 1.1467032293921866, 0.20979228837256592,
+         -0.9829408324558423, 0.7755691052875356]  # fmt: skip
+GOAL = [1.1714992887073161, 2.743358038659432, 0.9519851249147226, -0.19965002278316357, -0.8876203934074587,
+        1.9481950174626879, -0.19586423119740282, -1.549564701905351, 2.407185125863679, 0.8850757862391249,
+        0.1214703036196344, 1.7181118493936922]  # fmt: skip
+
+
+def test_a_graze_before_a_deep_collision_does_not_hide_it(ur5):
+    """START -> GOAL first passes tangent to the margin (right/L3 - right/box 0.1 nm outside it,
+    unprovable by the sweep bound), then the samples penetrate 14 cm: the collision is reported."""
+    assert check(ur5, START).valid and check(ur5, GOAL).valid
+    v, before = assert_rejected_as_the_first_contact(ur5, [START, GOAL])
+    assert {v.a, v.b} == {"left/L2", "obstacle/base"}
+    assert ur5.margin <= before < ur5.margin + 1e-6  # the graze before it
 
 
 def test_a_clear_motion_is_still_approved_and_certified(ur5):
