@@ -43,7 +43,7 @@ from .timing import TimedPath, time_parametrize
 from .validation import validate_beat, validate_path, validate_states
 
 LIMIT_TOLERANCE = 1e-6  # relative slack on velocity/acceleration limits (rounding of ruckig's samples)
-APPROVAL_BUDGET = 65_536  # new configurations per approval (~0.5 s) before the certification gives up
+APPROVAL_BUDGET = 65_536  # new configurations per approval (~0.4 s on dual-ur5) before the certification gives up
 MAX_SAMPLES = 100_000  # beat samples of one trajectory (the request limit on states)
 
 
