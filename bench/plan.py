@@ -57,8 +57,11 @@ and `correct solution strict` (also valid at a 10x finer beat). beatguard's: `pr
 `planner seed`, `detour`, `configurations checked` (by the planner), `parametrize time`,
 `approve time`, `total time` (s), `approval configurations checked`, `certified` (every motion
 between beat samples proven clear), `budget exhausted` (the certification's subdivision budget
-ran out), `approved`, `duration` (s). A value that does not exist for a run (no path, no
-approval) is `nan`, which the parser stores as NULL.
+ran out), `approved`, `duration` (s), `motions` (asked of the certified motion validator while
+planning) and `motions unproven` (of those, refused with no contact found: the validator's
+budget or the resolution was reached; the per-cell JSON sums them, `motions_unproven`). A
+value that does not exist for a run (no path, no approval) is `nan`, which the parser stores
+as NULL.
 """
 
 from __future__ import annotations
@@ -221,7 +224,8 @@ def plan_run(cell, problem: dict, index: int, time_limit: float) -> dict:
     run = {"problem": index, "planner_seed": seed, "detour": bool(problem["detour"]), "status": str(result.status),
            "reason": result.reason, "ompl_status": status, "solved": status in ("Exact solution", "Approximate solution"),
            "approximate": status == "Approximate solution", "approved": result.status == PlanStatus.APPROVED,
-           "checks": result.checks, "plan_s": timing["plan"] / 1e3 if "plan" in timing else None,
+           "checks": result.checks, "motions": result.motions, "motions_unproven": result.motions_unproven,
+           "plan_s": timing["plan"] / 1e3 if "plan" in timing else None,
            "total_s": timing["total"] / 1e3, "simplify_s": None, "parametrize_s": None, "approve_s": None,
            "length": None, "segments": None, "approval_checks": None, "certified": None, "budget_exhausted": None,
            "strict": None, "duration_s": None, "blended_s": None}  # fmt: skip
@@ -255,6 +259,8 @@ def summarize(problems: list[dict], runs: list[dict]) -> dict:
         "approve_ms": ms("approve_s"),
         "total_ms": ms("total_s"),
         "checks_per_plan": int(np.median([r["checks"] for r in ok])) if ok else None,
+        "motions_per_plan": int(np.median([r["motions"] for r in runs])) if runs else None,
+        "motions_unproven": sum(r["motions_unproven"] for r in runs),  # refused with no contact found, all plans
         "duration_s": round(float(np.median(duration)), 3) if ok else None,
         "duration_blended_s": round(float(np.nanmedian(blended)), 3) if ok else None,
         "blended_vs_stop_ratio": round(float(np.nanmedian(blended / duration)), 3) if ok else None,
@@ -303,6 +309,7 @@ _LOG_PROPERTIES = (
     ("approve time REAL", "approve_s"), ("total time REAL", "total_s"),
     ("approval configurations checked INTEGER", "approval_checks"), ("certified BOOLEAN", "certified"),
     ("budget exhausted BOOLEAN", "budget_exhausted"), ("approved BOOLEAN", "approved"), ("duration REAL", "duration_s"),
+    ("motions INTEGER", "motions"), ("motions unproven INTEGER", "motions_unproven"),
 )  # fmt: skip
 
 

@@ -5,9 +5,10 @@ A trajectory is approved only when
    inside the velocity and acceleration limits,
 2. every sample, and every waypoint, is collision-free with the cell's margin, and
 3. the continuous motion between them is *certified*: along each straight joint-space piece
-   between consecutive samples/waypoints, no point of any shape can move further than
-   sum_j reach[s, j] |dq_j| (`CellArrays.reach`), so a pair whose distances at both ends
-   exceed the margin by more than that sweep is proven clear; pieces that are not proven are
+   between consecutive samples/waypoints, the distance of pair p changes by at most
+   sum_j pair_sweep[p, j] |dq_j| (`CellArrays.pair_sweep`: each shape's reach, without the
+   joints upstream of both shapes of a same-robot pair), so a pair whose distances at both
+   ends exceed the margin by more than that sweep is proven clear; pieces that are not proven are
    bisected until they are, or a colliding configuration is found, or their largest joint
    step is below `kernels.RESOLUTION` (then they stay unproven, and the search goes on).
 
@@ -204,7 +205,7 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
     spheres = np.zeros((a_.shape_i.shape[0], SPHERE_WIDTH))
     scratch = kernels.certify_scratch(cell.n_joints, a_.pairs.shape[0], APPROVAL_BUDGET)
     proof = certification(kernels.certify_polyline(knots_q[:end], pair_d[:end], a_.joint_i, a_.joint_f, a_.shape_i,
-                                                   a_.shape_f, a_.pairs, a_.reach, frames, world, spheres, cell.margin,
+                                                   a_.shape_f, a_.pairs, a_.pair_sweep, frames, world, spheres, cell.margin,
                                                    *scratch))  # fmt: skip
     checked = len(knots_q) + proof.configurations
     certified = proof.certified and not hit.size

@@ -207,11 +207,11 @@ def _compile_all(cell: Cell, ws: Workspace) -> None:
         a = cell.arrays
         q = cell.home
         scratch = kernels.certify_scratch(cell.n_joints, a.pairs.shape[0], 1)
-        kernels.segment_clear(q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.reach, ws.frames, ws.world,
+        kernels.segment_clear(q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep, ws.frames, ws.world,
                               ws.spheres, cell.margin, *scratch)  # fmt: skip
         knots = np.array([q, q])
         kernels.certify_polyline(knots, np.full((2, a.pairs.shape[0]), np.inf), a.joint_i, a.joint_f, a.shape_i,
-                                 a.shape_f, a.pairs, a.reach, ws.frames, ws.world, ws.spheres, cell.margin,
+                                 a.shape_f, a.pairs, a.pair_sweep, ws.frames, ws.world, ws.spheres, cell.margin,
                                  *scratch)  # fmt: skip
         check_batch(cell, q[None, :])
         frame_poses(cell, q)

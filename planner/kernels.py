@@ -325,16 +325,6 @@ POOL_ROWS = 66  # configurations alive in one depth-first bisection: 64 levels, 
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _motion(reach, s, qa, qb):
-    m = 0.0
-    for j in range(qa.shape[0]):
-        r = reach[s, j]
-        if r != 0.0:
-            m += r * abs(qb[j] - qa[j])
-    return m
-
-
-@njit(cache=True, nogil=True, inline="always")
 def _step(qa, qb):
     """The largest joint step |qb_j - qa_j| of a piece (rad / m)."""
     m = 0.0
@@ -344,20 +334,23 @@ def _step(qa, qb):
 
 
 @njit(cache=True, nogil=True)
-def _uncertified(pairs, reach, qa, qb, da, db, margin):
+def _uncertified(pair_sweep, qa, qb, da, db, margin):
     """First pair whose clearance along the straight segment qa -> qb is not proven >= margin, or -1.
 
-    Along the segment every point of shape s moves at most m_s from its place at either end
-    (m_s = sum_j reach[s, j] |qb_j - qa_j|), so the pair's distance at parameter u is at least
-    max(da - (m_a + m_b) u, db - (m_a + m_b)(1 - u)) >= (da + db - m_a - m_b) / 2.
+    Along the segment the distance of pair p changes by at most s_p u from either end at
+    parameter u (s_p = sum_j pair_sweep[p, j] |qb_j - qa_j|, `CellArrays.pair_sweep`), so it
+    is at least max(da - s_p u, db - s_p (1 - u)) >= (da + db - s_p) / 2.
     """
-    for p in range(pairs.shape[0]):
+    n = qa.shape[0]
+    for p in range(pair_sweep.shape[0]):
         lo = min(da[p], db[p])
         if lo < margin:
             return p
-        i = pairs[p, 0]
-        j = pairs[p, 1]
-        sweep = _motion(reach, i, qa, qb) + _motion(reach, j, qa, qb)
+        sweep = 0.0
+        for j in range(n):
+            r = pair_sweep[p, j]
+            if r != 0.0:
+                sweep += r * abs(qb[j] - qa[j])
         if 0.5 * (da[p] + db[p] - sweep) < margin:
             return p
     return -1
@@ -373,7 +366,7 @@ def certify_scratch(n_joints: int, n_pairs: int, budget: int) -> tuple:
 
 
 @njit(cache=True, nogil=True)
-def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres, margin,
+def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
              pool_q, pool_d, pool_u, stack, budget, stop_unproven):  # fmt: skip
     """`certify_polyline`; with `stop_unproven`, the first piece unproven down to RESOLUTION ends
     the search (UNPROVEN) instead of being remembered while the rest is searched."""
@@ -388,7 +381,7 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, fr
     un_p = -1
     un_d = np.inf
     for k in range(knots.shape[0] - 1):
-        p = _uncertified(pairs, reach, knots[k], knots[k + 1], knot_d[k], knot_d[k + 1], margin)
+        p = _uncertified(pair_sweep, knots[k], knots[k + 1], knot_d[k], knot_d[k + 1], margin)
         if p < 0:
             continue
         # Bisect this segment depth-first, left half first. The live configurations form a
@@ -413,7 +406,7 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, fr
         while top >= 2:
             a = stack[top - 1, 0]
             b = stack[top - 2, 0]
-            p = _uncertified(pairs, reach, pool_q[a], pool_q[b], pool_d[a], pool_d[b], margin)
+            p = _uncertified(pair_sweep, pool_q[a], pool_q[b], pool_d[a], pool_d[b], margin)
             if p < 0:  # proven: the next piece starts at b
                 stack[n_free, 1] = a
                 n_free += 1
@@ -463,7 +456,7 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, fr
 
 
 @njit(cache=True, nogil=True)
-def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres,
+def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres,
                      margin, pool_q, pool_d, pool_u, stack, budget):  # fmt: skip
     """Prove that the joint-space polyline through `knots` (M, n) keeps every pair >= margin,
     or find its first contact in time.
@@ -484,12 +477,12 @@ def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, r
     pair and the smaller of its ends' distances. BUDGET: the piece u..u_end being bisected when
     the budget ran out. CERTIFIED: segment -1, u 0, pair -1, distance inf, u_end 0.
     """
-    return _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres, margin,
+    return _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
                     pool_q, pool_d, pool_u, stack, budget, False)  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
-def segment_clear(qa, qb, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres, margin,
+def segment_clear(qa, qb, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
                   pool_q, pool_d, pool_u, stack, budget):  # fmt: skip
     """Certify the straight joint-space motion qa -> qb (both ends included): returns what
     `certify_polyline` does, COLLISION also when an end is below the margin or outside the
@@ -505,5 +498,5 @@ def segment_clear(qa, qb, joint_i, joint_f, shape_i, shape_f, pairs, reach, fram
             return CERTIFY_COLLISION, 0, float(e), p, d, 0, float(e)
         for j in range(q.shape[0]):
             knots[e, j] = q[j]
-    return _certify(knots, ends_d, joint_i, joint_f, shape_i, shape_f, pairs, reach, frames, world, spheres, margin,
+    return _certify(knots, ends_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
                     pool_q, pool_d, pool_u, stack, budget, True)  # fmt: skip

@@ -169,6 +169,9 @@ class CellArrays:
         configuration; 1 for prismatic joints it rides on; 0 for joints it does not ride on).
         A motion along a straight joint-space segment dq moves every point of shape s by at
         most `sum_j reach[s, j] * |dq_j|`.
+    pair_sweep (P, n) float64: how far the distance of pair p can change per unit motion of
+        joint j, so that along a straight segment dq it changes by at most
+        `sum_j pair_sweep[p, j] * |dq_j|` (see `pair_sweep_table`).
     """
 
     joint_i: np.ndarray
@@ -178,6 +181,7 @@ class CellArrays:
     shape_f: np.ndarray
     pairs: np.ndarray
     reach: np.ndarray
+    pair_sweep: np.ndarray
 
     @property
     def n_frames(self) -> int:
@@ -403,6 +407,7 @@ def compile_cell(cell: Cell) -> Cell:
 
     shape_i, shape_f = shape_rows([spec for _, spec, _, _, _ in specs])
     reach = _reach_table(cell, specs, offsets)
+    pair_array = np.array(pairs, dtype=np.int64).reshape(-1, 2)
 
     arrays = CellArrays(
         joint_i=frozen(joint_i, np.int64),
@@ -410,8 +415,9 @@ def compile_cell(cell: Cell) -> Cell:
         fixed_frames=frozen(fixed, np.float64),
         shape_i=frozen(shape_i, np.int64),
         shape_f=frozen(shape_f, np.float64),
-        pairs=frozen(np.array(pairs, dtype=np.int64).reshape(-1, 2), np.int64),
+        pairs=frozen(pair_array, np.int64),
         reach=frozen(reach, np.float64),
+        pair_sweep=frozen(pair_sweep_table(cell, offsets, shape_i, pair_array, reach), np.float64),
     )
     return replace(
         cell,
@@ -462,6 +468,47 @@ def _put_shape_row(row: np.ndarray, spec: ShapeSpec) -> None:
         row[layout.PLANE_NORMAL : layout.PLANE_NORMAL + 3] = spec.normal
     else:
         raise ModelError(f"shape {spec.name!r}: no row layout for kind {spec.kind!r}", field="kind")
+
+
+def pair_sweep_table(cell: Cell, offsets, shape_i: np.ndarray, pairs: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """`CellArrays.pair_sweep`: per pair and joint, a bound on the change of the pair's distance
+    per unit motion of the joint (m/rad, or m/m for prismatic joints).
+
+    Every pair: `reach[a, j] + reach[b, j]` — each shape's points move at most their reach per
+    unit of joint j, so their distance changes at most by the sum (the signed distance of two
+    solids changes no more than the largest displacement of their points, penetrations
+    included). A pair of two shapes of one robot: in addition 0 for every joint upstream of
+    both (`sweep_mask`). Pairs with an obstacle or the platform have a zero reach on that side
+    (the moving shape's sweep alone); pairs of two robots keep both full sweeps.
+    """
+    return (reach[pairs[:, 0]] + reach[pairs[:, 1]]) * sweep_mask(cell, offsets, shape_i, pairs)
+
+
+def sweep_mask(cell: Cell, offsets, shape_i: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """(P, n) of 1.0, and 0.0 where joint j moves both shapes of pair p rigidly together.
+
+    Let f0 be the lowest of the (robot-local) frames the two shapes of a same-robot pair are
+    fixed in. Joints 1..f0 move frame f0 and everything beyond it rigidly together (a frame
+    f >= f0 depends on them only through frame f0's pose), so they cannot change the pair's
+    distance: seen from frame f0, only joints f0+1.. move the shapes, each point by at most
+    its reach per unit (its distance to a joint's axis does not depend on the frame it is seen
+    from). Only shape_i's frame columns are read.
+    """
+    first = np.full(len(shape_i), -1, dtype=np.int64)  # each shape's robot: its first global joint (-1: the world)
+    low = np.zeros(len(shape_i), dtype=np.int64)  # and the shape's lowest robot-local frame
+    frames = np.minimum(shape_i[:, layout.SHAPE_FRAME], shape_i[:, layout.SHAPE_FRAME_B])
+    joint = 0
+    for inst, off in zip(cell.robots, offsets):
+        mine = (frames >= off) & (frames <= off + inst.robot.n_joints)
+        first[mine] = joint
+        low[mine] = frames[mine] - off
+        joint += inst.robot.n_joints
+    a, b = pairs[:, 0], pairs[:, 1]
+    same = (first[a] >= 0) & (first[a] == first[b])
+    upstream = np.minimum(low[a], low[b])  # joints first .. first + upstream - 1 drive frame f0 itself
+    cols = np.arange(joint)
+    drop = same[:, None] & (cols >= first[a][:, None]) & (cols < (first[a] + upstream)[:, None])
+    return np.where(drop, 0.0, 1.0)
 
 
 def _norm3(v) -> float:
@@ -636,14 +683,17 @@ def _attach(cell: Cell, sk: _Skeleton, loads: tuple[Load, ...]) -> Cell:
     def insert(rows: np.ndarray, new: np.ndarray, dtype) -> np.ndarray:
         return frozen(np.concatenate([rows[:n_links], new, rows[n_links:]]), dtype)
 
+    shape_i = insert(a.shape_i, load_i, np.int64)
+    reach = insert(a.reach, load_reach, np.float64)
     arrays = CellArrays(
         joint_i=a.joint_i,
         joint_f=a.joint_f,
         fixed_frames=a.fixed_frames,
-        shape_i=insert(a.shape_i, load_i, np.int64),
+        shape_i=shape_i,
         shape_f=insert(a.shape_f, load_f, np.float64),
         pairs=matrix.pairs,
-        reach=insert(a.reach, load_reach, np.float64),
+        reach=reach,
+        pair_sweep=frozen((reach[matrix.pairs[:, 0]] + reach[matrix.pairs[:, 1]]) * matrix.sweep_mask, np.float64),
     )
     return replace(bare, loads=loads, shape_names=matrix.shape_names, shape_kinds=matrix.shape_kinds,
                    shape_roles=matrix.shape_roles, pair_names=matrix.pair_names, arrays=arrays)  # fmt: skip
@@ -659,6 +709,7 @@ class _LoadMatrix:
     shape_roles: tuple[Role, ...]
     pairs: np.ndarray
     pair_names: tuple[tuple[str, str], ...]
+    sweep_mask: np.ndarray  # `sweep_mask` of these pairs
 
 
 _LOAD_MATRICES_PER_CELL = 64  # load patterns (robot, name, kind per load) kept per cell
@@ -693,7 +744,13 @@ def _load_matrix(sk: _Skeleton, pattern: tuple[tuple[str, str, ShapeKind], ...])
     pairs = np.concatenate(pairs)
     pairs = frozen(pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))], np.int64)
     shape_names = bare.shape_names[:n_links] + tuple(names) + bare.shape_names[n_links:]
+    load_frames = np.zeros((k, layout.SHAPE_I_WIDTH), dtype=np.int64)  # only the frame columns matter here
+    for m, (robot, _, _) in enumerate(pattern):
+        inst, off = sk.by_name[robot]
+        load_frames[m, layout.SHAPE_FRAME] = load_frames[m, layout.SHAPE_FRAME_B] = inst.robot.flange_frame + off
+    frames = np.concatenate([bare.arrays.shape_i[:n_links], load_frames, bare.arrays.shape_i[n_links:]])
     matrix = _LoadMatrix(
+        sweep_mask=frozen(sweep_mask(bare, bare.frame_offsets, frames, pairs), np.float64),
         shape_names=shape_names,
         shape_kinds=bare.shape_kinds[:n_links] + tuple(kind for _, _, kind in pattern) + bare.shape_kinds[n_links:],
         shape_roles=bare.shape_roles[:n_links] + (Role.LOAD,) * k + bare.shape_roles[n_links:],

@@ -29,7 +29,7 @@ from . import kernels
 from .approval import Approval, approve_path, approve_timed_path
 from .detector import CheckStatus, check, check_batch, state_status, workspace_for
 from .errors import BadInput
-from .layout import Certification, certification
+from .layout import Certification, CertifyStatus, certification
 from .model import Cell
 from .timing import TimedPath, time_parametrize
 from .validation import validate_beat, validate_seed, validate_speed_scale, validate_state, validate_time_limit
@@ -93,7 +93,8 @@ class CertifiedMotionValidator(ob.MotionValidator):
     clear (both ends valid, every pair's sweep bound cleared, bisecting where needed).
 
     Thread-safe, as OMPL requires: each thread certifies with its own workspace and scratch;
-    the counts `motions` and `configurations` are kept under a lock.
+    the counts `motions`, `configurations` and `unproven` (motions refused although no
+    contact was found: the budget or the resolution was reached) are kept under a lock.
     """
 
     def __init__(self, si, cell: Cell, budget: int = MOTION_BUDGET) -> None:
@@ -103,6 +104,7 @@ class CertifiedMotionValidator(ob.MotionValidator):
         self.budget = budget
         self.motions = 0
         self.configurations = 0
+        self.unproven = 0  # motions refused with no contact found (budget or resolution reached)
         self._lock = threading.Lock()
         self.certify(cell.home, cell.home)  # load (or compile) the kernel now, not inside a planning time limit
 
@@ -111,7 +113,7 @@ class CertifiedMotionValidator(ob.MotionValidator):
         cell = self.cell
         a = cell.arrays
         ws = workspace_for(cell)
-        result = kernels.segment_clear(qa, qb, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.reach, ws.frames,
+        result = kernels.segment_clear(qa, qb, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep, ws.frames,
                                        ws.world, ws.spheres, cell.margin, *ws.certify_scratch(self.budget))  # fmt: skip
         return certification(result)
 
@@ -120,6 +122,7 @@ class CertifiedMotionValidator(ob.MotionValidator):
         with self._lock:
             self.motions += 1
             self.configurations += 2 + found.configurations
+            self.unproven += found.status in (CertifyStatus.BUDGET, CertifyStatus.UNPROVEN)
         return found.certified
 
 
@@ -179,6 +182,8 @@ class PlanResult:
     checks: int = 0
     violation: dict | None = None
     timed: TimedPath | None = None
+    motions: int = 0  # motions the planner asked the certified validator about
+    motions_unproven: int = 0  # of those, refused with no contact found (budget or resolution reached)
 
 
 def simplify_path(simplifier, path) -> None:
@@ -259,7 +264,8 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
     if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION or not ss.haveExactSolutionPath():
         timing["total"] = (time.perf_counter() - t_total) * 1e3
         return PlanResult(PlanStatus.NO_PATH, f"{name}: {status.asString()} within {time_limit:g} s", name, seed,
-                          timing_ms=timing, checks=wired.checker.checks + wired.motion.configurations)  # fmt: skip
+                          timing_ms=timing, checks=wired.checker.checks + wired.motion.configurations,
+                          motions=wired.motion.motions, motions_unproven=wired.motion.unproven)  # fmt: skip
     t0 = time.perf_counter()
     solution = ss.getSolutionPath()
     if simplify:
@@ -276,7 +282,8 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
     checks = wired.checker.checks + wired.motion.configurations
     status_ = PlanStatus.APPROVED if approval.approved else PlanStatus.REJECTED
     return PlanResult(status_, approval.reason, name, seed, path, approval, timing, checks,
-                      approval.violation.as_dict() if approval.violation else None, timed)  # fmt: skip
+                      approval.violation.as_dict() if approval.violation else None, timed, wired.motion.motions,
+                      wired.motion.unproven)  # fmt: skip
 
 
 def warm_up(cell: Cell) -> None:

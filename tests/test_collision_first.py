@@ -166,7 +166,7 @@ def certify(cell, knots, budget):
     spheres = np.zeros((len(a.shape_i), SPHERE_WIDTH))
     scratch = kernels.certify_scratch(cell.n_joints, len(a.pairs), budget)
     return certification(kernels.certify_polyline(knots, knot_d, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs,
-                                                  a.reach, frames, world, spheres, cell.margin, *scratch))  # fmt: skip
+                                                  a.pair_sweep, frames, world, spheres, cell.margin, *scratch))  # fmt: skip
 
 
 def test_a_contact_after_an_unproven_piece_wins(ur5):
@@ -187,7 +187,7 @@ def test_a_contact_after_an_unproven_piece_wins(ur5):
     frames = a.fixed_frames.copy()
     world = np.zeros((len(a.shape_i), ROW_LENGTH))
     spheres = np.zeros((len(a.shape_i), SPHERE_WIDTH))
-    quick = certification(kernels.segment_clear(qa, qb, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.reach,
+    quick = certification(kernels.segment_clear(qa, qb, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
                                                 frames, world, spheres, ur5.margin, *ws_scratch))  # fmt: skip
     assert quick.status == CertifyStatus.UNPROVEN and not quick.certified
     assert quick.configurations <= alone.configurations

@@ -143,12 +143,12 @@ def test_certification_is_a_typed_record():
     spheres = np.zeros((len(a.shape_i), layout.SPHERE_WIDTH))
     scratch = kernels.certify_scratch(cell.n_joints, len(a.pairs), 16)
     q = cell.home
-    found = certification(kernels.segment_clear(q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.reach,
+    found = certification(kernels.segment_clear(q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
                                                 frames, world, spheres, cell.margin, *scratch))  # fmt: skip
     assert found == Certification(CertifyStatus.CERTIFIED, -1, 0.0, -1, math.inf, 0) and found.certified
     bad = q.copy()
     bad[0] = cell.upper[0] + 0.1  # the end is outside the joint range
-    found = certification(kernels.segment_clear(q, bad, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.reach,
+    found = certification(kernels.segment_clear(q, bad, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
                                                 frames, world, spheres, cell.margin, *scratch))  # fmt: skip
     assert found.status == CertifyStatus.COLLISION and (found.segment, found.u) == (0, 1.0) and not found.certified
     assert isinstance(found.pair, int) and isinstance(found.configurations, int)

@@ -39,7 +39,7 @@ def random_loads(rng: np.random.Generator, cell, k: int) -> list[dict]:
 
 
 def assert_same_cell(attached, full) -> None:
-    for name in ("joint_i", "joint_f", "fixed_frames", "shape_i", "shape_f", "pairs", "reach"):
+    for name in ("joint_i", "joint_f", "fixed_frames", "shape_i", "shape_f", "pairs", "reach", "pair_sweep"):
         a, b = getattr(attached.arrays, name), getattr(full.arrays, name)
         assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b), name
         assert not a.flags.writeable, name
