@@ -634,6 +634,10 @@ def cmd_bench(args, backend: Backend) -> int:
                           untuned=args.untuned, untuned_seed=args.untuned_seed,
                           untuned_spread=args.untuned_spread, ompl_log=args.ompl_log,
                           retry_time_limit=args.retry_time_limit)  # fmt: skip
+    if args.what == "bound":
+        from beatguard.bench.bound import main as bench_main
+
+        return bench_main(json_out=args.json, time_limit=args.time_limit)
     if args.what == "startup":
         from beatguard.bench.startup import main as bench_main
 
@@ -759,11 +763,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_robots)
 
     p = sub.add_parser("bench", help="benchmarks")
-    p.add_argument("what", choices=["detector", "plan", "loads", "service", "startup"])
+    p.add_argument("what", choices=["detector", "plan", "loads", "service", "startup", "bound"])
     p.add_argument("--json", action="store_true")
     p.add_argument("--cell", help="detector: the cell to measure (default dual-ur5); plan: only this cell (default all)")
     p.add_argument("--seconds", type=float, default=1.0, help="detector: time budget per measured figure")
-    p.add_argument("--time-limit", type=float, default=2.0, help="plan: planning time limit per problem, s")
+    p.add_argument("--time-limit", type=float, default=2.0, help="plan, bound: planning time limit per problem, s")
     p.add_argument("--regenerate", action="store_true", help="plan: make a new problem suite first")
     p.add_argument("--untuned", type=int, default=100, help="plan: problems per cell of the untuned suite (default 100)")
     p.add_argument("--untuned-seed", type=int, default=1, help="plan: seed of the untuned suite (default 1)")

@@ -225,3 +225,14 @@ def test_bench_loads_and_startup_report_their_figures(capsys):
     for what, flag in (("loads", "--requests"), ("startup", "--rounds")):
         assert run(capsys, "bench", what, flag, "0")[0] == 2
     assert run(capsys, "bench", "loads", "--served", "--port", "80")[0] == 2
+
+
+def test_bench_bound_compares_the_two_bounds_on_the_same_problems():
+    from beatguard import load_cell
+    from beatguard.bench.bound import measure, plain_bound
+
+    cell = load_cell("sr10c")
+    assert (cell.arrays.pair_sweep <= plain_bound(cell).arrays.pair_sweep).all()
+    rows = measure(cells=("sr10c",))
+    assert [(r["cell"], r["bound"]) for r in rows] == [("sr10c", "plain"), ("sr10c", "chain-aware")]
+    assert all(r["problems"] == 30 and r["approved"] > 0 and r["checks_median"] > 0 for r in rows)
