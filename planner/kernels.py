@@ -334,18 +334,26 @@ def _step(qa, qb):
 
 
 @njit(cache=True, nogil=True)
-def _uncertified(pair_sweep, qa, qb, da, db, margin):
+def _uncertified(pair_sweep, sweep_max, qa, qb, da, db, margin):
     """First pair whose clearance along the straight segment qa -> qb is not proven >= margin, or -1.
 
     Along the segment the distance of pair p changes by at most s_p u from either end at
     parameter u (s_p = sum_j pair_sweep[p, j] |qb_j - qa_j|, `CellArrays.pair_sweep`), so it
-    is at least max(da - s_p u, db - s_p (1 - u)) >= (da + db - s_p) / 2.
+    is at least max(da - s_p u, db - s_p (1 - u)) >= (da + db - s_p) / 2. `sweep_max` is the
+    largest entry of `pair_sweep`: s_p <= sweep_max * sum_j |qb_j - qa_j|, which proves most
+    pairs without their own sum.
     """
     n = qa.shape[0]
+    step = 0.0
+    for j in range(n):
+        step += abs(qb[j] - qa[j])
+    coarse = sweep_max * step
     for p in range(pair_sweep.shape[0]):
         lo = min(da[p], db[p])
         if lo < margin:
             return p
+        if 0.5 * (da[p] + db[p] - coarse) >= margin:
+            continue  # proven by the coarse bound, so by the pair's own
         sweep = 0.0
         for j in range(n):
             r = pair_sweep[p, j]
@@ -354,6 +362,15 @@ def _uncertified(pair_sweep, qa, qb, da, db, margin):
         if 0.5 * (da[p] + db[p] - sweep) < margin:
             return p
     return -1
+
+
+@njit(cache=True, nogil=True)
+def _largest(a):
+    m = 0.0
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            m = max(m, a[i, j])
+    return m
 
 
 def certify_scratch(n_joints: int, n_pairs: int, budget: int) -> tuple:
@@ -374,6 +391,7 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_swee
     n_pairs = pairs.shape[0]
     limit = budget[0]
     checked = 0
+    sweep_max = _largest(pair_sweep)
     # the first piece left unproven at the resolution: segment, u0, u1, pair, distance
     un_k = -1
     un_u0 = 0.0
@@ -381,7 +399,7 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_swee
     un_p = -1
     un_d = np.inf
     for k in range(knots.shape[0] - 1):
-        p = _uncertified(pair_sweep, knots[k], knots[k + 1], knot_d[k], knot_d[k + 1], margin)
+        p = _uncertified(pair_sweep, sweep_max, knots[k], knots[k + 1], knot_d[k], knot_d[k + 1], margin)
         if p < 0:
             continue
         # Bisect this segment depth-first, left half first. The live configurations form a
@@ -406,7 +424,7 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_swee
         while top >= 2:
             a = stack[top - 1, 0]
             b = stack[top - 2, 0]
-            p = _uncertified(pair_sweep, pool_q[a], pool_q[b], pool_d[a], pool_d[b], margin)
+            p = _uncertified(pair_sweep, sweep_max, pool_q[a], pool_q[b], pool_d[a], pool_d[b], margin)
             if p < 0:  # proven: the next piece starts at b
                 stack[n_free, 1] = a
                 n_free += 1

@@ -44,22 +44,21 @@ class TimedPath:
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, velocities, accelerations (len(times), n) at `times` (s), clipped to [0, duration]."""
         times = np.clip(np.asarray(times, dtype=np.float64), 0.0, self.duration)
-        n = self.waypoints.shape[1]
-        q = np.empty((len(times), n))
-        qd = np.zeros((len(times), n))
-        qdd = np.zeros((len(times), n))
         seg = np.clip(np.searchsorted(self.starts, times, side="right") - 1, 0, len(self.segments) - 1)
-        for k, (t, i) in enumerate(zip(times, seg)):
-            traj = self.segments[i]
-            a = self.waypoints[i]
-            if traj is None:
-                q[k] = a
-                continue
-            delta = self.waypoints[i + 1] - a
-            (s,), (sd,), (sdd,) = traj.at_time(t - self.starts[i])
-            q[k] = a + s * delta
-            qd[k] = sd * delta
-            qdd[k] = sdd * delta
+        local = (times - self.starts[seg]).tolist()
+        # The path parameter s(t) and its derivatives, one ruckig call per sample (a zero-length
+        # segment stays at its waypoint: s = 0); then every joint at once.
+        s, sd, sdd = np.zeros(len(times)), np.zeros(len(times)), np.zeros(len(times))
+        segments = self.segments
+        for k, i in enumerate(seg.tolist()):
+            traj = segments[i]
+            if traj is not None:
+                (s[k],), (sd[k],), (sdd[k],) = traj.at_time(local[k])
+        a = self.waypoints[seg]
+        delta = self.waypoints[seg + 1] - a
+        q = a + s[:, None] * delta
+        qd = sd[:, None] * delta
+        qdd = sdd[:, None] * delta
         return q, qd, qdd
 
 
