@@ -545,9 +545,9 @@ def cmd_render(args, backend: Backend) -> int:
         info = viz.render_pose(cell, q, args.output, views=views)
     except OSError as exc:
         raise BadInput(f"--output: cannot write {args.output}: {exc.strerror}", field="output") from None
-    outcome.note(not info.colliding)
+    outcome.note(info.valid)
     print(f"{info.path}: " + ("; ".join(f"{a} - {b} {d * 1000:.1f} mm" for a, b, d in info.highlighted) or "no pairs"))
-    return EXIT_VALID if not info.colliding else EXIT_INVALID
+    return EXIT_VALID if info.valid else EXIT_INVALID  # a joint outside its range is invalid too
 
 
 def _report(args, data: dict) -> None:

@@ -101,3 +101,17 @@ def test_render_refuses_unknown_views_and_formats(tmp_path):
     with pytest.raises(BadInput, match="unknown picture format 'txt'"):
         render_pose(cell, cell.home, tmp_path / "x.txt")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_render_of_a_joint_outside_its_range_is_invalid(tmp_path, capsys):
+    """No pair collides at this state, but joint 1 is past its limit: the picture's verdict is
+    invalid and the command exits 1, never 0."""
+    cell = load_cell("sr10c")
+    q = cell.home.copy()
+    q[0] = 3.0  # rad; the range is +-2.967
+    verdict = check(cell, q)
+    assert verdict.joint_limit_violations and not verdict.collisions
+    info = render_pose(cell, q, tmp_path / "limit.png")
+    assert not info.colliding and not info.valid
+    assert main(["render", "sr10c", "--q", ",".join(map(str, q)), "-o", str(tmp_path / "cli.png")]) == 1
+    assert main(["render", "sr10c", "--pose", "home", "-o", str(tmp_path / "home.png")]) == 0

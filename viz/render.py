@@ -35,12 +35,14 @@ VIEWS = {"front": (0, -90), "side": (0, 0), "top": (90, -90), "iso": (25, -55)}
 
 @dataclass(frozen=True, slots=True)
 class RenderInfo:
-    """What a picture shows: the highlighted pairs (a, b, distance m), whether they collide."""
+    """What a picture shows: the highlighted pairs (a, b, distance m), whether they collide,
+    and whether the state is valid (no collision and every joint inside its range)."""
 
     path: str
     highlighted: tuple[tuple[str, str, float], ...]
     colliding: bool
     legend: tuple[str, ...]
+    valid: bool
 
 
 def _frame(axis) -> np.ndarray:
@@ -192,4 +194,4 @@ def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("f
     finally:
         plt.close(fig)
     return RenderInfo(path=str(path), highlighted=highlighted, colliding=bool(verdict.collisions),
-                      legend=tuple(h.get_label() for h in legend))  # fmt: skip
+                      legend=tuple(h.get_label() for h in legend), valid=verdict.valid)  # fmt: skip
