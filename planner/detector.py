@@ -167,12 +167,7 @@ class Workspace:
         self.hit_relation = np.zeros(n_pairs, dtype=np.int64)
         self.hit_distance = np.zeros(n_pairs)
         self._certify_scratch: dict[int, tuple] = {}
-        # Load (or compile) the kernels now, so that no check pays for it.
-        kernels.report_kernel(cell.home, arrays.joint_i, arrays.joint_f, arrays.shape_i, arrays.shape_f, arrays.pairs,
-                              self.frames, self.world, self.spheres, self.pair_d, MODE_MINIMUM, cell.margin,
-                              self.hits, self.hit_relation, self.hit_distance)  # fmt: skip
-        relation(arrays.shape_i[0, SHAPE_KIND], self.world[0], arrays.shape_i[0, SHAPE_KIND], self.world[0])
-        _compile_all(cell, self)
+        _compile_all(cell, self)  # the process's first workspace loads (or compiles) the kernels
 
     def belongs_to(self, cell: Cell) -> bool:
         """True when this workspace was made for `cell`'s compiled arrays."""
@@ -197,14 +192,20 @@ _all_compiled = False
 
 
 def _compile_all(cell: Cell, ws: Workspace) -> None:
-    """When the kernels are not cached for the current sources (a first run after install or
-    update), compile every kernel now, so that the cache is complete after one run. Every
-    public kernel (`kernel_cache.kernels_cached` looks for each) is called here."""
+    """Once per process, at its first workspace: load the kernels of a check; and when the
+    kernels are not cached for the current sources (a first run after install or update),
+    compile every kernel now, so that the cache is complete after one run. Every public kernel
+    (`kernel_cache.kernels_cached` looks for each) is called here."""
     global _all_compiled
     if _all_compiled:
         return
+    a = cell.arrays
+    # Load (or compile) the kernels of a check now, so that no check pays for it.
+    kernels.report_kernel(cell.home, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, ws.frames, ws.world,
+                          ws.spheres, ws.pair_d, MODE_MINIMUM, cell.margin, ws.hits, ws.hit_relation,
+                          ws.hit_distance)  # fmt: skip
+    relation(a.shape_i[0, SHAPE_KIND], ws.world[0], a.shape_i[0, SHAPE_KIND], ws.world[0])
     if not kernel_cache.kernels_cached():
-        a = cell.arrays
         q = cell.home
         scratch = kernels.certify_scratch(cell.n_joints, a.pairs.shape[0], 1)
         kernels.segment_clear(q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep, ws.frames, ws.world,

@@ -293,7 +293,7 @@ def _check_q_file(args, backend: Backend, body: dict) -> int:
                         sys.stdout.buffer.write(reporter.json_bytes(report))
                     else:
                         for data in reporter.dicts(report):
-                            _print_verdict(data, False)
+                            _show_verdict(args, data)
                     bar.advance(len(report.states))
             return EXIT_VALID if valid else EXIT_INVALID
         size = MAX_EXPLAIN_STATES if args.explain else Q_FILE_CHUNK
@@ -309,10 +309,7 @@ def _check_q_file(args, backend: Backend, body: dict) -> int:
                     raise BadInput(f"{args.q_file}:{lines[first + exc.index]}: {exc.detail}", field="q-file") from None
                 for data in results:
                     valid = valid and data["valid"]
-                    if args.json:
-                        print(json.dumps(data))
-                    else:
-                        _print_verdict(data, args.explain)
+                    _show_verdict(args, data)
                 bar.advance(len(chunk))
     return EXIT_VALID if valid else EXIT_INVALID
 
@@ -331,11 +328,16 @@ def cmd_check(args, backend: Backend) -> int:
     else:
         return _check_q_file(args, backend, body)
     for data in results:
-        if args.json:
-            print(json.dumps(data))
-        else:
-            _print_verdict(data, args.explain, args.all_pairs)
+        _show_verdict(args, data)
     return EXIT_VALID if all(d["valid"] for d in results) else EXIT_INVALID
+
+
+def _show_verdict(args, data: dict) -> None:
+    """One state's verdict on stdout: its JSON line (--json), or the text summary."""
+    if args.json:
+        print(json.dumps(data))
+    else:
+        _print_verdict(data, args.explain, args.all_pairs)
 
 
 def cmd_demo(args, backend: Backend) -> int:

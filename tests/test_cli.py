@@ -236,3 +236,14 @@ def test_bench_bound_compares_the_two_bounds_on_the_same_problems():
     rows = measure(cells=("sr10c",))
     assert [(r["cell"], r["bound"]) for r in rows] == [("sr10c", "plain"), ("sr10c", "chain-aware")]
     assert all(r["problems"] == 30 and r["approved"] > 0 and r["checks_median"] > 0 for r in rows)
+
+
+def test_q_file_with_all_pairs_lists_every_pair(capsys, tmp_path):
+    from beatguard import check, load_cell
+
+    cell = load_cell("sr10c")
+    states = tmp_path / "one.txt"
+    states.write_text("0,0,0,0,0,0\n")
+    code, out, _ = run(capsys, "check", "sr10c", "--q-file", str(states), "--all-pairs")
+    listed = [line for line in out.splitlines() if " WARN " in line]
+    assert code == (0 if check(cell, [0.0] * 6).valid else 1) and len(listed) == len(cell.pair_names)

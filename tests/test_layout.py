@@ -74,16 +74,16 @@ def _one_joint_cell(shapes: tuple[ShapeSpec, ...]) -> Cell:
 
 
 ROT_Z90 = (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)  # box x axis along frame y
+ONE_OF_EACH_KIND = (
+    ShapeSpec("cap", ShapeKind.CAPSULE, frame=0, xyz=(0.0, 0.0, 0.1), frame_b=1, xyz_b=(0.0, 0.0, 0.2), radius=0.05),
+    ShapeSpec("ball", ShapeKind.SPHERE, frame=1, xyz=(0.3, 0.0, 0.0), radius=0.07),
+    ShapeSpec("box", ShapeKind.BOX, frame=1, xyz=(0.0, 0.4, 0.0), rotation=ROT_Z90, half_extents=(0.1, 0.2, 0.3)),
+    ShapeSpec("floor", ShapeKind.PLANE, frame=0, xyz=(0.0, 0.0, -1.0), normal=(0.0, 0.0, 1.0)),
+)
 
 
 def test_compile_cell_writes_the_named_columns():
-    shapes = (
-        ShapeSpec("cap", ShapeKind.CAPSULE, frame=0, xyz=(0.0, 0.0, 0.1), frame_b=1, xyz_b=(0.0, 0.0, 0.2), radius=0.05),
-        ShapeSpec("ball", ShapeKind.SPHERE, frame=1, xyz=(0.3, 0.0, 0.0), radius=0.07),
-        ShapeSpec("box", ShapeKind.BOX, frame=1, xyz=(0.0, 0.4, 0.0), rotation=ROT_Z90, half_extents=(0.1, 0.2, 0.3)),
-        ShapeSpec("floor", ShapeKind.PLANE, frame=0, xyz=(0.0, 0.0, -1.0), normal=(0.0, 0.0, 1.0)),
-    )
-    cell = _one_joint_cell(shapes)
+    cell = _one_joint_cell(ONE_OF_EACH_KIND)
     a = cell.arrays
     assert a.joint_i.shape == (1, layout.JOINT_I_WIDTH) and a.joint_f.shape == (1, layout.JOINT_F_WIDTH)
     assert a.shape_i.shape == (4, layout.SHAPE_I_WIDTH) and a.shape_f.shape == (4, layout.ROW_LENGTH)
@@ -104,13 +104,7 @@ def test_compile_cell_writes_the_named_columns():
 def test_kernels_read_the_columns_compile_cell_writes():
     """A known shape of each kind through compile_cell and the kernels' world placement, then a
     distance the kernels compute from those rows."""
-    shapes = (
-        ShapeSpec("cap", ShapeKind.CAPSULE, frame=0, xyz=(0.0, 0.0, 0.1), frame_b=1, xyz_b=(0.0, 0.0, 0.2), radius=0.05),
-        ShapeSpec("ball", ShapeKind.SPHERE, frame=1, xyz=(0.3, 0.0, 0.0), radius=0.07),
-        ShapeSpec("box", ShapeKind.BOX, frame=1, xyz=(0.0, 0.4, 0.0), rotation=ROT_Z90, half_extents=(0.1, 0.2, 0.3)),
-        ShapeSpec("floor", ShapeKind.PLANE, frame=0, xyz=(0.0, 0.0, -1.0), normal=(0.0, 0.0, 1.0)),
-    )
-    cell = _one_joint_cell(shapes)
+    cell = _one_joint_cell(ONE_OF_EACH_KIND)
     q = np.array([0.1])  # frame 1 at (1, 0, 0.6) in the world
     placed = {s.name: s for s in world_shapes(cell, q)}
     assert placed["r/cap"].a == pytest.approx((1.0, 0.0, 0.1)) and placed["r/cap"].b == pytest.approx((1.0, 0.0, 0.8))
