@@ -34,11 +34,12 @@ import time
 from dataclasses import dataclass
 from enum import Enum
 
+import numba
 import numpy as np
 
-from . import kernels
+from . import batch_kernels, kernels
 from .errors import BadInput
-from .layout import MODE_MINIMUM, ROW_LENGTH, SPHERE_WIDTH, CertifyStatus, certification
+from .layout import ROW_LENGTH, SPHERE_WIDTH, CertifyStatus, certification
 from .model import Cell, cell_digest
 from .timing import TimedPath, time_parametrize
 from .validation import validate_beat, validate_path, validate_states
@@ -145,15 +146,24 @@ def beat_times(t0: float, t1: float, beat: float) -> np.ndarray:
 
 
 def _sweep(cell: Cell, states: np.ndarray):
+    """The MINIMUM sweep of the knots (consecutive states of one motion), each thread taking a
+    run of consecutive knots (`batch_kernels.sweep_motion_kernel`)."""
     a = cell.arrays
     n = states.shape[0]
     status = np.empty(n, dtype=np.int8)
     distance = np.empty(n)
     pair = np.empty(n, dtype=np.int64)
     pair_d = np.empty((n, a.pairs.shape[0]))
-    kernels.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
-                               MODE_MINIMUM, cell.margin, status, distance, pair, pair_d)  # fmt: skip
+    if n:
+        # runs of at least _RUN knots, four per thread for balance
+        n_chunks = max(1, min(4 * numba.get_num_threads(), n // _RUN))
+        batch_kernels.sweep_motion_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
+                                          np.ascontiguousarray(a.pair_sweep.max(axis=1)), cell.margin, n_chunks,
+                                          status, distance, pair, pair_d)  # fmt: skip
     return status, distance, pair, pair_d
+
+
+_RUN = 64
 
 
 def _limit_violation(cell: Cell, t, values, limits, kind: ViolationKind) -> Violation | None:

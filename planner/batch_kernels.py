@@ -76,6 +76,59 @@ def report_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f
                 out_status[k] = CHECK_VALID
 
 
+@njit(cache=True, nogil=True, parallel=True)
+def sweep_motion_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f, pairs, pair_sweep_max, margin,
+                        n_chunks, out_status, out_distance, out_pair, out_pair_d):  # fmt: skip
+    """The MODE_MINIMUM sweep (`kernels.sweep_pairs`) of the consecutive states of one motion
+    (N, n), valid and finite (checked by the caller), in `n_chunks` parallel runs of
+    consecutive states: the same out_status, out_distance (exact minimum, m), out_pair as
+    `kernels.check_batch_kernel` in MODE_MINIMUM, and `out_pair_d` (N, P) holding every pair's
+    exact distance, or a lower bound >= the margin and >= the state's minimum.
+
+    Consecutive states are close (a beat apart), so besides the bounding spheres each pair has
+    the bound of the state before: its distance changes by at most sum_j pair_sweep[p, j]
+    |dq_j| <= pair_sweep_max[p] sum_j |dq_j| between them (`CellArrays.pair_sweep`), so
+    `out_pair_d[k - 1, p] - pair_sweep_max[p] * sum_j |dq_j|` bounds it from below, much more
+    tightly than the spheres; and the search starts from the state before's closest pair. A pair
+    is computed exactly whenever its bound is below the margin or the running minimum, so
+    the minimum and every distance below the margin are exact, as in `check_batch_kernel`.
+    """
+    n = states.shape[0]
+    n_shapes = shape_i.shape[0]
+    n_pairs = pairs.shape[0]
+    for c in prange(n_chunks):
+        start = c * n // n_chunks
+        stop = (c + 1) * n // n_chunks
+        frames = fixed_frames.copy()
+        world = np.zeros((n_shapes, ROW_LENGTH))
+        spheres = np.zeros((n_shapes, SPHERE_WIDTH))
+        arg = -1
+        for k in range(start, stop):
+            q = states[k]
+            n_limit = kernels.joint_limit_count(q, joint_f)
+            kernels.forward_kinematics(q, joint_i, joint_f, frames)
+            kernels.world_shapes_kernel(frames, shape_i, shape_f, world, spheres)
+            pair_d = out_pair_d[k]
+            step = 0.0
+            if k > start:
+                for j in range(q.shape[0]):
+                    step += abs(q[j] - states[k - 1, j])
+            first = arg
+            lb_min = np.inf
+            for p in range(n_pairs):
+                lb = kernels._lower_bound(spheres, pairs[p, 0], pairs[p, 1])
+                if k > start:
+                    lb = max(lb, out_pair_d[k - 1, p] - pair_sweep_max[p] * step)
+                pair_d[p] = lb
+                if arg < 0 and -np.inf < lb < lb_min:
+                    lb_min = lb
+                    first = p
+            best, arg = kernels.minimum_from_bounds(shape_i, pairs, world, pair_d, first, True, margin)
+            out_distance[k] = best
+            out_pair[k] = arg
+            out_status[k] = kernels.status_code(n_limit, best, margin)
+
+
 _strtod = types.ExternalFunction("strtod", types.float64(types.voidptr, types.voidptr))
 _memmove = types.ExternalFunction("memmove", types.voidptr(types.voidptr, types.voidptr, types.intp))
 
@@ -520,6 +573,9 @@ def warm_up(cell) -> None:
                         np.empty(1, i8), np.empty(1), np.empty(1, i64), np.empty(1, i64), np.empty(1, i64),
                         np.empty(1, i64), np.empty((1, n_pairs), i64), np.empty((1, n_pairs), i64),
                         np.empty((1, n_pairs)))  # fmt: skip
+    sweep_motion_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
+                        np.ascontiguousarray(a.pair_sweep.max(axis=1)), cell.margin, 1, np.empty(1, i8), np.empty(1),
+                        np.empty(1, i64), np.empty((1, n_pairs)))  # fmt: skip
     buf = np.frombuffer(b"0\n", dtype=np.uint8)  # read-only, as the file blocks are
     parse_state_lines(buf, np.array([0, 2], dtype=i64), np.empty((1, cell.n_joints)), np.empty(1, i8), True)
     write_repr(1.5, np.empty(32, dtype=np.uint8), 0)

@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import batch_kernels, kernel_cache, kernels
+from . import batch_kernels, kernel_cache, kernels, packed
 from .errors import BadInput
 from .geometry import Relation, closest_points, relation
 from .layout import (
@@ -90,6 +90,7 @@ class PairResult(NamedTuple):
 
 
 _RELATIONS = tuple(Relation(code) for code in range(len(Relation)))
+_F64 = np.dtype(np.float64)
 _new = tuple.__new__
 
 
@@ -152,7 +153,7 @@ class Workspace:
     """
 
     __slots__ = ("_arrays", "frames", "world", "spheres", "pair_d", "hits", "hit_relation", "hit_distance",
-                 "_certify_scratch")  # fmt: skip
+                 "_certify_scratch", "q_shape", "packed_model", "packed_scratch", "_packed_pools")  # fmt: skip
 
     def __init__(self, cell: Cell) -> None:
         arrays = cell.arrays
@@ -167,6 +168,12 @@ class Workspace:
         self.hit_relation = np.zeros(n_pairs, dtype=np.int64)
         self.hit_distance = np.zeros(n_pairs)
         self._certify_scratch: dict[int, tuple] = {}
+        self.q_shape = (arrays.joint_i.shape[0],)
+        # The same arrays as one argument each, for the direct calls (`packed`).
+        self.packed_model = packed.pack_model(arrays)
+        self.packed_scratch = packed.pack_scratch(self.frames, self.world, self.spheres, self.pair_d, self.hits,
+                                                  self.hit_relation, self.hit_distance)  # fmt: skip
+        self._packed_pools = None
         _compile_all(cell, self)  # the process's first workspace loads (or compiles) the kernels
 
     def belongs_to(self, cell: Cell) -> bool:
@@ -182,6 +189,14 @@ class Workspace:
             self._certify_scratch[budget] = scratch
         return scratch
 
+    @property
+    def packed_pools(self) -> packed.PackedPools:
+        """The certification scratch (`kernels.certify_scratch`) packed for `packed.segment_entry`."""
+        if self._packed_pools is None:
+            arrays = self._arrays()
+            self._packed_pools = packed.pack_pools(*kernels.certify_scratch(arrays.joint_i.shape[0], arrays.pairs.shape[0], 1))
+        return self._packed_pools
+
 
 def _foreign(cell: Cell) -> BadInput:
     return BadInput(f"workspace: made for another cell, not for cell {cell.id!r} (make one with Workspace(cell) "
@@ -189,6 +204,14 @@ def _foreign(cell: Cell) -> BadInput:
 
 
 _all_compiled = False
+
+
+class _Direct:
+    """The process's direct calls (`packed.Direct`), made at the first workspace."""
+
+    status = None
+    report = None
+    segment = None
 
 
 def _compile_all(cell: Cell, ws: Workspace) -> None:
@@ -205,6 +228,12 @@ def _compile_all(cell: Cell, ws: Workspace) -> None:
                           ws.spheres, ws.pair_d, MODE_MINIMUM, cell.margin, ws.hits, ws.hit_relation,
                           ws.hit_distance)  # fmt: skip
     relation(a.shape_i[0, SHAPE_KIND], ws.world[0], a.shape_i[0, SHAPE_KIND], ws.world[0])
+    # The direct calls take q of any layout (a strided float64 vector too), so the example is one.
+    q = np.repeat(cell.home, 2)[::2]
+    m, s, margin = ws.packed_model, ws.packed_scratch, float(cell.margin)
+    _Direct.status = packed.Direct(packed.status_entry, q, m, s, margin).call
+    _Direct.report = packed.Direct(packed.report_entry, q, m, s, MODE_MINIMUM, margin).call
+    _Direct.segment = packed.Direct(packed.segment_entry, q, q, m, s, ws.packed_pools, 1, margin).call
     if not kernel_cache.kernels_cached():
         q = cell.home
         scratch = kernels.certify_scratch(cell.n_joints, a.pairs.shape[0], 1)
@@ -237,16 +266,32 @@ def workspace_for(cell: Cell) -> Workspace:
 
 
 def state_status(cell: Cell, q: np.ndarray, workspace: Workspace | None = None) -> CheckStatus:
-    """Fast verdict of one trusted state (float64 vector, already validated): stops at the first hit."""
+    """Fast verdict of one state (a float64 vector of the cell's length, rad / m): stops at the
+    first pair below the margin. A state with a non-finite value is JOINT_LIMIT (outside every
+    range); a vector of another length or type raises BadInput."""
     ws = workspace if workspace is not None else workspace_for(cell)
-    a = cell.arrays
-    if ws._arrays() is not a:
+    if ws._arrays() is not cell.arrays:
         raise _foreign(cell)
-    d, _, n_limit = kernels.check_kernel(q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, ws.frames, ws.world,
-                                         ws.spheres, ws.pair_d, MODE_VERDICT, cell.margin)  # fmt: skip
+    if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != ws.q_shape:
+        q = _as_vector(cell, q)
+    d, n_limit = _Direct.status(q, ws.packed_model, ws.packed_scratch, cell.margin)
     if n_limit:
         return CheckStatus.JOINT_LIMIT
     return CheckStatus.COLLISION if d < cell.margin else CheckStatus.VALID
+
+
+def segment_certificate(cell: Cell, qa: np.ndarray, qb: np.ndarray, budget: int, workspace: Workspace | None = None):
+    """`kernels.segment_clear`'s result for the straight motion qa -> qb (rad / m, float64 vectors
+    of the cell's length; BadInput otherwise) with at most `budget` new configurations, on this
+    thread's workspace; `layout.certification` makes it a `Certification`."""
+    ws = workspace if workspace is not None else workspace_for(cell)
+    if ws._arrays() is not cell.arrays:
+        raise _foreign(cell)
+    if qa.__class__ is not np.ndarray or qa.dtype is not _F64 or qa.shape != ws.q_shape:
+        qa = validate_state(cell, qa, "qa")
+    if qb.__class__ is not np.ndarray or qb.dtype is not _F64 or qb.shape != ws.q_shape:
+        qb = validate_state(cell, qb, "qb")
+    return _Direct.segment(qa, qb, ws.packed_model, ws.packed_scratch, ws.packed_pools, budget, cell.margin)
 
 
 def _pair_result(cell: Cell, ws: Workspace, p: int, distance: float) -> PairResult:
@@ -257,7 +302,7 @@ def _pair_result(cell: Cell, ws: Workspace, p: int, distance: float) -> PairResu
 
 def _as_vector(cell: Cell, q, field: str = "q") -> np.ndarray:
     """`q` as a float64 vector of the right length (finiteness is checked by the kernel)."""
-    if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (cell.n_joints,):
+    if q.__class__ is np.ndarray and q.dtype is _F64 and q.shape == (cell.n_joints,):
         return q
     try:
         arr = np.asarray(q, dtype=np.float64)
@@ -277,13 +322,13 @@ def check(cell: Cell, q, *, workspace: Workspace | None = None, explain: bool = 
     """
     ws = workspace if workspace is not None else workspace_for(cell)
     start = time.perf_counter()
-    q = _as_vector(cell, q)
     a = cell.arrays
     if ws._arrays() is not a:
         raise _foreign(cell)
-    d, p, n_limit, n_hits, closest_rel = kernels.report_kernel(
-        q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, ws.frames, ws.world, ws.spheres, ws.pair_d,
-        MODE_ALL if explain else MODE_MINIMUM, cell.margin, ws.hits, ws.hit_relation, ws.hit_distance)  # fmt: skip
+    if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != ws.q_shape:
+        q = _as_vector(cell, q)
+    d, p, n_limit, n_hits, closest_rel = _Direct.report(q, ws.packed_model, ws.packed_scratch,
+                                                        MODE_ALL if explain else MODE_MINIMUM, cell.margin)  # fmt: skip
     if n_limit < 0:
         validate_state(cell, q)  # raises, naming the non-finite joints
     names = cell.pair_names
@@ -419,6 +464,7 @@ __all__ = [
     "check",
     "check_batch",
     "frame_poses",
+    "segment_certificate",
     "state_status",
     "witness_points",
     "workspace_for",

@@ -195,8 +195,6 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
             if d < margin:
                 return d, p
         return np.inf, -1
-    best = np.inf
-    arg = -1
     first = -1
     prune = mode == MODE_MINIMUM
     if prune:
@@ -209,13 +207,25 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
             if -np.inf < lb < lb_min:
                 lb_min = lb
                 first = p
-        if first >= 0:
-            i = pairs[first, 0]
-            j = pairs[first, 1]
-            best = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
-            pair_d[first] = best
-            arg = first
-    for p in range(n_pairs):
+    return minimum_from_bounds(shape_i, pairs, world, pair_d, first, prune, margin)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def minimum_from_bounds(shape_i, pairs, world, pair_d, first, prune, margin):
+    """The exact minimum distance and its pair (inf, -1 without pairs), from `pair_d` holding a
+    lower bound of every pair's distance (with `prune`; without, every pair is computed):
+    `first` (or -1) is computed first, then every pair whose bound is below the margin or the
+    running minimum. `pair_d[p]` becomes exact for those and keeps its bound (>= both) for
+    the others."""
+    best = np.inf
+    arg = -1
+    if first >= 0:
+        i = pairs[first, 0]
+        j = pairs[first, 1]
+        best = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
+        pair_d[first] = best
+        arg = first
+    for p in range(pairs.shape[0]):
         if p == first:
             continue
         if prune:
@@ -312,12 +322,17 @@ def check_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f,
                                          frames, world, spheres, pair_d, mode, margin)  # fmt: skip
             out_distance[k] = d
             out_pair[k] = p
-            if n_limit > 0:
-                out_status[k] = CHECK_JOINT_LIMIT
-            elif d < margin:
-                out_status[k] = CHECK_COLLISION
-            else:
-                out_status[k] = CHECK_VALID
+            out_status[k] = status_code(n_limit, d, margin)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def status_code(n_limit, d, margin):
+    """CheckStatus code of a state with `n_limit` joints outside their range and minimum `d` (m)."""
+    if n_limit > 0:
+        return CHECK_JOINT_LIMIT
+    if d < margin:
+        return CHECK_COLLISION
+    return CHECK_VALID
 
 
 RESOLUTION = 1e-6  # rad / m: a piece whose largest joint step is below this is not bisected further

@@ -1,0 +1,114 @@
+"""The hot paths' direct calls (`beatguard.packed`), the OMPL state reader and the motion sweep
+give what the checked paths give, and refuse what those refuse."""
+
+import threading
+
+import numpy as np
+import pytest
+from beatguard import BadInput, CheckMode, CheckStatus, batch_kernels, check, check_batch, kernels, load_cell, state_status
+from beatguard.detector import segment_certificate, workspace_for
+from beatguard.layout import MODE_ALL, certification
+from beatguard.planning import StateReader, _state_array, setup_ompl
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell("dual-ur5")
+
+
+@pytest.fixture(scope="module")
+def states(cell):
+    rng = np.random.default_rng(3)
+    return rng.uniform(cell.lower, cell.upper, size=(400, cell.n_joints))
+
+
+def test_state_status_and_check_agree_with_the_batch_kernel(cell, states):
+    batch = check_batch(cell, states, mode=CheckMode.MINIMUM)
+    for k, q in enumerate(states):
+        assert state_status(cell, q) == CheckStatus(batch.status[k])
+        v = check(cell, q)
+        assert v.status == CheckStatus(batch.status[k]) and v.min_distance == batch.distance[k]
+
+
+def test_state_status_of_a_non_finite_state_is_invalid(cell):
+    for bad in (np.nan, np.inf, -np.inf):
+        q = cell.home.copy()
+        q[4] = bad
+        assert state_status(cell, q) == CheckStatus.JOINT_LIMIT  # never VALID
+
+
+def test_state_status_takes_any_float64_vector_and_refuses_the_rest(cell, states):
+    strided = np.repeat(states[:50], 2, axis=1)[:, ::2]  # views with a stride of 2 elements
+    for q, view in zip(states[:50], strided):
+        assert not view.flags.c_contiguous
+        assert state_status(cell, view) == state_status(cell, q)
+    assert state_status(cell, cell.home.tolist()) == state_status(cell, cell.home)  # converted, checked
+    for bad in (cell.home[:-1], np.append(cell.home, 0.0), cell.home[None, :], "abc"):
+        with pytest.raises(BadInput):
+            state_status(cell, bad)
+    as_single = cell.home.astype(np.float32)  # converted to float64, not read as float64 bytes
+    assert state_status(cell, as_single) == state_status(cell, as_single.astype(np.float64))
+
+
+def test_segment_certificate_refuses_another_cells_workspace_and_bad_vectors(cell):
+    other = load_cell("sr5a")
+    with pytest.raises(BadInput, match="workspace"):
+        segment_certificate(cell, cell.home, cell.home, 16, workspace_for(other))
+    with pytest.raises(BadInput):
+        segment_certificate(cell, cell.home[:-1], cell.home, 16)
+    found = certification(segment_certificate(cell, cell.home.tolist(), cell.home, 16))
+    assert found.certified == (state_status(cell, cell.home) == CheckStatus.VALID)
+
+
+def test_ompl_state_reader_reads_every_value_in_every_thread(cell):
+    setup = setup_ompl(cell)
+    reader = StateReader(setup.space, cell.n_joints)
+    assert reader._serialize is not None  # the fast path is the one exercised here
+    rng = np.random.default_rng(5)
+    failures = []
+
+    def work(seed):
+        local = np.random.default_rng(seed)
+        a, b = setup.space.allocState(), setup.space.allocState()
+        for _ in range(300):
+            qa, qb = local.uniform(-6, 6, cell.n_joints), local.uniform(-6, 6, cell.n_joints)
+            for i in range(cell.n_joints):
+                a[i], b[i] = qa[i], qb[i]
+            ra, rb = reader.read(a, 0), reader.read(b, 1)
+            if not (np.array_equal(ra, qa) and np.array_equal(rb, qb) and np.array_equal(ra, _state_array(a, cell.n_joints))):
+                failures.append(seed)
+
+    threads = [threading.Thread(target=work, args=(int(s),)) for s in rng.integers(0, 1 << 30, 4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=60)
+    assert not failures and not any(t.is_alive() for t in threads)
+
+
+def test_motion_sweep_is_the_minimum_sweep_with_sound_bounds(cell):
+    """Consecutive states of a motion: exact minimum, pair and verdict as the MINIMUM batch, every
+    pair below the margin exact, every other a lower bound >= the margin and the minimum."""
+    a = cell.arrays
+    rng = np.random.default_rng(11)
+    start, goal = cell.home + rng.uniform(-1, 1, cell.n_joints), cell.home + rng.uniform(-1, 1, cell.n_joints)
+    u = np.linspace(0.0, 1.0, 1500)[:, None]
+    states = np.ascontiguousarray(start + u * (goal - start))
+    n, p = states.shape[0], a.pairs.shape[0]
+    exact = np.empty((n, p))
+    st, d, pr = np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64)
+    kernels.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL,
+                               cell.margin, st, d, pr, exact)  # fmt: skip
+    minimum = check_batch(cell, states, mode=CheckMode.MINIMUM)
+    for chunks in (1, 3, 8):
+        out = (np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, p)))
+        batch_kernels.sweep_motion_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
+                                          np.ascontiguousarray(a.pair_sweep.max(axis=1)), cell.margin, chunks, *out)  # fmt: skip
+        status, distance, pair, pair_d = out
+        assert np.array_equal(status, minimum.status) and np.array_equal(distance, minimum.distance)
+        assert np.array_equal(exact[np.arange(n), pair], distance)  # the pair named has that distance
+        assert (pair_d <= exact).all()
+        below = exact < cell.margin
+        assert np.array_equal(pair_d[below], exact[below])
+        bound = pair_d != exact
+        assert (pair_d[bound] >= cell.margin).all() and (pair_d[bound] >= distance[:, None].repeat(p, 1)[bound]).all()
