@@ -105,7 +105,7 @@ def _candidates(cell, rng, n: int) -> np.ndarray:
 def generate(per_cell: int = PER_CELL, seed: int = 2024, progress=print) -> dict:
     """A new suite: per cell, `per_cell` confirmed problems, two thirds of them detours."""
     suite = {"seed": seed, "confirm_time_limit_s": CONFIRM_TIME_LIMIT, "cells": {}}
-    for cell_id in robot_files.cell_ids():
+    for cell_id in robot_files.planning_cell_ids():
         cell = load_cell(cell_id)
         rng = np.random.default_rng([seed, len(cell_id)])
         problems, detours = [], 0

@@ -9,7 +9,11 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["robot_ids", "cell_ids", "robot_file", "cell_file"]
+__all__ = ["REPRODUCTION_SUFFIX", "robot_ids", "cell_ids", "planning_cell_ids", "robot_file", "cell_file"]
+
+# Cells (and their robots) named `<id>-paper` reproduce the paper's printed geometry: their
+# joint vectors are the paper's, not a controller's (docs/ROBOTS.md).
+REPRODUCTION_SUFFIX = "-paper"
 
 
 def _folder(*parts: str) -> Path:
@@ -24,6 +28,13 @@ def robot_ids() -> list[str]:
 def cell_ids() -> list[str]:
     """Ids of the built-in cells (file stems in `robots/cells/`)."""
     return sorted(p.stem for p in _folder("cells").glob("*.toml"))
+
+
+def planning_cell_ids() -> list[str]:
+    """Ids of the built-in cells of the planning suites (bench/problems.json): every cell but the
+    paper-reproduction cells (`*-paper`), which exist to reproduce the paper's key points and
+    colliding poses, not to plan in."""
+    return [c for c in cell_ids() if not c.endswith(REPRODUCTION_SUFFIX)]
 
 
 def robot_file(robot_id: str) -> Path | None:

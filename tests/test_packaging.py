@@ -68,8 +68,10 @@ import beatguard, beatguard.robots
 from beatguard import load_cell
 from importlib import resources
 cells = beatguard.robots.cell_ids()
+planning = beatguard.robots.planning_cell_ids()
 problems = json.loads((resources.files("beatguard.bench") / "problems.json").read_text())
 print(json.dumps({"file": beatguard.__file__, "cells": cells, "joints": [load_cell(c).n_joints for c in cells],
+                  "planning": planning,
                   "problem_cells": sorted(problems["cells"])}))
 """
 
@@ -82,9 +84,12 @@ def test_the_wheel_alone_serves_the_built_in_cells(wheel, tmp_path):
     assert run.returncode == 0, run.stderr[-3000:]
     out = json.loads(run.stdout.splitlines()[-1])
     assert Path(out["file"]).is_relative_to(site)  # imported from the wheel's files, not the checkout
-    assert sorted(out["cells"]) == ["dual-ur5", "sr10c", "sr5a", "zu3-g10"], out
-    assert dict(zip(out["cells"], out["joints"])) == {"dual-ur5": 12, "sr10c": 6, "sr5a": 6, "zu3-g10": 10}, out
-    assert out["problem_cells"] == sorted(out["cells"])
+    assert sorted(out["cells"]) == ["dual-ur5", "dual-ur5-paper", "sr10c", "sr5a", "zu3-g10", "zu3-g10-paper"], out
+    joints = {"dual-ur5": 12, "dual-ur5-paper": 12, "sr10c": 6, "sr5a": 6, "zu3-g10": 10, "zu3-g10-paper": 10}
+    assert dict(zip(out["cells"], out["joints"])) == joints, out
+    # The planning suites cover every cell but the paper-reproduction cells (robots.planning_cell_ids).
+    assert out["planning"] == ["dual-ur5", "sr10c", "sr5a", "zu3-g10"], out
+    assert out["problem_cells"] == out["planning"]
 
 
 # --------------------------------------------------------------------------- the installed package
