@@ -247,3 +247,28 @@ def test_q_file_with_all_pairs_lists_every_pair(capsys, tmp_path):
     code, out, _ = run(capsys, "check", "sr10c", "--q-file", str(states), "--all-pairs")
     listed = [line for line in out.splitlines() if " WARN " in line]
     assert code == (0 if check(cell, [0.0] * 6).valid else 1) and len(listed) == len(cell.pair_names)
+
+
+def test_demo_shows_every_paper_pose_beside_the_papers_pair(capsys):
+    from beatguard import robots
+
+    code, out, _ = run(capsys, "demo", "--json")
+    assert code == 1  # the paper's poses collide
+    rows = [json.loads(line) for line in out.splitlines()]
+    assert {r["cell"] for r in rows} == set(robots.cell_ids())
+    by = {(r["cell"], r["pose"]): r for r in rows}
+    for cell_id in robots.cell_ids():
+        assert by[(cell_id, "home")]["valid"] and "paper_pair" not in by[(cell_id, "home")]
+        for pose in ("paper-table2", "paper-table3"):
+            assert by[(cell_id, pose)]["paper_pair"], (cell_id, pose)
+    # Table 2 (self-collision) is checked without loads, as the paper does; Table 3 with the cell's.
+    assert all(r["loads"] == ("none" if r["pose"] == "paper-table2" else "cell") for r in rows)
+    found = {key for key, r in by.items() if r.get("paper_pair_found")}
+    reproduced = {(c, p) for c in ("sr5a", "sr10c", "dual-ur5-paper") for p in ("paper-table2", "paper-table3")}
+    assert found == reproduced | {("zu3-g10-paper", "paper-table2")}
+    assert by[("zu3-g10-paper", "paper-table3")]["valid"]  # Table 3 group 4 does not reproduce
+
+    code, text, _ = run(capsys, "demo")
+    assert code == 1
+    assert "paper: right/L3 - left/ball: among the pairs found" in text
+    assert "paper: zu3/ball - g10/load: NOT among the pairs found" in text

@@ -5,6 +5,8 @@ tolerance of ~1e-4 m), Universal Robots' published UR5 DH table and the libjaka 
 table (evaluated here with a separate, plain implementation of the DH products, not the
 loader's), and geometric facts of the cell layouts. Where a printed key point does not
 reproduce, the test is an xfail(strict=True) with the reason; docs/ROBOTS.md has the details.
+Groups 3 and 4 of the tables are checked in the paper-reproduction cells (`dual-ur5-paper`,
+`zu3-g10-paper`); the built-in UR5 and Zu3 files keep the manufacturers' DH (checked here too).
 """
 
 from __future__ import annotations
@@ -258,6 +260,8 @@ def test_dual_ur5_bases():
 
 
 def test_dual_ur5_table3_right_p2_p3():
+    # The built-in cell's right arm is mounted as the paper's and joints 1-3 mean the same in both
+    # conventions, so R-P2 and R-P3 x, z reproduce with UR's own DH too.
     cell = beatguard.load_cell("dual-ur5")
     q = state(cell, DUAL_T3_LEFT + DUAL_T3_RIGHT)
     s = shapes(cell, q)
@@ -267,23 +271,122 @@ def test_dual_ur5_table3_right_p2_p3():
     assert p3[0] == pytest.approx(0.6434, abs=3e-4) and p3[2] == pytest.approx(0.4115, abs=3e-4)
 
 
-@pytest.mark.xfail(strict=True, reason="Table 3 R-P3 y = -0.0871; the UR5 chain gives -0.0763 (x, z match)")
-def test_dual_ur5_table3_right_p3_y():
-    cell = beatguard.load_cell("dual-ur5")
-    p3 = shapes(cell, state(cell, DUAL_T3_LEFT + DUAL_T3_RIGHT))["right/L3"].b
-    assert p3[1] == pytest.approx(-0.0871, abs=TOL)
+# The paper's reading (robots/ur5-paper.toml, robots/cells/dual-ur5-paper.toml); the tolerances
+# are the measured errors rounded up (docs/ROBOTS.md has the table).
+DUAL_PAPER_T2 = [
+    ("right", 5, (0.5472, -0.0575, -0.2627), 5e-5),  # R-P5
+    ("right", 6, (0.5955, -0.0575, -0.1961), 5e-5),  # R-P6
+    ("left", 5, (0.5473, 0.0600, -0.2628), 5e-5),  # L-P5
+    ("left", 6, (0.5957, 0.0600, -0.1962), 2.6e-4),  # L-P6: 2.5e-4, 2e-5 with the left theta5 = 0
+]
+
+
+@pytest.mark.parametrize("robot, frame, expected, tol", DUAL_PAPER_T2, ids=["R-P5", "R-P6", "L-P5", "L-P6"])
+def test_dual_ur5_paper_table2_l6_ends(robot, frame, expected, tol):
+    cell = beatguard.load_cell("dual-ur5-paper")
+    q = state(cell, DUAL_T2_LEFT + DUAL_T2_RIGHT)
+    np.testing.assert_allclose(origin(cell, q, robot, frame), expected, atol=tol)
+    name = f"{robot}/L6"  # Table 2's R-L6 / L-L6 = P5-P6
+    end = shapes(cell, q)[name].a if frame == 5 else shapes(cell, q)[name].b
+    np.testing.assert_allclose(end, expected, atol=tol)
+
+
+def test_dual_ur5_paper_table2_left_p6_with_theta5_zero():
+    # The left arm's theta5 = 0.2 is the one printed angle the key points do not need: read as 0,
+    # L-P6 comes to 2.3e-5 (from 2.5e-4).
+    cell = beatguard.load_cell("dual-ur5-paper")
+    left = list(DUAL_T2_LEFT)
+    left[4] = 0.0
+    np.testing.assert_allclose(origin(cell, state(cell, left + DUAL_T2_RIGHT), "left", 6), (0.5957, 0.0600, -0.1962), atol=3e-5)
+
+
+def test_ur5_paper_is_the_stated_reading(tmp_path):
+    # robots/ur5-paper.toml against a plain standard-DH product of the reading its header states:
+    # Table 1's lengths (a3 = -0.392), UR's alphas, theta = q + (0, 0, 0, -90, 0, 0).
+    rows = [(0.0, np.pi / 2, 0.0891), (-0.425, 0.0, 0.0), (-0.392, 0.0, 0.0), (0.0, np.pi / 2, 0.1091),
+            (0.0, -np.pi / 2, 0.0946), (0.0, 0.0, 0.0823)]  # fmt: skip
+    offsets = np.radians([0, 0, 0, -90, 0, 0])
+    cell = solo_cell(tmp_path, "ur5-paper")
+    rng = np.random.default_rng(8)
+    for q in [np.zeros(6), *rng.uniform(-np.pi, np.pi, (6, 6))]:
+        ref = standard_dh_chain(rows, q + offsets)
+        got = beatguard.frame_poses(cell, q)
+        for k in range(7):
+            np.testing.assert_allclose(got[cell.frame_index("arm", k)], ref[k], atol=1e-12)
+
+
+def test_dual_ur5_paper_table3_right_p2_and_p3_xz():
+    cell = beatguard.load_cell("dual-ur5-paper")
+    s = shapes(cell, cell.pose("paper-table3"))
+    np.testing.assert_allclose(s["right/L3"].a, (0.3132, -0.0831, 0.2003), atol=5e-5)  # R-P2
+    p3 = np.asarray(s["right/L3"].b)
+    assert p3[0] == pytest.approx(0.6434, abs=7e-5) and p3[2] == pytest.approx(0.4115, abs=7e-5)  # R-P3 x, z
+
+
+def test_dual_ur5_paper_table3_right_p3_with_theta3_29_6():
+    # R-P3 is 0.011 m off in y at the printed theta3 = 28; with 29.6 all of it reproduces (or the
+    # printed y -0.0871 is a typo for -0.0762, the chain's value): one of the two is a typo.
+    cell = beatguard.load_cell("dual-ur5-paper")
+    q = state(cell, DUAL_T3_LEFT + DUAL_T3_RIGHT)
+    q[2] = -q[2]  # the left arm's theta3 sign (irrelevant to the right arm)
+    q[8] = np.radians(29.6)
+    np.testing.assert_allclose(origin(cell, q, "right", 3), (0.6434, -0.0871, 0.4115), atol=6.5e-5)
+    np.testing.assert_allclose(origin(cell, q, "right", 2), (0.3132, -0.0831, 0.2003), atol=5e-5)  # unchanged
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="Table 2's dual-UR5 key points reproduce with neither the UR DH nor "
-    "Table 1's rows, for any rigid base pose (docs/ROBOTS.md)",
+    reason="Table 3 R-P3 y = -0.0871 at theta3 = 28; the chain gives -0.0762 (x, z match): a typo in "
+    "the y (-0.0762) or in theta3 (29.6)",
 )
-def test_dual_ur5_table2_l6_ends():
-    cell = beatguard.load_cell("dual-ur5")
-    s = shapes(cell, state(cell, DUAL_T2_LEFT + DUAL_T2_RIGHT))
-    np.testing.assert_allclose(s["right/L6"].a, (0.5472, -0.0575, -0.2627), atol=1e-3)
-    np.testing.assert_allclose(s["left/L6"].a, (0.5473, 0.0600, -0.2628), atol=1e-3)
+def test_dual_ur5_paper_table3_right_p3_y():
+    cell = beatguard.load_cell("dual-ur5-paper")
+    p3 = shapes(cell, cell.pose("paper-table3"))["right/L3"].b
+    assert p3[1] == pytest.approx(-0.0871, abs=TOL)
+
+
+def test_dual_ur5_paper_table3_ball_centre_is_left_p5():
+    # Table 3's "L-P6'" is the left frame-5 origin (so the label is P5) with the left theta3 =
+    # -97.2; the cell's ball is centred there.
+    cell = beatguard.load_cell("dual-ur5-paper")
+    q = cell.pose("paper-table3")
+    np.testing.assert_allclose(origin(cell, q, "left", 5), (0.5968, 0.1225, 0.1091), atol=5e-5)
+    np.testing.assert_allclose(shapes(cell, q)["left/ball"].center, (0.5968, 0.1225, 0.1091), atol=5e-5)
+
+
+def test_dual_ur5_paper_table3_printed_left_theta3_reproduces_nothing():
+    # With the printed +97.2, no left-arm frame origin comes within 0.35 m of L-P6'.
+    cell = beatguard.load_cell("dual-ur5-paper")
+    q = state(cell, DUAL_T3_LEFT + DUAL_T3_RIGHT)
+    nearest = min(np.linalg.norm(origin(cell, q, "left", k) - (0.5968, 0.1225, 0.1091)) for k in range(7))
+    assert nearest > 0.35
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="Table 3's second Ball row (0.0215, 0.0370, 0.3787) is no frame point of either arm "
+    "(nearest frame origin 0.36 m away): a typo or a point the paper does not define",
+)
+def test_dual_ur5_paper_table3_second_ball_row():
+    cell = beatguard.load_cell("dual-ur5-paper")
+    q = cell.pose("paper-table3")
+    points = [origin(cell, q, robot, k) for robot in ("left", "right") for k in range(7)]
+    points.append(np.asarray(shapes(cell, q)["left/ball"].center))
+    assert min(np.linalg.norm(p - (0.0215, 0.0370, 0.3787)) for p in points) < 1e-3
+
+
+def test_dual_ur5_paper_left_arm_is_a_translated_copy():
+    # The paper's model: both arms on one base frame, the left a copy of the right moved by
+    # 2 x 0.2891 along world y (a real dual-arm base, robots/cells/dual-ur5.toml, is mirrored).
+    cell = beatguard.load_cell("dual-ur5-paper")
+    rng = np.random.default_rng(9)
+    for q6 in rng.uniform(-np.pi, np.pi, (5, 6)):
+        q = np.concatenate([q6, q6])
+        frames = beatguard.frame_poses(cell, q)
+        for k in range(1, 7):
+            left, right = frames[cell.frame_index("left", k)], frames[cell.frame_index("right", k)]
+            np.testing.assert_allclose(left[:3, :3], right[:3, :3], atol=1e-12)
+            np.testing.assert_allclose(left[:3, 3] - right[:3, 3], (0.0, 2 * 0.2891, 0.0), atol=1e-12)
 
 
 # --------------------------------------------------------------------------- Zu3 + G10
@@ -346,20 +449,59 @@ def test_g10_prismatic_joint_moves_shaft_down_only():
             np.testing.assert_allclose(b.b, a.b, atol=1e-12)
 
 
+ZU3_PAPER_T2 = [(4, (-0.0658, -0.0542, 0.4135)), (5, (-0.0838, -0.0580, 0.5295))]  # P6, P7
+
+
+@pytest.mark.parametrize("frame, expected", ZU3_PAPER_T2, ids=["P6", "P7"])
+def test_zu3_paper_table2_l6_ends(frame, expected):
+    # robots/zu3-paper.toml: Table 1's rows as modified DH, row 4's alpha 0 (printed -90) with
+    # theta4 + 180. Measured 4.9e-4 / 5.1e-4, the error along the joint-2 axis.
+    cell = beatguard.load_cell("zu3-g10-paper")
+    q = state(cell, ZU3G10_T2)
+    np.testing.assert_allclose(origin(cell, q, "zu3", frame), expected, atol=5.2e-4)
+    link = shapes(cell, q)["zu3/L7"]  # the paper's Zu3 "L6" = P6-P7
+    np.testing.assert_allclose(link.a if frame == 4 else link.b, expected, atol=5.2e-4)
+
+
+def test_zu3_paper_printed_row4_alpha_reproduces_nothing(tmp_path):
+    # With Table 1's printed row-4 alpha (-90, no theta offset) no frame origin comes within 5e-3 m.
+    text = (beatguard.robots.robot_file("zu3-paper")).read_text()
+    text = text.replace("alpha = 0.0       # Table 1 prints -90", "alpha = -90.0").replace("theta = 180.0", "theta = 0.0")
+    (tmp_path / "zu3-printed.toml").write_text(text)
+    cell_text = (
+        beatguard.robots.cell_file("zu3-g10-paper").read_text().replace('model = "zu3-paper"', 'model = "zu3-printed.toml"')
+    )
+    (tmp_path / "cell.toml").write_text(cell_text.replace('name = "zu3-g10-paper"', 'name = "printed"'))
+    cell = beatguard.load_cell(tmp_path / "cell.toml")
+    assert cell.robots[0].robot.joints[3].alpha == pytest.approx(-np.pi / 2)
+    q = state(cell, ZU3G10_T2)
+    for _, expected in ZU3_PAPER_T2:
+        assert min(np.linalg.norm(origin(cell, q, "zu3", k) - expected) for k in range(7)) > 5e-3
+
+
+def test_zu3_g10_paper_g10_is_the_built_in_one():
+    # Same G10 and base as zu3-g10: its Table 2 edge CD and Table 3 point G reproduce there too.
+    cell = beatguard.load_cell("zu3-g10-paper")
+    box = shapes(cell, state(cell, ZU3G10_T2))["g10/L4"]
+    np.testing.assert_allclose(box_vertex(box, (-1, -1, 1)), (-0.0582, -0.1307, 0.4900), atol=TOL)  # C
+    np.testing.assert_allclose(box_vertex(box, (1, -1, 1)), (0.0707, 0.0835, 0.4900), atol=TOL)  # D
+    s = shapes(cell, state(cell, ZU3G10_T3))
+    g = (-0.0085, 0.0740, 0.3200)
+    np.testing.assert_allclose(np.asarray(s["g10/L3"].a)[:2], g[:2], atol=TOL)
+    # the G10's box: top face centred on G (point G is 0.012 m below the flange)
+    top = np.asarray(s["g10/load"].center) + np.asarray(s["g10/load"].axes)[2] * -s["g10/load"].half_extents[2]
+    np.testing.assert_allclose(top, g, atol=TOL)
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="the paper's Zu3 key points reproduce with neither Table 1's rows nor the published Zu3 DH (docs/ROBOTS.md)",
+    reason="Table 3 group 4's Ball rows (P5') are SR5A's Table 3 P4/P5 copied verbatim (a typo): the "
+    "Zu3's ball is 0.56 m from the printed P5'",
 )
-def test_zu3_table2_l6_ends():
-    cell = beatguard.load_cell("zu3-g10")
-    s = shapes(cell, state(cell, ZU3G10_T2))
-    p6, p7 = np.array([-0.0658, -0.0542, 0.4135]), np.array([-0.0838, -0.0580, 0.5295])
-    ends = [(np.asarray(x.a), np.asarray(x.b)) for n, x in s.items() if n.startswith("zu3/L")]
-    assert any(
-        (np.allclose(a, p6, atol=1e-3) and np.allclose(b, p7, atol=1e-3))
-        or (np.allclose(a, p7, atol=1e-3) and np.allclose(b, p6, atol=1e-3))
-        for a, b in ends
-    )
+def test_zu3_paper_table3_ball_row():
+    cell = beatguard.load_cell("zu3-g10-paper")
+    ball = shapes(cell, state(cell, ZU3G10_T3))["zu3/ball"]
+    np.testing.assert_allclose(ball.center, (0.0189, -0.0132, 0.6759), atol=1e-3)
 
 
 # --------------------------------------------------------------------------- single-arm cells
