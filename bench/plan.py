@@ -1,4 +1,5 @@
-"""`beatguard bench plan`: the planning pipeline on two problem suites for every built-in cell.
+"""`beatguard bench plan`: the planning pipeline on two problem suites for every built-in cell
+but the paper-reproduction cells (`robots.planning_cell_ids()`).
 
 **The confirmed suite** (`bench/problems.json`) is made once by `beatguard bench plan --regenerate`:
 seeded random start/goal pairs near each cell's home pose, valid at both ends, most of them chosen

@@ -498,11 +498,11 @@ def cmd_robots(args, backend: Backend) -> int:
         return EXIT_VALID
     print("robots:")
     for r in out["robots"]:
-        print(f"  {r['id']:<9} {r['maker']} {r['name']}, {r['joints']} joints, {r['convention']} DH")
+        print(f"  {r['id']:<10} {r['maker']} {r['name']}, {r['joints']} joints, {r['convention']} DH")
     print("cells:")
     for c in out["cells"]:
         loads = ", ".join(c["loads"]) or "no loads"
-        print(f"  {c['id']:<13} {c['joints']} joints ({', '.join(c['robots'])}; {loads}): {c['description']}")
+        print(f"  {c['id']:<15} {c['joints']} joints ({', '.join(c['robots'])}; {loads}): {c['description']}")
     return EXIT_VALID
 
 
