@@ -39,8 +39,16 @@ def _number_list(value, field: str) -> list[float]:
     return out
 
 
+_FLOAT = {float}
+
+
 def joint_vector(cell: Cell, value, field: str, units: str) -> np.ndarray:
     """One state (rad / m) from a JSON list in `units`."""
+    if value.__class__ is list and len(value) == cell.n_joints and set(map(type, value)) == _FLOAT:
+        total = sum(value)  # finite only when every value is (an overflow to inf takes the long way)
+        if total - total == 0.0:
+            q = np.array(value)
+            return np.where(cell.revolute_mask, np.radians(q), q) if units == "deg" else q
     if not isinstance(value, (list, tuple)):
         raise BadInput(f"{field}: expected a list of {cell.n_joints} numbers, got {type(value).__name__}", field=field)
     if len(value) != cell.n_joints:

@@ -5,10 +5,13 @@ Every query is answered exactly once, with a reply or a structured error, and no
 approved without a complete check (the handlers fail closed; here any failure becomes an
 error reply, never an approval).
 
-Threads: zenoh's callback only puts the query into a bounded queue (a full queue answers
-`busy` at once); `workers` threads take queries from it. Plans run in a separate pool so
-that checks never wait behind them, each with a deadline of its time limit plus a grace
-period after which the client gets `timeout` (the late result is dropped).
+Threads: zenoh's callback answers a small `check` or `info` itself (a payload of at most
+INLINE_PAYLOAD bytes: a few states, tens of microseconds of work), as a raw zenoh queryable
+would, and puts every other query into a bounded queue (a full queue answers `busy` at once);
+`workers` threads take queries from it. The hop to a worker thread costs more than such a
+check itself (measured with `beatguard bench service`). Plans run in a separate pool so that
+checks never wait behind them, each with a deadline of its time limit plus a grace period
+after which the client gets `timeout` (the late result is dropped).
 
 Keys (docs/PROTOCOL.md): `beatguard/<cell>/<op>` (shared, declared `complete` so that zenoh
 routes each query to one instance, failing over when it dies) and
@@ -22,6 +25,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import queue
 import signal
 import threading
@@ -44,6 +48,8 @@ log = logging.getLogger("beatguard.service")
 JSON = "application/json"
 MAX_PAYLOAD = 4 * 1024 * 1024  # bytes of one request; larger ones get `too_large`
 PLAN_GRACE = 5.0  # s beyond a plan's time limit before the client gets `timeout`
+INLINE_PAYLOAD = 2048  # bytes: a `check` or `info` this small is answered on zenoh's callback thread
+_INLINE_OPS = ("/check", "/info")
 
 
 @dataclass
@@ -100,6 +106,7 @@ class Server:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._stopping = threading.Event()
         self.served = 0
+        self._served_lock = threading.Lock()  # workers and zenoh's callback thread both count
 
     @property
     def instance_key(self) -> str:
@@ -129,6 +136,10 @@ class Server:
         # zenoh's thread: never block, never raise (an exception here would be swallowed
         # and the client would get nothing).
         try:
+            payload = query.payload
+            if str(query.key_expr).endswith(_INLINE_OPS) and (payload is None or len(payload) <= INLINE_PAYLOAD):
+                self._serve(query)
+                return
             self._queue.put_nowait(query)
         except queue.Full:
             _reply_error(query, "busy", "the service is at capacity; retry later")
@@ -141,13 +152,18 @@ class Server:
                 query = self._queue.get(timeout=0.2)
             except queue.Empty:
                 continue
-            try:
-                self._answer(query)
-            except Exception as exc:
-                log.exception("internal error")
-                _reply_error(query, "internal", f"{type(exc).__name__}: {exc}")
-            finally:
-                query.drop()
+            self._serve(query)
+
+    def _serve(self, query: zenoh.Query) -> None:
+        """Answer one query exactly once: its reply, or an `internal` error."""
+        try:
+            self._answer(query)
+        except Exception as exc:
+            log.exception("internal error")
+            _reply_error(query, "internal", f"{type(exc).__name__}: {exc}")
+        finally:
+            query.drop()
+            with self._served_lock:
                 self.served += 1
 
     def _answer(self, query: zenoh.Query) -> None:
@@ -172,7 +188,7 @@ class Server:
             return _reply_error(query, "too_large", f"request of {len(raw)} bytes; the limit is {MAX_PAYLOAD}",
                                 "payload")  # fmt: skip
         try:
-            request = json.loads(raw, parse_int=_parse_int) if raw.strip() else {}
+            request = _DECODER.decode(raw.decode(json.detect_encoding(raw), "surrogatepass")) if raw.strip() else {}
         except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError; nesting too deep
             return _reply_error(query, "bad_request", f"payload: not valid JSON ({type(exc).__name__}: {exc})"[:500],
                                 "payload")  # fmt: skip
@@ -180,7 +196,7 @@ class Server:
         if request_id is not None and (not isinstance(request_id, str) or len(request_id) > 200):
             return _reply_error(query, "bad_request", "request_id: expected a string of at most 200 characters",
                                 "request_id")  # fmt: skip
-        request_id = request_id or uuid.uuid4().hex
+        request_id = request_id or os.urandom(16).hex()
         try:
             if op == "plan":
                 reply, alarms = self._plan(cell, request)
@@ -193,7 +209,7 @@ class Server:
         except _Unavailable as exc:
             return _reply_error(query, "unavailable", str(exc))
         reply = {**reply, "request_id": request_id}
-        query.reply(query.key_expr, json.dumps(reply, allow_nan=False), encoding=JSON)
+        query.reply(query.key_expr, _ENCODER.encode(reply), encoding=JSON)
         for alarm in alarms:
             self._alarm(cell.id, request_id, alarm)
 
@@ -279,6 +295,12 @@ def _parse_int(text: str):
     """JSON integers of more than 300 digits become floats (inf beyond float range, which the
     field's check rejects) instead of an OverflowError or Python's 4,300-digit ValueError."""
     return int(text) if len(text) <= 300 else float(text)
+
+
+# made once (json.loads / json.dumps with options build a new one per call): what json.loads
+# and json.dumps(allow_nan=False) do, bytes in any of JSON's encodings (UTF-8, -16, -32)
+_DECODER = json.JSONDecoder(parse_int=_parse_int)
+_ENCODER = json.JSONEncoder(allow_nan=False)
 
 
 def _reply_error(query: zenoh.Query, code: str, message: str, field: str | None = None) -> None:

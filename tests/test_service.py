@@ -222,6 +222,18 @@ def test_check_round_trip_matches_local(client, cell, body):
     assert strip(remote) == strip(local(cell, "check", body))
 
 
+def test_small_and_large_checks_take_both_server_paths_alike(client, cell):
+    """A check of at most INLINE_PAYLOAD bytes is answered on zenoh's callback thread, a larger
+    one by a worker: the same verdicts either way."""
+    from beatguard.service.server import INLINE_PAYLOAD
+
+    many = STATES * 8
+    assert len(json.dumps({"q": HOME})) < INLINE_PAYLOAD < len(json.dumps({"states": many}))
+    batch = client.request(CELL, "check", {"states": many})["results"]
+    singles = [client.request(CELL, "check", {"q": q}) for q in many]
+    assert [strip(r) for r in batch] == [strip(r) for r in singles]
+
+
 def test_info_round_trip_matches_local(client, cell):
     assert strip(client.info(CELL)) == strip(local(cell, "info", {}))
 
