@@ -178,7 +178,7 @@ class Workspace:
         scratch = self._certify_scratch.get(budget)
         if scratch is None:
             arrays = self._arrays()
-            scratch = kernels.certify_scratch(arrays.joint_i.shape[0], arrays.pairs.shape[0], budget)
+            scratch = kernels.certify_scratch(arrays.reach.shape[1], arrays.pairs.shape[0], budget)
             self._certify_scratch[budget] = scratch
         return scratch
 

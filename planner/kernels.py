@@ -31,14 +31,24 @@ from .layout import (
     CHECK_JOINT_LIMIT,
     CHECK_VALID,
     DH_STANDARD,
+    FORM_URDF,
     JOINT_A,
+    JOINT_AXIS,
     JOINT_CHILD,
     JOINT_CONVENTION,
     JOINT_COS_ALPHA,
     JOINT_D,
     JOINT_LOWER,
+    JOINT_MIMIC_MULTIPLIER,
+    JOINT_MIMIC_OFFSET,
+    JOINT_ORIGIN_XYZ,
+    JOINT_PARENT,
     JOINT_REVOLUTE,
+    JOINT_ROT_COS,
+    JOINT_ROT_SIN,
+    JOINT_ROT_VERS,
     JOINT_SIN_ALPHA,
+    JOINT_SOURCE,
     JOINT_THETA,
     JOINT_TYPE,
     JOINT_UPPER,
@@ -62,30 +72,66 @@ from .layout import (
 
 @njit(cache=True, nogil=True)
 def forward_kinematics(q, joint_i, joint_f, frames):
-    """Fill `frames[child]` (3x4 world poses) for every joint; fixed frames are left as they are."""
-    for j in range(q.shape[0]):
-        child = joint_i[j, JOINT_CHILD]
-        a = joint_f[j, JOINT_A]
-        ca = joint_f[j, JOINT_COS_ALPHA]
-        sa = joint_f[j, JOINT_SIN_ALPHA]
-        d = joint_f[j, JOINT_D]
-        th = joint_f[j, JOINT_THETA]
-        if joint_i[j, JOINT_TYPE] == JOINT_REVOLUTE:
-            th += q[j]
+    """Fill `frames[child]` (3x4 world poses) for every joint row; fixed frames are left as they are.
+
+    Rows 0..len(q)-1 are driven by q itself, the rows after them (mimic joints) by
+    multiplier * q[source] + offset; each row composes its parent frame with its DH or URDF
+    transform (`layout.py`)."""
+    n_state = q.shape[0]
+    for j in range(joint_i.shape[0]):
+        if j < n_state:
+            v = q[j]
         else:
-            d += q[j]
-        ct = math.cos(th)
-        st = math.sin(th)
-        if joint_i[j, JOINT_CONVENTION] == DH_STANDARD:  # standard: RotZ(th) TransZ(d) TransX(a) RotX(alpha)
-            m00, m01, m02, m03 = ct, -st * ca, st * sa, a * ct
-            m10, m11, m12, m13 = st, ct * ca, -ct * sa, a * st
-            m20, m21, m22, m23 = 0.0, sa, ca, d
-        else:  # modified (Craig): RotX(alpha) TransX(a) RotZ(th) TransZ(d)
-            m00, m01, m02, m03 = ct, -st, 0.0, a
-            m10, m11, m12, m13 = st * ca, ct * ca, -sa, -sa * d
-            m20, m21, m22, m23 = st * sa, ct * sa, ca, ca * d
-        p = frames[child - 1]
-        c = frames[child]
+            v = joint_f[j, JOINT_MIMIC_MULTIPLIER] * q[joint_i[j, JOINT_SOURCE]] + joint_f[j, JOINT_MIMIC_OFFSET]
+        form = joint_i[j, JOINT_CONVENTION]
+        if form == FORM_URDF:
+            if joint_i[j, JOINT_TYPE] == JOINT_REVOLUTE:  # Origin * Rot(axis, v): Rodrigues, premultiplied
+                ct = math.cos(v)
+                st = math.sin(v)
+                vt = 1.0 - ct
+                C, S, V = JOINT_ROT_COS, JOINT_ROT_SIN, JOINT_ROT_VERS
+                m00 = ct * joint_f[j, C] + st * joint_f[j, S] + vt * joint_f[j, V]
+                m01 = ct * joint_f[j, C + 1] + st * joint_f[j, S + 1] + vt * joint_f[j, V + 1]
+                m02 = ct * joint_f[j, C + 2] + st * joint_f[j, S + 2] + vt * joint_f[j, V + 2]
+                m10 = ct * joint_f[j, C + 3] + st * joint_f[j, S + 3] + vt * joint_f[j, V + 3]
+                m11 = ct * joint_f[j, C + 4] + st * joint_f[j, S + 4] + vt * joint_f[j, V + 4]
+                m12 = ct * joint_f[j, C + 5] + st * joint_f[j, S + 5] + vt * joint_f[j, V + 5]
+                m20 = ct * joint_f[j, C + 6] + st * joint_f[j, S + 6] + vt * joint_f[j, V + 6]
+                m21 = ct * joint_f[j, C + 7] + st * joint_f[j, S + 7] + vt * joint_f[j, V + 7]
+                m22 = ct * joint_f[j, C + 8] + st * joint_f[j, S + 8] + vt * joint_f[j, V + 8]
+                m03 = joint_f[j, JOINT_ORIGIN_XYZ]
+                m13 = joint_f[j, JOINT_ORIGIN_XYZ + 1]
+                m23 = joint_f[j, JOINT_ORIGIN_XYZ + 2]
+            else:  # Origin * Trans(axis * v)
+                C = JOINT_ROT_COS
+                m00, m01, m02 = joint_f[j, C], joint_f[j, C + 1], joint_f[j, C + 2]
+                m10, m11, m12 = joint_f[j, C + 3], joint_f[j, C + 4], joint_f[j, C + 5]
+                m20, m21, m22 = joint_f[j, C + 6], joint_f[j, C + 7], joint_f[j, C + 8]
+                m03 = joint_f[j, JOINT_ORIGIN_XYZ] + v * joint_f[j, JOINT_AXIS]
+                m13 = joint_f[j, JOINT_ORIGIN_XYZ + 1] + v * joint_f[j, JOINT_AXIS + 1]
+                m23 = joint_f[j, JOINT_ORIGIN_XYZ + 2] + v * joint_f[j, JOINT_AXIS + 2]
+        else:
+            a = joint_f[j, JOINT_A]
+            ca = joint_f[j, JOINT_COS_ALPHA]
+            sa = joint_f[j, JOINT_SIN_ALPHA]
+            d = joint_f[j, JOINT_D]
+            th = joint_f[j, JOINT_THETA]
+            if joint_i[j, JOINT_TYPE] == JOINT_REVOLUTE:
+                th += v
+            else:
+                d += v
+            ct = math.cos(th)
+            st = math.sin(th)
+            if form == DH_STANDARD:  # standard: RotZ(th) TransZ(d) TransX(a) RotX(alpha)
+                m00, m01, m02, m03 = ct, -st * ca, st * sa, a * ct
+                m10, m11, m12, m13 = st, ct * ca, -ct * sa, a * st
+                m20, m21, m22, m23 = 0.0, sa, ca, d
+            else:  # modified (Craig): RotX(alpha) TransX(a) RotZ(th) TransZ(d)
+                m00, m01, m02, m03 = ct, -st, 0.0, a
+                m10, m11, m12, m13 = st * ca, ct * ca, -sa, -sa * d
+                m20, m21, m22, m23 = st * sa, ct * sa, ca, ca * d
+        p = frames[joint_i[j, JOINT_PARENT]]
+        c = frames[joint_i[j, JOINT_CHILD]]
         for r in range(3):
             p0 = p[r, 0]
             p1 = p[r, 1]

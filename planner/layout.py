@@ -9,20 +9,35 @@ joint or shape kind.
 
 Tables of a compiled cell (n joints, F frames, S shapes, P pairs):
 
-    joint_i (n, JOINT_I_WIDTH) int64      JOINT_CHILD      frame the joint drives (its parent is
-                                                           frame JOINT_CHILD - 1: a chain per robot)
+    joint_i (J, JOINT_I_WIDTH) int64      JOINT_CHILD      frame the joint drives
                                           JOINT_TYPE       JointType code
-                                          JOINT_CONVENTION Convention code of the robot's DH rows
-    joint_f (n, JOINT_F_WIDTH) float64    JOINT_A, JOINT_COS_ALPHA, JOINT_SIN_ALPHA, JOINT_D,
-                                          JOINT_THETA      the DH row (m, rad; alpha as cos/sin)
+                                          JOINT_CONVENTION Convention code: the row's form (DH or URDF)
+                                          JOINT_PARENT     the frame it is fixed in (a tree: any
+                                                           frame computed before it)
+                                          JOINT_SOURCE     the state coordinate that drives it
+    joint_f (J, JOINT_F_WIDTH) float64    JOINT_A, JOINT_COS_ALPHA, JOINT_SIN_ALPHA, JOINT_D,
+                                          JOINT_THETA      a DH row (m, rad; alpha as cos/sin)
                                           JOINT_LOWER, JOINT_UPPER   the joint range (rad / m)
+                                          JOINT_ROT_COS:+9, JOINT_ROT_SIN:+9, JOINT_ROT_VERS:+9,
+                                          JOINT_ORIGIN_XYZ:+3, JOINT_AXIS:+3   a URDF row (below)
+                                          JOINT_MIMIC_MULTIPLIER, JOINT_MIMIC_OFFSET   a mimic row
+    Rows 0..n-1 are the n state coordinates in state order (row j is driven by q[j]); rows
+    n..J-1 are mimic joints (value = multiplier * q[JOINT_SOURCE] + offset, no range of their
+    own). Every row's JOINT_PARENT is a fixed frame or the child of an earlier row.
     fixed_frames (F, 3, 4) float64        world poses of frames no joint drives (world, bases)
     shape_i (S, SHAPE_I_WIDTH) int64      SHAPE_KIND       ShapeKind code
                                           SHAPE_FRAME      frame of end A / the centre / the point
                                           SHAPE_FRAME_B    frame of end B (capsule; a sphere's own frame)
     shape_f (S, ROW_LENGTH) float64       the shape's geometry in its frame(s): a shape row
     pairs (P, 2) int64                    shape indices of the collision matrix
-    reach (S, n) float64                  motion bound of shape s per unit motion of joint j
+    reach (S, n) float64                  motion bound of shape s per unit motion of coordinate j
+    pair_sweep (P, n) float64             distance-change bound of pair p per unit of coordinate j
+
+A URDF row (origin rotation R and translation t, unit axis u in the child frame, value v):
+the child frame is parent * [M | t'] with, for a revolute joint, M = cos(v) ROT_COS +
+sin(v) ROT_SIN + (1 - cos(v)) ROT_VERS, t' = t (ROT_COS = R, ROT_SIN = R [u]x, ROT_VERS =
+(R u) u^T, all row-major: Rodrigues' formula premultiplied by R), and for a prismatic one
+M = ROT_COS, t' = t + v AXIS (AXIS = R u, the axis in the parent frame).
 
 Shape rows (`shape_f` in the shape's frames, the kernels' world rows `world` (S, ROW_LENGTH)
 in world coordinates; lengths in metres; unused entries are zero):
@@ -46,11 +61,12 @@ from enum import IntEnum
 
 # --- joint kinds and DH conventions -------------------------------------------------------
 
-JOINT_REVOLUTE = 0  # q adds to theta (rad)
-JOINT_PRISMATIC = 1  # q adds to d (m)
+JOINT_REVOLUTE = 0  # DH: q adds to theta; URDF: a rotation by q about the axis (rad)
+JOINT_PRISMATIC = 1  # DH: q adds to d; URDF: a translation by q along the axis (m)
 
 DH_STANDARD = 0  # T = RotZ(theta) TransZ(d) TransX(a) RotX(alpha)  (the paper's eq. 1)
 DH_MODIFIED = 1  # Craig: T = RotX(alpha) TransX(a) RotZ(theta) TransZ(d)
+FORM_URDF = 2  # T = Origin(xyz, rpy) Rot(axis, q) (revolute) or Origin Trans(axis * q) (prismatic)
 
 
 class JointType(IntEnum):
@@ -63,10 +79,11 @@ class JointType(IntEnum):
 
 
 class Convention(IntEnum):
-    """Denavit–Hartenberg convention of a robot's rows."""
+    """The form of a robot's joints: Denavit–Hartenberg (standard, modified) or URDF-style."""
 
     STANDARD = DH_STANDARD
     MODIFIED = DH_MODIFIED
+    URDF = FORM_URDF
 
     @property
     def label(self) -> str:
@@ -99,7 +116,9 @@ class ShapeKind(IntEnum):
 JOINT_CHILD = 0
 JOINT_TYPE = 1
 JOINT_CONVENTION = 2
-JOINT_I_WIDTH = 3
+JOINT_PARENT = 3
+JOINT_SOURCE = 4
+JOINT_I_WIDTH = 5
 
 JOINT_A = 0
 JOINT_COS_ALPHA = 1
@@ -108,7 +127,14 @@ JOINT_D = 3
 JOINT_THETA = 4
 JOINT_LOWER = 5
 JOINT_UPPER = 6
-JOINT_F_WIDTH = 7
+JOINT_ROT_COS = 7  # URDF rows: 3x3 row-major each
+JOINT_ROT_SIN = 16
+JOINT_ROT_VERS = 25
+JOINT_ORIGIN_XYZ = 34
+JOINT_AXIS = 37
+JOINT_MIMIC_MULTIPLIER = 40
+JOINT_MIMIC_OFFSET = 41
+JOINT_F_WIDTH = 42
 
 # --- shape tables ----------------------------------------------------------------------------
 

@@ -193,14 +193,47 @@ def _joint(t: _Table, scale: float) -> Joint:
     )
 
 
-def _frame(t: _Table, key: str, n_frames: int) -> int:
-    frame = t.integer(key)
-    if not 0 <= frame <= n_frames:
-        raise t.error(key, f"frame {frame} does not exist (frames are 0..{n_frames})")
-    return frame
+_URDF_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy", "axis", "range", "max_velocity", "max_acceleration",
+                    "max_jerk", "home", "mimic")  # fmt: skip
+_FIXED_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy")
+_MIMIC_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy", "axis", "mimic")
+_FULL_TURNS = 2.0 * math.pi  # a continuous joint without a range: one turn each way
 
 
-def _link(t: _Table, scale: float, n_joints: int) -> ShapeSpec:
+class _Frames:
+    """How a robot file names frames: DH robots by index (0..n), URDF-form robots by name.
+
+    `resolve` gives (robot-local frame index, 4x4 pose of the named frame in that frame):
+    frames behind fixed joints are folded into the moving frame they are fixed to."""
+
+    def __init__(self, n_frames: int, named: dict[str, tuple[int, np.ndarray]] | None = None) -> None:
+        self.n_frames, self.named = n_frames, named
+
+    def resolve(self, t: _Table, key: str) -> tuple[int, np.ndarray | None]:
+        if self.named is None:
+            frame = t.integer(key)
+            if not 0 <= frame <= self.n_frames:
+                raise t.error(key, f"frame {frame} does not exist (frames are 0..{self.n_frames})")
+            return frame, None
+        name = t.string(key)
+        if name not in self.named:
+            raise t.error(key, f"unknown frame {name!r}; frames: {', '.join(self.named)}")
+        frame, pose = self.named[name]
+        return frame, pose
+
+    def name(self, t: _Table, key: str) -> str:
+        return t.string(key) if self.named is not None else str(t.integer(key))
+
+
+def _moved(pose: np.ndarray | None, xyz: tuple[float, float, float]) -> tuple[float, float, float]:
+    """A point given in a named frame, in the moving frame that frame is folded into."""
+    if pose is None:
+        return xyz
+    return tuple((pose[:3, :3] @ np.asarray(xyz) + pose[:3, 3]).tolist())
+
+
+def _link(t: _Table, scale: float, frames: _Frames) -> tuple[ShapeSpec, tuple[str, ...]]:
+    """A link shape, and the names of the frames it is given in."""
     name = t.string("name")
     if "/" in name:
         raise t.error("name", f"'/' is reserved for instance prefixes, got {name!r}")
@@ -209,19 +242,158 @@ def _link(t: _Table, scale: float, n_joints: int) -> ShapeSpec:
         ends = []
         for key in ("from", "to"):
             end = t.table(key, ("frame", "xyz"))
-            ends.append((_frame(end, "frame", n_joints), end.vector("xyz", 3, (0.0, 0.0, 0.0))))
-        return ShapeSpec(
+            frame, pose = frames.resolve(end, "frame")
+            ends.append((frame, _moved(pose, end.vector("xyz", 3, (0.0, 0.0, 0.0))), frames.name(end, "frame")))
+        spec = ShapeSpec(
             name=name, kind=kind, frame=ends[0][0], xyz=ends[0][1], frame_b=ends[1][0], xyz_b=ends[1][1],
             radius=t.number("radius", positive=True),
         )  # fmt: skip
-    frame = _frame(t, "frame", n_joints)
+        return spec, (ends[0][2], ends[1][2])
+    frame, fold = frames.resolve(t, "frame")
+    named = (frames.name(t, "frame"),)
     if kind == ShapeKind.SPHERE:
-        return ShapeSpec(name=name, kind=kind, frame=frame, xyz=t.vector("xyz", 3, (0.0, 0.0, 0.0)),
-                         frame_b=frame, radius=t.number("radius", positive=True))  # fmt: skip
+        return ShapeSpec(name=name, kind=kind, frame=frame, xyz=_moved(fold, t.vector("xyz", 3, (0.0, 0.0, 0.0))),
+                         frame_b=frame, radius=t.number("radius", positive=True)), named  # fmt: skip
     pose = _pose(t, scale)
+    rotation = pose.rotation
+    if fold is not None:
+        rotation = tuple((fold[:3, :3] @ np.asarray(pose.rotation).reshape(3, 3)).ravel().tolist())
     half = tuple(0.5 * v for v in t.vector("size", 3, positive=True))
-    return ShapeSpec(name=name, kind=kind, frame=frame, xyz=pose.xyz, frame_b=frame, rotation=pose.rotation,
-                     half_extents=half)  # fmt: skip
+    return ShapeSpec(name=name, kind=kind, frame=frame, xyz=_moved(fold, pose.xyz), frame_b=frame, rotation=rotation,
+                     half_extents=half), named  # fmt: skip
+
+
+def _urdf_joints(top: _Table, head: _Table, scale: float) -> tuple[tuple[Joint, ...], tuple[Joint, ...], _Frames, dict]:
+    """The joints of a URDF-form robot file: (state joints, mimic joints, its frames, and the
+    frame edges {frozenset(parent, child): joint name} of the tree).
+
+    Frames are the file's link names; each joint's `parent` is the root or the child of an
+    earlier joint (so the file is a tree in topological order), `child` a new frame. Fixed
+    joints are folded: their child frame becomes a pose in the moving frame above it. The
+    state vector is the non-fixed, non-mimic joints in file order; mimic joints follow."""
+    root = head.string("root")
+    tables = top.tables("joints", _URDF_JOINT_KEYS)
+    kinds = []
+    for t in tables:
+        kind = t.string("type", choices=("revolute", "continuous", "prismatic", "fixed"))
+        if kind == "fixed":
+            _Table(t.data, t.path, t.file, _FIXED_JOINT_KEYS)  # rejects limits and axes on a fixed joint
+        elif "mimic" in t.data:
+            _Table(t.data, t.path, t.file, _MIMIC_JOINT_KEYS)  # a mimic joint has no limits of its own
+        kinds.append(kind)
+    names = [t.string("name") for t in tables]
+    _unique(names, top, "joints")
+    state = [i for i, t in enumerate(tables) if kinds[i] != "fixed" and "mimic" not in t.data]
+    mimic = [i for i, t in enumerate(tables) if kinds[i] != "fixed" and "mimic" in t.data]
+    index = {i: k + 1 for k, i in enumerate(state)} | {i: len(state) + 1 + k for k, i in enumerate(mimic)}
+    named: dict[str, tuple[int, np.ndarray]] = {root: (0, np.eye(4))}
+    behind_mimic = {root: ""}  # frame -> the mimic joint that moves it ("" none)
+    edges: dict[frozenset[str], str] = {}
+    origins: dict[int, tuple[int, Pose]] = {}
+    for i, t in enumerate(tables):
+        parent, child = t.string("parent"), t.string("child")
+        if parent not in named:
+            raise t.error("parent", f"unknown frame {parent!r}: a joint's parent must be {root!r} (the root) or the "
+                                    "child of an earlier joint")  # fmt: skip
+        if child in named:
+            why = "the root" if child == root else "already the child of another joint (a frame has one parent)"
+            raise t.error("child", f"frame {child!r} is {why}")
+        if i in state and behind_mimic[parent]:
+            raise t.error("parent", f"frame {parent!r} is moved by mimic joint {behind_mimic[parent]!r}: an independent "
+                                    "joint below a mimic joint is not supported")  # fmt: skip
+        frame, fold = named[parent]
+        origin = fold @ _pose(t, scale).matrix()
+        edges[frozenset((parent, child))] = names[i]
+        if kinds[i] == "fixed":
+            named[child] = (frame, origin)
+            behind_mimic[child] = behind_mimic[parent]
+        else:
+            named[child] = (index[i], np.eye(4))
+            behind_mimic[child] = names[i] if i in mimic else behind_mimic[parent]
+            origins[i] = (frame, Pose(xyz=tuple(origin[:3, 3].tolist()), rotation=tuple(origin[:3, :3].ravel().tolist())))
+    joints = {}
+    for i in state:
+        joints[i] = _urdf_joint(tables[i], kinds[i], scale, origins[i])
+    mimics = [_urdf_mimic(tables, names, kinds, i, scale, origins[i], state, joints) for i in mimic]
+    frames = _Frames(len(state) + len(mimic), named)
+    return tuple(joints[i] for i in state), tuple(mimics), frames, edges
+
+
+def _axis(t: _Table) -> tuple[float, float, float]:
+    axis = np.asarray(t.vector("axis", 3, (1.0, 0.0, 0.0)))  # URDF's default axis
+    norm = float(np.linalg.norm(axis))
+    if norm < 1e-9:
+        raise t.error("axis", "the axis must not be zero")
+    return tuple((axis / norm).tolist())
+
+
+def _urdf_joint(t: _Table, kind: str, scale: float, origin: tuple[int, Pose]) -> Joint:
+    jtype = JointType.PRISMATIC if kind == "prismatic" else JointType.REVOLUTE
+    unit = scale if jtype == JointType.REVOLUTE else 1.0
+    if kind == "continuous" and "range" not in t.data:
+        lo, hi = -_FULL_TURNS / unit, _FULL_TURNS / unit
+    else:
+        lo, hi = t.vector("range", 2)
+    if lo >= hi:
+        raise t.error("range", f"lower limit {lo} must be below upper limit {hi}")
+    home = t.number("home", 0.0)
+    if not lo <= home <= hi:
+        raise t.error("home", f"home {home} lies outside the range [{lo}, {hi}]")
+    return Joint(
+        name=t.string("name"), type=jtype, a=0.0, alpha=0.0, d=0.0, theta=0.0, lower=lo * unit, upper=hi * unit,
+        max_velocity=t.number("max_velocity", positive=True) * unit,
+        max_acceleration=t.number("max_acceleration", positive=True) * unit,
+        max_jerk=t.number("max_jerk", positive=True) * unit, home=home * unit,
+        parent=origin[0], origin=origin[1], axis=_axis(t),
+    )  # fmt: skip
+
+
+def _urdf_mimic(tables: list[_Table], names: list[str], kinds: list[str], i: int, scale: float, origin: tuple[int, Pose],
+                state: list[int], joints: dict[int, Joint]) -> Joint:  # fmt: skip
+    """A mimic joint, following its source through any chain of mimic joints to a state joint:
+    value = multiplier * q + offset, in rad or m (the file's angle unit converted)."""
+    t = tables[i]
+    jtype = JointType.PRISMATIC if kinds[i] == "prismatic" else JointType.REVOLUTE
+    multiplier, offset, seen, k = 1.0, 0.0, [names[i]], i
+    while True:
+        m = tables[k].table("mimic", ("joint", "multiplier", "offset"))
+        source = m.string("joint")
+        if source not in names:
+            raise m.error("joint", f"unknown joint {source!r}")
+        if source in seen:
+            raise m.error("joint", f"mimic joints follow each other in a loop: {' -> '.join(seen + [source])}")
+        s = names.index(source)
+        if kinds[s] == "fixed":
+            raise m.error("joint", f"joint {source!r} is fixed: nothing to follow")
+        unit_k = scale if kinds[k] != "prismatic" else 1.0
+        unit_s = scale if kinds[s] != "prismatic" else 1.0
+        mult = m.number("multiplier", 1.0) * unit_k / unit_s  # value_k = mult * value_s + off, in rad / m
+        off = m.number("offset", 0.0) * unit_k
+        multiplier, offset = multiplier * mult, multiplier * off + offset
+        seen.append(source)
+        if s in state:
+            break
+        k = s
+    if multiplier == 0.0:
+        raise t.error("mimic", "the multiplier must not be zero (a joint that never moves is a fixed joint)")
+    return Joint(
+        name=names[i], type=jtype, a=0.0, alpha=0.0, d=0.0, theta=0.0, lower=-math.inf, upper=math.inf,
+        max_velocity=math.inf, max_acceleration=math.inf, max_jerk=math.inf, parent=origin[0], origin=origin[1],
+        axis=_axis(t), mimic=state.index(s), multiplier=multiplier, offset=offset,
+    )  # fmt: skip
+
+
+def _urdf_adjacent(links: list[tuple[ShapeSpec, tuple[str, ...]]], frames: _Frames, edges: dict) -> frozenset:
+    """Pairs of link shapes of a URDF-form robot that are never checked: given in one frame or in
+    two frames joined by a joint, or fixed in the same moving frame (no joint moves them apart)."""
+    out = set()
+    for i, (a, fa) in enumerate(links):
+        for b, fb in links[i + 1 :]:
+            joined = any(x == y or frozenset((x, y)) in edges for x in fa for y in fb)
+            rigid = len({a.frame, a.frame_b, b.frame, b.frame_b}) == 1
+            if joined or rigid:
+                out.add(frozenset((a.name, b.name)))
+    return frozenset(out)
 
 
 def is_path(name_or_path: str | Path) -> bool:
@@ -254,13 +426,21 @@ def load_robot(name_or_path: str | Path) -> Robot:
 def _load_robot_file(robot_id: str, path: str) -> Robot:
     top = _Table(_read_toml(Path(path)), "", path, ("angle_unit", "robot", "joints", "flange", "links", "collision"))
     scale = _angle_scale(top)
-    head = top.table("robot", ("name", "maker", "convention", "source", "notes"))
-    convention = Convention[head.string("convention", choices=("standard", "modified")).upper()]
-    joints = tuple(_joint(t, scale) for t in top.tables("joints", _JOINT_KEYS))
+    head = top.table("robot", ("name", "maker", "convention", "source", "notes", "root"))
+    convention = Convention[head.string("convention", choices=("standard", "modified", "urdf")).upper()]
+    mimics, edges = (), {}
+    if convention == Convention.URDF:
+        joints, mimics, frames, edges = _urdf_joints(top, head, scale)
+    else:
+        if "root" in head.data:
+            raise head.error("root", 'only URDF-form robots (convention = "urdf") name their frames')
+        joints = tuple(_joint(t, scale) for t in top.tables("joints", _JOINT_KEYS))
+        _unique([j.name for j in joints], top, "joints")
+        frames = _Frames(len(joints))
     if not joints:
-        raise top.error("joints", "a robot needs at least one joint")
-    _unique([j.name for j in joints], top, "joints")
-    links = tuple(_link(t, scale, len(joints)) for t in top.tables("links", _LINK_KEYS))
+        raise top.error("joints", "a robot needs at least one joint that moves")
+    links_named = [_link(t, scale, frames) for t in top.tables("links", _LINK_KEYS)]
+    links = tuple(spec for spec, _ in links_named)
     if not links:
         raise top.error("links", "a robot needs at least one link shape")
     link_names = [link.name for link in links]
@@ -273,6 +453,15 @@ def _load_robot_file(robot_id: str, path: str) -> Robot:
         if name not in link_names:
             raise ModelError(f"unknown link {name!r}; links: {', '.join(link_names)}", file=path,
                              field="flange.links" if name in flange_links else "collision.allow")  # fmt: skip
+    flange_frame, fold = frames.resolve(flange, "frame")
+    flange_pose = _pose(flange, scale)
+    if fold is not None:
+        m = fold @ flange_pose.matrix()
+        flange_pose = Pose(xyz=tuple(m[:3, 3].tolist()), rotation=tuple(m[:3, :3].ravel().tolist()))
+    named = ()
+    if frames.named is not None:
+        named = tuple((n, f, Pose(xyz=tuple(m[:3, 3].tolist()), rotation=tuple(m[:3, :3].ravel().tolist())))
+                      for n, (f, m) in frames.named.items())  # fmt: skip
     return Robot(
         id=robot_id,
         name=head.string("name"),
@@ -281,11 +470,14 @@ def _load_robot_file(robot_id: str, path: str) -> Robot:
         source=head.string("source", ""),
         joints=joints,
         links=links,
-        flange_frame=_frame(flange, "frame", len(joints)),
-        flange=_pose(flange, scale),
+        flange_frame=flange_frame,
+        flange=flange_pose,
         flange_links=flange_links,
         allow=allow,
         file=path,
+        mimics=mimics,
+        named_frames=named,
+        adjacent=_urdf_adjacent(links_named, frames, edges) if convention == Convention.URDF else None,
     )
 
 

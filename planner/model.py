@@ -38,8 +38,29 @@ IDENTITY3 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True, slots=True)
+class Pose:
+    """A rigid placement: translation `xyz` (m) and row-major rotation (3x3)."""
+
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation: tuple[float, ...] = IDENTITY3
+
+    def matrix(self) -> np.ndarray:
+        m = np.eye(4)
+        m[:3, :3] = np.asarray(self.rotation, dtype=np.float64).reshape(3, 3)
+        m[:3, 3] = self.xyz
+        return m
+
+
+@dataclass(frozen=True, slots=True)
 class Joint:
-    """One DH row and its limits. Angles in rad, lengths in m, limits per s, s², s³."""
+    """One joint and its limits. Angles in rad, lengths in m, limits per s, s², s³.
+
+    DH robots: the row `a`, `alpha`, `d`, `theta`, fixed in the previous joint's frame. URDF-form
+    robots: fixed in robot-local frame `parent` at `origin`, turning about (revolute) or
+    sliding along (prismatic) the unit `axis` of its own frame. A mimic joint (`mimic` >= 0, the
+    robot-local index of the state coordinate it follows) takes `multiplier * q + offset` and
+    has no limits of its own.
+    """
 
     name: str
     type: JointType
@@ -53,6 +74,12 @@ class Joint:
     max_acceleration: float
     max_jerk: float
     home: float = 0.0
+    parent: int = -1  # robot-local frame the joint is fixed in; -1: the previous joint's frame (a chain)
+    origin: Pose = Pose()
+    axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    mimic: int = -1
+    multiplier: float = 1.0
+    offset: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,7 +91,8 @@ class ShapeSpec:
     box: centre `xyz` and orientation `rotation` (row-major 3x3 whose columns are the box's
     x, y, z axes in the frame) in `frame`, `half_extents`.
     plane: point `xyz` and unit `normal` in `frame`; the solid lies opposite the normal.
-    Frames are the owner's local indices (robot: 0 = base, i = after joint i; cell: 0 = world).
+    Frames are the owner's local indices (robot: 0 = base, i = after joint i, then the frames
+    of its mimic joints; cell: 0 = world).
     """
 
     name: str
@@ -80,22 +108,16 @@ class ShapeSpec:
 
 
 @dataclass(frozen=True, slots=True)
-class Pose:
-    """A rigid placement: translation `xyz` (m) and row-major rotation (3x3)."""
-
-    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rotation: tuple[float, ...] = IDENTITY3
-
-    def matrix(self) -> np.ndarray:
-        m = np.eye(4)
-        m[:3, :3] = np.asarray(self.rotation, dtype=np.float64).reshape(3, 3)
-        m[:3, 3] = self.xyz
-        return m
-
-
-@dataclass(frozen=True, slots=True)
 class Robot:
-    """A manipulator model as loaded from `robots/<id>.toml`."""
+    """A manipulator model as loaded from `robots/<id>.toml`.
+
+    Local frames: 0 the base (the root), i the frame joint i drives (1..n, the state joints in
+    order), then n+1.. the frames of the `mimics`. URDF-form robots also name their frames:
+    `named_frames` holds every frame of the file as (name, local frame, pose in that frame):
+    frames behind fixed joints are folded into the moving frame they are rigidly fixed to.
+    `adjacent`: pairs of link shapes that are never checked (joined by a joint or rigidly
+    fixed together); None: consecutive links of the `links` list (DH robots).
+    """
 
     id: str
     name: str
@@ -109,10 +131,24 @@ class Robot:
     flange_links: tuple[str, ...]
     allow: frozenset[frozenset[str]]
     file: str
+    mimics: tuple[Joint, ...] = ()
+    named_frames: tuple[tuple[str, int, Pose], ...] = ()
+    adjacent: frozenset[frozenset[str]] | None = None
 
     @property
     def n_joints(self) -> int:
         return len(self.joints)
+
+    @property
+    def n_frames(self) -> int:
+        return 1 + len(self.joints) + len(self.mimics)
+
+    def frame(self, name: str) -> tuple[int, Pose]:
+        """A named frame (URDF-form robots): its local frame index and its pose in that frame."""
+        for frame_name, index, pose in self.named_frames:
+            if frame_name == name:
+                return index, pose
+        raise UnknownName(f"robot {self.id!r} has no frame {name!r}", field="frame")
 
 
 @dataclass(frozen=True, slots=True)
@@ -157,16 +193,20 @@ class CellArrays:
     """The flat tables the kernels read; built once per cell by `compile_cell`.
 
     Columns and row layouts are named in `layout.py` (and docs/LAYOUT.md):
-    joint_i (n, JOINT_I_WIDTH) int64: child frame index, JointType, Convention.
-    joint_f (n, JOINT_F_WIDTH) float64: a, cos(alpha), sin(alpha), d, theta, lower, upper.
+    joint_i (J, JOINT_I_WIDTH) int64: child frame, JointType, Convention (the row's form),
+        parent frame, driving state coordinate. Rows 0..n-1: the state joints; then mimic joints.
+    joint_f (J, JOINT_F_WIDTH) float64: a DH row or a URDF origin and axis, the range, the
+        mimic multiplier and offset (`layout.py`).
     fixed_frames (F, 3, 4) float64: world poses of frames that never move (world, bases);
         frames driven by joints are overwritten per query.
     shape_i (S, SHAPE_I_WIDTH) int64: ShapeKind, frame of A end / centre, frame of B end.
     shape_f (S, ROW_LENGTH) float64: local geometry, one shape row each.
     pairs (P, 2) int64: shape index pairs of the collision matrix.
-    reach (S, n) float64: how far any point of shape s can move per unit motion of joint j
-        (m/rad for revolute joints: a bound on its distance to the joint axis over every
-        configuration; 1 for prismatic joints it rides on; 0 for joints it does not ride on).
+    reach (S, n) float64: how far any point of shape s can move per unit motion of state
+        coordinate j (summed over the joints j drives, itself and its mimics, each weighted by
+        |multiplier|: m/rad for revolute joints, a bound on the point's distance to the joint
+        axis over every configuration; 1 for prismatic joints it rides on; 0 for joints it does
+        not ride on).
         A motion along a straight joint-space segment dq moves every point of shape s by at
         most `sum_j reach[s, j] * |dq_j|`.
     pair_sweep (P, n) float64: how far the distance of pair p can change per unit motion of
@@ -248,22 +288,22 @@ class Cell:
 
     @property
     def lower(self) -> np.ndarray:
-        return self.arrays.joint_f[:, layout.JOINT_LOWER].copy()
+        return self.arrays.joint_f[: self.n_joints, layout.JOINT_LOWER].copy()
 
     @property
     def upper(self) -> np.ndarray:
-        return self.arrays.joint_f[:, layout.JOINT_UPPER].copy()
+        return self.arrays.joint_f[: self.n_joints, layout.JOINT_UPPER].copy()
 
     @property
     def revolute_mask(self) -> np.ndarray:
-        return self.arrays.joint_i[:, layout.JOINT_TYPE] == JointType.REVOLUTE
+        return self.arrays.joint_i[: self.n_joints, layout.JOINT_TYPE] == JointType.REVOLUTE
 
     def frame_index(self, robot: str, frame: int) -> int:
-        """Global frame index of `robot`'s local frame (0 = base, i = after joint i)."""
+        """Global frame index of `robot`'s local frame (0 = base, i = after joint i, then mimic frames)."""
         for r, offset in zip(self.robots, self.frame_offsets):
             if r.name == robot:
-                if not 0 <= frame <= r.robot.n_joints:
-                    raise ModelError(f"robot {robot!r} has frames 0..{r.robot.n_joints}", field="frame")
+                if not 0 <= frame < r.robot.n_frames:
+                    raise ModelError(f"robot {robot!r} has frames 0..{r.robot.n_frames - 1}", field="frame")
                 return offset + frame
         raise ModelError(f"no robot instance {robot!r} in cell {self.id!r}", field="robot")
 
@@ -291,7 +331,7 @@ def _robot_shape_specs(cell: Cell) -> tuple[list[tuple[str, ShapeSpec, Role, str
         for k, link in enumerate(inst.robot.links):
             spec = replace(link, frame=link.frame + offset, frame_b=link.frame_b + offset)
             out.append((f"{inst.name}/{link.name}", spec, Role.LINK, inst.name, k))
-        offset += inst.robot.n_joints + 1
+        offset += inst.robot.n_frames
     by_name = {r.name: (r, off) for r, off in zip(cell.robots, offsets)}
     for load in cell.loads:
         out.append(load_spec(cell, by_name, load))
@@ -342,9 +382,10 @@ def _default_pair(cell: Cell, a: tuple, b: tuple) -> bool:
         return True
     robot = robots[owner_a]
     if roles == {Role.LINK}:
-        if abs(link_a - link_b) <= 1:
+        key = frozenset((name_a.split("/", 1)[1], name_b.split("/", 1)[1]))
+        if abs(link_a - link_b) <= 1 if robot.adjacent is None else key in robot.adjacent:
             return False  # adjacent links share a joint
-        return frozenset((name_a.split("/", 1)[1], name_b.split("/", 1)[1])) not in robot.allow
+        return key not in robot.allow
     if roles == {Role.LOAD}:
         return False  # two loads on one flange are one tool
     link_name = (name_a if role_a == Role.LINK else name_b).split("/", 1)[1]
@@ -382,28 +423,25 @@ def compile_cell(cell: Cell) -> Cell:
             if wanted:
                 pairs.append((i, j))
 
-    n_frames = 1 + sum(r.robot.n_joints + 1 for r in cell.robots)
+    n_frames = 1 + sum(r.robot.n_frames for r in cell.robots)
     fixed = np.zeros((n_frames, 3, 4))
     fixed[:, :3, :3] = np.eye(3)
-    n_joints = sum(r.robot.n_joints for r in cell.robots)
-    joint_i = np.zeros((n_joints, layout.JOINT_I_WIDTH), dtype=np.int64)
-    joint_f = np.zeros((n_joints, layout.JOINT_F_WIDTH))
+    n_state = sum(r.robot.n_joints for r in cell.robots)
+    rows = []  # (joint, convention, child, parent, source): state rows of every robot, then mimic rows
+    mimic_rows = []
     k = 0
     for inst, off in zip(cell.robots, offsets):
         fixed[off] = inst.base.matrix()[:3, :]
         for m, j in enumerate(inst.robot.joints):
-            joint_i[k, layout.JOINT_CHILD] = off + m + 1
-            joint_i[k, layout.JOINT_TYPE] = j.type
-            joint_i[k, layout.JOINT_CONVENTION] = inst.robot.convention
-            row = joint_f[k]
-            row[layout.JOINT_A] = j.a
-            row[layout.JOINT_COS_ALPHA] = np.cos(j.alpha)
-            row[layout.JOINT_SIN_ALPHA] = np.sin(j.alpha)
-            row[layout.JOINT_D] = j.d
-            row[layout.JOINT_THETA] = j.theta
-            row[layout.JOINT_LOWER] = j.lower
-            row[layout.JOINT_UPPER] = j.upper
-            k += 1
+            rows.append((j, inst.robot.convention, off + m + 1, off + (m if j.parent < 0 else j.parent), k + m))
+        for m, j in enumerate(inst.robot.mimics):
+            mimic_rows.append((j, inst.robot.convention, off + inst.robot.n_joints + 1 + m, off + j.parent, k + j.mimic))
+        k += inst.robot.n_joints
+    rows += mimic_rows
+    joint_i = np.zeros((len(rows), layout.JOINT_I_WIDTH), dtype=np.int64)
+    joint_f = np.zeros((len(rows), layout.JOINT_F_WIDTH))
+    for r, (j, convention, child, parent, source) in enumerate(rows):
+        _put_joint_row(joint_i[r], joint_f[r], j, convention, child, parent, source)
 
     shape_i, shape_f = shape_rows([spec for _, spec, _, _, _ in specs])
     reach = _reach_table(cell, specs, offsets)
@@ -427,8 +465,37 @@ def compile_cell(cell: Cell) -> Cell:
         pair_names=tuple((names[i], names[j]) for i, j in pairs),
         arrays=arrays,
         frame_offsets=tuple(offsets),
-        dof=sum(r.robot.n_joints for r in cell.robots),
+        dof=n_state,
     )
+
+
+def _put_joint_row(row_i: np.ndarray, row_f: np.ndarray, j: Joint, convention: Convention, child: int, parent: int,
+                   source: int) -> None:  # fmt: skip
+    """Write one joint's `joint_i` and `joint_f` rows (global frames and state coordinate)."""
+    row_i[layout.JOINT_CHILD] = child
+    row_i[layout.JOINT_TYPE] = j.type
+    row_i[layout.JOINT_CONVENTION] = convention
+    row_i[layout.JOINT_PARENT] = parent
+    row_i[layout.JOINT_SOURCE] = source
+    row_f[layout.JOINT_LOWER] = j.lower
+    row_f[layout.JOINT_UPPER] = j.upper
+    row_f[layout.JOINT_MIMIC_MULTIPLIER] = j.multiplier
+    row_f[layout.JOINT_MIMIC_OFFSET] = j.offset
+    if convention == Convention.URDF:
+        rot = np.asarray(j.origin.rotation, dtype=np.float64).reshape(3, 3)
+        u = np.asarray(j.axis, dtype=np.float64)
+        skew = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        row_f[layout.JOINT_ROT_COS : layout.JOINT_ROT_COS + 9] = rot.ravel()
+        row_f[layout.JOINT_ROT_SIN : layout.JOINT_ROT_SIN + 9] = (rot @ skew).ravel()
+        row_f[layout.JOINT_ROT_VERS : layout.JOINT_ROT_VERS + 9] = np.outer(rot @ u, u).ravel()
+        row_f[layout.JOINT_ORIGIN_XYZ : layout.JOINT_ORIGIN_XYZ + 3] = j.origin.xyz
+        row_f[layout.JOINT_AXIS : layout.JOINT_AXIS + 3] = rot @ u
+    else:
+        row_f[layout.JOINT_A] = j.a
+        row_f[layout.JOINT_COS_ALPHA] = np.cos(j.alpha)
+        row_f[layout.JOINT_SIN_ALPHA] = np.sin(j.alpha)
+        row_f[layout.JOINT_D] = j.d
+        row_f[layout.JOINT_THETA] = j.theta
 
 
 def frozen(a: np.ndarray, dtype) -> np.ndarray:
@@ -471,44 +538,57 @@ def _put_shape_row(row: np.ndarray, spec: ShapeSpec) -> None:
 
 
 def pair_sweep_table(cell: Cell, offsets, shape_i: np.ndarray, pairs: np.ndarray, reach: np.ndarray) -> np.ndarray:
-    """`CellArrays.pair_sweep`: per pair and joint, a bound on the change of the pair's distance
-    per unit motion of the joint (m/rad, or m/m for prismatic joints).
+    """`CellArrays.pair_sweep`: per pair and state coordinate, a bound on the change of the
+    pair's distance per unit motion of the coordinate (m/rad, or m/m for prismatic joints).
 
     Every pair: `reach[a, j] + reach[b, j]` — each shape's points move at most their reach per
-    unit of joint j, so their distance changes at most by the sum (the signed distance of two
-    solids changes no more than the largest displacement of their points, penetrations
-    included). A pair of two shapes of one robot: in addition 0 for every joint upstream of
-    both (`sweep_mask`). Pairs with an obstacle or the platform have a zero reach on that side
-    (the moving shape's sweep alone); pairs of two robots keep both full sweeps.
+    unit of coordinate j, so their distance changes at most by the sum (the signed distance of
+    two solids changes no more than the largest displacement of their points, penetrations
+    included). A pair of two shapes of one robot: in addition 0 for every coordinate whose
+    joints move both shapes rigidly together (`sweep_mask`). Pairs with an obstacle or the
+    platform have a zero reach on that side (the moving shape's sweep alone); pairs of two
+    robots keep both full sweeps.
     """
     return (reach[pairs[:, 0]] + reach[pairs[:, 1]]) * sweep_mask(cell, offsets, shape_i, pairs)
 
 
 def sweep_mask(cell: Cell, offsets, shape_i: np.ndarray, pairs: np.ndarray) -> np.ndarray:
-    """(P, n) of 1.0, and 0.0 where joint j moves both shapes of pair p rigidly together.
+    """(P, n) of 1.0, and 0.0 where coordinate j moves both shapes of pair p rigidly together.
 
-    Let f0 be the lowest of the (robot-local) frames the two shapes of a same-robot pair are
-    fixed in. Joints 1..f0 move frame f0 and everything beyond it rigidly together (a frame
-    f >= f0 depends on them only through frame f0's pose), so they cannot change the pair's
-    distance: seen from frame f0, only joints f0+1.. move the shapes, each point by at most
-    its reach per unit (its distance to a joint's axis does not depend on the frame it is seen
-    from). Only shape_i's frame columns are read.
+    A joint moves a shape only if its child frame is (an ancestor of) a frame the shape is
+    fixed in. A joint whose child frame is an ancestor of (or is) every frame of both shapes of
+    a same-robot pair moves them rigidly together: every such frame's pose is that child
+    frame's pose times a relative pose that depends only on the joints below it, so seen from
+    the child frame the joint does nothing (and the distance of the two shapes does not depend
+    on the frame it is seen from). A coordinate is dropped when every joint it drives (itself
+    and its mimic joints) that moves either shape is such a common ancestor; the others move
+    each point by at most its reach (a chain: the joints 1..f0 of the lowest frame f0 of the
+    two shapes). Only shape_i's frame columns are read.
     """
-    first = np.full(len(shape_i), -1, dtype=np.int64)  # each shape's robot: its first global joint (-1: the world)
-    low = np.zeros(len(shape_i), dtype=np.int64)  # and the shape's lowest robot-local frame
-    frames = np.minimum(shape_i[:, layout.SHAPE_FRAME], shape_i[:, layout.SHAPE_FRAME_B])
-    joint = 0
-    for inst, off in zip(cell.robots, offsets):
-        mine = (frames >= off) & (frames <= off + inst.robot.n_joints)
-        first[mine] = joint
-        low[mine] = frames[mine] - off
-        joint += inst.robot.n_joints
+    mask = np.ones((len(pairs), cell.n_joints))
+    if len(pairs) == 0:
+        return mask
+    owner = np.full(len(shape_i), -1, dtype=np.int64)  # each shape's robot instance (-1: the world)
+    for r, (inst, off) in enumerate(zip(cell.robots, offsets)):
+        mine = (shape_i[:, layout.SHAPE_FRAME] >= off) & (shape_i[:, layout.SHAPE_FRAME] < off + inst.robot.n_frames)
+        owner[mine] = r
     a, b = pairs[:, 0], pairs[:, 1]
-    same = (first[a] >= 0) & (first[a] == first[b])
-    upstream = np.minimum(low[a], low[b])  # joints first .. first + upstream - 1 drive frame f0 itself
-    cols = np.arange(joint)
-    drop = same[:, None] & (cols >= first[a][:, None]) & (cols < (first[a] + upstream)[:, None])
-    return np.where(drop, 0.0, 1.0)
+    first = 0
+    for r, (inst, off) in enumerate(zip(cell.robots, offsets)):
+        n = inst.robot.n_joints
+        same = np.flatnonzero((owner[a] == r) & (owner[b] == r))
+        if len(same):
+            tree = _tree(inst.robot)
+            cols = [shape_i[a[same], layout.SHAPE_FRAME], shape_i[a[same], layout.SHAPE_FRAME_B],
+                    shape_i[b[same], layout.SHAPE_FRAME], shape_i[b[same], layout.SHAPE_FRAME_B]]  # fmt: skip
+            moved = [tree.moves[:, c - off] for c in cols]  # (rows, pairs) each
+            common = moved[0] & moved[1] & moved[2] & moved[3]
+            rigid = ~(moved[0] | moved[1] | moved[2] | moved[3]) | common  # the row changes nothing
+            keep = np.zeros((n, len(same)), dtype=bool)
+            np.logical_or.at(keep, tree.source, ~rigid)
+            mask[same[:, None], first + np.arange(n)[None, :]] = keep.T.astype(np.float64)
+        first += n
+    return mask
 
 
 def _norm3(v) -> float:
@@ -516,53 +596,114 @@ def _norm3(v) -> float:
     return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
-def _frame_steps(robot: Robot) -> list[float]:
-    """The largest distance between the origins of frames i-1 and i, per joint i (m):
-    sqrt(a^2 + d^2), with d at its largest over the range for a prismatic row."""
-    steps = []
-    for j in robot.joints:
-        d = max(abs(j.d + j.lower), abs(j.d + j.upper)) if j.type == JointType.PRISMATIC else abs(j.d)
-        steps.append(float(np.hypot(j.a, d)))
-    return steps
+@dataclass(frozen=True, slots=True, eq=False)
+class _Tree:
+    """A robot's kinematic tree for the motion bounds, robot-local (R joint rows: the state
+    joints, then the mimics; F = n_frames frames, row r drives frame r + 1)."""
+
+    source: np.ndarray  # (R,) the state coordinate driving row r
+    weight: np.ndarray  # (R,) |multiplier|: the row moves by weight per unit of its coordinate
+    prismatic: np.ndarray  # (R,) bool
+    moves: np.ndarray  # (R, F) bool: row r moves frame f (its child is f or an ancestor of f)
+    length: np.ndarray  # (R, F) for revolute rows: a bound on the distance of frame f's origin
+    #                     from the row's axis, over every configuration (where moves)
+
+
+def _tree(robot: Robot) -> _Tree:
+    """The kinematic tree of `robot` and its step bounds.
+
+    The origins of a frame and of its parent are at most `step` apart: sqrt(a^2 + d^2) for a DH
+    row, |xyz| for a URDF revolute row (the rotation turns about the child's own origin), and
+    for a prismatic row the larger of the two distances at the ends of its range (the distance
+    is convex along the stroke; a mimic row's stroke is its source's range mapped by multiplier
+    and offset). The axis of a revolute joint passes through the origin of its parent frame
+    (standard DH) or of its child frame (modified DH, URDF). A frame f the joint moves is then
+    at most the sum of the steps on the path down to f from the axis's frame (triangle
+    inequality): for DH rows the sum counts from the parent frame (for modified rows one step
+    more than needed), for URDF rows from the child frame.
+    """
+    rows = list(robot.joints) + list(robot.mimics)
+    n_rows, n_frames = len(rows), robot.n_frames
+    urdf = robot.convention == Convention.URDF
+    parent = np.zeros(n_frames, dtype=np.int64)  # parent frame of each frame (the root: -1)
+    parent[0] = -1
+    step = np.zeros(n_frames)
+    source = np.zeros(n_rows, dtype=np.int64)
+    weight = np.zeros(n_rows)
+    prismatic = np.zeros(n_rows, dtype=bool)
+    for r, j in enumerate(rows):
+        parent[r + 1] = (r if j.parent < 0 else j.parent) if r < robot.n_joints else j.parent
+        src = r if j.mimic < 0 else j.mimic
+        source[r], weight[r] = src, abs(j.multiplier)
+        prismatic[r] = j.type == JointType.PRISMATIC
+        lo, hi = robot.joints[src].lower, robot.joints[src].upper
+        ends = (j.multiplier * lo + j.offset, j.multiplier * hi + j.offset)
+        if urdf:
+            xyz = np.asarray(j.origin.xyz)
+            if prismatic[r]:
+                axis = np.asarray(j.origin.rotation).reshape(3, 3) @ np.asarray(j.axis)
+                step[r + 1] = max(_norm3(xyz + ends[0] * axis), _norm3(xyz + ends[1] * axis))
+            else:
+                step[r + 1] = _norm3(xyz)
+        else:
+            d = max(abs(j.d + ends[0]), abs(j.d + ends[1])) if prismatic[r] else abs(j.d)
+            step[r + 1] = float(np.hypot(j.a, d))
+    moves = np.zeros((n_rows, n_frames), dtype=bool)
+    length = np.zeros((n_rows, n_frames))
+    for f in range(1, n_frames):
+        path = []  # frames from f up to the root, f first
+        g = f
+        while g > 0:
+            path.append(g)
+            g = parent[g]
+        path.reverse()  # top-down: path[k] is driven by row path[k] - 1
+        for k, g in enumerate(path):
+            r = g - 1
+            moves[r, f] = True
+            below = path[k + 1 :] if urdf else path[k:]  # the axis passes through the child's (URDF) or parent's origin
+            length[r, f] = sum(step[h] for h in below)
+    return _Tree(source=source, weight=weight, prismatic=prismatic, moves=moves, length=length)
 
 
 def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:
     """`CellArrays.reach`: configuration-independent motion bounds (see there).
 
-    The axis of revolute joint i passes through the origin of frame i-1 (standard DH) or i
-    (modified DH); the origins of consecutive frames are sqrt(a^2 + d^2) apart in both
-    conventions (d at its largest for a prismatic row). So a point p fixed in frame f >= i is
-    at most sum_{m=i..f} |o_m - o_(m-1)| + |p| from that axis (triangle inequality), plus the
-    shape's own extent around p (capsule or sphere radius, box half-diagonal).
+    A point p fixed in frame f is at most `_Tree.length` + |p| from the axis of a revolute
+    joint that moves f (triangle inequality: |p| is its distance from f's origin), so it moves
+    at most that far per radian; the whole shape at most that plus its own extent around p
+    (capsule or sphere radius, box half-diagonal); a capsule's other points lie between its two
+    ends, and distance to an axis is convex, so the larger of the two ends' bounds covers them.
+    A prismatic joint moves every point it rides on by exactly 1 per metre. A coordinate drives
+    its joint and its mimic joints: the shape moves by at most the sum of their bounds, each
+    times |multiplier|.
     """
-    n_joints = cell.n_joints
-    reach = np.zeros((len(specs), n_joints))
-    starts = {}  # robot instance -> (first global joint index, frame offset, robot)
+    reach = np.zeros((len(specs), cell.n_joints))
+    starts = {}  # robot instance -> (first global joint index, frame offset, robot, tree)
     k = 0
     for inst, off in zip(cell.robots, offsets):
-        starts[inst.name] = (k, off, inst.robot)
+        starts[inst.name] = (k, off, inst.robot, _tree(inst.robot))
         k += inst.robot.n_joints
     for s, (_, spec, _, owner, _) in enumerate(specs):
         if owner is None:
             continue  # obstacles and the platform never move
-        first, off, robot = starts[owner]
-        lengths = _frame_steps(robot)
+        first, off, robot, tree = starts[owner]
         if spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE):
             extent = spec.radius
             points = [(spec.frame - off, spec.xyz), (spec.frame_b - off, spec.xyz_b)]
         else:
             extent = _norm3(spec.half_extents)
             points = [(spec.frame - off, spec.xyz)]
-        for i, j in enumerate(robot.joints, start=1):  # joint i drives frames i..n
+        for r in range(len(tree.source)):
             bound = 0.0
             for frame, xyz in points:
-                if frame < i:
+                if not tree.moves[r, frame]:
                     continue
-                if j.type == JointType.PRISMATIC:
+                if tree.prismatic[r]:
                     bound = 1.0
                 else:
-                    bound = max(bound, sum(lengths[i - 1 : frame]) + _norm3(xyz) + extent)
-            reach[s, first + i - 1] = bound
+                    bound = max(bound, tree.length[r, frame] + _norm3(xyz) + extent)
+            if bound > 0.0:
+                reach[s, first + tree.source[r]] += tree.weight[r] * bound
     return reach
 
 
@@ -638,25 +779,21 @@ def _skeleton(cell: Cell) -> _Skeleton | None:
     return skeleton
 
 
-def _flange_reach(cell: Cell, robot: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For a shape fixed in `robot`'s flange frame, `_reach_table`'s row is, per cell joint:
-    `(lengths + |p| + extent) * revolute + prismatic` (the three arrays; the masks are 0/1)."""
-    n = cell.n_joints
-    lengths, revolute, prismatic = np.zeros(n), np.zeros(n), np.zeros(n)
+def _flange_reach(cell: Cell, robot: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """For a shape fixed in `robot`'s flange frame, `_reach_table`'s row is the sum, over the
+    joint rows moving the flange, of `weight * 1` (prismatic) or `weight * (length + |p| +
+    extent)` (revolute) into column `cols`: the arrays (cols, weight, length, prismatic) of
+    those rows, and whether no two of them share a column."""
     first = 0
     for inst in cell.robots:
         if inst.name == robot:
-            joints = inst.robot.joints
-            frame = inst.robot.flange_frame
-            ext = _frame_steps(inst.robot)
-            for i, j in enumerate(joints[:frame], start=1):
-                if j.type == JointType.PRISMATIC:
-                    prismatic[first + i - 1] = 1.0
-                else:
-                    revolute[first + i - 1] = 1.0
-                    lengths[first + i - 1] = sum(ext[i - 1 : frame])
+            tree = _tree(inst.robot)
+            rows = np.flatnonzero(tree.moves[:, inst.robot.flange_frame])
+            cols = first + tree.source[rows]
+            length = tree.length[rows, inst.robot.flange_frame]
+            return cols, tree.weight[rows], length, tree.prismatic[rows], len(set(cols.tolist())) == len(cols)
         first += inst.robot.n_joints
-    return lengths, revolute, prismatic
+    raise ModelError(f"no robot instance {robot!r} in cell {cell.id!r}", field="robot")
 
 
 def attach_loads(cell: Cell, loads: tuple[Load, ...]) -> Cell:
@@ -676,9 +813,14 @@ def _attach(cell: Cell, sk: _Skeleton, loads: tuple[Load, ...]) -> Cell:
     load_i, load_f = shape_rows([s[1] for s in specs])
     load_reach = np.empty((k, cell.n_joints))
     for m, (_, spec, _, owner, _) in enumerate(specs):
-        lengths, revolute, prismatic = sk.flange[owner][1]
+        cols, weight, length, prismatic, distinct = sk.flange[owner][1]
         extent = spec.radius if spec.kind == ShapeKind.SPHERE else _norm3(spec.half_extents)
-        load_reach[m] = (lengths + _norm3(spec.xyz) + extent) * revolute + prismatic
+        values = weight * np.where(prismatic, 1.0, length + _norm3(spec.xyz) + extent)
+        load_reach[m] = 0.0
+        if distinct:
+            load_reach[m, cols] = values
+        else:
+            np.add.at(load_reach[m], cols, values)
 
     def insert(rows: np.ndarray, new: np.ndarray, dtype) -> np.ndarray:
         return frozen(np.concatenate([rows[:n_links], new, rows[n_links:]]), dtype)

@@ -26,7 +26,7 @@ def test_kinds_and_codes_are_the_kernels_constants():
     assert geometry.KIND_SPHERE is layout.KIND_SPHERE and geometry.KIND_HALFSPACE is layout.KIND_HALFSPACE
     assert geometry.ROW_LENGTH is layout.ROW_LENGTH
     assert [int(j) for j in JointType] == [layout.JOINT_REVOLUTE, layout.JOINT_PRISMATIC]
-    assert [int(c) for c in Convention] == [layout.DH_STANDARD, layout.DH_MODIFIED]
+    assert [int(c) for c in Convention] == [layout.DH_STANDARD, layout.DH_MODIFIED, layout.FORM_URDF]
     assert [int(s) for s in CheckStatus] == [layout.CHECK_VALID, layout.CHECK_COLLISION, layout.CHECK_JOINT_LIMIT]
     assert [int(m) for m in CheckMode] == [layout.MODE_VERDICT, layout.MODE_MINIMUM, layout.MODE_ALL]
     assert [int(s) for s in CertifyStatus] == [
@@ -53,9 +53,12 @@ def test_row_offsets_fit_the_row_and_do_not_overlap():
         used = [i for start, width in spans for i in range(start, start + width)]
         assert len(used) == len(set(used)), name
         assert max(used) < layout.ROW_LENGTH, name
-    joint_i = [layout.JOINT_CHILD, layout.JOINT_TYPE, layout.JOINT_CONVENTION]
-    joint_f = [layout.JOINT_A, layout.JOINT_COS_ALPHA, layout.JOINT_SIN_ALPHA, layout.JOINT_D, layout.JOINT_THETA,
-               layout.JOINT_LOWER, layout.JOINT_UPPER]  # fmt: skip
+    joint_i = [layout.JOINT_CHILD, layout.JOINT_TYPE, layout.JOINT_CONVENTION, layout.JOINT_PARENT, layout.JOINT_SOURCE]
+    spans = [(layout.JOINT_A, 1), (layout.JOINT_COS_ALPHA, 1), (layout.JOINT_SIN_ALPHA, 1), (layout.JOINT_D, 1),
+             (layout.JOINT_THETA, 1), (layout.JOINT_LOWER, 1), (layout.JOINT_UPPER, 1), (layout.JOINT_ROT_COS, 9),
+             (layout.JOINT_ROT_SIN, 9), (layout.JOINT_ROT_VERS, 9), (layout.JOINT_ORIGIN_XYZ, 3), (layout.JOINT_AXIS, 3),
+             (layout.JOINT_MIMIC_MULTIPLIER, 1), (layout.JOINT_MIMIC_OFFSET, 1)]  # fmt: skip
+    joint_f = [i for start, width in spans for i in range(start, start + width)]
     shape_i = [layout.SHAPE_KIND, layout.SHAPE_FRAME, layout.SHAPE_FRAME_B]
     for columns, width in ((joint_i, layout.JOINT_I_WIDTH), (joint_f, layout.JOINT_F_WIDTH), (shape_i, layout.SHAPE_I_WIDTH)):
         assert sorted(columns) == list(range(width))

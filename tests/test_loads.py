@@ -47,9 +47,10 @@ def assert_same_cell(attached, full) -> None:
         assert getattr(attached, name) == getattr(full, name), name
 
 
-@pytest.mark.parametrize("cell_id", [*robot_files.cell_ids(), "planar"])
+@pytest.mark.parametrize("cell_id", [*robot_files.cell_ids(), "planar", "tree"])
 def test_attached_loads_equal_a_full_compile(cell_id):
-    cell = load_cell(DATA / "planar_cell.toml") if cell_id == "planar" else load_cell(cell_id)
+    files = {"planar": "planar_cell.toml", "tree": "tree_cell.toml"}  # tree: URDF-form robots with mimic joints
+    cell = load_cell(DATA / files[cell_id]) if cell_id in files else load_cell(cell_id)
     rng = np.random.default_rng(sum(map(ord, cell_id)))
     for trial in range(40):
         loads = parse_loads(random_loads(rng, cell, trial % 4), cell, angle_unit="rad")

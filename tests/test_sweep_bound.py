@@ -1,6 +1,7 @@
 """The motion certificate's bound is sound: along a straight joint-space motion the distance of
 every pair changes by no more than `CellArrays.pair_sweep` allows (dense sampling, random
-motions, every built-in cell: revolute and prismatic joints, standard and modified DH)."""
+motions, every built-in cell: revolute and prismatic joints, standard and modified DH; and a
+cell of two tree-shaped robots in the URDF joint form with fixed, continuous and mimic joints)."""
 
 from __future__ import annotations
 
@@ -8,17 +9,18 @@ import numpy as np
 import pytest
 from beatguard import kernels, load_cell
 from beatguard import robots as robot_files
-from beatguard.layout import MODE_ALL, SHAPE_FRAME, SHAPE_FRAME_B
+from beatguard.layout import JOINT_CHILD, JOINT_PARENT, JOINT_SOURCE, MODE_ALL, SHAPE_FRAME, SHAPE_FRAME_B
 from conftest import DATA
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 SAMPLES = 401  # configurations per motion, both ends included
-CELLS = [*robot_files.cell_ids(), "planar"]
+CELLS = [*robot_files.cell_ids(), "planar", "tree"]
+FILES = {"planar": "planar_cell.toml", "tree": "tree_cell.toml"}
 
 
 def _cell(cell_id: str):
-    return load_cell(DATA / "planar_cell.toml") if cell_id == "planar" else load_cell(cell_id)
+    return load_cell(DATA / FILES[cell_id]) if cell_id in FILES else load_cell(cell_id)
 
 
 def pair_distances(cell, states: np.ndarray) -> np.ndarray:
@@ -34,12 +36,15 @@ def pair_distances(cell, states: np.ndarray) -> np.ndarray:
 
 def test_the_cells_cover_both_conventions_and_joint_types():
     kinds = {(r.robot.convention.label, j.type.label) for c in CELLS for r in _cell(c).robots for j in r.robot.joints}
-    assert {("standard", "revolute"), ("modified", "revolute")} <= kinds
-    assert any(t == "prismatic" for _, t in kinds)
+    assert {("standard", "revolute"), ("modified", "revolute"), ("urdf", "revolute"), ("urdf", "prismatic")} <= kinds
+    assert any(t == "prismatic" for c, t in kinds if c != "urdf")
+    mimics = [j for r in _cell("tree").robots for j in r.robot.mimics]
+    assert {j.type.label for j in mimics} == {"revolute", "prismatic"} and any(j.multiplier < 0 for j in mimics)
 
 
-@settings(max_examples=60, deadline=None, derandomize=True)
-@given(cell_id=st.sampled_from(CELLS), seed=st.integers(0, 2**32 - 1), scale=st.sampled_from([1e-3, 0.05, 0.3, 1.0]))
+@pytest.mark.parametrize("cell_id", CELLS)
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**32 - 1), scale=st.sampled_from([1e-3, 0.05, 0.3, 1.0]))
 def test_the_distance_of_every_pair_changes_no_more_than_its_sweep_bound(cell_id, seed, scale):
     cell = _cell(cell_id)
     rng = np.random.default_rng(seed)
@@ -58,14 +63,31 @@ def test_the_distance_of_every_pair_changes_no_more_than_its_sweep_bound(cell_id
     assert (step <= (u[1] - u[0]) * bound + 1e-12).all()
 
 
+def _moves(joint_i: np.ndarray) -> dict[int, set[int]]:
+    """Per joint row, the global frames it moves: its child and every frame below it (from the
+    compiled PARENT and CHILD columns)."""
+    parent_of = {int(c): int(p) for c, p in joint_i[:, [JOINT_CHILD, JOINT_PARENT]]}
+    row_of = {int(c): r for r, c in enumerate(joint_i[:, JOINT_CHILD])}
+    out = {r: set() for r in range(len(joint_i))}
+    for frame in parent_of:
+        f = frame
+        while f in row_of:  # up to a fixed frame (a robot's base)
+            out[row_of[f]].add(frame)
+            f = parent_of[f]
+    return out
+
+
 @pytest.mark.parametrize("cell_id", CELLS)
 def test_same_robot_pairs_drop_the_joints_upstream_of_both(cell_id):
-    """The bound of a same-robot pair never counts a joint that moves both shapes rigidly, and
-    is never larger than the sum of the two shapes' own sweeps (the bound it replaces)."""
+    """The bound of a same-robot pair never counts a coordinate whose joints move both shapes
+    rigidly (every joint it drives that moves either shape is an ancestor of all of their
+    frames), counts every other coordinate in full, and is never larger than the sum of the two
+    shapes' own sweeps (the bound it replaces)."""
     cell = _cell(cell_id)
     a = cell.arrays
     full = a.reach[a.pairs[:, 0]] + a.reach[a.pairs[:, 1]]
     assert (a.pair_sweep <= full).all() and (a.pair_sweep >= 0).all()
+    moves = _moves(a.joint_i)
     dropped = 0
     for p, (na, nb) in enumerate(cell.pair_names):
         ra, rb = na.split("/")[0], nb.split("/")[0]
@@ -73,14 +95,13 @@ def test_same_robot_pairs_drop_the_joints_upstream_of_both(cell_id):
             assert np.array_equal(a.pair_sweep[p], full[p]), (na, nb)  # two robots, or a fixed shape
             continue
         ia, ib = a.pairs[p]
-        low = min(
-            a.shape_i[ia, SHAPE_FRAME], a.shape_i[ia, SHAPE_FRAME_B], a.shape_i[ib, SHAPE_FRAME], a.shape_i[ib, SHAPE_FRAME_B]
-        )  # fmt: skip  (the lowest global frame of the two shapes)
-        first_frame = cell.frame_index(ra, 0)
-        first_joint = sum(r.robot.n_joints for r in cell.robots[: [r.name for r in cell.robots].index(ra)])
-        upstream = low - first_frame
-        assert (a.pair_sweep[p, first_joint : first_joint + upstream] == 0).all(), (na, nb)
-        assert np.array_equal(a.pair_sweep[p, first_joint + upstream :], full[p, first_joint + upstream :]), (na, nb)
-        dropped += upstream > 0 and full[p, first_joint : first_joint + upstream].any()
-    if cell_id in ("dual-ur5", "sr10c", "sr5a"):
+        frames = {int(a.shape_i[s, c]) for s in (ia, ib) for c in (SHAPE_FRAME, SHAPE_FRAME_B)}
+        for j in range(cell.n_joints):
+            rows = [r for r in moves if a.joint_i[r, JOINT_SOURCE] == j and moves[r] & frames]
+            if rows and all(frames <= moves[r] for r in rows):
+                assert a.pair_sweep[p, j] == 0.0, (na, nb, j)
+                dropped += full[p, j] > 0
+            else:
+                assert a.pair_sweep[p, j] == full[p, j], (na, nb, j)
+    if cell_id in ("dual-ur5", "sr10c", "sr5a", "tree"):
         assert dropped > 0  # the wrist-and-load pairs of these arms lose their upstream joints
