@@ -17,13 +17,14 @@ import pytest
 
 CORE = ["beatguard", "beatguard.detector", "beatguard.model", "beatguard.loading", "beatguard.approval",
         "beatguard.planning", "beatguard.timing"]  # fmt: skip
-FRONT_ENDS = ["beatguard.service", "beatguard.bench", "beatguard.viz"]
+FRONT_ENDS = ["beatguard.service", "beatguard.bench", "beatguard.viz", "beatguard.importer"]
+IMPORT_EXTRA = ["trimesh", "yourdfpy"]  # the optional `import` extra: only beatguard.importer needs them
 SERVICE = ["beatguard.service.server", "beatguard.service.cli", "beatguard.service.handlers", "beatguard.service.client"]
 
 CASES = {
-    "core": (CORE, [*FRONT_ENDS, "zenoh", "matplotlib"]),
+    "core": (CORE, [*FRONT_ENDS, "zenoh", "matplotlib", *IMPORT_EXTRA]),
     "schema": (["beatguard.service.schema"], ["ruckig", "ompl", "zenoh", "matplotlib"]),
-    "service": (SERVICE, ["beatguard.viz", "matplotlib"]),  # pictures are the optional viz extra
+    "service": (SERVICE, ["beatguard.viz", "matplotlib", "beatguard.importer", *IMPORT_EXTRA]),  # optional extras
 }
 
 LOADED = """

@@ -21,7 +21,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = {"planner": "beatguard", "service": "beatguard/service", "robots": "beatguard/robots", "bench": "beatguard/bench",
-           "viz": "beatguard/viz"}  # fmt: skip
+           "viz": "beatguard/viz", "importer": "beatguard/importer"}  # fmt: skip
 TOP_LEVEL = sorted(FOLDERS)  # the folder names, which are no import names
 SKIP = shutil.ignore_patterns(".*", "__pycache__", "*.egg-info", "build", "dist")
 
