@@ -24,8 +24,8 @@ runs on every vertex.
 - **box** (centre, orientation, full edge lengths). For each hull face normal and each
   principal axis n: the hull projected on the plane normal to n, and its minimum-area enclosing
   rectangle there (an edge of the 2D hull is flush with it: rotating calipers over the 2D hull
-  edges); the extent along n is the third edge. The smallest-volume box is kept. A box's own
-  corners give back that box.
+  edges); the extent along n is the third edge. The smallest-volume box is kept, its axes
+  relabelled to the rotation closest to the identity. A box's own corners give back that box.
 - **sphere**: the minimal enclosing ball (Welzl's move-to-front algorithm on the hull vertices).
 
 Guarantee
@@ -67,7 +67,8 @@ class Fit:
     columns are the box's axes), `size` (3,) full edge lengths. Lengths in m, volumes in m^3.
     `largest_vertex_distance`: capsule/sphere, the largest distance of a vertex from the axis
     segment / centre (<= radius - TOLERANCE); box, the largest max_k(|x_k| - size_k / 2) of a
-    vertex in box coordinates (<= -TOLERANCE: inside).
+    vertex in box coordinates (<= -TOLERANCE: inside); for an `exact` primitive, 0 (box: its
+    corners lie on it) or the radius (sphere).
     """
 
     kind: str
@@ -81,6 +82,7 @@ class Fit:
     hull_volume: float
     largest_vertex_distance: float
     n_vertices: int
+    exact: bool = False  # a primitive kept as itself (beatguard.importer.mesh.exact_fit), not a covering fit
 
     @property
     def volume_ratio(self) -> float:
@@ -290,8 +292,20 @@ def rotation_from_rpy(rpy) -> np.ndarray:
     ])  # fmt: skip
 
 
+def _nearest_to_identity(rotation: np.ndarray) -> np.ndarray:
+    """The same box axes relabelled (permuted, signs flipped; still right-handed) to be the
+    rotation closest to the identity (largest trace): small rpy for a box that is nearly aligned."""
+    best, best_trace = rotation, -math.inf
+    for perm in ((0, 1, 2), (1, 2, 0), (2, 0, 1), (0, 2, 1), (2, 1, 0), (1, 0, 2)):
+        for signs in np.array(np.meshgrid([1.0, -1.0], [1.0, -1.0], [1.0, -1.0])).T.reshape(-1, 3):
+            candidate = rotation[:, perm] * signs
+            if np.linalg.det(candidate) > 0.0 and np.trace(candidate) > best_trace + 1e-12:
+                best, best_trace = candidate, float(np.trace(candidate))
+    return best
+
+
 def _box_fit(points: np.ndarray, rotation: np.ndarray, hull_volume: float) -> Fit:
-    rpy = rpy_from_rotation(rotation)
+    rpy = rpy_from_rotation(_nearest_to_identity(rotation))
     rotation = rotation_from_rpy(rpy)  # the axes the reported rpy gives, not the search's
     local = points @ rotation
     low, high = local.min(axis=0), local.max(axis=0)

@@ -552,6 +552,39 @@ def cmd_render(args, backend: Backend) -> int:
     return EXIT_VALID if info.valid else EXIT_INVALID  # a joint outside its range is invalid too
 
 
+def _importer(module: str):
+    """beatguard.importer.<module>; BadInput when the import extra (trimesh, yourdfpy) is missing."""
+    import importlib
+
+    try:
+        return importlib.import_module(f"beatguard.importer.{module}")
+    except ImportError as exc:
+        raise BadInput(f"importing needs the import extra: pip install 'beatguard[import]' ({exc})", field="import") from None
+
+
+def cmd_import_mesh(args, backend: Backend) -> int:
+    mesh = _importer("mesh")
+    _check_output(args.output, "--output")
+    if not (math.isfinite(args.scale) and args.scale > 0.0):
+        raise BadInput(f"--scale: expected a positive number, got {args.scale}", field="scale")
+    name = args.name if args.name is not None else Path(args.mesh).stem
+    if not name or "/" in name:
+        raise BadInput(f"--name: {name!r} is not an obstacle name (not empty, no '/')", field="name")
+    vertices = mesh.load_vertices(args.mesh, args.scale)
+    fit = mesh.fit_vertices(vertices, args.shape)
+    text = mesh.obstacle_entry(fit, name=name, source=Path(args.mesh).name, digest=mesh.sha256_of(args.mesh), scale=args.scale,
+                               angle_unit=args.angle_unit)  # fmt: skip
+    if args.output is None:
+        print(text, end="")
+        return EXIT_VALID
+    try:
+        Path(args.output).write_text(text)
+    except OSError as exc:
+        raise BadInput(f"--output: cannot write {args.output}: {exc.strerror}", field="output") from None
+    print(f"{args.output}: {fit.kind} {name!r}, volume {fit.volume_ratio:.3f} x the convex hull's", file=sys.stderr)
+    return EXIT_VALID
+
+
 def _report(args, data: dict) -> None:
     if getattr(args, "report", None):
         viz = _viz()
@@ -730,6 +763,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="picture file to write (PNG; .svg and .pdf too)")
     p.add_argument("--views", default="front,side,top,iso", help="comma-separated: front, side, top, iso")
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("import", help="make cell-file entries from meshes (import extra)")
+    imports = p.add_subparsers(dest="what", required=True)
+    p = imports.add_parser("mesh", help="a covering box, capsule or sphere of a mesh, as an [[obstacles]] entry of a cell file",
+                           epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("mesh", help="mesh file (STL, OBJ, PLY, ...), its vertices in the cell's world frame (times --scale)")
+    p.add_argument("--as", dest="shape", required=True, choices=["box", "capsule", "sphere"], help="the covering shape")
+    p.add_argument("--name", help="obstacle name (default: the file name without its suffix)")
+    p.add_argument("--scale", type=float, default=1.0, help="mesh units to m (0.001 for a mesh in mm; default 1)")
+    p.add_argument("--angle-unit", choices=["deg", "rad"], default="deg", help="the cell file's angle unit for rpy (default deg)")
+    p.add_argument("-o", "--output", help="write the entry to this file (default: stdout)")
+    p.set_defaults(func=cmd_import_mesh)
 
     p = sub.add_parser("serve", help="serve checks, plans and approvals over zenoh")
     p.add_argument(
