@@ -1,0 +1,138 @@
+"""`beatguard import mesh`: a covering obstacle entry for a cell file, loadable as printed, every
+vertex inside the obstacle the cell loader builds; bad input is exit 2 naming the problem."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+
+import numpy as np
+import pytest
+from beatguard import load_cell
+from beatguard.service.cli import main
+from conftest import DATA
+
+trimesh = pytest.importorskip("trimesh", reason="import mesh needs the import extra: pip install 'beatguard[import]'")
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def fixture_mesh(tmp_path_factory):
+    """A tilted, shifted box plus a cylinder, in mm, as a binary STL; its vertices in m."""
+    folder = tmp_path_factory.mktemp("mesh")
+    pose = trimesh.transformations.euler_matrix(0.3, -0.4, 1.2, "sxyz")
+    pose[:3, 3] = (600.0, -150.0, 250.0)
+    box = trimesh.creation.box(extents=(300.0, 120.0, 80.0), transform=pose)
+    post = trimesh.creation.cylinder(radius=40.0, height=400.0, sections=24)
+    post.apply_translation((600.0, 100.0, 200.0))
+    mesh = trimesh.util.concatenate([box, post])
+    path = folder / "fixture.stl"
+    mesh.export(path)
+    loaded = trimesh.load(path, force="mesh", process=False)
+    return path, np.asarray(loaded.vertices, dtype=np.float64) * 0.001
+
+
+def cell_with(tmp_path, entry: str, angle_unit: str = "deg"):
+    text = (f'angle_unit = "{angle_unit}"\n[cell]\nname = "fixture-cell"\n[[robots]]\nname = "a"\n'
+            f'model = "{DATA / "planar.toml"}"\n\n{entry}')  # fmt: skip
+    path = tmp_path / "cell.toml"
+    path.write_text(text)
+    return load_cell(path)
+
+
+@pytest.mark.parametrize("shape", ["box", "sphere"])
+@pytest.mark.parametrize("angle_unit", ["deg", "rad"])
+def test_the_entry_loads_and_the_loaded_obstacle_holds_every_vertex(capsys, tmp_path, fixture_mesh, shape, angle_unit):
+    path, vertices = fixture_mesh
+    code, out, err = run(capsys, "import", "mesh", str(path), "--as", shape, "--scale", "0.001", "--angle-unit", angle_unit)
+    assert (code, err) == (0, "")
+    (obstacle,) = cell_with(tmp_path, out, angle_unit).obstacles
+    assert obstacle.name == "fixture" and obstacle.kind.label == shape
+    centre = np.asarray(obstacle.xyz)
+    if shape == "sphere":
+        gap = np.linalg.norm(vertices - centre, axis=1) - obstacle.radius
+    else:
+        local = (vertices - centre) @ np.asarray(obstacle.rotation).reshape(3, 3)
+        gap = np.max(np.abs(local) - np.asarray(obstacle.half_extents), axis=1)
+    assert gap.max() <= 0.0
+    assert gap.max() > -1e-3  # tight: some vertex on the boundary (within a mm), not a loose shape
+
+
+def test_a_capsule_entry_holds_every_vertex(capsys, fixture_mesh):
+    path, vertices = fixture_mesh
+    code, out, _ = run(capsys, "import", "mesh", str(path), "--as", "capsule", "--scale", "0.001", "--name", "post 1")
+    assert code == 0
+    (entry,) = tomllib.loads(out)["obstacles"]
+    assert (entry["name"], entry["shape"]) == ("post 1", "capsule")
+    a, b, radius = np.array(entry["from"]), np.array(entry["to"]), entry["radius"]
+    t = np.clip((vertices - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    gap = np.linalg.norm(vertices - (a + t[:, None] * (b - a)), axis=1) - radius
+    assert gap.max() <= 0.0 and gap.max() > -1e-3
+
+
+def test_the_comments_carry_the_digest_and_the_fit_report(capsys, tmp_path, fixture_mesh):
+    path, vertices = fixture_mesh
+    out_file = tmp_path / "entry.toml"
+    code, out, err = run(capsys, "import", "mesh", str(path), "--as", "box", "--scale", "0.001", "-o", str(out_file))
+    assert code == 0 and out == "" and str(out_file) in err
+    text = out_file.read_text()
+    assert f"SHA-256 {hashlib.sha256(path.read_bytes()).hexdigest()}" in text
+    assert f"{len(vertices)} vertices" in text and "x the convex hull's" in text and "every vertex inside" in text
+    hull = trimesh.convex.convex_hull(vertices).volume
+    (entry,) = tomllib.loads(text)["obstacles"]
+    ratio = math.prod(entry["size"]) / hull
+    assert f"= {ratio:.3f} x the convex hull's" in text
+
+
+def write(tmp_path, name: str, data: bytes | str) -> str:
+    path = tmp_path / name
+    path.write_bytes(data.encode() if isinstance(data, str) else data)
+    return str(path)
+
+
+def stl(third: str) -> str:
+    facet = f"facet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 {third}\nvertex 0 1 0\nendloop\nendfacet\n"
+    return f"solid x\n{facet}endsolid x\n"
+
+
+NAN_STL, GOOD_STL = stl("nan"), stl("0.5")
+
+
+@pytest.mark.parametrize(
+    "make, extra, message",
+    [
+        (lambda d: str(d / "missing.stl"), [], "missing.stl: no such file"),
+        (lambda d: str(d), [], "is a directory, not a mesh file"),
+        (lambda d: write(d, "empty.stl", ""), [], "empty.stl: the mesh has no vertices"),
+        (lambda d: write(d, "text.stl", "hello\n"), [], "text.stl: the mesh has no vertices"),
+        (lambda d: write(d, "nan.stl", NAN_STL), [], "nan.stl: vertex 1 is not finite"),
+        (lambda d: write(d, "notes.docx", "words"), [], "notes.docx: not a mesh trimesh can read"),
+        (lambda d: write(d, "ok.stl", GOOD_STL), ["--scale", "0"], "--scale: expected a positive number"),
+        (lambda d: write(d, "ok.stl", GOOD_STL), ["--scale", "nan"], "--scale: expected a positive number"),
+        (lambda d: write(d, "ok.stl", GOOD_STL), ["--name", "a/b"], "--name: 'a/b' is not an obstacle name"),
+        (lambda d: write(d, "ok.stl", GOOD_STL), ["-o", "/nonexistent-folder/x.toml"], "--output: cannot write"),
+    ],
+)
+def test_bad_input_is_exit_2_naming_the_problem(capsys, tmp_path, make, extra, message):
+    code, out, err = run(capsys, "import", "mesh", make(tmp_path), "--as", "box", *extra)
+    assert code == 2 and out == ""
+    assert message in err and "Traceback" not in err and "internal error" not in err
+
+
+def test_a_flat_mesh_gets_a_box_all_the_same(capsys, tmp_path):
+    code, out, _ = run(capsys, "import", "mesh", write(tmp_path, "ok.stl", GOOD_STL), "--as", "box")
+    (entry,) = tomllib.loads(out)["obstacles"]
+    assert code == 0 and min(entry["size"]) > 0.0  # the loader needs positive edges: 2e-9 m of tolerance
+
+
+def test_an_unknown_shape_is_exit_2(capsys, fixture_mesh):
+    with pytest.raises(SystemExit) as exc:
+        main(["import", "mesh", str(fixture_mesh[0]), "--as", "cone"])
+    _, err = capsys.readouterr()
+    assert exc.value.code == 2 and "--as: invalid choice: 'cone'" in err
