@@ -16,11 +16,12 @@ runs on every vertex.
   t_i - sqrt(r^2 - rho_i^2) <= t_B and t_i + sqrt(r^2 - rho_i^2) >= t_A, so
   t_B = max_i(t_i - s_i), t_A = min_i(t_i + s_i) (one point when t_B < t_A). The volume
   pi r^2 |AB| + 4/3 pi r^3 is then a function of (u, c, r). Candidate axes: the three principal
-  axes of the hull, its diameter (the farthest vertex pair), the axes of the minimal box
-  below; for each, c = the centre of the smallest circle holding the vertices projected along
-  u, and the best r from a scan then a golden-section search. The best candidates are refined by
-  Nelder-Mead over all five parameters (direction, line point, radius); every point it tries is
-  a covering capsule by construction, so the search only trades volume.
+  axes of the hull, a long chord (the vertex farthest from the one farthest from the centroid),
+  the axes of the minimal box below, and 30 directions spread over a hemisphere; for each,
+  c = the centre of the smallest circle holding the vertices projected along u, and the best r
+  from a scan then a golden-section search. The three best candidates are refined by
+  Nelder-Mead over direction, line point and radius; every point it tries is a covering capsule
+  by construction, so the search only trades volume.
 - **box** (centre, orientation, full edge lengths). For each hull face normal and each
   principal axis n: the hull projected on the plane normal to n, and its minimum-area enclosing
   rectangle there (an edge of the 2D hull is flush with it: rotating calipers over the 2D hull
@@ -433,15 +434,24 @@ def _nelder_mead(f, x0: np.ndarray, step: np.ndarray, iterations: int = 300) -> 
     return simplex[k], values[k]
 
 
+def _hemisphere(n: int) -> np.ndarray:
+    """n unit directions spread evenly over the upper hemisphere (a Fibonacci lattice)."""
+    k = np.arange(n) + 0.5
+    z = k / n
+    phi = math.pi * (1.0 + math.sqrt(5.0)) * k
+    ring = np.sqrt(1.0 - z * z)
+    return np.column_stack([ring * np.cos(phi), ring * np.sin(phi), z])
+
+
 def _capsule_fit(points: np.ndarray, hull: np.ndarray, hull_volume: float) -> Fit:
     if len(hull) == 1:
         return _capsule_result(points, hull[0], hull[0], hull_volume)
     axes = list(_principal_axes(hull).T)
-    if len(hull) <= 2000:  # the diameter: the farthest vertex pair
-        d2 = ((hull[:, None, :] - hull[None, :, :]) ** 2).sum(-1)
-        i, j = np.unravel_index(int(np.argmax(d2)), d2.shape)
-        axes.append(hull[j] - hull[i])
+    far = hull[int(np.argmax(np.linalg.norm(hull - hull.mean(axis=0), axis=1)))]  # a long chord: two farthest-point
+    other = hull[int(np.argmax(np.linalg.norm(hull - far, axis=1)))]  # sweeps approximate the diameter
+    axes.append(other - far)
     axes += list(_min_box_rotation(hull).T)
+    axes += list(_hemisphere(30))  # a coarse global sample: the candidates above can all miss the best basin
     candidates = []
     for u in axes:
         if np.linalg.norm(u) > 0.0:

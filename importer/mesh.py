@@ -28,7 +28,7 @@ from beatguard.errors import BadInput
 from .fit import KINDS, Fit, fit_vertices, rpy_from_rotation
 
 __all__ = ["CYLINDER_SIDES", "Element", "element_vertices", "elements_of_urdf_link", "exact_fit", "fit_link", "fit_table",
-           "link_vertices", "load_vertices", "obstacle_entry", "sha256_of"]  # fmt: skip
+           "link_entry", "link_vertices", "load_vertices", "obstacle_entry", "sha256_of"]  # fmt: skip
 
 CYLINDER_SIDES = 32  # sides of the prism circumscribed about a cylinder (radius x 1.0048)
 ELEMENT_KINDS = ("mesh", "box", "cylinder", "sphere")
@@ -208,6 +208,25 @@ def fit_table(rows: list[tuple[str, Fit]], prefix: str = "") -> str:
 
 def _toml_vector(values) -> str:
     return "[" + ", ".join(repr(float(v)) for v in values) + "]"
+
+
+def link_entry(name: str, fit: Fit, frame: str | int, *, angle_unit: str = "rad") -> str:
+    """The `[[links]]` entry of a robot file (docs/ROBOT_FORMAT.md) for a shape fitted in the
+    frame `frame` (a URDF link name, or a DH frame index): capsule `from`/`to` in that frame,
+    box or sphere `frame` + `xyz` (+ `rpy` in `angle_unit`, `size`). Lengths in m, full precision."""
+    frame_text = _toml_string(frame) if isinstance(frame, str) else str(int(frame))
+    lines = ["[[links]]", f"name = {_toml_string(name)}", f'shape = "{fit.kind}"']
+    if fit.kind == "capsule":
+        lines += [f"radius = {fit.radius!r}", f"from = {{ frame = {frame_text}, xyz = {_toml_vector(fit.a)} }}",
+                  f"to = {{ frame = {frame_text}, xyz = {_toml_vector(fit.b)} }}"]  # fmt: skip
+    else:
+        lines += [f"frame = {frame_text}", f"xyz = {_toml_vector(fit.center)}"]
+        if fit.kind == "box":
+            rpy = np.degrees(fit.rpy) if angle_unit == "deg" else fit.rpy
+            lines += [f"rpy = {_toml_vector(rpy)}", f"size = {_toml_vector(fit.size)}"]
+        else:
+            lines.append(f"radius = {fit.radius!r}")
+    return "\n".join(lines) + "\n"
 
 
 def obstacle_entry(fit: Fit, *, name: str, source: str, digest: str, scale: float, angle_unit: str = "deg") -> str:

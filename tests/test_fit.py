@@ -15,6 +15,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+DATA_PLANAR = Path(__file__).parent / "data" / "planar.toml"
+
 pytest.importorskip("scipy", reason="the fits need the import extra (scipy)")
 trimesh = pytest.importorskip("trimesh", reason="mesh tests need the import extra: pip install 'beatguard[import]'")
 yourdfpy = pytest.importorskip("yourdfpy", reason="URDF tests need the import extra: pip install 'beatguard[import]'")
@@ -316,3 +318,28 @@ def test_the_fit_table_names_every_column():
     assert lines[0].split() == header
     assert lines[1].split()[1:3] == ["l1", "capsule"] and f"{fit.radius:.6f}" in lines[1] and f"{fit.length:.6f}" in lines[1]
     assert lines[2].split()[1:3] == ["l2", "box"] and f"{box.size[0]:.6f}" in lines[2]
+
+
+@pytest.mark.parametrize("kind", ["capsule", "box", "sphere"])
+@pytest.mark.parametrize("angle_unit", ["deg", "rad"])
+def test_a_link_entry_loads_back_as_the_fitted_shape(tmp_path, kind, angle_unit):
+    from beatguard import load_robot
+    from beatguard.importer.mesh import link_entry
+
+    cloud = np.random.default_rng(9).normal(size=(80, 3)) * (0.2, 0.05, 0.04) + (0.25, 0.0, 0.0)
+    fit = fit_vertices(cloud, kind)
+    entry = link_entry("L2", fit, 1, angle_unit=angle_unit)
+    text = DATA_PLANAR.read_text().replace('angle_unit = "deg"', f'angle_unit = "{angle_unit}"')
+    text = text.replace('[[links]]\nname = "L2"', entry + '\n[[links]]\nname = "L2x"')
+    path = tmp_path / "robot.toml"
+    path.write_text(text)
+    shape = next(s for s in load_robot(path).links if s.name == "L2")
+    assert shape.kind.label == kind and shape.frame == 1
+    if kind == "capsule":
+        assert (shape.xyz, shape.xyz_b, shape.frame_b, shape.radius) == (tuple(fit.a), tuple(fit.b), 1, fit.radius)
+    elif kind == "sphere":
+        assert (shape.xyz, shape.radius) == (tuple(fit.center), fit.radius)
+    else:
+        rotation = np.asarray(shape.rotation).reshape(3, 3)
+        local = (cloud - np.asarray(shape.xyz)) @ rotation
+        assert np.max(np.abs(local) - np.asarray(shape.half_extents)) <= 0.0  # the file's numbers cover, as loaded
