@@ -59,6 +59,11 @@ def load_vertices(path: str | Path, scale=1.0, *, label: str | None = None) -> n
     """The vertices (N, 3) of a mesh file (STL, OBJ, PLY, ...; DAE with pycollada), times `scale`
     (a number or one per axis). BadInput naming the file: missing, not a mesh, no vertices, a
     non-finite vertex."""
+    return load_mesh(path, scale, label=label)[0]
+
+
+def load_mesh(path: str | Path, scale=1.0, *, label: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices (N, 3), times `scale`, and triangles (M, 3) of a mesh file; see load_vertices."""
     label = label or str(path)
     target = Path(path)
     if not target.exists():
@@ -74,6 +79,7 @@ def load_vertices(path: str | Path, scale=1.0, *, label: str | None = None) -> n
     except Exception as exc:  # trimesh raises many kinds for files it cannot read
         raise BadInput(f"{label}: not a mesh trimesh can read ({type(exc).__name__}: {exc})", field="mesh") from None
     vertices = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
+    faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
     if len(vertices) == 0:
         raise BadInput(f"{label}: the mesh has no vertices", field="mesh")
     finite = np.all(np.isfinite(vertices), axis=1)
@@ -83,7 +89,7 @@ def load_vertices(path: str | Path, scale=1.0, *, label: str | None = None) -> n
     factor = np.broadcast_to(np.asarray(scale, dtype=np.float64), (3,))
     if not (np.all(np.isfinite(factor)) and np.all(factor != 0.0)):
         raise BadInput(f"{label}: scale must be finite and non-zero, got {np.asarray(scale).tolist()}", field="scale")
-    return vertices * factor
+    return vertices * factor, faces
 
 
 def _unit_icosphere_circumscribed() -> np.ndarray:

@@ -530,6 +530,32 @@ def _viz():
     return viz
 
 
+def _mesh_overlays(args, cell, viz) -> tuple:
+    """--mesh [ROBOT/FRAME=]FILE (repeatable): meshes drawn faintly under the shapes, in that
+    frame of a robot instance (a frame of its robot file) or in the world, times --mesh-scale."""
+    if not args.mesh:
+        return ()
+    if not (math.isfinite(args.mesh_scale) and args.mesh_scale > 0.0):
+        raise BadInput(f"--mesh-scale: expected a positive number, got {args.mesh_scale}", field="mesh-scale")
+    mesh = _importer("mesh")
+    out = []
+    for spec in args.mesh:
+        where, _, file = spec.rpartition("=")
+        robot, frame = None, 0
+        if where:
+            robot, slash, frame_text = where.partition("/")
+            if not slash or not robot or not frame_text:
+                raise BadInput(f"--mesh: {spec!r}: expected FILE or ROBOT/FRAME=FILE", field="mesh")
+            frame = int(frame_text) if frame_text.isdigit() else frame_text
+            try:
+                cell.frame_index(robot, frame)
+            except BadInput as exc:
+                raise BadInput(f"--mesh: {spec!r}: {exc}", field="mesh") from None
+        vertices, faces = mesh.load_mesh(file, args.mesh_scale, label=f"--mesh: {file}")
+        out.append(viz.MeshOverlay(robot, frame, vertices, faces))
+    return tuple(out)
+
+
 def cmd_render(args, backend: Backend) -> int:
     viz = _viz()
     cell = _cell_with_loads(args)
@@ -543,8 +569,9 @@ def cmd_render(args, backend: Backend) -> int:
 
         q = joint_vector(cell, parse_state_text(args.q, "--q"), "--q", "deg" if args.deg else "rad")
     views = tuple(v.strip() for v in args.views.split(",") if v.strip())
+    meshes = _mesh_overlays(args, cell, viz)
     try:
-        info = viz.render_pose(cell, q, args.output, views=views)
+        info = viz.render_pose(cell, q, args.output, views=views, meshes=meshes)
     except OSError as exc:
         raise BadInput(f"--output: cannot write {args.output}: {exc.strerror}", field="output") from None
     outcome.note(info.valid)
@@ -762,6 +789,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pose", help="a named pose of the cell file")
     p.add_argument("-o", "--output", required=True, help="picture file to write (PNG; .svg and .pdf too)")
     p.add_argument("--views", default="front,side,top,iso", help="comma-separated: front, side, top, iso")
+    p.add_argument("--mesh", action="append", default=[], metavar="[ROBOT/FRAME=]FILE",
+                   help="a mesh drawn faintly under the shapes, in a robot's frame or the world (repeatable)")  # fmt: skip
+    p.add_argument("--mesh-scale", type=float, default=1.0, help="mesh units to m for --mesh (default 1)")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("import", help="make cell-file entries from meshes (import extra)")

@@ -136,3 +136,50 @@ def test_an_unknown_shape_is_exit_2(capsys, fixture_mesh):
         main(["import", "mesh", str(fixture_mesh[0]), "--as", "cone"])
     _, err = capsys.readouterr()
     assert exc.value.code == 2 and "--as: invalid choice: 'cone'" in err
+
+
+# --------------------------------------------------------------------------- meshes in pictures
+
+
+def test_render_draws_meshes_under_the_shapes_in_their_frames(capsys, tmp_path, fixture_mesh):
+    pytest.importorskip("matplotlib", reason="pictures need the viz extra")
+    from beatguard import frame_poses
+    from beatguard.viz.render import _placed_meshes
+    from matplotlib.image import imread
+
+    path, _ = fixture_mesh
+    cell = str(DATA / "planar_cell.toml")
+    plain, with_mesh = tmp_path / "plain.png", tmp_path / "mesh.png"
+    plain_code = main(["render", cell, "--pose", "home", "-o", str(plain), "--views", "top"])  # home collides: 1
+    code = main(["render", cell, "--pose", "home", "-o", str(with_mesh), "--views", "top", "--mesh", str(path),
+                 "--mesh", f"a/1={path}", "--mesh-scale", "0.001"])  # fmt: skip
+    assert code == plain_code == 1
+    capsys.readouterr()
+    a, b = imread(plain), imread(with_mesh)
+    assert a.shape == b.shape and np.abs(a - b).max() > 0.1  # the overlays show
+
+    from beatguard import load_cell
+    from beatguard.importer.mesh import load_mesh
+    from beatguard.viz import MeshOverlay
+
+    loaded = load_cell(cell)
+    vertices, faces = load_mesh(path, 0.001)
+    q = loaded.pose("home") + 0.3
+    ((robot, triangles),) = _placed_meshes(loaded, q, [MeshOverlay("a", 1, vertices, faces)])
+    pose = frame_poses(loaded, q)[loaded.frame_index("a", 1)]
+    expected = (vertices @ pose[:3, :3].T + pose[:3, 3])[faces]
+    assert robot == "a" and np.allclose(triangles, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [("nobody/1={mesh}", "no robot instance 'nobody'"), ("a/9={mesh}", "robot 'a' has frames 0..3"),
+     ("a={mesh}", "expected FILE or ROBOT/FRAME=FILE"), ("{missing}", "--mesh: {missing}: no such file")],
+)  # fmt: skip
+def test_render_mesh_errors_are_exit_2(capsys, tmp_path, fixture_mesh, spec, message):
+    pytest.importorskip("matplotlib", reason="pictures need the viz extra")
+    values = {"mesh": fixture_mesh[0], "missing": tmp_path / "none.stl"}
+    code = main(["render", str(DATA / "planar_cell.toml"), "--pose", "home", "-o", str(tmp_path / "x.png"),
+                 "--mesh", spec.format(**values)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and message.format(**values) in err and "Traceback" not in err

@@ -7,6 +7,8 @@ translucent floor with a grid. The colliding pairs (or, when nothing collides, t
 pair) are drawn in red with a line between their closest points and a label with the pair
 and its distance; the legend names them. Several views (front, side, top, iso) share one
 image, all with equal axis scaling, so a contact hidden in one view shows in another.
+Meshes (`MeshOverlay`: a link's collision meshes in its frame, a fixture's in the world) can be
+drawn faintly under the shapes, so the picture shows how a fitted shape covers its mesh.
 Units: metres.
 """
 
@@ -21,7 +23,7 @@ matplotlib.use("Agg")  # files only; no screen needed
 
 import matplotlib.pyplot as plt
 import numpy as np
-from beatguard import BadInput, Cell, check, witness_points, world_shapes
+from beatguard import BadInput, Cell, check, frame_poses, witness_points, world_shapes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
@@ -31,6 +33,19 @@ LOAD_COLOURS = ("#7fb3e0", "#98df8a", "#c5b0d5", "#c49c94", "#9edae5")
 HIT = "#d62728"
 OBSTACLE = "#7f7f7f"
 VIEWS = {"front": (0, -90), "side": (0, 0), "top": (90, -90), "iso": (25, -55)}
+MESH_FACES = 3000  # triangles drawn per mesh at most (evenly thinned beyond): a faint hint, not a rendering
+
+
+@dataclass(frozen=True)
+class MeshOverlay:
+    """A triangle mesh drawn faintly under the shapes: `vertices` (N, 3), m, in the frame `frame`
+    of the robot instance `robot` (a frame of its robot file: 0 = base), or in the world when
+    `robot` is None; `faces` (M, 3) vertex indices."""
+
+    robot: str | None
+    frame: int
+    vertices: np.ndarray
+    faces: np.ndarray
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,6 +58,7 @@ class RenderInfo:
     colliding: bool
     legend: tuple[str, ...]
     valid: bool
+    meshes: int = 0  # mesh overlays drawn
 
 
 def _frame(axis) -> np.ndarray:
@@ -82,6 +98,26 @@ def _box(ax, centre, axes, half, colour, alpha) -> None:
                                          edgecolor="k", linewidths=0.3))  # fmt: skip
 
 
+def _placed_meshes(cell: Cell, q, meshes) -> list[tuple[str | None, np.ndarray]]:
+    """(robot, triangles (M, 3, 3) in the world) of each overlay, thinned to MESH_FACES."""
+    if not meshes:
+        return []
+    poses = frame_poses(cell, q)
+    out = []
+    for k, m in enumerate(meshes):
+        vertices, faces = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+        if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
+            raise BadInput(f"meshes[{k}]: expected vertices (N, 3) and faces (M, 3)", field="meshes")
+        if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
+            raise BadInput(f"meshes[{k}]: a face refers to a vertex that does not exist", field="meshes")
+        pose = np.eye(4) if m.robot is None else poses[cell.frame_index(m.robot, m.frame)]
+        world = vertices @ pose[:3, :3].T + pose[:3, 3]
+        if len(faces) > MESH_FACES:
+            faces = faces[np.linspace(0, len(faces) - 1, MESH_FACES).astype(np.int64)]
+        out.append((m.robot, world[faces]))
+    return out
+
+
 def _extent(shapes) -> tuple[np.ndarray, float]:
     pts = []
     for s in shapes:
@@ -114,9 +150,10 @@ def _floor(ax, shape, centre, half) -> None:
 
 
 def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("front", "side", "top", "iso"),
-                dpi: int = 110) -> RenderInfo:  # fmt: skip
+                dpi: int = 110, meshes=()) -> RenderInfo:  # fmt: skip
     """Draw `cell` at state `q` (rad / m) into the picture file `path` (PNG, or the format its
-    suffix names: svg, pdf, ...); see the module docstring. BadInput for unknown views or formats."""
+    suffix names: svg, pdf, ...), with the `meshes` (MeshOverlay) faintly under the shapes; see
+    the module docstring. BadInput for unknown views or formats, or a malformed mesh."""
     unknown = [v for v in views if v not in VIEWS]
     if unknown or not views:
         given = f"unknown view {unknown[0]!r}" if unknown else "no view given"
@@ -132,6 +169,7 @@ def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("f
     hit_names = {n for p in pairs for n in (p.a, p.b)}
     robot_index = {r.name: k for k, r in enumerate(cell.robots)}
     centre, half = _extent(shapes)
+    placed = _placed_meshes(cell, q, meshes)
 
     n = len(views)
     cols = 2 if n > 1 else 1
@@ -140,6 +178,10 @@ def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("f
     witnesses = [(p, *witness_points(cell, q, p.a, p.b)[1:]) for p in pairs[:6]]
     for k, view in enumerate(views):
         ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
+        for robot, triangles in placed:
+            colour = OBSTACLE if robot is None else ROBOT_COLOURS[robot_index[robot] % len(ROBOT_COLOURS)]
+            ax.add_collection3d(Poly3DCollection(triangles, facecolor=matplotlib.colors.to_rgba(colour, 0.12),
+                                                 edgecolor=(0.1, 0.1, 0.1, 0.3), linewidths=0.2))  # fmt: skip
         for s in shapes:
             owner = s.name.split("/", 1)[0]
             role = cell.shape_roles[cell.shape_names.index(s.name)].name
@@ -194,4 +236,4 @@ def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("f
     finally:
         plt.close(fig)
     return RenderInfo(path=str(path), highlighted=highlighted, colliding=bool(verdict.collisions),
-                      legend=tuple(h.get_label() for h in legend), valid=verdict.valid)  # fmt: skip
+                      legend=tuple(h.get_label() for h in legend), valid=verdict.valid, meshes=len(placed))  # fmt: skip
