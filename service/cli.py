@@ -530,6 +530,32 @@ def _viz():
     return viz
 
 
+def _mesh_overlays(args, cell, viz) -> tuple:
+    """--mesh [ROBOT/FRAME=]FILE (repeatable): meshes drawn faintly under the shapes, in that
+    frame of a robot instance (a frame of its robot file) or in the world, times --mesh-scale."""
+    if not args.mesh:
+        return ()
+    if not (math.isfinite(args.mesh_scale) and args.mesh_scale > 0.0):
+        raise BadInput(f"--mesh-scale: expected a positive number, got {args.mesh_scale}", field="mesh-scale")
+    mesh = _importer("mesh")
+    out = []
+    for spec in args.mesh:
+        where, _, file = spec.rpartition("=")
+        robot, frame = None, 0
+        if where:
+            robot, slash, frame_text = where.partition("/")
+            if not slash or not robot or not frame_text:
+                raise BadInput(f"--mesh: {spec!r}: expected FILE or ROBOT/FRAME=FILE", field="mesh")
+            frame = int(frame_text) if frame_text.isdigit() else frame_text
+            try:
+                cell.frame_index(robot, frame)
+            except BadInput as exc:
+                raise BadInput(f"--mesh: {spec!r}: {exc}", field="mesh") from None
+        vertices, faces = mesh.load_mesh(file, args.mesh_scale, label=f"--mesh: {file}")
+        out.append(viz.MeshOverlay(robot, frame, vertices, faces))
+    return tuple(out)
+
+
 def cmd_render(args, backend: Backend) -> int:
     viz = _viz()
     cell = _cell_with_loads(args)
@@ -543,13 +569,47 @@ def cmd_render(args, backend: Backend) -> int:
 
         q = joint_vector(cell, parse_state_text(args.q, "--q"), "--q", "deg" if args.deg else "rad")
     views = tuple(v.strip() for v in args.views.split(",") if v.strip())
+    meshes = _mesh_overlays(args, cell, viz)
     try:
-        info = viz.render_pose(cell, q, args.output, views=views)
+        info = viz.render_pose(cell, q, args.output, views=views, meshes=meshes)
     except OSError as exc:
         raise BadInput(f"--output: cannot write {args.output}: {exc.strerror}", field="output") from None
     outcome.note(info.valid)
     print(f"{info.path}: " + ("; ".join(f"{a} - {b} {d * 1000:.1f} mm" for a, b, d in info.highlighted) or "no pairs"))
     return EXIT_VALID if info.valid else EXIT_INVALID  # a joint outside its range is invalid too
+
+
+def _importer(module: str):
+    """beatguard.importer.<module>; BadInput when the import extra (trimesh, yourdfpy) is missing."""
+    import importlib
+
+    try:
+        return importlib.import_module(f"beatguard.importer.{module}")
+    except ImportError as exc:
+        raise BadInput(f"importing needs the import extra: pip install 'beatguard[import]' ({exc})", field="import") from None
+
+
+def cmd_import_mesh(args, backend: Backend) -> int:
+    mesh = _importer("mesh")
+    _check_output(args.output, "--output")
+    if not (math.isfinite(args.scale) and args.scale > 0.0):
+        raise BadInput(f"--scale: expected a positive number, got {args.scale}", field="scale")
+    name = args.name if args.name is not None else Path(args.mesh).stem
+    if not name or "/" in name:
+        raise BadInput(f"--name: {name!r} is not an obstacle name (not empty, no '/')", field="name")
+    vertices = mesh.load_vertices(args.mesh, args.scale)
+    fit = mesh.fit_vertices(vertices, args.shape)
+    text = mesh.obstacle_entry(fit, name=name, source=Path(args.mesh).name, digest=mesh.sha256_of(args.mesh), scale=args.scale,
+                               angle_unit=args.angle_unit)  # fmt: skip
+    if args.output is None:
+        print(text, end="")
+        return EXIT_VALID
+    try:
+        Path(args.output).write_text(text)
+    except OSError as exc:
+        raise BadInput(f"--output: cannot write {args.output}: {exc.strerror}", field="output") from None
+    print(f"{args.output}: {fit.kind} {name!r}, volume {fit.volume_ratio:.3f} x the convex hull's", file=sys.stderr)
+    return EXIT_VALID
 
 
 def _report(args, data: dict) -> None:
@@ -729,7 +789,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pose", help="a named pose of the cell file")
     p.add_argument("-o", "--output", required=True, help="picture file to write (PNG; .svg and .pdf too)")
     p.add_argument("--views", default="front,side,top,iso", help="comma-separated: front, side, top, iso")
+    p.add_argument("--mesh", action="append", default=[], metavar="[ROBOT/FRAME=]FILE",
+                   help="a mesh drawn faintly under the shapes, in a robot's frame or the world (repeatable)")  # fmt: skip
+    p.add_argument("--mesh-scale", type=float, default=1.0, help="mesh units to m for --mesh (default 1)")
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("import", help="make cell-file entries from meshes (import extra)")
+    imports = p.add_subparsers(dest="what", required=True)
+    p = imports.add_parser("mesh", help="a covering box, capsule or sphere of a mesh, as an [[obstacles]] entry of a cell file",
+                           epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("mesh", help="mesh file (STL, OBJ, PLY, ...), its vertices in the cell's world frame (times --scale)")
+    p.add_argument("--as", dest="shape", required=True, choices=["box", "capsule", "sphere"], help="the covering shape")
+    p.add_argument("--name", help="obstacle name (default: the file name without its suffix)")
+    p.add_argument("--scale", type=float, default=1.0, help="mesh units to m (0.001 for a mesh in mm; default 1)")
+    p.add_argument("--angle-unit", choices=["deg", "rad"], default="deg", help="the cell file's angle unit for rpy (default deg)")
+    p.add_argument("-o", "--output", help="write the entry to this file (default: stdout)")
+    p.set_defaults(func=cmd_import_mesh)
 
     p = sub.add_parser("serve", help="serve checks, plans and approvals over zenoh")
     p.add_argument(
