@@ -221,9 +221,6 @@ class _Frames:
         frame, pose = self.named[name]
         return frame, pose
 
-    def name(self, t: _Table, key: str) -> str:
-        return t.string(key) if self.named is not None else str(t.integer(key))
-
 
 def _moved(pose: np.ndarray | None, xyz: tuple[float, float, float]) -> tuple[float, float, float]:
     """A point given in a named frame, in the moving frame that frame is folded into."""
@@ -232,8 +229,8 @@ def _moved(pose: np.ndarray | None, xyz: tuple[float, float, float]) -> tuple[fl
     return tuple((pose[:3, :3] @ np.asarray(xyz) + pose[:3, 3]).tolist())
 
 
-def _link(t: _Table, scale: float, frames: _Frames) -> tuple[ShapeSpec, tuple[str, ...]]:
-    """A link shape, and the names of the frames it is given in."""
+def _link(t: _Table, scale: float, frames: _Frames) -> ShapeSpec:
+    """A link shape, its geometry in the moving frames its named frames are folded into."""
     name = t.string("name")
     if "/" in name:
         raise t.error("name", f"'/' is reserved for instance prefixes, got {name!r}")
@@ -243,29 +240,26 @@ def _link(t: _Table, scale: float, frames: _Frames) -> tuple[ShapeSpec, tuple[st
         for key in ("from", "to"):
             end = t.table(key, ("frame", "xyz"))
             frame, pose = frames.resolve(end, "frame")
-            ends.append((frame, _moved(pose, end.vector("xyz", 3, (0.0, 0.0, 0.0))), frames.name(end, "frame")))
-        spec = ShapeSpec(
+            ends.append((frame, _moved(pose, end.vector("xyz", 3, (0.0, 0.0, 0.0)))))
+        return ShapeSpec(
             name=name, kind=kind, frame=ends[0][0], xyz=ends[0][1], frame_b=ends[1][0], xyz_b=ends[1][1],
             radius=t.number("radius", positive=True),
         )  # fmt: skip
-        return spec, (ends[0][2], ends[1][2])
     frame, fold = frames.resolve(t, "frame")
-    named = (frames.name(t, "frame"),)
     if kind == ShapeKind.SPHERE:
         return ShapeSpec(name=name, kind=kind, frame=frame, xyz=_moved(fold, t.vector("xyz", 3, (0.0, 0.0, 0.0))),
-                         frame_b=frame, radius=t.number("radius", positive=True)), named  # fmt: skip
+                         frame_b=frame, radius=t.number("radius", positive=True))  # fmt: skip
     pose = _pose(t, scale)
     rotation = pose.rotation
     if fold is not None:
         rotation = tuple((fold[:3, :3] @ np.asarray(pose.rotation).reshape(3, 3)).ravel().tolist())
     half = tuple(0.5 * v for v in t.vector("size", 3, positive=True))
     return ShapeSpec(name=name, kind=kind, frame=frame, xyz=_moved(fold, pose.xyz), frame_b=frame, rotation=rotation,
-                     half_extents=half), named  # fmt: skip
+                     half_extents=half)  # fmt: skip
 
 
-def _urdf_joints(top: _Table, head: _Table, scale: float) -> tuple[tuple[Joint, ...], tuple[Joint, ...], _Frames, dict]:
-    """The joints of a URDF-form robot file: (state joints, mimic joints, its frames, and the
-    frame edges {frozenset(parent, child): joint name} of the tree).
+def _urdf_joints(top: _Table, head: _Table, scale: float) -> tuple[tuple[Joint, ...], tuple[Joint, ...], _Frames]:
+    """The joints of a URDF-form robot file: (state joints, mimic joints, its frames)
 
     Frames are the file's link names; each joint's `parent` is the root or the child of an
     earlier joint (so the file is a tree in topological order), `child` a new frame. Fixed
@@ -288,7 +282,6 @@ def _urdf_joints(top: _Table, head: _Table, scale: float) -> tuple[tuple[Joint, 
     index = {i: k + 1 for k, i in enumerate(state)} | {i: len(state) + 1 + k for k, i in enumerate(mimic)}
     named: dict[str, tuple[int, np.ndarray]] = {root: (0, np.eye(4))}
     behind_mimic = {root: ""}  # frame -> the mimic joint that moves it ("" none)
-    edges: dict[frozenset[str], str] = {}
     origins: dict[int, tuple[int, Pose]] = {}
     for i, t in enumerate(tables):
         parent, child = t.string("parent"), t.string("child")
@@ -303,7 +296,6 @@ def _urdf_joints(top: _Table, head: _Table, scale: float) -> tuple[tuple[Joint, 
                                     "joint below a mimic joint is not supported")  # fmt: skip
         frame, fold = named[parent]
         origin = fold @ _pose(t, scale).matrix()
-        edges[frozenset((parent, child))] = names[i]
         if kinds[i] == "fixed":
             named[child] = (frame, origin)
             behind_mimic[child] = behind_mimic[parent]
@@ -316,7 +308,7 @@ def _urdf_joints(top: _Table, head: _Table, scale: float) -> tuple[tuple[Joint, 
         joints[i] = _urdf_joint(tables[i], kinds[i], scale, origins[i])
     mimics = [_urdf_mimic(tables, names, kinds, i, scale, origins[i], state, joints) for i in mimic]
     frames = _Frames(len(state) + len(mimic), named)
-    return tuple(joints[i] for i in state), tuple(mimics), frames, edges
+    return tuple(joints[i] for i in state), tuple(mimics), frames
 
 
 def _axis(t: _Table) -> tuple[float, float, float]:
@@ -383,15 +375,16 @@ def _urdf_mimic(tables: list[_Table], names: list[str], kinds: list[str], i: int
     )  # fmt: skip
 
 
-def _urdf_adjacent(links: list[tuple[ShapeSpec, tuple[str, ...]]], frames: _Frames, edges: dict) -> frozenset:
-    """Pairs of link shapes of a URDF-form robot that are never checked: given in one frame or in
-    two frames joined by a joint, or fixed in the same moving frame (no joint moves them apart)."""
+def _urdf_adjacent(links: tuple[ShapeSpec, ...], joints: tuple[Joint, ...], mimics: tuple[Joint, ...]) -> frozenset:
+    """Pairs of link shapes of a URDF-form robot that are never checked: fixed in one moving frame
+    (one rigid body: the same link, or links joined by fixed joints) or in two moving frames
+    joined by one joint (adjacent bodies)."""
+    parent = {k + 1: j.parent for k, j in enumerate(joints + mimics)}  # moving frame -> its parent frame
     out = set()
-    for i, (a, fa) in enumerate(links):
-        for b, fb in links[i + 1 :]:
-            joined = any(x == y or frozenset((x, y)) in edges for x in fa for y in fb)
-            rigid = len({a.frame, a.frame_b, b.frame, b.frame_b}) == 1
-            if joined or rigid:
+    for i, a in enumerate(links):
+        for b in links[i + 1 :]:
+            fa, fb = {a.frame, a.frame_b}, {b.frame, b.frame_b}
+            if any(x == y or parent.get(x) == y or parent.get(y) == x for x in fa for y in fb):
                 out.add(frozenset((a.name, b.name)))
     return frozenset(out)
 
@@ -428,9 +421,9 @@ def _load_robot_file(robot_id: str, path: str) -> Robot:
     scale = _angle_scale(top)
     head = top.table("robot", ("name", "maker", "convention", "source", "notes", "root"))
     convention = Convention[head.string("convention", choices=("standard", "modified", "urdf")).upper()]
-    mimics, edges = (), {}
+    mimics = ()
     if convention == Convention.URDF:
-        joints, mimics, frames, edges = _urdf_joints(top, head, scale)
+        joints, mimics, frames = _urdf_joints(top, head, scale)
     else:
         if "root" in head.data:
             raise head.error("root", 'only URDF-form robots (convention = "urdf") name their frames')
@@ -439,8 +432,7 @@ def _load_robot_file(robot_id: str, path: str) -> Robot:
         frames = _Frames(len(joints))
     if not joints:
         raise top.error("joints", "a robot needs at least one joint that moves")
-    links_named = [_link(t, scale, frames) for t in top.tables("links", _LINK_KEYS)]
-    links = tuple(spec for spec, _ in links_named)
+    links = tuple(_link(t, scale, frames) for t in top.tables("links", _LINK_KEYS))
     if not links:
         raise top.error("links", "a robot needs at least one link shape")
     link_names = [link.name for link in links]
@@ -477,7 +469,7 @@ def _load_robot_file(robot_id: str, path: str) -> Robot:
         file=path,
         mimics=mimics,
         named_frames=named,
-        adjacent=_urdf_adjacent(links_named, frames, edges) if convention == Convention.URDF else None,
+        adjacent=_urdf_adjacent(links, joints, mimics) if convention == Convention.URDF else None,
     )
 
 

@@ -612,6 +612,41 @@ def cmd_import_mesh(args, backend: Backend) -> int:
     return EXIT_VALID
 
 
+def cmd_import_urdf(args, backend: Backend) -> int:
+    urdf = _importer("urdf")
+    _check_output(args.output, "--output")
+    packages = {}
+    for spec in args.package:
+        name, sep, folder = spec.partition("=")
+        if not sep or not name or not folder:
+            raise BadInput(f"--package: {spec!r}: expected NAME=DIR", field="package")
+        packages[name] = folder
+    shapes = {}
+    for spec in args.shape:
+        link, sep, kind = spec.partition("=")
+        if not sep or kind not in ("capsule", "box", "sphere"):
+            raise BadInput(f"--shape: {spec!r}: expected LINK=capsule|box|sphere", field="shape")
+        shapes[link] = kind
+    imported = urdf.import_urdf(args.urdf, srdf=args.srdf, package_dirs=args.package_dir, packages=packages, shapes=shapes,
+                                flange=args.flange, name=args.name)  # fmt: skip
+    output = Path(args.output)
+    partial = output.with_name(output.name + ".partial")
+    try:
+        partial.write_text(imported.text)
+        try:
+            load_robot(partial)  # the file loads, or nothing is written
+        except BadInput as exc:
+            raise BadInput(f"the robot file made from {args.urdf} does not load: {exc}", field="urdf") from None
+        partial.replace(output)
+    except OSError as exc:
+        raise BadInput(f"--output: cannot write {args.output}: {exc.strerror}", field="output") from None
+    finally:
+        partial.unlink(missing_ok=True)
+    print(imported.table())
+    print(f"{args.output}: {len(imported.fits)} link shapes, root {imported.root!r}, flange {imported.flange!r}", file=sys.stderr)
+    return EXIT_VALID
+
+
 def _report(args, data: dict) -> None:
     if getattr(args, "report", None):
         viz = _viz()
@@ -794,7 +829,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mesh-scale", type=float, default=1.0, help="mesh units to m for --mesh (default 1)")
     p.set_defaults(func=cmd_render)
 
-    p = sub.add_parser("import", help="make cell-file entries from meshes (import extra)")
+    p = sub.add_parser("import", help="make robot files from URDFs and cell-file entries from meshes (import extra)")
     imports = p.add_subparsers(dest="what", required=True)
     p = imports.add_parser("mesh", help="a covering box, capsule or sphere of a mesh, as an [[obstacles]] entry of a cell file",
                            epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
@@ -805,6 +840,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--angle-unit", choices=["deg", "rad"], default="deg", help="the cell file's angle unit for rpy (default deg)")
     p.add_argument("-o", "--output", help="write the entry to this file (default: stdout)")
     p.set_defaults(func=cmd_import_mesh)
+    p = imports.add_parser("urdf", help="a robot file from a URDF (+ SRDF): joints, covering link shapes, collision matrix",
+                           epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("urdf", help="the URDF file")
+    p.add_argument("--srdf", help="an SRDF: its disable_collisions become [collision] allow")
+    p.add_argument("--package-dir", action="append", default=[], metavar="DIR",
+                   help="package://NAME/... is DIR/NAME/... (repeatable)")  # fmt: skip
+    p.add_argument("--package", action="append", default=[], metavar="NAME=DIR",
+                   help="package://NAME/... is DIR/... (repeatable; for packages whose folder has another name)")  # fmt: skip
+    p.add_argument("--shape", action="append", default=[], metavar="LINK=KIND",
+                   help="fit this link with a box, capsule or sphere (default: capsule; a lone box or sphere kept)")  # fmt: skip
+    p.add_argument("--flange", metavar="LINK", help="the link loads attach to (default: the last moving joint's child)")
+    p.add_argument("--name", help="the robot's display name (default: the URDF's robot name)")
+    p.add_argument("-o", "--output", required=True, help="the robot file to write (.toml)")
+    p.set_defaults(func=cmd_import_urdf)
 
     p = sub.add_parser("serve", help="serve checks, plans and approvals over zenoh")
     p.add_argument(
