@@ -91,10 +91,10 @@ def test_the_wheel_alone_serves_the_built_in_cells(wheel, tmp_path):
 
 FRESH = """
 import importlib.util, json, sys
-import beatguard, beatguard.service, beatguard.robots, beatguard.bench, beatguard.viz
+import beatguard, beatguard.service, beatguard.robots, beatguard.bench, beatguard.viz, beatguard.importer
 found = {name: importlib.util.find_spec(name) is not None for name in sys.argv[1:]}
 files = {m: sys.modules[m].__file__ for m in ("beatguard", "beatguard.service", "beatguard.robots", "beatguard.bench",
-                                              "beatguard.viz")}
+                                              "beatguard.viz", "beatguard.importer")}
 print(json.dumps({"found": found, "files": files}))
 """
 

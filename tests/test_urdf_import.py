@@ -114,6 +114,8 @@ def test_the_imported_and_the_dh_ur5_agree_after_fixed_offsets(imported, tmp_pat
     dh = load_cell(_cell(tmp_path, {"r": Path(load_robot("ur5").file)}))
     rz180 = np.diag([-1.0, -1.0, 1.0, 1.0])
     tool, pose = urdf.robots[0].robot.frame("tool0")
+    base, base_pose = urdf.robots[0].robot.frame("base")  # the URDF's own `base` frame is DH frame 0
+    assert base == 0 and np.abs(base_pose.matrix() - rz180).max() < 1e-12
     rng = np.random.default_rng(5)
     worst = 0.0
     for _ in range(STATES):
