@@ -21,7 +21,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = {"planner": "beatguard", "service": "beatguard/service", "robots": "beatguard/robots", "bench": "beatguard/bench",
-           "viz": "beatguard/viz"}  # fmt: skip
+           "viz": "beatguard/viz", "importer": "beatguard/importer"}  # fmt: skip
 TOP_LEVEL = sorted(FOLDERS)  # the folder names, which are no import names
 SKIP = shutil.ignore_patterns(".*", "__pycache__", "*.egg-info", "build", "dist")
 
@@ -96,10 +96,10 @@ def test_the_wheel_alone_serves_the_built_in_cells(wheel, tmp_path):
 
 FRESH = """
 import importlib.util, json, sys
-import beatguard, beatguard.service, beatguard.robots, beatguard.bench, beatguard.viz
+import beatguard, beatguard.service, beatguard.robots, beatguard.bench, beatguard.viz, beatguard.importer
 found = {name: importlib.util.find_spec(name) is not None for name in sys.argv[1:]}
 files = {m: sys.modules[m].__file__ for m in ("beatguard", "beatguard.service", "beatguard.robots", "beatguard.bench",
-                                              "beatguard.viz")}
+                                              "beatguard.viz", "beatguard.importer")}
 print(json.dumps({"found": found, "files": files}))
 """
 
