@@ -168,7 +168,7 @@ class Workspace:
         self.hit_relation = np.zeros(n_pairs, dtype=np.int64)
         self.hit_distance = np.zeros(n_pairs)
         self._certify_scratch: dict[int, tuple] = {}
-        self.q_shape = (arrays.joint_i.shape[0],)
+        self.q_shape = (arrays.reach.shape[1],)  # the state coordinates (joint rows may add mimic joints)
         # The same arrays as one argument each, for the direct calls (`packed`).
         self.packed_model = packed.pack_model(arrays)
         self.packed_scratch = packed.pack_scratch(self.frames, self.world, self.spheres, self.pair_d, self.hits,
@@ -194,7 +194,7 @@ class Workspace:
         """The certification scratch (`kernels.certify_scratch`) packed for `packed.segment_entry`."""
         if self._packed_pools is None:
             arrays = self._arrays()
-            self._packed_pools = packed.pack_pools(*kernels.certify_scratch(arrays.joint_i.shape[0], arrays.pairs.shape[0], 1))
+            self._packed_pools = packed.pack_pools(*kernels.certify_scratch(arrays.reach.shape[1], arrays.pairs.shape[0], 1))
         return self._packed_pools
 
 
