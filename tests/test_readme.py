@@ -4,11 +4,13 @@ its ```sh blocks, each in a fresh process outside the checkout, against the inst
 from __future__ import annotations
 
 import json
+import os
 import re
 import shlex
 import shutil
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -49,7 +51,13 @@ RUN = {
     "render dual-ur5 --pose paper-table2 -o pose.png": 1,
 }
 NOT_RUN = {"plan dual-ur5 ... --report out/", "bench detector", "bench plan", "bench loads", "bench startup", "bench bound",
-           "serve --cell dual-ur5 --listen tcp/127.0.0.1:7447", "check dual-ur5 --pose home --remote"}  # fmt: skip
+           "serve --cell dual-ur5 --listen tcp/127.0.0.1:7447", "check dual-ur5 --pose home --remote",
+           "serve --cell my-cell.toml"}  # fmt: skip
+# "Your own robot": its block runs as a whole through bash (it sets shell variables), but its
+# `serve` (test_own_robot_block_runs_verbatim).
+OWN_ROBOT = {"import urdf '$UR/urdf/ur5_robot.urdf' --srdf '$UR/srdf/ur5.srdf' --package-dir '$ERD' -o my-ur5.toml": 0,
+             "check my-cell.toml --pose home": 0,
+             "plan my-cell.toml --deg --start 0,-90,90,0,90,0 --goal 90,-45,45,-90,90,0 --seed 1": 0}  # fmt: skip
 
 
 def key(argv: list[str]) -> str:
@@ -97,7 +105,25 @@ def test_api_names_exist(tmp_path):
 
 def test_every_command_is_run_or_listed():
     assert [key(a) for a in BEATGUARD if key(a) in RUN] == list(RUN)  # all of them, in README order
-    assert {key(a) for a in BEATGUARD} == set(RUN) | NOT_RUN
+    assert {key(a) for a in BEATGUARD} == set(RUN) | NOT_RUN | set(OWN_ROBOT)
+
+
+def test_own_robot_block_runs_verbatim(tmp_path):
+    """The "Your own robot" block, line by line in one bash, with this interpreter's `python`
+    and `beatguard` first on PATH (the block's `pip install` is the test extra's), but `serve`."""
+    [block] = [b for b in blocks("sh") if "beatguard import urdf" in b]
+    [install] = [b for b in blocks("sh") if "example-robot-data" in b and b.startswith("pip install")]
+    assert "'.[import]'" in install and "import" in tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"]  # fmt: skip
+    lines = [line for line in block.splitlines() if line.strip() and not line.startswith("beatguard serve")]
+    script = "set -e\n" + "\n".join(lines) + "\n"
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    proc = subprocess.run(["bash", "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=TIMEOUT, env=env)
+    assert proc.returncode == 0, f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
+    assert "Traceback" not in proc.stderr
+    assert [key(shlex.split(line)) for line in lines if line.startswith("beatguard")] == list(OWN_ROBOT)
+    assert "my-ur5: VALID" in proc.stdout and "my-ur5: APPROVED" in proc.stdout, proc.stdout
+    assert load_cell(str(tmp_path / "my-cell.toml")).n_joints == 6
 
 
 def test_commands_run_with_their_exit_status(tmp_path):
