@@ -58,20 +58,13 @@ class TimedPath:
         seg = np.clip(np.searchsorted(self.starts, times, side="right") - 1, 0, len(self.segments) - 1)
         local = times - self.starts[seg]
         table = self.profiles if self.profiles is not None else _profile_table(self.segments)
-        rows = table[seg]
-        t_sum = rows[:, _T_SUM : _T_SUM + _PHASES]
-        phase = (t_sum <= local[:, None]).sum(axis=1)  # ruckig: upper_bound over t_sum
-        # ruckig: at or after the duration (or past the last phase), the final state, jerk 0,
-        # from the end of the last phase
-        done = (phase >= _PHASES) | (local >= rows[:, _DURATION])
-        k = np.minimum(phase, _PHASES - 1)
-        pick = np.arange(len(times))
-        start = np.where(phase > 0, t_sum[pick, np.maximum(phase - 1, 0)], 0.0)
-        dt = np.where(done, local - t_sum[:, _PHASES - 1], local - start)
-        p0 = np.where(done, rows[:, _P_END], rows[pick, _P + k])
-        v0 = np.where(done, rows[:, _V_END], rows[pick, _V + k])
-        a0 = np.where(done, rows[:, _A_END], rows[pick, _A + k])
-        j = np.where(done, 0.0, rows[pick, _J + k])
+        # ruckig: the phase is upper_bound over t_sum; at or after the duration (the end of the
+        # last phase) the state at that end with jerk 0, from there: "phase" 7 of the table
+        phase = (table[seg, :_PHASES] <= local[:, None]).sum(axis=1)
+        at = seg * _TABLE_WIDTH + phase
+        flat = table.ravel()
+        dt = local - flat[at + _START]
+        p0, v0, a0, j = flat[at + _P], flat[at + _V], flat[at + _A], flat[at + _J]
         s = p0 + dt * (v0 + dt * (a0 / 2 + dt * j / 6))
         sd = v0 + dt * (a0 + dt * j / 2)
         sdd = a0 + dt * j
@@ -83,32 +76,32 @@ class TimedPath:
         return q, qd, qdd
 
 
-# Columns of a profile table row: t_sum (7 phase end times, s), p, v, a, j (7 each: the state at
-# each phase's start and its jerk), p_end, v_end, a_end (the state at the last phase's end,
-# ruckig's p[7], v[7], a[7], which it continues from after the duration), duration (s).
-_T_SUM, _P, _V, _A, _J = 0, 7, 14, 21, 28
-_P_END, _V_END, _A_END, _DURATION = 35, 36, 37, 38
-_TABLE_WIDTH = 39
+# Columns of a profile table row, by phase k = 0..7: t_sum (7 phase end times, s), then for
+# the 8 "phases" (the 7 of the profile and, as k = 7, the time from the last one's end on) the
+# start time (s), the state at the start p, v, a and the jerk j. Phase 7 starts at t_sum[6] in
+# ruckig's p[7], v[7], a[7] (it continues from there after the duration) with jerk 0.
+_START = _PHASES
+_P, _V, _A, _J = _START + 8, _START + 16, _START + 24, _START + 32
+_TABLE_WIDTH = _START + 40
 
 
 def _profile_table(segments: tuple) -> np.ndarray:
-    """One row per segment (`_T_SUM`... columns); a zero-length segment (None) is s = 0 throughout."""
+    """One row per segment (columns above); a zero-length segment (None) is s = 0 throughout."""
     table = np.zeros((len(segments), _TABLE_WIDTH))
-    table[:, _DURATION] = np.inf
     for i, traj in enumerate(segments):
         if traj is None:
-            table[i, _T_SUM : _T_SUM + _PHASES] = np.inf
+            table[i, :_PHASES] = np.inf  # phase 0 forever, all zero
             continue
         profile = traj.profiles[0][0]
-        if profile.brake.duration != 0.0 or profile.accel.duration != 0.0:
-            raise ValueError("a rest-to-rest segment has no brake or acceleration pre-phase")
-        table[i, _T_SUM : _T_SUM + _PHASES] = np.cumsum(profile.t)  # ruckig's t_sum: a partial sum in order
-        table[i, _P : _P + _PHASES] = profile.p[:_PHASES]
-        table[i, _V : _V + _PHASES] = profile.v[:_PHASES]
-        table[i, _A : _A + _PHASES] = profile.a[:_PHASES]
+        t_sum = np.cumsum(profile.t)  # ruckig's t_sum: a partial sum in order
+        if profile.brake.duration != 0.0 or profile.accel.duration != 0.0 or traj.duration != t_sum[-1]:
+            raise ValueError("a rest-to-rest segment is its seven phases, without pre-phases")
+        table[i, :_PHASES] = t_sum
+        table[i, _START + 1 : _START + 8] = t_sum
+        table[i, _P : _P + 8] = profile.p
+        table[i, _V : _V + 8] = profile.v
+        table[i, _A : _A + 8] = profile.a
         table[i, _J : _J + _PHASES] = profile.j
-        table[i, _P_END], table[i, _V_END], table[i, _A_END] = profile.p[_PHASES], profile.v[_PHASES], profile.a[_PHASES]
-        table[i, _DURATION] = traj.duration
     return table
 
 
