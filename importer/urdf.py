@@ -11,6 +11,8 @@
 - Shapes: one per link with collision geometry, fitted by `beatguard.importer.mesh.fit_link`
   (a covering capsule of the union of its meshes and primitives; a lone box or sphere kept
   exactly; `shapes[link]` asks for another kind); the fit table goes into the file's comments.
+  Each link entry records in `covers` the meshes and primitives its shape was fitted to (in the
+  link frame; a mesh path relative to the robot file when it lies under the file's folder).
 - Collision matrix: links joined by a joint are never checked (the robot file's rule); the
   SRDF's `<disable_collisions link1 link2 reason>` become `[collision] allow`, the reason in a
   comment.
@@ -24,6 +26,7 @@ non-finite number, a missing mesh) is a BadInput naming the element.
 from __future__ import annotations
 
 import hashlib
+import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -209,10 +212,12 @@ def _srdf_pairs(path: Path) -> list[tuple[str, str, str]]:
 
 
 def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dirs=(), packages: dict | None = None,
-                shapes: dict | None = None, flange: str | None = None, name: str | None = None) -> Imported:  # fmt: skip
+                shapes: dict | None = None, flange: str | None = None, name: str | None = None,
+                output: str | Path | None = None) -> Imported:  # fmt: skip
     """The robot file (text) of a URDF; see the module docstring. `shapes`: link name -> "capsule",
     "box" or "sphere" to fit that kind instead of the default; `flange`: the link loads attach to
-    (default: the child link of the last moving joint)."""
+    (default: the child link of the last moving joint); `output`: where the file will be written
+    (mesh paths under its folder are written relative to it; without it, absolute)."""
     urdf = Path(urdf)
     try:
         digest = hashlib.sha256(urdf.read_bytes()).hexdigest()
@@ -227,7 +232,7 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
         if link not in link_names:
             raise _error(f"--shape: {link!r} is not a link of the URDF", field="shape")
     resolve = _resolver(urdf, tuple(Path(d) for d in package_dirs), {k: Path(v) for k, v in (packages or {}).items()})
-    fits = []
+    fits, covered = [], {}
     for link in robot.links:
         if not link.collisions:
             continue
@@ -239,6 +244,7 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
                 resolve(collision.geometry.mesh.filename, label)
         elements = elements_of_urdf_link(link, lambda f, n=link.name: resolve(f, f"link {n!r}"))
         fits.append((link.name, fit_link(elements, shapes.get(link.name))))
+        covered[link.name] = elements
     if not fits:
         raise _error(f"{urdf}: no link has collision geometry: nothing to check", field="urdf")
     moving = [j for j in joints if j.type != "fixed" and j.mimic is None]
@@ -276,8 +282,9 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
     for j in joints:
         lines += _joint_entry(j) + [""]
     lines += ["[flange]", f"frame = {_string(flange)}", f"links = [{', '.join(_string(n) for n in flange_links)}]", ""]
+    base = None if output is None else Path(os.path.abspath(output)).parent
     for link_name, fit in fits:
-        lines.append(link_entry(link_name, fit, link_name, angle_unit="rad"))
+        lines.append(link_entry(link_name, fit, link_name, angle_unit="rad") + _covers_entry(covered[link_name], base))
     lines += ["[collision]", "# Links joined by a joint are never checked (adjacent)."]
     allow = []
     with_shape = {n for n, _ in fits}
@@ -286,6 +293,29 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
             allow.append(f"  [{_string(a)}, {_string(b)}],  # SRDF: {reason or 'no reason given'}")
     lines += ["allow = ["] + allow + ["]"] if allow else ["allow = []"]
     return Imported(text="\n".join(lines) + "\n", fits=tuple(fits), root=root, flange=flange)
+
+
+def _covers_entry(elements, base: Path | None) -> str:
+    """The `covers` of a link entry (docs/ROBOT_FORMAT.md): each collision element its shape was
+    fitted to, placed in the link frame (rpy in rad); a mesh path relative to `base` (the robot
+    file's folder) when it lies under it, else absolute. Lengths in m."""
+    items = []
+    for e in elements:
+        origin = np.asarray(e.origin, dtype=np.float64)
+        place = f"xyz = {_vector(origin[:3, 3])}, rpy = {_vector(rotation_to_rpy(origin[:3, :3]))}"
+        if e.kind == "mesh":
+            path = Path(os.path.abspath(e.path))
+            if base is not None and path.is_relative_to(base):
+                path = path.relative_to(base)
+            geometry = f"mesh = {_string(path.as_posix())}, scale = {_vector(e.scale)}"
+        elif e.kind == "box":
+            geometry = f"box = {_vector(e.size)}"
+        elif e.kind == "cylinder":
+            geometry = f"cylinder = {_vector([e.radius, e.length])}"
+        else:
+            geometry = f"sphere = {float(e.radius)!r}"
+        items.append(f"  {{ {geometry}, {place} }},")
+    return "\n".join(["covers = [", *items, "]"]) + "\n"
 
 
 def _rigid_group(link: str, joints) -> set[str]:

@@ -22,6 +22,7 @@ from .model import (
     IDENTITY3,
     Cell,
     Convention,
+    Cover,
     Joint,
     JointType,
     Load,
@@ -165,7 +166,9 @@ def _pose(table: _Table, scale: float) -> Pose:
 
 
 _JOINT_KEYS = ("name", "type", "a", "alpha", "d", "theta", "range", "max_velocity", "max_acceleration", "max_jerk", "home")
-_LINK_KEYS = ("name", "shape", "radius", "from", "to", "frame", "xyz", "rpy", "size")
+_LINK_KEYS = ("name", "shape", "radius", "from", "to", "frame", "xyz", "rpy", "size", "covers")
+_COVER_KEYS = ("mesh", "scale", "box", "cylinder", "sphere", "frame", "xyz", "rpy")
+_COVER_KINDS = ("mesh", "box", "cylinder", "sphere")
 
 
 def _joint(t: _Table, scale: float) -> Joint:
@@ -256,6 +259,45 @@ def _link(t: _Table, scale: float, frames: _Frames) -> ShapeSpec:
     half = tuple(0.5 * v for v in t.vector("size", 3, positive=True))
     return ShapeSpec(name=name, kind=kind, frame=frame, xyz=_moved(fold, pose.xyz), frame_b=frame, rotation=rotation,
                      half_extents=half)  # fmt: skip
+
+
+def _covers(t: _Table, scale: float, frames: _Frames, file: str) -> tuple[Cover, ...]:
+    """A link's `covers`: the meshes and primitives its shape was fitted to (metadata, never
+    compiled; mesh files are not opened here), each placed by `xyz`/`rpy` in its `frame`
+    (default: the shape's, `from.frame` for a capsule), folded into that frame's moving frame."""
+    if "covers" not in t.data:
+        return ()
+    shape_frame = t.table("from", ("frame", "xyz")) if "from" in t.data else t
+    out = []
+    for c in t.tables("covers", _COVER_KEYS):
+        kinds = [k for k in _COVER_KINDS if k in c.data]
+        if len(kinds) != 1:
+            raise ModelError(f"expected exactly one of {', '.join(_COVER_KINDS)}, got {', '.join(kinds) or 'none'}",
+                             file=c.file, field=c.path)  # fmt: skip
+        kind = kinds[0]
+        frame, fold = frames.resolve(c if "frame" in c.data else shape_frame, "frame")
+        m = _pose(c, scale).matrix()
+        if fold is not None:
+            m = fold @ m
+        origin = Pose(xyz=tuple(m[:3, 3].tolist()), rotation=tuple(m[:3, :3].ravel().tolist()))
+        if kind != "mesh" and "scale" in c.data:
+            raise c.error("scale", f"only a mesh has a scale (this cover is a {kind})")
+        if kind == "mesh":
+            name = c.string("mesh")
+            if not name:
+                raise c.error("mesh", "expected a mesh file name, got an empty string")
+            factors = c.vector("scale", 3, (1.0, 1.0, 1.0))
+            if 0.0 in factors:
+                raise c.error("scale", f"every entry must be non-zero, got {list(factors)}")
+            path = Path(name) if Path(name).is_absolute() else Path(file).absolute().parent / name
+            out.append(Cover(kind, frame, origin, mesh=str(path), scale=factors))
+        elif kind == "box":
+            out.append(Cover(kind, frame, origin, size=c.vector("box", 3, positive=True)))  # full edge lengths
+        elif kind == "cylinder":
+            out.append(Cover(kind, frame, origin, size=c.vector("cylinder", 2, positive=True)))  # radius, length
+        else:
+            out.append(Cover(kind, frame, origin, size=(c.number("sphere", positive=True),)))  # radius
+    return tuple(out)
 
 
 def _urdf_joints(top: _Table, head: _Table, scale: float) -> tuple[tuple[Joint, ...], tuple[Joint, ...], _Frames]:
@@ -432,7 +474,8 @@ def _load_robot_file(robot_id: str, path: str) -> Robot:
         frames = _Frames(len(joints))
     if not joints:
         raise top.error("joints", "a robot needs at least one joint that moves")
-    links = tuple(_link(t, scale, frames) for t in top.tables("links", _LINK_KEYS))
+    link_tables = top.tables("links", _LINK_KEYS)
+    links = tuple(_link(t, scale, frames) for t in link_tables)
     if not links:
         raise top.error("links", "a robot needs at least one link shape")
     link_names = [link.name for link in links]
@@ -470,6 +513,7 @@ def _load_robot_file(robot_id: str, path: str) -> Robot:
         mimics=mimics,
         named_frames=named,
         adjacent=_urdf_adjacent(links, joints, mimics) if convention == Convention.URDF else None,
+        covers=tuple((link.name, c) for link, t in zip(links, link_tables) if (c := _covers(t, scale, frames, path))),
     )
 
 

@@ -108,6 +108,24 @@ class ShapeSpec:
 
 
 @dataclass(frozen=True, slots=True)
+class Cover:
+    """One piece of the geometry a link shape was fitted to (a link's `covers`, docs/ROBOT_FORMAT.md):
+    metadata for pictures and audits, never compiled into the kernels' tables and never read here.
+
+    `kind` "mesh" (`mesh`: the file's path, resolved against the robot file's folder; `scale`
+    per axis), "box" (`size`: full edge lengths), "cylinder" (`size`: radius, length along its
+    own z) or "sphere" (`size`: radius); placed at `origin` in robot-local frame `frame` (a
+    named frame's fold included). Lengths in m."""
+
+    kind: str
+    frame: int
+    origin: Pose = Pose()
+    mesh: str = ""
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    size: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
 class Robot:
     """A manipulator model as loaded from `robots/<id>.toml`.
 
@@ -117,6 +135,7 @@ class Robot:
     frames behind fixed joints are folded into the moving frame they are rigidly fixed to.
     `adjacent`: pairs of link shapes that are never checked (joined by a joint or rigidly
     fixed together); None: consecutive links of the `links` list (DH robots).
+    `covers`: (link name, its `Cover`s) for the links whose file records them (metadata only).
     """
 
     id: str
@@ -134,6 +153,7 @@ class Robot:
     mimics: tuple[Joint, ...] = ()
     named_frames: tuple[tuple[str, int, Pose], ...] = ()
     adjacent: frozenset[frozenset[str]] | None = None
+    covers: tuple[tuple[str, tuple[Cover, ...]], ...] = ()
 
     @property
     def n_joints(self) -> int:

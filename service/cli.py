@@ -662,7 +662,7 @@ def cmd_import_urdf(args, backend: Backend) -> int:
             raise BadInput(f"--shape: {spec!r}: expected LINK=capsule|box|sphere", field="shape")
         shapes[link] = kind
     imported = urdf.import_urdf(args.urdf, srdf=args.srdf, package_dirs=args.package_dir, packages=packages, shapes=shapes,
-                                flange=args.flange, name=args.name)  # fmt: skip
+                                flange=args.flange, name=args.name, output=args.output)  # fmt: skip
     output = Path(args.output)
     partial = output.with_name(output.name + ".partial")
     try:
