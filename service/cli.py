@@ -566,7 +566,8 @@ def _viz():
 
 def _mesh_overlays(args, cell, viz) -> tuple:
     """--mesh [ROBOT/FRAME=]FILE (repeatable): meshes drawn faintly under the shapes, in that
-    frame of a robot instance (a frame of its robot file) or in the world, times --mesh-scale."""
+    frame of a robot instance (a frame of its robot file: an index, or a name of a URDF-form
+    robot) or in the world, times --mesh-scale."""
     if not args.mesh:
         return ()
     if not (math.isfinite(args.mesh_scale) and args.mesh_scale > 0.0):
@@ -575,19 +576,40 @@ def _mesh_overlays(args, cell, viz) -> tuple:
     out = []
     for spec in args.mesh:
         where, _, file = spec.rpartition("=")
-        robot, frame = None, 0
+        robot, frame, fold = None, 0, None
         if where:
             robot, slash, frame_text = where.partition("/")
             if not slash or not robot or not frame_text:
                 raise BadInput(f"--mesh: {spec!r}: expected FILE or ROBOT/FRAME=FILE", field="mesh")
-            frame = int(frame_text) if frame_text.isdigit() else frame_text
             try:
-                cell.frame_index(robot, frame)
+                cell.frame_index(robot, 0)  # the instance exists
+                if frame_text.isdigit():
+                    frame = int(frame_text)
+                    cell.frame_index(robot, frame)
+                else:  # a named frame: its moving frame, and its pose there
+                    frame, fold = next(r.robot for r in cell.robots if r.name == robot).frame(frame_text)
             except BadInput as exc:
                 raise BadInput(f"--mesh: {spec!r}: {exc}", field="mesh") from None
         vertices, faces = mesh.load_mesh(file, args.mesh_scale, label=f"--mesh: {file}")
+        if fold is not None:
+            m = fold.matrix()
+            vertices = vertices @ m[:3, :3].T + m[:3, 3]
         out.append(viz.MeshOverlay(robot, frame, vertices, faces))
     return tuple(out)
+
+
+def _cover_overlays(args, cell, viz) -> tuple:
+    """--meshes / --available-meshes: every link's recorded covers (what its shape was fitted to)
+    drawn faintly under it; a missing mesh file is an error, or with --available-meshes a note."""
+    if not (args.meshes or args.available_meshes):
+        return ()
+    overlays, notes = viz.cover_overlays(cell, skip_missing=args.available_meshes)
+    for note in notes:
+        print(f"beatguard: {note}", file=sys.stderr)
+    if not overlays and not notes:
+        print(f"beatguard: no link of cell {cell.id!r} records covers (robot files written by `beatguard import urdf` "
+              "do): no meshes drawn", file=sys.stderr)  # fmt: skip
+    return overlays
 
 
 def cmd_render(args, backend: Backend) -> int:
@@ -603,7 +625,7 @@ def cmd_render(args, backend: Backend) -> int:
 
         q = joint_vector(cell, parse_state_text(args.q, "--q"), "--q", "deg" if args.deg else "rad")
     views = tuple(v.strip() for v in args.views.split(",") if v.strip())
-    meshes = _mesh_overlays(args, cell, viz)
+    meshes = _mesh_overlays(args, cell, viz) + _cover_overlays(args, cell, viz)
     try:
         info = viz.render_pose(cell, q, args.output, views=views, meshes=meshes)
     except OSError as exc:
@@ -861,6 +883,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mesh", action="append", default=[], metavar="[ROBOT/FRAME=]FILE",
                    help="a mesh drawn faintly under the shapes, in a robot's frame or the world (repeatable)")  # fmt: skip
     p.add_argument("--mesh-scale", type=float, default=1.0, help="mesh units to m for --mesh (default 1)")
+    covers = p.add_mutually_exclusive_group()
+    covers.add_argument("--meshes", action="store_true",
+                        help="draw every link's recorded covers (the meshes and primitives its shape was fitted to) faintly "
+                        "under it; a mesh file not found is an error (exit 2)")  # fmt: skip
+    covers.add_argument("--available-meshes", action="store_true",
+                        help="as --meshes, but mesh files not found are left out (each named on stderr)")  # fmt: skip
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("import", help="make robot files from URDFs and cell-file entries from meshes (import extra)")
