@@ -526,6 +526,29 @@ def _check_load_names(loads: tuple[Load, ...], field: str, file: str) -> None:
         seen.add(key)
 
 
+_OBSTACLE_KEYS = ("name", "shape", "xyz", "rpy", "size", "radius", "from", "to")
+_OBSTACLE_SHAPE_KEYS = {"box": ("xyz", "rpy", "size"), "sphere": ("xyz", "rpy", "radius"), "capsule": ("from", "to", "radius")}
+
+
+def _obstacle(t: _Table, scale: float) -> ShapeSpec:
+    """A fixed shape in the world frame: a box (`xyz`, `rpy`, `size`), a sphere (`xyz`, `radius`)
+    or a capsule (axis ends `from`, `to`, `radius`), lengths in m."""
+    name = t.string("name")
+    shape = t.string("shape", choices=tuple(_OBSTACLE_SHAPE_KEYS))
+    for key in _OBSTACLE_KEYS[2:]:
+        if key in t.data and key not in _OBSTACLE_SHAPE_KEYS[shape]:
+            raise t.error(key, f"a {shape} obstacle takes {', '.join(_OBSTACLE_SHAPE_KEYS[shape])}, not `{key}`")
+    kind = ShapeKind[shape.upper()]
+    if kind == ShapeKind.CAPSULE:
+        return ShapeSpec(name=name, kind=kind, xyz=t.vector("from", 3), xyz_b=t.vector("to", 3),
+                         radius=t.number("radius", positive=True))  # fmt: skip
+    pose = _pose(t, scale)
+    if kind == ShapeKind.BOX:
+        return ShapeSpec(name=name, kind=kind, xyz=pose.xyz, rotation=pose.rotation,
+                         half_extents=tuple(0.5 * v for v in t.vector("size", 3, positive=True)))  # fmt: skip
+    return ShapeSpec(name=name, kind=kind, xyz=pose.xyz, radius=t.number("radius", positive=True))
+
+
 def load_cell(name_or_path: str | Path) -> Cell:
     """Load and compile a cell by built-in id (`"dual-ur5"`) or from a `.toml` path. The cell's
     id is its `[cell] name` (default: the file name without `.toml`), a valid `CELL_ID`."""
@@ -572,16 +595,7 @@ def _load_cell_file(path: str, _mtime: int) -> Cell:
     loads = tuple(_load(t, scale, names) for t in top.tables("loads", _LOAD_KEYS, []))
     _check_load_names(loads, "loads", path)
 
-    obstacles = []
-    for t in top.tables("obstacles", ("name", "shape", "xyz", "rpy", "size", "radius"), []):
-        kind = ShapeKind[t.string("shape", choices=("box", "sphere")).upper()]
-        pose = _pose(t, scale)
-        if kind == ShapeKind.BOX:
-            spec = ShapeSpec(name=t.string("name"), kind=kind, xyz=pose.xyz, rotation=pose.rotation,
-                             half_extents=tuple(0.5 * v for v in t.vector("size", 3, positive=True)))  # fmt: skip
-        else:
-            spec = ShapeSpec(name=t.string("name"), kind=kind, xyz=pose.xyz, radius=t.number("radius", positive=True))
-        obstacles.append(spec)
+    obstacles = [_obstacle(t, scale) for t in top.tables("obstacles", _OBSTACLE_KEYS, [])]
     _unique([o.name for o in obstacles], top, "obstacles")
 
     plat = top.table("platform", ("enabled", "point", "normal", "ignore"), {})

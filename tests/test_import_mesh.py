@@ -64,16 +64,71 @@ def test_the_entry_loads_and_the_loaded_obstacle_holds_every_vertex(capsys, tmp_
     assert gap.max() > -1e-3  # tight: some vertex on the boundary (within a mm), not a loose shape
 
 
-def test_a_capsule_entry_holds_every_vertex(capsys, fixture_mesh):
+@pytest.mark.parametrize("angle_unit", ["deg", "rad"])
+def test_a_capsule_entry_loads_and_the_loaded_obstacle_holds_every_vertex(capsys, tmp_path, fixture_mesh, angle_unit):
     path, vertices = fixture_mesh
     code, out, _ = run(capsys, "import", "mesh", str(path), "--as", "capsule", "--scale", "0.001", "--name", "post 1")
     assert code == 0
     (entry,) = tomllib.loads(out)["obstacles"]
     assert (entry["name"], entry["shape"]) == ("post 1", "capsule")
-    a, b, radius = np.array(entry["from"]), np.array(entry["to"]), entry["radius"]
+    (obstacle,) = cell_with(tmp_path, out, angle_unit).obstacles  # capsule ends are points in m: no angle
+    assert obstacle.name == "post 1" and obstacle.kind.label == "capsule"
+    a, b, radius = np.asarray(obstacle.xyz), np.asarray(obstacle.xyz_b), obstacle.radius
+    assert (a.tolist(), b.tolist(), radius) == (entry["from"], entry["to"], entry["radius"])
     t = np.clip((vertices - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
     gap = np.linalg.norm(vertices - (a + t[:, None] * (b - a)), axis=1) - radius
     assert gap.max() <= 0.0 and gap.max() > -1e-3
+
+
+def test_a_capsule_obstacle_is_checked_where_it_lies(tmp_path):
+    """A capsule obstacle across the planar robot's reach collides with its links at home and is
+    clear of them once it is moved away: the loaded shape is the one the detector checks."""
+    from beatguard import check
+
+    def status(z: float) -> bool:
+        entry = f'[[obstacles]]\nname = "bar"\nshape = "capsule"\nfrom = [0.3, -1.0, {z}]\nto = [0.3, 1.0, {z}]\nradius = 0.05\n'
+        cell = cell_with(tmp_path, "[platform]\nenabled = false\n" + entry)
+        return check(cell, cell.pose("home")).valid
+
+    assert not status(0.0) and status(5.0)
+
+
+CAPSULE = {"name": "bar", "shape": "capsule", "from": [0.0, 0.0, 0.0], "to": [1.0, 0.0, 0.0], "radius": 0.1}
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, list):
+        return "[" + ", ".join(map(_toml_value, v)) + "]"
+    return "nan" if isinstance(v, float) and math.isnan(v) else repr(v)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"from": None}, "obstacles[0].from: required field is missing"),
+        ({"to": None}, "obstacles[0].to: required field is missing"),
+        ({"radius": None}, "obstacles[0].radius: required field is missing"),
+        ({"radius": 0.0}, "obstacles[0].radius: must be > 0"),
+        ({"radius": -0.1}, "obstacles[0].radius: must be > 0"),
+        ({"radius": math.nan}, "obstacles[0].radius: expected a finite number"),
+        ({"from": [0.0, math.nan, 0.0]}, "obstacles[0].from: expected 3 finite numbers"),
+        ({"to": [1.0, 0.0]}, "obstacles[0].to: expected 3 finite numbers"),
+        ({"xyz": [0.0, 0.0, 0.0]}, "obstacles[0].xyz: a capsule obstacle takes from, to, radius, not `xyz`"),
+        ({"size": [1.0, 1.0, 1.0]}, "obstacles[0].size: a capsule obstacle takes from, to, radius, not `size`"),
+        ({"shape": "box", "size": [1.0, 1.0, 1.0], "radius": None}, "obstacles[0].from: a box obstacle takes"),
+        ({"shape": "cone"}, "obstacles[0].shape: expected one of box, sphere, capsule"),
+    ],
+)
+def test_bad_capsule_obstacles_are_errors_naming_the_field(tmp_path, change, message):
+    from beatguard.errors import ModelError
+
+    entry = {k: v for k, v in (CAPSULE | change).items() if v is not None}
+    text = "[[obstacles]]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in entry.items())
+    with pytest.raises(ModelError) as exc:
+        cell_with(tmp_path, text)
+    assert message in str(exc.value)
 
 
 def test_the_comments_carry_the_digest_and_the_fit_report(capsys, tmp_path, fixture_mesh):
