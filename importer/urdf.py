@@ -17,6 +17,7 @@
 - `package://NAME/rest`: `packages[NAME]/rest` when NAME is mapped (packages whose names do not
   match their folders), else `DIR/NAME/rest` for the first `package_dirs` DIR that has it;
   other relative names are relative to the URDF's folder.
+- `.xacro` files are expanded by the `xacro` package first (`urdf_source`), when it is installed.
 Bad input (unreadable XML, an unsupported joint type, a loop, a link without a parent, a
 non-finite number, a missing mesh) is a BadInput naming the element.
 """
@@ -91,17 +92,60 @@ def _resolver(urdf: Path, package_dirs: tuple[Path, ...], packages: dict[str, Pa
     return checked
 
 
-def _parse(path: Path):
+def is_xacro(path: str | Path) -> bool:
+    """Whether a robot description is a xacro file (`.xacro`, `.urdf.xacro`)."""
+    return Path(path).suffix.lower() == ".xacro"
+
+
+def urdf_source(path: str | Path) -> bytes:
+    """The URDF XML of `path`: the file itself, or a `.xacro` file expanded by the `xacro`
+    package (its macros, properties and includes; relative names stay relative to its folder).
+    BadInput naming the file: unreadable, or xacro missing or failing."""
+    path = Path(path)
+    if not is_xacro(path):
+        try:
+            return path.read_bytes()
+        except OSError as exc:
+            raise _error(f"{path}: cannot read: {exc.strerror}") from None
+    try:
+        import xacro
+    except ImportError:
+        raise _error(f"{path}: a .xacro file needs the xacro package: pip install xacro", field="xacro") from None
+    if not path.is_file():
+        raise _error(f"{path}: cannot read: no such file")
+    try:
+        return xacro.process_file(str(path)).toprettyxml(indent="  ", encoding="utf-8")
+    except Exception as exc:  # xacro reports its errors with assorted exceptions
+        raise _error(f"{path}: xacro failed: {type(exc).__name__}: {exc}", field="xacro") from None
+
+
+def collision_mesh_files(urdf: str | Path, source: bytes, *, package_dirs=(), packages: dict | None = None) -> list[str]:
+    """The local paths of the collision meshes the URDF XML `source` (of the file `urdf`) names,
+    resolved as `import_urdf` resolves them; BadInput for one that is missing."""
+    try:
+        root = ET.fromstring(source)
+    except ET.ParseError as exc:
+        raise _error(f"{urdf}: not valid XML: {exc}") from None
+    resolve = _resolver(Path(urdf), tuple(Path(d) for d in package_dirs), {k: Path(v) for k, v in (packages or {}).items()})
+    out = []
+    for link in root.iter("link"):
+        for k, collision in enumerate(link.findall("collision")):
+            for mesh in collision.iter("mesh"):
+                out.append(resolve(mesh.get("filename", ""), f"link {link.get('name')!r} collision {k}"))
+    return out
+
+
+def _parse(path: Path, source: bytes):
+    import io
+
     import yourdfpy
 
     try:
-        ET.parse(path)  # a clear message for XML that is not well formed
+        ET.fromstring(source)  # a clear message for XML that is not well formed
     except ET.ParseError as exc:
         raise _error(f"{path}: not valid XML: {exc}") from None
-    except OSError as exc:
-        raise _error(f"{path}: cannot read: {exc.strerror}") from None
     try:
-        return yourdfpy.URDF.load(str(path), build_scene_graph=False, build_collision_scene_graph=False,
+        return yourdfpy.URDF.load(io.BytesIO(source), build_scene_graph=False, build_collision_scene_graph=False,
                                   load_meshes=False, load_collision_meshes=False)  # fmt: skip
     except Exception as exc:  # yourdfpy reports malformed elements with assorted exceptions
         raise _error(f"{path}: not a URDF yourdfpy can read: {type(exc).__name__}: {exc}") from None
@@ -214,11 +258,9 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
     "box" or "sphere" to fit that kind instead of the default; `flange`: the link loads attach to
     (default: the child link of the last moving joint)."""
     urdf = Path(urdf)
-    try:
-        digest = hashlib.sha256(urdf.read_bytes()).hexdigest()
-    except OSError as exc:
-        raise _error(f"{urdf}: cannot read: {exc.strerror}") from None
-    model = _parse(urdf)
+    source = urdf_source(urdf)
+    digest = hashlib.sha256(source).hexdigest()
+    model = _parse(urdf, source)
     robot = model.robot
     root, joints = _tree_order(robot)
     link_names = [link.name for link in robot.links]
@@ -250,7 +292,8 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
     rigid = _rigid_group(flange, joints)
     flange_links = [n for n, _ in fits if n in rigid]
 
-    lines = [f"# Imported by `beatguard import urdf` from {urdf.name}", f"# URDF SHA-256 {digest}"]
+    lines = [f"# Imported by `beatguard import urdf` from {urdf.name}",
+             f"# URDF SHA-256 {digest}" + (" (as xacro expanded it)" if is_xacro(urdf) else "")]  # fmt: skip
     srdf_pairs = []
     if srdf is not None:
         srdf_pairs = _srdf_pairs(Path(srdf))

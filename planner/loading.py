@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from beatguard import robots as robot_files
 
-from .errors import ModelError, UnknownName
+from .errors import BadInput, ModelError, UnknownName
 from .model import (
     IDENTITY3,
     Cell,
@@ -417,7 +417,12 @@ def load_robot(name_or_path: str | Path) -> Robot:
 
 @lru_cache(maxsize=64)
 def _load_robot_file(robot_id: str, path: str) -> Robot:
-    top = _Table(_read_toml(Path(path)), "", path, ("angle_unit", "robot", "joints", "flange", "links", "collision"))
+    return _robot_from_toml(robot_id, _read_toml(Path(path)), path)
+
+
+def _robot_from_toml(robot_id: str, data: dict, path: str) -> Robot:
+    """A robot from the parsed TOML `data` of a robot file; errors name `path` and the field."""
+    top = _Table(data, "", path, ("angle_unit", "robot", "joints", "flange", "links", "collision"))
     scale = _angle_scale(top)
     head = top.table("robot", ("name", "maker", "convention", "source", "notes", "root"))
     convention = Convention[head.string("convention", choices=("standard", "modified", "urdf")).upper()]
@@ -579,14 +584,21 @@ def _load_cell_file(path: str, _mtime: int) -> Cell:
     head = top.table("cell", ("name", "description", "margin", "beat"))
     cell_id = _cell_id(head, path)
     instances = []
-    for t in top.tables("robots", ("name", "model", "xyz", "rpy")):
+    for t in top.tables("robots", ("name", "model", "xyz", "rpy", *_URDF_OPTIONS)):
         name = t.string("name")
         if "/" in name or name in ("obstacle", "platform"):
             raise t.error("name", f"reserved or invalid instance name {name!r}")
-        try:
-            robot = load_robot_for_cell(t.string("model"), Path(path).parent)
-        except UnknownName as exc:
-            raise t.error("model", str(exc)) from None
+        model = t.string("model")
+        if is_urdf(model):
+            robot = _urdf_robot(t, model, Path(path).parent)
+        else:
+            for key in _URDF_OPTIONS:
+                if key in t.data:
+                    raise t.error(key, f"only a URDF or xacro model ({', '.join(URDF_SUFFIXES)}) takes import options")
+            try:
+                robot = load_robot_for_cell(model, Path(path).parent)
+            except UnknownName as exc:
+                raise t.error("model", str(exc)) from None
         instances.append(RobotInstance(name=name, robot=robot, base=_pose(t, scale)))
     if not instances:
         raise top.error("robots", "a cell needs at least one robot")
@@ -646,3 +658,55 @@ def load_robot_for_cell(model: str, cell_dir: Path) -> Robot:
     """A cell's `model` is a built-in robot id or a path relative to the cell file."""
     robot_id, path = _resolve(model, "robot", robot_files.robot_file, base_dir=cell_dir)
     return _load_robot_file(robot_id, str(path))
+
+
+URDF_SUFFIXES = (".urdf", ".xacro")
+_URDF_OPTIONS = ("srdf", "package_dirs", "packages", "shapes", "flange")
+_SHAPE_KINDS = ("capsule", "box", "sphere")
+
+
+def is_urdf(model: str) -> bool:
+    """Whether a cell's `model` names a URDF or xacro file (imported on load) rather than a robot file."""
+    return Path(model).suffix.lower() in URDF_SUFFIXES
+
+
+def _string_table(t: _Table, key: str, choices: tuple[str, ...] | None = None) -> dict[str, str]:
+    value = t.get(key, {})
+    if not isinstance(value, dict):
+        raise t.error(key, f"expected a table of names to strings, got {value!r}")
+    for name, v in value.items():
+        if not isinstance(v, str) or (choices is not None and v not in choices):
+            expected = f"one of {', '.join(choices)}" if choices else "a string"
+            raise t.error(f"{key}.{name}", f"expected {expected}, got {v!r}")
+    return dict(value)
+
+
+def _urdf_robot(t: _Table, model: str, cell_dir: Path) -> Robot:
+    """A `[[robots]]` entry whose model is a URDF or xacro file: imported as `beatguard import
+    urdf` imports it (with the entry's srdf, package_dirs, packages, shapes and flange; paths
+    relative to the cell file), through the digest-keyed cache of `beatguard.importer.cache`.
+    Needs the `import` extra; errors name `robots[i].<key>`."""
+
+    def local(text: str) -> Path:
+        path = Path(text)
+        return path if path.is_absolute() else cell_dir / path
+
+    srdf = local(t.string("srdf")) if "srdf" in t.data else None
+    package_dirs = tuple(local(d) for d in t.strings("package_dirs", ()))
+    packages = {name: local(folder) for name, folder in _string_table(t, "packages").items()}
+    shapes = _string_table(t, "shapes", _SHAPE_KINDS)
+    flange = t.string("flange") if "flange" in t.data else None
+    urdf = local(model)
+    try:
+        from beatguard.importer.cache import imported_robot  # the import extra, only for URDF models
+    except ImportError as exc:
+        raise t.error("model", f"a URDF model needs the import extra: pip install 'beatguard[import]' ({exc})") from None
+    try:
+        cached = imported_robot(urdf, srdf=srdf, package_dirs=package_dirs, packages=packages, shapes=shapes, flange=flange)
+    except BadInput as exc:
+        raise t.error("model", f"cannot import {urdf}: {exc}") from None
+    robot_id = Path(model).name.split(".")[0] or "urdf"
+    try:
+        return _robot_from_toml(robot_id, tomllib.loads(cached.text), str(cached.path or urdf))
+    except (BadInput, tomllib.TOMLDecodeError) as exc:
+        raise t.error("model", f"the robot file imported from {urdf} does not load: {exc}") from None

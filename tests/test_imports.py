@@ -19,6 +19,9 @@ CORE = ["beatguard", "beatguard.detector", "beatguard.model", "beatguard.loading
         "beatguard.planning", "beatguard.timing"]  # fmt: skip
 FRONT_ENDS = ["beatguard.service", "beatguard.bench", "beatguard.viz", "beatguard.importer"]
 IMPORT_EXTRA = ["trimesh", "yourdfpy"]  # the optional `import` extra: only beatguard.importer needs them
+# The one lazy import of a front end the core may make: a cell whose robot is a URDF imports it
+# on load (the import extra); loading any other cell loads no importer (test_urdf_cells.py).
+LAZY = {"loading.py": ["beatguard.importer.cache"]}
 SERVICE = ["beatguard.service.server", "beatguard.service.cli", "beatguard.service.handlers", "beatguard.service.client"]
 
 CASES = {
@@ -69,7 +72,8 @@ def test_core_sources_import_no_front_end_even_lazily():
     core = Path(beatguard.__file__).parent
     files = sorted(core.glob("*.py"))
     assert len(files) >= len(CORE)
-    found = {f.name: sorted(n for n in imports_of(f) if under(n, [*FRONT_ENDS, "zenoh", "matplotlib"])) for f in files}
+    found = {f.name: sorted(n for n in imports_of(f) if under(n, [*FRONT_ENDS, "zenoh", "matplotlib"])
+                            and not under(n, LAZY.get(f.name, []))) for f in files}  # fmt: skip
     assert {name: hits for name, hits in found.items() if hits} == {}
 
 
