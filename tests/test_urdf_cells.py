@@ -258,3 +258,68 @@ def test_a_xacro_error_is_exit_2_naming_the_file(tmp_path, capsys):
     assert main(["import", "urdf", str(bad), "-o", str(tmp_path / "x.toml")]) == 2
     err = capsys.readouterr().err
     assert "bad.urdf.xacro: xacro failed" in err and "no_such_macro" in err and "Traceback" not in err
+
+
+# --------------------------------------------------------------------------- two imported UR5 with loads
+
+DUAL = DATA / "dual_ur5_urdf.toml"  # two UR5 of ur5_urdf.toml (`beatguard import urdf` output), a ball and a box
+GOAL_DEG = [70.0, -60.0, 80.0, -110.0, -90.0, 0.0, -70.0, -60.0, 80.0, -110.0, 90.0, 0.0]
+
+
+def test_two_imported_ur5_with_loads_plan_and_approve():
+    from beatguard.approval import ApprovalStatus, approve_path
+    from beatguard.planning import PlanStatus, plan
+    from beatguard.service.handlers import handle
+
+    cell = load_cell(DUAL)
+    assert [r.robot.convention.name for r in cell.robots] == ["URDF", "URDF"] and len(cell.loads) == 2
+    start, goal = cell.pose("clear"), np.radians(GOAL_DEG)
+    assert check(cell, start).valid and check(cell, goal).valid
+    result = plan(cell, start, goal, seed=3, time_limit=5.0)
+    assert result.status == PlanStatus.APPROVED and result.approval.status == ApprovalStatus.APPROVED
+    assert np.allclose(result.path[0], start) and np.allclose(result.path[-1], goal)
+    again = approve_path(cell, result.path)
+    assert again.status == ApprovalStatus.APPROVED and again.approval_id == result.approval.approval_id
+    reply, _ = handle(cell, "approve", {"path": result.path.tolist()})
+    assert reply["status"] == "approved" and reply["approval_id"] == result.approval.approval_id
+    behind = np.radians([-180.0, -60.0, 80.0, -110.0, -90.0, 0.0] + GOAL_DEG[6:])  # the straight way sweeps through the post
+    straight = approve_path(cell, [start, behind])
+    assert straight.status == ApprovalStatus.REJECTED
+    assert (straight.violation.a, straight.violation.b) == ("left/forearm_link", "obstacle/post")
+    detour = plan(cell, start, behind, seed=3, time_limit=5.0)
+    assert detour.status == PlanStatus.APPROVED and len(detour.path) > 2
+
+
+def test_two_imported_ur5_over_zenoh():
+    from beatguard.service.client import Client, RemoteError
+    from beatguard.service.server import Server, ServiceConfig
+
+    endpoint = f"tcp/127.0.0.1:{PORT_SERVICE}"
+    server = Server(ServiceConfig(cells=[str(DUAL)], listen=[endpoint], instance_id="urdf-cells"))
+    try:
+        server.start()
+        with Client(endpoint, timeout=10.0) as client:
+            for _ in range(20):  # bounded: the server answers once its session is up (each try waits up to 10 s)
+                try:
+                    info = client.info("dual-ur5-urdf")
+                    break
+                except RemoteError:
+                    continue
+            else:
+                pytest.fail("the in-process server never answered info")
+            assert info["cell"] == "dual-ur5-urdf"
+            clear = load_cell(DUAL).pose("clear").tolist()
+            assert client.check("dual-ur5-urdf", clear)["status"] == "valid"
+            reply = client.plan("dual-ur5-urdf", clear, np.radians(GOAL_DEG).tolist(), seed=3, time_limit=5.0)
+            assert reply["status"] == "approved" and reply["approval_id"]
+    finally:
+        server.stop()
+
+
+def test_check_and_plan_on_the_command_line_exit_0(capsys):
+    clear = ",".join(["0", "-90", "0", "-90", "0", "0"] * 2)
+    assert main(["check", str(DUAL), "--pose", "clear"]) == 0
+    assert main(["check", str(DUAL), "--q", clear, "--deg"]) == 0
+    goal = ",".join(str(v) for v in GOAL_DEG)
+    assert main(["plan", str(DUAL), "--start", clear, "--goal", goal, "--deg", "--seed", "3", "--time-limit", "5"]) == 0
+    assert "approved" in capsys.readouterr().out.lower()
