@@ -23,7 +23,8 @@ Figures (JSON keys):
   1: beatguard is faster). `pinocchio_max_abs_diff_m`: the largest |beatguard pair distance -
   pinocchio/coal pair distance| over every pair of valid states where both report separation
   (coal's GJK tolerance set to `pinocchio_peer.GJK_TOLERANCE`, so its box distances are exact too).
-  `pinocchio_skipped`: null, or why not measured (pinocchio, `pin`, is in the `bench` extra).
+  `pinocchio_skipped`: null, or why not measured (pinocchio, `pin`, is in the `bench` extra; the
+  rebuild takes DH robots only: a cell with URDF-form robots is measured without it).
 - `scaling_pairs`: per-state `check()` time against the number of pairs, one row per cell
   (one arm, two arms, four arms with loads: `bench/quad-ur5.toml`): `check_us` median on
   random states, `check_valid_us` on valid ones (every pair computed), `us_per_pair`
@@ -47,6 +48,7 @@ from importlib.resources import files
 import numpy as np
 from beatguard import BadInput, CheckMode, check, check_batch, load_cell, state_status, workspace_for, world_shapes
 from beatguard.approval import approve_trajectory
+from beatguard.model import Convention
 from beatguard.progress import Progress
 
 SCALING_CELLS = ("sr5a", "dual-ur5", "quad-ur5.toml")  # built-in ids, or a file of this package
@@ -163,6 +165,7 @@ PEER_MISSING = "coal is not installed (the bench extra: pip install -e '.[bench]
 
 
 PINOCCHIO_MISSING = "pinocchio is not installed (pin, the bench extra: pip install -e '.[bench]' from a checkout)"
+PINOCCHIO_DH_ONLY = "the pinocchio rebuild (bench/pinocchio_peer.py) takes DH joints only: this cell has URDF-form robots"
 
 
 def peer_missing() -> str | None:
@@ -280,6 +283,9 @@ def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool
     if len(valid_states) < 1000:
         raise BadInput(f"cell {cell_id!r}: too few valid random states to benchmark", field="cell")
     ws = workspace_for(cell)
+    pinocchio_skipped = None if pinocchio else PINOCCHIO_MISSING
+    if pinocchio and any(r.robot.convention == Convention.URDF for r in cell.robots):
+        pinocchio, pinocchio_skipped = False, PINOCCHIO_DH_ONLY
     figures = {}
     phases = {
         "single": lambda: _median_call_us(lambda q: check(cell, q, workspace=ws), states, seconds),
@@ -328,7 +334,7 @@ def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool
         "ratio_check_vs_pinocchio": None if pin_us is None else round(pin_us / single, 2),
         "ratio_status_vs_pinocchio": None if pin_us is None else round(pin_us / status, 2),
         "pinocchio_max_abs_diff_m": figures.get("pinocchio_diff"),
-        "pinocchio_skipped": None if pinocchio else PINOCCHIO_MISSING,
+        "pinocchio_skipped": pinocchio_skipped,
         "scaling_pairs": figures["scaling_pairs"],
         "scaling_samples": figures["scaling_samples"],
         "cores": os.cpu_count(),
@@ -356,8 +362,8 @@ def main(json_out: bool = False, cell_id: str = "dual-ur5", seconds: float = 1.0
         print(f"  coal, pair by pair:          {figures['coal_states_per_s']:>12,.0f} states/s")
         print(f"  ratio vs coal:               {figures['ratio_vs_coal']:>12.1f} x (batch), "
               f"{figures['ratio_single_vs_coal']:.1f} x (one call per state)")  # fmt: skip
-    if pin_skipped:
-        print(f"  pinocchio + coal:            skipped: {pin_skipped}")
+    if figures["pinocchio_skipped"]:
+        print(f"  pinocchio + coal:            skipped: {figures['pinocchio_skipped']}")
     else:
         print(f"  pinocchio + coal, one state: {figures['pinocchio_coal_us']:>12.2f} us median (computeDistances)")
         print(f"  ratio vs pinocchio + coal:   {figures['ratio_check_vs_pinocchio']:>12.2f} x (check), "
