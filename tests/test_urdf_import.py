@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from beatguard import check, frame_poses, load_cell, load_robot
+from beatguard import check, frame_poses, load_cell, load_robot, world_shapes
 from beatguard.layout import MODE_ALL
 from beatguard.service.cli import main
 
 pin = pytest.importorskip("pinocchio", reason="the test extra's pin (pinocchio) is the oracle")
 pytest.importorskip("yourdfpy", reason="import urdf needs the import extra (yourdfpy, trimesh)")
+trimesh = pytest.importorskip("trimesh", reason="import urdf needs the import extra (yourdfpy, trimesh)")
 rtbdata = pytest.importorskip("rtbdata", reason="the test extra's rtb-data holds the ABB and KUKA URDFs")
 
 
@@ -147,6 +148,35 @@ def test_a_cell_of_two_imported_ur5_with_a_load_checks(imported, tmp_path):
     q[cell.joint_names.index("a/shoulder_pan_joint")] = 0.0
     q[cell.joint_names.index("a/shoulder_lift_joint")] = -math.pi / 2  # arm a straight up
     assert check(cell, q).valid
+
+
+@pytest.mark.parametrize("name", list(ROBOTS))
+def test_after_import_every_mesh_vertex_lies_inside_its_link_s_shape(imported, tmp_path, name):
+    """Coverage as the cell uses it: each link shape of the written robot file, placed at random
+    states, holds every vertex of the meshes it records in `covers` (read again with trimesh)."""
+    cell = load_cell(_cell(tmp_path, {"r": imported[name]}))
+    robot = cell.robots[0].robot
+    meshes = [(link, c) for link, covers in robot.covers for c in covers if c.kind == "mesh"]
+    assert meshes, name
+    rng = np.random.default_rng(4)
+    for q in rng.uniform(cell.lower, cell.upper, size=(3, cell.n_joints)):
+        poses = frame_poses(cell, q)
+        shapes = {s.name: s for s in world_shapes(cell, q)}
+        for link, cover in meshes:
+            shape = shapes[f"r/{link}"]
+            local = np.asarray(trimesh.load(cover.mesh, force="mesh").vertices) * np.asarray(cover.scale)
+            origin = poses[cell.frame_index("r", cover.frame)] @ cover.origin.matrix()
+            points = local @ origin[:3, :3].T + origin[:3, 3]
+            if shape.kind == "capsule":
+                a, b = np.asarray(shape.a), np.asarray(shape.b)
+                u = np.clip((points - a) @ (b - a) / max((b - a) @ (b - a), 1e-300), 0.0, 1.0)
+                gap = np.linalg.norm(points - (a + u[:, None] * (b - a)), axis=1) - shape.radius
+            elif shape.kind == "sphere":
+                gap = np.linalg.norm(points - np.asarray(shape.center), axis=1) - shape.radius
+            else:  # box: the excess over the half extents along its axes
+                inside = (points - np.asarray(shape.center)) @ np.asarray(shape.axes).T
+                gap = (np.abs(inside) - np.asarray(shape.half_extents)).max(axis=1)
+            assert gap.max() <= 1e-9, f"{name} {link}: {int((gap > 1e-9).sum())} vertices outside, up to {gap.max():.3g} m"
 
 
 def test_the_motion_bound_holds_on_an_imported_tree_with_a_mimic_joint(imported, tmp_path):
