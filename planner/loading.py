@@ -171,29 +171,27 @@ _COVER_KEYS = ("mesh", "scale", "box", "cylinder", "sphere", "frame", "xyz", "rp
 _COVER_KINDS = ("mesh", "box", "cylinder", "sphere")
 
 
-def _joint(t: _Table, scale: float) -> Joint:
-    kind = JointType[t.string("type", choices=("revolute", "prismatic")).upper()]
-    unit = scale if kind == JointType.REVOLUTE else 1.0  # prismatic values are metres
-    lo, hi = t.vector("range", 2)
+def _limits(t: _Table, unit: float, span: tuple[float, float] | None = None) -> dict:
+    """A joint's range (from `range`, or `span` when it has none), home and velocity,
+    acceleration and jerk limits, in rad or m (`unit`: the file's angle unit for a revolute
+    joint, 1 for a prismatic one), as `Joint` fields."""
+    lo, hi = t.vector("range", 2) if span is None or "range" in t.data else span
     if lo >= hi:
         raise t.error("range", f"lower limit {lo} must be below upper limit {hi}")
     home = t.number("home", 0.0)
     if not lo <= home <= hi:
         raise t.error("home", f"home {home} lies outside the range [{lo}, {hi}]")
-    return Joint(
-        name=t.string("name"),
-        type=kind,
-        a=t.number("a"),
-        alpha=t.number("alpha") * scale,
-        d=t.number("d"),
-        theta=t.number("theta", 0.0) * scale,
-        lower=lo * unit,
-        upper=hi * unit,
-        max_velocity=t.number("max_velocity", positive=True) * unit,
-        max_acceleration=t.number("max_acceleration", positive=True) * unit,
-        max_jerk=t.number("max_jerk", positive=True) * unit,
-        home=home * unit,
-    )
+    return {"lower": lo * unit, "upper": hi * unit, "home": home * unit,
+            "max_velocity": t.number("max_velocity", positive=True) * unit,
+            "max_acceleration": t.number("max_acceleration", positive=True) * unit,
+            "max_jerk": t.number("max_jerk", positive=True) * unit}  # fmt: skip
+
+
+def _joint(t: _Table, scale: float) -> Joint:
+    kind = JointType[t.string("type", choices=("revolute", "prismatic")).upper()]
+    unit = scale if kind == JointType.REVOLUTE else 1.0  # prismatic values are metres
+    return Joint(name=t.string("name"), type=kind, a=t.number("a"), alpha=t.number("alpha") * scale, d=t.number("d"),
+                 theta=t.number("theta", 0.0) * scale, **_limits(t, unit))  # fmt: skip
 
 
 _URDF_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy", "axis", "range", "max_velocity", "max_acceleration",
@@ -364,22 +362,9 @@ def _axis(t: _Table) -> tuple[float, float, float]:
 def _urdf_joint(t: _Table, kind: str, scale: float, origin: tuple[int, Pose]) -> Joint:
     jtype = JointType.PRISMATIC if kind == "prismatic" else JointType.REVOLUTE
     unit = scale if jtype == JointType.REVOLUTE else 1.0
-    if kind == "continuous" and "range" not in t.data:
-        lo, hi = -_FULL_TURNS / unit, _FULL_TURNS / unit
-    else:
-        lo, hi = t.vector("range", 2)
-    if lo >= hi:
-        raise t.error("range", f"lower limit {lo} must be below upper limit {hi}")
-    home = t.number("home", 0.0)
-    if not lo <= home <= hi:
-        raise t.error("home", f"home {home} lies outside the range [{lo}, {hi}]")
-    return Joint(
-        name=t.string("name"), type=jtype, a=0.0, alpha=0.0, d=0.0, theta=0.0, lower=lo * unit, upper=hi * unit,
-        max_velocity=t.number("max_velocity", positive=True) * unit,
-        max_acceleration=t.number("max_acceleration", positive=True) * unit,
-        max_jerk=t.number("max_jerk", positive=True) * unit, home=home * unit,
-        parent=origin[0], origin=origin[1], axis=_axis(t),
-    )  # fmt: skip
+    span = (-_FULL_TURNS / unit, _FULL_TURNS / unit) if kind == "continuous" else None  # a continuous joint's default
+    return Joint(name=t.string("name"), type=jtype, a=0.0, alpha=0.0, d=0.0, theta=0.0, parent=origin[0],
+                 origin=origin[1], axis=_axis(t), **_limits(t, unit, span))  # fmt: skip
 
 
 def _urdf_mimic(tables: list[_Table], names: list[str], kinds: list[str], i: int, scale: float, origin: tuple[int, Pose],
