@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import site
 import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -16,7 +15,7 @@ import pytest
 from beatguard import BadInput, frame_poses, load_cell, load_robot
 from beatguard.service.cli import main
 from beatguard.transforms import rpy_to_rotation
-from conftest import DATA
+from conftest import DATA, robot_data_share
 
 trimesh = pytest.importorskip("trimesh", reason="covers are written by import urdf: the import extra (yourdfpy, trimesh)")
 pytest.importorskip("yourdfpy", reason="import urdf needs the import extra (yourdfpy, trimesh)")
@@ -25,16 +24,7 @@ from beatguard.viz import cover_overlays  # noqa: E402
 from beatguard.viz.render import _placed_meshes  # noqa: E402
 from matplotlib.image import imread  # noqa: E402
 
-
-def _share() -> Path:
-    for root in site.getsitepackages():
-        share = Path(root) / "cmeel.prefix" / "share"
-        if (share / "example-robot-data").is_dir():
-            return share
-    pytest.fail("example-robot-data (the test extra) is not installed: no cmeel.prefix/share/example-robot-data")
-
-
-SHARE = _share()
+SHARE = robot_data_share()
 UR5 = SHARE / "example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
 
 

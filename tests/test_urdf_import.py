@@ -6,7 +6,6 @@ with a mimic joint; bad URDFs exit 2 naming the element."""
 from __future__ import annotations
 
 import math
-import site
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +13,7 @@ import pytest
 from beatguard import check, frame_poses, load_cell, load_robot, world_shapes
 from beatguard.layout import MODE_ALL
 from beatguard.service.cli import main
+from conftest import robot_data_share
 
 pin = pytest.importorskip("pinocchio", reason="the test extra's pin (pinocchio) is the oracle")
 pytest.importorskip("yourdfpy", reason="import urdf needs the import extra (yourdfpy, trimesh)")
@@ -21,15 +21,7 @@ trimesh = pytest.importorskip("trimesh", reason="import urdf needs the import ex
 rtbdata = pytest.importorskip("rtbdata", reason="the test extra's rtb-data holds the ABB and KUKA URDFs")
 
 
-def _share() -> Path:
-    for root in site.getsitepackages():
-        share = Path(root) / "cmeel.prefix" / "share"
-        if (share / "example-robot-data").is_dir():
-            return share
-    pytest.fail("example-robot-data (the test extra) is not installed: no cmeel.prefix/share/example-robot-data")
-
-
-SHARE = _share()
+SHARE = robot_data_share()
 ERD = SHARE / "example-robot-data" / "robots"
 RTB = Path(rtbdata.__file__).parent / "xacro"
 ROBOTS = {  # name: (URDF, import options)
