@@ -410,8 +410,7 @@ def _uncertified(pair_sweep, sweep_max, qa, qb, da, db, margin):
         step += abs(qb[j] - qa[j])
     coarse = sweep_max * step
     for p in range(pair_sweep.shape[0]):
-        lo = min(da[p], db[p])
-        if lo < margin:
+        if not min(da[p], db[p]) >= margin:  # `not >=`: a NaN is never proven
             return p
         if 0.5 * (da[p] + db[p] - coarse) >= margin:
             continue  # proven by the coarse bound, so by the pair's own
@@ -420,7 +419,7 @@ def _uncertified(pair_sweep, sweep_max, qa, qb, da, db, margin):
             r = pair_sweep[p, j]
             if r != 0.0:
                 sweep += r * abs(qb[j] - qa[j])
-        if 0.5 * (da[p] + db[p] - sweep) < margin:
+        if not 0.5 * (da[p] + db[p] - sweep) >= margin:
             return p
     return -1
 
@@ -565,15 +564,19 @@ def segment_clear(qa, qb, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep,
                   pool_q, pool_d, pool_u, stack, budget):  # fmt: skip
     """Certify the straight joint-space motion qa -> qb (both ends included): returns what
     `certify_polyline` does, COLLISION also when an end is below the margin or outside the
-    joint ranges (segment 0, u 0 or 1 for the end), but a yes/no is all it is for: the first
-    piece unproven at the resolution ends the search (UNPROVEN). Scratch from `certify_scratch`."""
+    joint ranges or not finite (segment 0, u 0 or 1 for the end; pair -1 and distance NaN for
+    a non-finite end), but a yes/no is all it is for: the first piece unproven at the
+    resolution ends the search (UNPROVEN). Scratch from `certify_scratch`."""
     knots = pool_q[:2]  # the search copies a segment's ends into pool rows 0 and 1 anyway
     ends_d = pool_d[:2]
     for e in range(2):
         q = qa if e == 0 else qb
+        for j in range(q.shape[0]):
+            if not math.isfinite(q[j]):
+                return CERTIFY_COLLISION, 0, float(e), -1, np.nan, 0, float(e)
         d, p, n_limit = check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres,
                                      ends_d[e], MODE_MINIMUM, margin)  # fmt: skip
-        if n_limit > 0 or d < margin:
+        if n_limit > 0 or not d >= margin:
             return CERTIFY_COLLISION, 0, float(e), p, d, 0, float(e)
         for j in range(q.shape[0]):
             knots[e, j] = q[j]

@@ -60,6 +60,18 @@ def test_segment_certificate_refuses_another_cells_workspace_and_bad_vectors(cel
     assert found.certified == (state_status(cell, cell.home) == CheckStatus.VALID)
 
 
+def test_a_motion_with_a_non_finite_end_is_never_certified(cell):
+    from beatguard.layout import CertifyStatus
+
+    for bad in (np.nan, np.inf, -np.inf):
+        for end in (0, 1):
+            ends = [cell.home.copy(), cell.home.copy()]
+            ends[end][2] = bad
+            found = certification(segment_certificate(cell, ends[0], ends[1], 512))
+            assert found.status == CertifyStatus.COLLISION and not found.certified
+            assert (found.u, found.pair) == (float(end), -1) and np.isnan(found.distance)
+
+
 def test_ompl_state_reader_reads_every_value_in_every_thread(cell):
     setup = setup_ompl(cell)
     reader = StateReader(setup.space, cell.n_joints)
