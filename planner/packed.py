@@ -15,8 +15,8 @@ signature (`Direct`), which skips the dispatcher's type resolution: 0.2 us for t
 
 An entry point does not check its arguments' types, so every caller passes exactly the types
 it was compiled for: `Direct` is made from example arguments of those types, and `q` must be a
-float64 vector of the cell's length (`detector` checks that before every direct call; it
-falls back to the checked dispatcher path otherwise). Units: m, rad.
+float64 vector of the cell's length (`detector` checks that before every direct call, and
+converts anything else first or refuses it with BadInput). Units: m, rad.
 """
 
 from __future__ import annotations
