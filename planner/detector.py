@@ -153,7 +153,7 @@ class Workspace:
     """
 
     __slots__ = ("_arrays", "frames", "world", "spheres", "pair_d", "hits", "hit_relation", "hit_distance",
-                 "_certify_scratch", "q_shape", "packed_model", "packed_scratch", "_packed_pools")  # fmt: skip
+                 "q_shape", "packed_model", "packed_scratch", "_packed_pools")  # fmt: skip
 
     def __init__(self, cell: Cell) -> None:
         arrays = cell.arrays
@@ -167,7 +167,6 @@ class Workspace:
         self.hits = np.zeros(n_pairs, dtype=np.int64)
         self.hit_relation = np.zeros(n_pairs, dtype=np.int64)
         self.hit_distance = np.zeros(n_pairs)
-        self._certify_scratch: dict[int, tuple] = {}
         self.q_shape = (arrays.reach.shape[1],)  # the state coordinates (joint rows may add mimic joints)
         # The same arrays as one argument each, for the direct calls (`packed`).
         self.packed_model = packed.pack_model(arrays)
@@ -180,18 +179,10 @@ class Workspace:
         """True when this workspace was made for `cell`'s compiled arrays."""
         return self._arrays() is cell.arrays
 
-    def certify_scratch(self, budget: int) -> tuple:
-        """Certification scratch for `budget` subdivisions (`kernels.certify_scratch`), made on first use."""
-        scratch = self._certify_scratch.get(budget)
-        if scratch is None:
-            arrays = self._arrays()
-            scratch = kernels.certify_scratch(arrays.reach.shape[1], arrays.pairs.shape[0], budget)
-            self._certify_scratch[budget] = scratch
-        return scratch
-
     @property
     def packed_pools(self) -> packed.PackedPools:
-        """The certification scratch (`kernels.certify_scratch`) packed for `packed.segment_entry`."""
+        """The certification scratch (`kernels.certify_scratch`) packed for `packed.segment_entry`,
+        made on first use (its size does not depend on the budget, which each call passes)."""
         if self._packed_pools is None:
             arrays = self._arrays()
             self._packed_pools = packed.pack_pools(*kernels.certify_scratch(arrays.reach.shape[1], arrays.pairs.shape[0], 1))

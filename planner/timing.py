@@ -39,7 +39,7 @@ class TimedPath:
     starts: np.ndarray
     segments: tuple
     speed_scale: float
-    profiles: np.ndarray = None
+    profiles: np.ndarray
 
     @property
     def duration(self) -> float:
@@ -57,7 +57,7 @@ class TimedPath:
         times = np.clip(np.asarray(times, dtype=np.float64), 0.0, self.duration)
         seg = np.clip(np.searchsorted(self.starts, times, side="right") - 1, 0, len(self.segments) - 1)
         local = times - self.starts[seg]
-        table = self.profiles if self.profiles is not None else _profile_table(self.segments)
+        table = self.profiles
         # ruckig: the phase is upper_bound over t_sum; at or after the duration (the end of the
         # last phase) the state at that end with jerk 0, from there: "phase" 7 of the table
         phase = (table[seg, :_PHASES] <= local[:, None]).sum(axis=1)

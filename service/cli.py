@@ -700,7 +700,28 @@ def cmd_import_urdf(args, backend: Backend) -> int:
         partial.unlink(missing_ok=True)
     print(imported.table())
     print(f"{args.output}: {len(imported.fits)} link shapes, root {imported.root!r}, flange {imported.flange!r}", file=sys.stderr)
+    touching = _self_collisions_at_home(output)
+    if touching:
+        print(f"{args.output}: note: at its home pose the robot collides with itself: {'; '.join(touching)}. Links that "
+              "touch by construction are left out by the robot's MoveIt SRDF (--srdf, its disable_collisions) or by "
+              "[collision] allow in the robot file", file=sys.stderr)  # fmt: skip
     return EXIT_VALID
+
+
+def _self_collisions_at_home(robot_file: Path) -> list[str]:
+    """The pairs of a robot file's links closer than the margin at its home pose, the robot alone
+    (no platform, no loads), as "a - b (distance m)"."""
+    import tempfile
+
+    from beatguard import check
+
+    with tempfile.TemporaryDirectory() as folder:
+        cell_file = Path(folder) / "alone.toml"
+        cell_file.write_text('[cell]\nname = "alone"\n[platform]\nenabled = false\n[[robots]]\nname = "robot"\n'
+                             f"model = {json.dumps(str(robot_file.resolve()))}\n")  # fmt: skip
+        cell = load_cell(cell_file)
+        verdict = check(cell, cell.home)
+    return [f"{p.a.split('/', 1)[1]} - {p.b.split('/', 1)[1]} ({p.distance:.4f} m)" for p in verdict.collisions]
 
 
 def _report(args, data: dict) -> None:

@@ -120,7 +120,7 @@ def test_own_robot_block_runs_verbatim(tmp_path):
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
     proc = subprocess.run(["bash", "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=TIMEOUT, env=env)
     assert proc.returncode == 0, f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
-    assert "Traceback" not in proc.stderr
+    assert "Traceback" not in proc.stderr and "collides with itself" not in proc.stderr  # the SRDF is given
     assert [key(shlex.split(line)) for line in lines if line.startswith("beatguard")] == list(OWN_ROBOT)
     assert "my-ur5: VALID" in proc.stdout and "my-ur5: APPROVED" in proc.stdout, proc.stdout
     assert load_cell(str(tmp_path / "my-cell.toml")).n_joints == 6

@@ -119,6 +119,19 @@ def test_the_imported_and_the_dh_ur5_agree_after_fixed_offsets(imported, tmp_pat
     assert worst < 1e-9, worst
 
 
+def test_import_says_when_the_home_pose_collides_with_itself(tmp_path, capsys):
+    """Without its SRDF the UR5's base and upper-arm capsules touch at home: the import says so
+    (and which pairs), and still writes the file; with the SRDF it says nothing."""
+    urdf, options = ROBOTS["ur5"]
+    bare = [o for k, o in enumerate(options) if o != "--srdf" and (k == 0 or options[k - 1] != "--srdf")]
+    assert main(["import", "urdf", str(urdf), *bare, "-o", str(tmp_path / "bare.toml")]) == 0
+    err = capsys.readouterr().err
+    assert "collides with itself: base_link - upper_arm_link" in err and "--srdf" in err
+    assert load_robot(tmp_path / "bare.toml").name
+    assert main(["import", "urdf", str(urdf), *options, "-o", str(tmp_path / "full.toml")]) == 0
+    assert "collides with itself" not in capsys.readouterr().err
+
+
 def test_the_ur5_file_carries_the_digest_defaults_and_srdf_pairs(imported):
     text = imported["ur5"].read_text()
     import hashlib
