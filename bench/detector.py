@@ -102,37 +102,16 @@ def _coal_min_distance(cell, states: np.ndarray, seconds: float) -> tuple[float,
     disagreement with beatguard's minimum on those states (m)."""
     import coal
 
-    pairs = cell.arrays.pairs
+    from .pinocchio_peer import _geometry, _shape_pose  # one coal description of every shape kind
+
+    pairs = cell.arrays.pairs[:, :2]
 
     def geometry(shape):
-        if shape.kind == "capsule":
-            length = float(np.linalg.norm(np.subtract(shape.b, shape.a)))
-            if length < 1e-12:
-                return coal.Sphere(shape.radius)
-            return coal.Capsule(shape.radius, length)
-        if shape.kind == "sphere":
-            return coal.Sphere(shape.radius)
-        if shape.kind == "box":
-            return coal.Box(*(2.0 * np.asarray(shape.half_extents)))
-        return coal.Halfspace(np.asarray(shape.normal), float(np.dot(shape.normal, shape.point)))
+        return _geometry(shape, _shape_pose(shape)[1])
 
     def transform(shape):
-        if shape.kind == "capsule":
-            a, b = np.asarray(shape.a), np.asarray(shape.b)
-            axis = b - a
-            length = np.linalg.norm(axis)
-            rot = np.eye(3)
-            if length > 1e-12:
-                z = axis / length
-                x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
-                x /= np.linalg.norm(x)
-                rot = np.column_stack([x, np.cross(z, x), z])
-            return coal.Transform3s(rot, 0.5 * (a + b))
-        if shape.kind == "sphere":
-            return coal.Transform3s(np.eye(3), np.asarray(shape.center))
-        if shape.kind == "box":
-            return coal.Transform3s(np.asarray(shape.axes).T, np.asarray(shape.center))
-        return coal.Transform3s()
+        pose = _shape_pose(shape)[0]  # a plane: z along its normal, coal's half-space below its own xy plane
+        return coal.Transform3s(pose[:3, :3], pose[:3, 3])
 
     placed = [world_shapes(cell, q) for q in states]
     geoms = [[geometry(s) for s in shapes] for shapes in placed]

@@ -89,7 +89,7 @@ def _frame_along(z: np.ndarray) -> np.ndarray:
 def _shape_pose(shape) -> tuple[np.ndarray, float | None]:
     """World pose (4x4) of a placed shape's coal object, and a capsule's length (None else)."""
     pose = np.eye(4)
-    if shape.kind == "capsule":
+    if shape.kind in ("capsule", "cylinder"):
         a, b = np.asarray(shape.a), np.asarray(shape.b)
         length = float(np.linalg.norm(b - a))
         if length > 1e-12:
@@ -101,6 +101,8 @@ def _shape_pose(shape) -> tuple[np.ndarray, float | None]:
     elif shape.kind == "box":
         pose[:3, :3] = np.asarray(shape.axes).T
         pose[:3, 3] = shape.center
+    elif shape.kind == "hull":
+        pass  # its vertices are given in the world
     else:  # a plane: its point, z along its normal
         pose = _frame_along(np.asarray(shape.normal))
         pose[:3, 3] = shape.point
@@ -116,6 +118,13 @@ def _geometry(shape, length: float | None):
         return coal.Sphere(shape.radius)
     if shape.kind == "box":
         return coal.Box(*(2.0 * np.asarray(shape.half_extents)))
+    if shape.kind == "cylinder":
+        return coal.Cylinder(shape.radius, length)
+    if shape.kind == "hull":
+        points = coal.StdVec_Vec3s()
+        for p in shape.points:
+            points.append(np.asarray(p, dtype=np.float64))
+        return coal.Convex.convexHull(points, False, "")
     return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)  # the solid below its own xy plane
 
 
@@ -200,7 +209,7 @@ def build(cell: Cell, seed: int = 11, gjk_tolerance: float = GJK_TOLERANCE) -> P
         local = np.linalg.inv(placements[0][joint_id]) @ pose
         obj = pin.GeometryObject(name, joint_id, pin.SE3(local[:3, :3], local[:3, 3]), _geometry(world0[s], length))
         geom_model.addGeometryObject(obj)
-    for i, j in a.pairs:
+    for i, j in a.pairs[:, :2]:
         geom_model.addCollisionPair(pin.CollisionPair(int(i), int(j)))
     geom_data = pin.GeometryData(geom_model)
     for request in geom_data.distanceRequests:

@@ -1,4 +1,4 @@
-"""Covering fits of a vertex set: one capsule, box or sphere that holds every vertex.
+"""Covering fits of a vertex set: one capsule, box, sphere or cylinder that holds every vertex.
 
 `fit_vertices(vertices, kind)` takes an (N, 3) float64 array in metres (a link's collision
 meshes in the link frame, a fixture in the world frame) and returns a `Fit` in the same frame.
@@ -28,20 +28,28 @@ runs on every vertex.
   edges); the extent along n is the third edge. The smallest-volume box is kept, its axes
   relabelled to the rotation closest to the identity. A box's own corners give back that box.
 - **sphere**: the minimal enclosing ball (Welzl's move-to-front algorithm on the hull vertices).
+- **cylinder** (axis segment A-B between the cap centres, radius r): for an axis direction u, the
+  smallest covering cylinder along u has the smallest circle of the vertices projected along u
+  as its cross-section and their extent along u as its length, so its volume pi r^2 |AB| is a
+  function of u. Candidate directions: the principal axes, the long chord, the minimal box's
+  axes and 30 directions over a hemisphere; the best is refined by Nelder-Mead over u.
 
 Guarantee
 ---------
 Whatever the search found, the final step recomputes the shape's size from ALL the vertices in
 float64: the capsule radius is the largest distance of a vertex from the final segment, the
-sphere radius the largest distance from the final centre, the box edges the extent of the
-vertices along the final axes (the axes recomputed from the rpy that is reported, so the
+sphere radius the largest distance from the final centre, the cylinder radius the largest
+distance of a vertex from the final axis line and its caps the vertices' extent along it, the
+box edges the extent of the vertices along the final axes (the axes recomputed from the rpy that is reported, so the
 numbers written to a file are the ones that cover). Then the size is inflated by
-`TOLERANCE` = 1e-9 m (radius + 1e-9, each half edge + 1e-9). So every vertex lies inside the
+`TOLERANCE` = 1e-9 m (radius + 1e-9, each half edge + 1e-9, each cylinder cap 1e-9 further out). So every vertex lies inside the
 shape with 1e-9 m to spare, which absorbs the rounding of recomputing a distance
 (about 1e-16 relative) and of a file's decimal numbers read back: the check "distance <= radius"
-(capsule, sphere) or "|local coordinate| <= half edge" (box) holds for every vertex in float64.
+(capsule, sphere), "|local coordinate| <= half edge" (box) or "distance from the axis line <=
+radius and axial position within [0, |AB|]" (cylinder) holds for every vertex in float64.
 `Fit.largest_vertex_distance` reports the largest vertex distance (capsule, sphere), or the
-largest "inflation needed" max_k(|x_k| - h_k) of a vertex (box; <= -TOLERANCE: inside).
+largest "inflation needed" of a vertex (box: max_k(|x_k| - h_k); cylinder: the largest of the
+radial excess rho - r and the axial excesses beyond either cap; <= -TOLERANCE: inside).
 
 numpy and scipy only (no mesh library): meshes are loaded elsewhere (`beatguard.importer.mesh`).
 """
@@ -53,23 +61,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["KINDS", "TOLERANCE", "Fit", "capsule_volume", "fit_vertices", "rotation_from_rpy", "rpy_from_rotation"]
+__all__ = ["KINDS", "TOLERANCE", "Fit", "capsule_volume", "cylinder_volume", "fit_vertices", "rotation_from_rpy",
+           "rpy_from_rotation"]  # fmt: skip
 
 TOLERANCE = 1e-9  # m: outward inflation of every fitted shape (see the module docstring)
-KINDS = ("capsule", "box", "sphere")
+SEARCH_LIMIT = 300  # hull vertices above which `search_cells` thins the search set
+KINDS = ("capsule", "box", "sphere", "cylinder")
 
 
 @dataclass(frozen=True)
 class Fit:
     """A shape that holds every vertex of the set it was fitted to, in that set's frame.
 
-    capsule: axis end points `a`, `b` (3,), `radius`. sphere: `center` (3,), `radius`.
+    capsule: axis end points `a`, `b` (3,), `radius`; cylinder: the same, `a`, `b` its cap
+    centres. sphere: `center` (3,), `radius`.
     box: `center` (3,), `rpy` (rad, fixed-axis X-Y-Z: R = Rz(yaw) Ry(pitch) Rx(roll), whose
     columns are the box's axes), `size` (3,) full edge lengths. Lengths in m, volumes in m^3.
     `largest_vertex_distance`: capsule/sphere, the largest distance of a vertex from the axis
     segment / centre (<= radius - TOLERANCE); box, the largest max_k(|x_k| - size_k / 2) of a
-    vertex in box coordinates (<= -TOLERANCE: inside); for an `exact` primitive, 0 (box: its
-    corners lie on it) or the radius (sphere).
+    vertex in box coordinates, cylinder, the largest radial or axial excess of a vertex
+    (<= -TOLERANCE: inside); for an `exact` primitive, 0 (box, cylinder: its corners lie on it)
+    or the radius (sphere).
     """
 
     kind: str
@@ -92,8 +104,8 @@ class Fit:
 
     @property
     def length(self) -> float:
-        """Capsule: |AB|, m; 0 for the other kinds."""
-        return float(np.linalg.norm(self.b - self.a)) if self.kind == "capsule" else 0.0
+        """Capsule, cylinder: |AB|, m; 0 for the other kinds."""
+        return float(np.linalg.norm(self.b - self.a)) if self.kind in ("capsule", "cylinder") else 0.0
 
     @property
     def rotation(self) -> np.ndarray | None:
@@ -105,9 +117,12 @@ def capsule_volume(radius: float, length: float) -> float:
     return math.pi * radius * radius * length + 4.0 / 3.0 * math.pi * radius**3
 
 
-def fit_vertices(vertices: np.ndarray, kind: str = "capsule") -> Fit:
-    """The covering `kind` ("capsule", "box" or "sphere") of `vertices` (N, 3), m.
+def fit_vertices(vertices: np.ndarray, kind: str = "capsule", *, search_cells: int | None = None) -> Fit:
+    """The covering `kind` ("capsule", "box", "sphere" or "cylinder") of `vertices` (N, 3), m.
 
+    `search_cells`: when the hull has more vertices than `SEARCH_LIMIT`, search the shape's
+    placement on one hull vertex per cell of a grid of this many cells along the longest extent
+    (fast for large smooth meshes); the final size still covers every vertex (module docstring).
     Raises ValueError for an unknown kind, an empty set, a wrong shape or a non-finite vertex.
     """
     if kind not in KINDS:
@@ -121,13 +136,28 @@ def fit_vertices(vertices: np.ndarray, kind: str = "capsule") -> Fit:
         bad = int(np.flatnonzero(~np.all(np.isfinite(points), axis=1))[0])
         raise ValueError(f"vertex {bad} is not finite: {points[bad].tolist()}")
     hull, hull_volume = _hull(points)
+    if search_cells is not None and len(hull) > SEARCH_LIMIT:
+        hull = _thinned(hull, search_cells)
     if kind == "sphere":
         center, _ = _min_ball(hull)
         return _sphere_fit(points, center, hull_volume)
     if kind == "box":
         rotation = _min_box_rotation(hull)
         return _box_fit(points, rotation, hull_volume)
+    if kind == "cylinder":
+        return _cylinder_fit(points, hull, hull_volume)
     return _capsule_fit(points, hull, hull_volume)
+
+
+def _thinned(points: np.ndarray, cells: int) -> np.ndarray:
+    """One point per occupied cell of a grid with `cells` cells along the longest extent."""
+    low = points.min(axis=0)
+    size = float(np.max(np.ptp(points, axis=0))) / cells
+    if size <= 0.0:
+        return points
+    index = np.minimum(np.floor((points - low) / size).astype(np.int64), cells)  # 0..cells per axis
+    _, first = np.unique(index @ np.array([1, cells + 1, (cells + 1) ** 2]), return_index=True)
+    return points[np.sort(first)]
 
 
 # --- hull --------------------------------------------------------------------------------------
@@ -175,10 +205,10 @@ def _principal_axes(points: np.ndarray) -> np.ndarray:
 def _frame_with_z(n: np.ndarray) -> np.ndarray:
     """A right-handed 3x3 rotation whose third column is the unit vector n."""
     n = n / np.linalg.norm(n)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, n)
+    x = np.array([0.0, -n[2], n[1]]) if abs(n[0]) < 0.9 else np.array([n[2], 0.0, -n[0]])  # helper e_x or e_y, x n
     x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(n, x), n])
+    y = np.array([n[1] * x[2] - n[2] * x[1], n[2] * x[0] - n[0] * x[2], n[0] * x[1] - n[1] * x[0]])  # n x x
+    return np.column_stack([x, y, n])
 
 
 # --- sphere ------------------------------------------------------------------------------------
@@ -476,3 +506,120 @@ def _capsule_result(points: np.ndarray, a: np.ndarray, b: np.ndarray, hull_volum
     return Fit(kind="capsule", a=a, b=b, radius=radius, center=None, rpy=None, size=None,
                volume=capsule_volume(radius, float(np.linalg.norm(b - a))), hull_volume=hull_volume,
                largest_vertex_distance=largest, n_vertices=len(points))  # fmt: skip
+
+
+# --- cylinder ----------------------------------------------------------------------------------
+
+
+def cylinder_volume(radius: float, length: float) -> float:
+    return math.pi * radius * radius * length
+
+
+def _direction(theta: float, phi: float) -> np.ndarray:
+    return np.array([math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)])
+
+
+def _min_circle(xy: np.ndarray) -> tuple[np.ndarray, float]:
+    """The smallest circle holding 2D points: the randomised incremental algorithm (Welzl's, as
+    three nested loops) on the points' 2D hull, in plain floats. Numerically near minimal; the
+    caller makes coverage exact afterwards."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        ring = xy[ConvexHull(xy).vertices]
+    except (QhullError, ValueError):  # collinear or too few points
+        ring = np.unique(xy, axis=0)
+    pts = [(float(x), float(y)) for x, y in ring[np.random.default_rng(0).permutation(len(ring))]]
+
+    def outside(p, c) -> bool:
+        return (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 > c[2] * (1.0 + 1e-12) + 1e-30
+
+    def two(p, q):
+        cx, cy = 0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1])
+        return cx, cy, (p[0] - cx) ** 2 + (p[1] - cy) ** 2
+
+    def three(p, q, r):
+        ax, ay, bx, by = q[0] - p[0], q[1] - p[1], r[0] - p[0], r[1] - p[1]
+        d = 2.0 * (ax * by - ay * bx)
+        if abs(d) < 1e-300:  # collinear: the circle on the farthest pair
+            return max((two(p, q), two(p, r), two(q, r)), key=lambda c: c[2])
+        a2, b2 = ax * ax + ay * ay, bx * bx + by * by
+        ux, uy = (by * a2 - ay * b2) / d, (ax * b2 - bx * a2) / d
+        return p[0] + ux, p[1] + uy, ux * ux + uy * uy
+
+    c = (pts[0][0], pts[0][1], 0.0)  # centre x, y and squared radius
+    for i in range(1, len(pts)):
+        if outside(pts[i], c):
+            c = (pts[i][0], pts[i][1], 0.0)
+            for j in range(i):
+                if outside(pts[j], c):
+                    c = two(pts[i], pts[j])
+                    for k in range(j):
+                        if outside(pts[k], c):
+                            c = three(pts[i], pts[j], pts[k])
+    return np.array([c[0], c[1]]), math.sqrt(c[2])
+
+
+def _cylinder_on_axis(hull: np.ndarray, direction: np.ndarray) -> tuple[float, np.ndarray]:
+    """(volume, the axis line's point as a world point) of the smallest cylinder along `direction`."""
+    direction = direction / np.linalg.norm(direction)
+    frame = _frame_with_z(direction)
+    local = hull @ frame
+    center, radius = _min_circle(local[:, :2])
+    return cylinder_volume(radius, float(np.ptp(local[:, 2]))), frame[:, :2] @ center
+
+
+def _cylinder_fit(points: np.ndarray, hull: np.ndarray, hull_volume: float) -> Fit:
+    if len(hull) == 1:
+        return _cylinder_result(points, np.array([0.0, 0.0, 1.0]), hull[0], hull_volume)
+    axes = list(_principal_axes(hull).T)
+    far = hull[int(np.argmax(np.linalg.norm(hull - hull.mean(axis=0), axis=1)))]
+    other = hull[int(np.argmax(np.linalg.norm(hull - far, axis=1)))]
+    axes.append(other - far)
+    axes += list(_min_box_rotation(hull).T)
+    axes += list(_hemisphere(30))
+    candidates = sorted((_cylinder_on_axis(hull, u)[0], i) for i, u in enumerate(axes) if np.linalg.norm(u) > 0.0)
+    best_volume, best = math.inf, None
+    for _, i in candidates[:2]:
+        u = axes[i] / np.linalg.norm(axes[i])
+        x0 = np.array([math.acos(max(-1.0, min(1.0, u[2]))), math.atan2(u[1], u[0])])
+        x, value = _nelder_mead(lambda x: _cylinder_on_axis(hull, _direction(*x))[0], x0, np.array([0.05, 0.05]), 60)
+        if value < best_volume:
+            best_volume, best = value, x
+    direction = _direction(*best)
+    _, point = _cylinder_on_axis(hull, direction)
+    return _cylinder_result(points, direction, point, hull_volume)
+
+
+def _cylinder_result(points: np.ndarray, direction: np.ndarray, point: np.ndarray, hull_volume: float) -> Fit:
+    """The covering cylinder along `direction` through `point`: caps at the vertices' extent along
+    it moved out by `pad` (TOLERANCE at first), radius the largest distance of a vertex from the
+    final axis line + TOLERANCE. The axis as the final A, B give it is what counts (for a very
+    short cylinder B - A carries the rounding of A and B): while some vertex is not inside the
+    caps by TOLERANCE along that axis, the pad is doubled."""
+    direction = direction / np.linalg.norm(direction)
+    t = (points - point) @ direction
+    pad = TOLERANCE
+    for _ in range(80):
+        a = point + (float(t.min()) - pad) * direction
+        b = point + (float(t.max()) + pad) * direction
+        axial, radial = _cylinder_coordinates(points, a, b)
+        length = float(np.linalg.norm(b - a))
+        if float(np.max(np.maximum(-axial, axial - length))) <= -TOLERANCE:
+            break
+        pad *= 2.0
+    radius = float(radial.max()) + TOLERANCE
+    needed = float(max(np.max(radial - radius), np.max(np.maximum(-axial, axial - length))))
+    return Fit(kind="cylinder", a=a, b=b, radius=radius, center=None, rpy=None, size=None,
+               volume=cylinder_volume(radius, length), hull_volume=hull_volume, largest_vertex_distance=needed,
+               n_vertices=len(points))  # fmt: skip
+
+
+def _cylinder_coordinates(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's axial position from `a` towards `b` (m) and its distance from the line AB."""
+    ab = b - a
+    length = float(np.linalg.norm(ab))
+    u = ab / length if length > 0.0 else np.array([0.0, 0.0, 1.0])
+    rel = points - a
+    axial = rel @ u
+    return axial, np.linalg.norm(rel - axial[:, None] * u, axis=1)

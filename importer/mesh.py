@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from beatguard.errors import BadInput
+from beatguard.layout import HULL_MAX_VERTICES
 
 from .fit import KINDS, Fit, fit_vertices, rpy_from_rotation
 
@@ -162,7 +163,8 @@ def link_vertices(elements: list[Element]) -> np.ndarray:
 
 
 def exact_fit(element: Element) -> Fit:
-    """A box or sphere element as its own shape (no inflation: the primitive is the geometry)."""
+    """A box, sphere or cylinder element as its own shape (no inflation: the primitive is the
+    geometry; a cylinder's `a`, `b` are its cap centres)."""
     origin = np.asarray(element.origin, dtype=np.float64)
     center = origin[:3, 3].copy()
     if element.kind == "sphere":
@@ -170,8 +172,14 @@ def exact_fit(element: Element) -> Fit:
         volume = 4.0 / 3.0 * math.pi * r**3
         return Fit(kind="sphere", a=None, b=None, radius=r, center=center, rpy=None, size=None, volume=volume,
                    hull_volume=volume, largest_vertex_distance=r, n_vertices=0, exact=True)  # fmt: skip
+    if element.kind == "cylinder":
+        r, h = float(element.radius), 0.5 * float(element.length)
+        a, b = origin[:3, :3] @ np.array([0.0, 0.0, -h]) + center, origin[:3, :3] @ np.array([0.0, 0.0, h]) + center
+        volume = math.pi * r * r * 2.0 * h
+        return Fit(kind="cylinder", a=a, b=b, radius=r, center=None, rpy=None, size=None, volume=volume,
+                   hull_volume=volume, largest_vertex_distance=0.0, n_vertices=0, exact=True)  # fmt: skip
     if element.kind != "box":
-        raise ValueError(f"only a box or a sphere is kept exactly, not a {element.kind}")
+        raise ValueError(f"only a box, a sphere or a cylinder is kept exactly, not a {element.kind}")
     size = np.asarray(element.size, dtype=np.float64)
     volume = float(np.prod(size))
     return Fit(kind="box", a=None, b=None, radius=None, center=center, rpy=rpy_from_rotation(origin[:3, :3]), size=size,
@@ -218,11 +226,12 @@ def _toml_vector(values) -> str:
 
 def link_entry(name: str, fit: Fit, frame: str | int, *, angle_unit: str = "rad") -> str:
     """The `[[links]]` entry of a robot file (docs/ROBOT_FORMAT.md) for a shape fitted in the
-    frame `frame` (a URDF link name, or a DH frame index): capsule `from`/`to` in that frame,
+    frame `frame` (a URDF link name, or a DH frame index): capsule or cylinder `from`/`to` (a
+    cylinder's cap centres) in that frame,
     box or sphere `frame` + `xyz` (+ `rpy` in `angle_unit`, `size`). Lengths in m, full precision."""
     frame_text = _toml_string(frame) if isinstance(frame, str) else str(int(frame))
     lines = ["[[links]]", f"name = {_toml_string(name)}", f'shape = "{fit.kind}"']
-    if fit.kind == "capsule":
+    if fit.kind in ("capsule", "cylinder"):
         lines += [f"radius = {fit.radius!r}", f"from = {{ frame = {frame_text}, xyz = {_toml_vector(fit.a)} }}",
                   f"to = {{ frame = {frame_text}, xyz = {_toml_vector(fit.b)} }}"]  # fmt: skip
     else:
@@ -246,6 +255,10 @@ def obstacle_entry(fit: Fit, *, name: str, source: str, digest: str, scale: floa
     ]
     if fit.kind == "box":
         lines.append(f"# every vertex inside: largest inflation needed {fit.largest_vertex_distance:.3g} m (<= 0: inside)")
+    elif fit.kind == "cylinder":
+        lines.append(
+            f"# every vertex inside: largest signed distance of a vertex {fit.largest_vertex_distance:.3g} m (<= 0: inside)"
+        )
     else:
         distance, radius = fit.largest_vertex_distance, fit.radius
         lines.append(f"# every vertex inside: largest vertex distance {distance:.9f} m <= radius {radius:.9f} m")
@@ -263,3 +276,67 @@ def obstacle_entry(fit: Fit, *, name: str, source: str, digest: str, scale: floa
 
 def _toml_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def hull_points(vertices: np.ndarray, max_vertices: int) -> tuple[np.ndarray, float, float]:
+    """The vertices (K, 3), K <= `max_vertices`, of a convex polytope that holds every point of
+    `vertices` (N, 3), and its volume and the convex hull's (m^3).
+
+    The convex hull itself when it has few enough vertices; otherwise simplified outward: the
+    polytope is the intersection of support planes of the hull (each `n . x <= max_v n . v`, so
+    each holds every vertex, and so does their intersection): the six axis-aligned ones and the
+    hull's own face planes, largest faces first, as many as keep the vertex count within the
+    limit. Every input vertex is then checked inside in float64 (ValueError otherwise)."""
+    from scipy.spatial import ConvexHull, HalfspaceIntersection
+
+    if not 4 <= max_vertices <= HULL_MAX_VERTICES:
+        raise ValueError(f"--max-vertices: expected 4..{HULL_MAX_VERTICES}, got {max_vertices}")
+    hull = ConvexHull(vertices)
+    points = vertices[hull.vertices]
+    if len(points) > max_vertices:
+        normals, areas = {}, {}
+        for eq, simplex in zip(hull.equations, hull.simplices):
+            key = tuple(np.round(eq[:3], 9))
+            tri = vertices[simplex]
+            areas[key] = areas.get(key, 0.0) + 0.5 * np.linalg.norm(np.cross(tri[1] - tri[0], tri[2] - tri[0]))
+            normals[key] = eq[:3]
+        faces = [normals[k] for k in sorted(areas, key=areas.get, reverse=True)]
+        axes = [np.array(v, dtype=float) for v in np.vstack([np.eye(3), -np.eye(3)])]
+        inside = points.mean(axis=0)
+        best = None
+        lo, hi = 0, len(faces)
+        while lo <= hi:  # the most face planes whose intersection keeps within the limit
+            m = (lo + hi) // 2
+            n = np.array(axes + faces[:m])
+            offsets = (vertices @ n.T).max(axis=0)  # support planes: every vertex on their inner side
+            corners = HalfspaceIntersection(np.column_stack([n, -offsets]), inside).intersections
+            corners = corners[ConvexHull(corners).vertices]
+            if len(corners) <= max_vertices:
+                best, lo = corners, m + 1
+            else:
+                hi = m - 1
+        points = best
+    outer = ConvexHull(points)
+    worst = float((vertices @ outer.equations[:, :3].T + outer.equations[:, 3]).max())
+    if worst > 1e-9:
+        raise ValueError(f"the simplified hull misses a vertex by {worst:.3g} m")
+    return points, float(outer.volume), float(hull.volume)
+
+
+def hull_entry(vertices: np.ndarray, max_vertices: int, *, name: str, source: str, digest: str, scale: float) -> str:
+    """An `[[obstacles]]` hull entry (docs/ROBOT_FORMAT.md) holding every vertex of a fixture's
+    mesh (world frame, m), with the fit report and the mesh's SHA-256 in comments."""
+    points, volume, hull_volume = hull_points(vertices, max_vertices)
+    lines = [
+        f"# beatguard import mesh {source} --as hull --max-vertices {max_vertices}",
+        f"# mesh SHA-256 {digest}, scale {scale!r}, {len(vertices)} vertices",
+        f"# {len(points)} vertices, volume {volume:.6g} m^3 = {volume / hull_volume:.3f} x the convex hull's "
+        f"({hull_volume:.6g} m^3); every mesh vertex inside",
+        "[[obstacles]]",
+        f"name = {_toml_string(name)}",
+        'shape = "hull"',
+        "points = [",
+        *[f"    {_toml_vector(p)}," for p in points],
+        "]",
+    ]
+    return "\n".join(lines) + "\n"

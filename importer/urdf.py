@@ -8,11 +8,19 @@
   max_acceleration = `ACCELERATION_PER_VELOCITY` x max_velocity (per s), max_jerk =
   `JERK_PER_ACCELERATION` x max_acceleration (per s) (as the built-in robots' defaults). A
   continuous joint gets no range (the robot file's default: one turn each way).
-- Shapes: one per link with collision geometry, fitted by `beatguard.importer.mesh.fit_link`
-  (a covering capsule of the union of its meshes and primitives; a lone box or sphere kept
-  exactly; `shapes[link]` asks for another kind); the fit table goes into the file's comments.
+- Shapes: up to `max_shapes` per link with collision geometry, fitted by
+  `beatguard.importer.union.fit_union` (the link's meshes cut into pieces, each covered by the
+  smallest capsule, box, sphere or cylinder; URDF primitives kept exactly) and verified
+  independently (every vertex, dense surface samples and edge midpoints inside a shape; a
+  failure is a BadInput naming the link). `max_shapes` = 1 is the one-shape fit of
+  `beatguard.importer.mesh.fit_link` (a covering capsule; a lone box or sphere kept exactly).
+  `shapes[link]` gives a link one shape of that kind instead (`fit_link`, as before). The fit
+  table goes into the file's comments.
+  A link with one shape is written flat (`shape = ...` on its `[[links]]` entry), one with
+  several as `[[links.shapes]]` tables. The `[robot]` table says `geometry = "covering"`.
   Each link entry records in `covers` the meshes and primitives its shape was fitted to (in the
-  link frame; a mesh path relative to the robot file when it lies under the file's folder).
+  link frame; a mesh path relative to the robot file when it lies under the file's folder;
+  with the mesh file's SHA-256).
 - Collision matrix: links joined by a joint are never checked (the robot file's rule); the
   SRDF's `<disable_collisions link1 link2 reason>` become `[collision] allow`, the reason in a
   comment.
@@ -36,8 +44,8 @@ import numpy as np
 from beatguard.errors import BadInput
 from beatguard.transforms import rotation_to_rpy
 
-from .fit import Fit
-from .mesh import elements_of_urdf_link, fit_link, fit_table, link_entry
+from .mesh import elements_of_urdf_link, link_entry, sha256_of
+from .union import DEFAULT_MAX_SHAPES, UnionFit, fit_links, union_table
 
 ACCELERATION_PER_VELOCITY = 4.0  # default max_acceleration = 4 x max_velocity per s
 JERK_PER_ACCELERATION = 10.0  # default max_jerk = 10 x max_acceleration per s
@@ -46,15 +54,20 @@ JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 
 @dataclass(frozen=True)
 class Imported:
-    """What `import_urdf` made: the robot file's text, and the fit of each link with a shape."""
+    """What `import_urdf` made: the robot file's text, and the union fit of each link with shapes."""
 
     text: str
-    fits: tuple[tuple[str, Fit], ...]
+    fits: tuple[tuple[str, UnionFit], ...]
     root: str
     flange: str
+    max_shapes: int = DEFAULT_MAX_SHAPES
+
+    @property
+    def n_shapes(self) -> int:
+        return sum(len(u.shapes) for _, u in self.fits)
 
     def table(self) -> str:
-        return fit_table(list(self.fits))
+        return union_table(list(self.fits))
 
 
 def _error(message: str, field: str = "urdf") -> BadInput:
@@ -257,9 +270,12 @@ def _srdf_pairs(path: Path) -> list[tuple[str, str, str]]:
 
 def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dirs=(), packages: dict | None = None,
                 shapes: dict | None = None, flange: str | None = None, name: str | None = None,
-                output: str | Path | None = None) -> Imported:  # fmt: skip
+                output: str | Path | None = None, max_shapes: int = DEFAULT_MAX_SHAPES,
+                workers: int | None = 1) -> Imported:  # fmt: skip
     """The robot file (text) of a URDF; see the module docstring. `shapes`: link name -> "capsule",
-    "box" or "sphere" to fit that kind instead of the default; `flange`: the link loads attach to
+    "box", "sphere" or "cylinder": that link gets one covering shape of that kind; `max_shapes`: at
+    most this many shapes per link (1: one covering shape as before); `workers`: processes that
+    fit links (default 1: this process; None: up to 2, see `union.fit_links`); `flange`: the link loads attach to
     (default: the child link of the last moving joint); `output`: where the file will be written
     (mesh paths under its folder are written relative to it; without it, absolute)."""
     urdf = Path(urdf)
@@ -274,7 +290,9 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
         if link not in link_names:
             raise _error(f"--shape: {link!r} is not a link of the URDF", field="shape")
     resolve = _resolver(urdf, tuple(Path(d) for d in package_dirs), {k: Path(v) for k, v in (packages or {}).items()})
-    fits, covered = [], {}
+    if not (isinstance(max_shapes, int) and max_shapes >= 1):
+        raise _error(f"--max-shapes: expected a whole number >= 1, got {max_shapes!r}", field="max_shapes")
+    jobs, covered = [], {}
     for link in robot.links:
         if not link.collisions:
             continue
@@ -285,9 +303,9 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
             if collision.geometry.mesh is not None:
                 resolve(collision.geometry.mesh.filename, label)
         elements = elements_of_urdf_link(link, lambda f, n=link.name: resolve(f, f"link {n!r}"))
-        fits.append((link.name, fit_link(elements, shapes.get(link.name))))
+        jobs.append((link.name, elements, (shapes[link.name],) if link.name in shapes else None))
         covered[link.name] = elements
-    if not fits:
+    if not jobs:
         raise _error(f"{urdf}: no link has collision geometry: nothing to check", field="urdf")
     moving = [j for j in joints if j.type != "fixed" and j.mimic is None]
     if not moving:
@@ -296,6 +314,11 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
     if flange not in link_names:
         raise _error(f"--flange: {flange!r} is not a link of the URDF", field="flange")
     rigid = _rigid_group(flange, joints)
+    fits = []
+    for link_name, union, failure in fit_links(jobs, max_shapes, workers):
+        if failure is not None:
+            raise _error(failure[0], field=failure[1])
+        fits.append((link_name, union))
     flange_links = [n for n, _ in fits if n in rigid]
 
     lines = [f"# Imported by `beatguard import urdf` from {urdf.name}",
@@ -310,9 +333,7 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
         f"# acceleration or jerk limits: the values marked `# default` are max_acceleration = "
         f"{ACCELERATION_PER_VELOCITY:g} x max_velocity",
         f"# per s and max_jerk = {JERK_PER_ACCELERATION:g} x max_acceleration per s: replace them with the maker's.",
-        "# Links: one covering shape per link with collision geometry (every vertex of its meshes and",
-        "# primitives inside; a lone box or sphere kept exactly). Lengths m, largest vertex distance m:",
-        fit_table(fits, prefix="#   "),
+        *_fit_comment(fits, max_shapes),
         'angle_unit = "rad"',
         "",
         "[robot]",
@@ -320,14 +341,15 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
         'convention = "urdf"',
         f"root = {_string(root)}",
         f"source = {_string(str(urdf))}",
+        'geometry = "covering"  # the link shapes are fitted to the meshes named in covers, every point inside',
         "",
     ]
     for j in joints:
         lines += _joint_entry(j) + [""]
     lines += ["[flange]", f"frame = {_string(flange)}", f"links = [{', '.join(_string(n) for n in flange_links)}]", ""]
     base = None if output is None else Path(os.path.abspath(output)).parent
-    for link_name, fit in fits:
-        lines.append(link_entry(link_name, fit, link_name, angle_unit="rad") + _covers_entry(covered[link_name], base))
+    for link_name, union in fits:
+        lines.append(_link_entries(link_name, union, _covers_entry(covered[link_name], base)))
     lines += ["[collision]", "# Links joined by a joint are never checked (adjacent)."]
     allow = []
     with_shape = {n for n, _ in fits}
@@ -335,7 +357,32 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
         if a in with_shape and b in with_shape and a != b:
             allow.append(f"  [{_string(a)}, {_string(b)}],  # SRDF: {reason or 'no reason given'}")
     lines += ["allow = ["] + allow + ["]"] if allow else ["allow = []"]
-    return Imported(text="\n".join(lines) + "\n", fits=tuple(fits), root=root, flange=flange)
+    return Imported(text="\n".join(lines) + "\n", fits=tuple(fits), root=root, flange=flange, max_shapes=max_shapes)
+
+
+def _fit_comment(fits, max_shapes: int) -> list[str]:
+    return [
+        f"# Links: up to {max_shapes} covering shape{'s' if max_shapes > 1 else ''} per link with collision geometry (the"
+        " link's meshes cut",
+        "# into pieces, each held by one capsule, box, sphere or cylinder; URDF primitives kept exactly). Checked",
+        "# independently in float64: every vertex, surface samples and every edge midpoint inside a shape.",
+        "# sum/hull: the shapes' total volume over the link's convex hull (an upper bound of the union's);",
+        "# union/hull (MC): a Monte-Carlo estimate (fixed seed). Lengths m:",
+        union_table(fits, prefix="#   "),
+    ]
+
+
+def _link_entries(name: str, union: UnionFit, covers: str) -> str:
+    """The `[[links]]` entry of a link (docs/ROBOT_FORMAT.md): flat with one shape, else its
+    name and covers followed by one `[[links.shapes]]` table per shape."""
+    if len(union.shapes) == 1:
+        return link_entry(name, union.shapes[0], name, angle_unit="rad") + covers
+    out = ["[[links]]", f"name = {_string(name)}", covers.rstrip("\n")]
+    for shape in union.shapes:
+        entry = link_entry(name, shape, name, angle_unit="rad").splitlines()
+        assert entry[0] == "[[links]]" and entry[1].startswith("name = ")
+        out += ["[[links.shapes]]", *entry[2:]]
+    return "\n".join(out) + "\n"
 
 
 def _covers_entry(elements, base: Path | None) -> str:
@@ -350,7 +397,7 @@ def _covers_entry(elements, base: Path | None) -> str:
             path = Path(os.path.abspath(e.path))
             if base is not None and path.is_relative_to(base):
                 path = path.relative_to(base)
-            geometry = f"mesh = {_string(path.as_posix())}, scale = {_vector(e.scale)}"
+            geometry = f"mesh = {_string(path.as_posix())}, sha256 = {_string(sha256_of(e.path))}, scale = {_vector(e.scale)}"
         elif e.kind == "box":
             geometry = f"box = {_vector(e.size)}"
         elif e.kind == "cylinder":

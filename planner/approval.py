@@ -39,7 +39,7 @@ import numpy as np
 
 from . import batch_kernels, kernels
 from .errors import BadInput
-from .layout import ROW_LENGTH, SPHERE_WIDTH, CertifyStatus, certification
+from .layout import SPHERE_WIDTH, CertifyStatus, certification
 from .model import Cell, cell_digest
 from .timing import TimedPath, time_parametrize
 from .validation import validate_beat, validate_path, validate_states
@@ -211,7 +211,7 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
     end = int(hit[0]) + 1 if hit.size else len(knots_q)
     a_ = cell.arrays
     frames = a_.fixed_frames.copy()
-    world = np.zeros((a_.shape_i.shape[0], ROW_LENGTH))
+    world = np.zeros(a_.shape_f.shape)
     spheres = np.zeros((a_.shape_i.shape[0], SPHERE_WIDTH))
     scratch = kernels.certify_scratch(cell.n_joints, a_.pairs.shape[0], APPROVAL_BUDGET)
     proof = certification(kernels.certify_polyline(knots_q[:end], pair_d[:end], a_.joint_i, a_.joint_f, a_.shape_i,

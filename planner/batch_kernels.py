@@ -21,7 +21,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from . import kernels
-from .layout import CHECK_COLLISION, CHECK_JOINT_LIMIT, CHECK_VALID, MODE_MINIMUM, ROW_LENGTH, SPHERE_WIDTH
+from .layout import CHECK_COLLISION, CHECK_JOINT_LIMIT, CHECK_VALID, MODE_MINIMUM, SPHERE_WIDTH
 
 LINE_BLANK = 0  # nothing but whitespace and a comment
 LINE_OK = 1  # exactly n_joints finite decimal numbers, parsed
@@ -49,7 +49,7 @@ def report_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f
         start = c * n // n_chunks
         stop = (c + 1) * n // n_chunks
         frames = fixed_frames.copy()
-        world = np.zeros((n_shapes, ROW_LENGTH))
+        world = np.zeros((n_shapes, shape_f.shape[1]))
         spheres = np.zeros((n_shapes, SPHERE_WIDTH))
         pair_d = np.empty(n_pairs)
         hits = np.zeros(n_pairs, dtype=np.int64)
@@ -100,7 +100,7 @@ def sweep_motion_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f
         start = c * n // n_chunks
         stop = (c + 1) * n // n_chunks
         frames = fixed_frames.copy()
-        world = np.zeros((n_shapes, ROW_LENGTH))
+        world = np.zeros((n_shapes, shape_f.shape[1]))
         spheres = np.zeros((n_shapes, SPHERE_WIDTH))
         arg = -1
         for k in range(start, stop):

@@ -35,6 +35,8 @@ from .layout import (
     CHECK_COLLISION,
     CHECK_JOINT_LIMIT,
     CHECK_VALID,
+    HULL_COUNT,
+    HULL_VERTICES,
     JOINT_LOWER,
     JOINT_UPPER,
     MODE_ALL,
@@ -45,7 +47,6 @@ from .layout import (
     ROUND_A,
     ROUND_B,
     ROUND_RADIUS,
-    ROW_LENGTH,
     SHAPE_KIND,
     SPHERE_WIDTH,
     ShapeKind,
@@ -78,15 +79,25 @@ class CheckMode(IntEnum):
 
 
 class PairResult(NamedTuple):
-    """One checked pair: shape names, signed surface distance (m), the axes' relation class."""
+    """One checked pair: shape names, signed surface distance (m), the axes' relation class
+    (the paper's classes for two capsules; other pairs name a kind), and for a link with
+    several shapes the index of the shape that gave the distance (`a_shape`, `b_shape`; -1
+    for a link, load or obstacle of one shape)."""
 
     a: str
     b: str
     distance: float
     relation: Relation
+    a_shape: int = -1
+    b_shape: int = -1
 
     def as_dict(self) -> dict:
-        return {"a": self.a, "b": self.b, "distance": self.distance, "relation": self.relation.label}
+        out = {"a": self.a, "b": self.b, "distance": self.distance, "relation": self.relation.label}
+        if self.a_shape >= 0:
+            out["a_shape"] = self.a_shape
+        if self.b_shape >= 0:
+            out["b_shape"] = self.b_shape
+        return out
 
 
 _RELATIONS = tuple(Relation(code) for code in range(len(Relation)))
@@ -161,7 +172,7 @@ class Workspace:
         self.frames = arrays.fixed_frames.copy()
         n_shapes = arrays.shape_i.shape[0]
         n_pairs = arrays.pairs.shape[0]
-        self.world = np.zeros((n_shapes, ROW_LENGTH))
+        self.world = np.zeros((n_shapes, arrays.shape_f.shape[1]))
         self.spheres = np.zeros((n_shapes, SPHERE_WIDTH))
         self.pair_d = np.zeros(n_pairs)
         self.hits = np.zeros(n_pairs, dtype=np.int64)
@@ -286,9 +297,9 @@ def segment_certificate(cell: Cell, qa: np.ndarray, qb: np.ndarray, budget: int,
 
 
 def _pair_result(cell: Cell, ws: Workspace, p: int, distance: float) -> PairResult:
-    i, j = cell.arrays.pairs[p]
+    i, j = cell.arrays.pairs[p, :2]
     rel = relation(cell.arrays.shape_i[i, SHAPE_KIND], ws.world[i], cell.arrays.shape_i[j, SHAPE_KIND], ws.world[j])
-    return PairResult(cell.shape_names[i], cell.shape_names[j], float(distance), _RELATIONS[rel])
+    return PairResult(cell.shape_names[i], cell.shape_names[j], float(distance), _RELATIONS[rel], *cell.pair_parts[p])
 
 
 def _as_vector(cell: Cell, q, field: str = "q") -> np.ndarray:
@@ -302,6 +313,19 @@ def _as_vector(cell: Cell, q, field: str = "q") -> np.ndarray:
     if arr.shape != (cell.n_joints,):
         return validate_state(cell, arr, field)  # raises with the full message
     return arr
+
+
+def _collisions(names, parts, hits: list, distances: list, relations: list) -> tuple[PairResult, ...]:
+    """The pairs below the margin, closest first, each pair of names once: for links of several
+    shapes, the closest of their shape pairs (hits come sorted by distance)."""
+    out, seen = [], set()
+    for k, dist, r in zip(hits, distances, relations):
+        key = names[k]
+        if key in seen:
+            continue
+        seen.add(key)
+        out.append(_new(PairResult, (*key, dist, _RELATIONS[r], *parts[k])))
+    return tuple(out)
 
 
 def check(cell: Cell, q, *, workspace: Workspace | None = None, explain: bool = False) -> Verdict:
@@ -322,14 +346,13 @@ def check(cell: Cell, q, *, workspace: Workspace | None = None, explain: bool = 
                                                         MODE_ALL if explain else MODE_MINIMUM, cell.margin)  # fmt: skip
     if n_limit < 0:
         validate_state(cell, q)  # raises, naming the non-finite joints
-    names = cell.pair_names
+    names, parts = cell.pair_names, cell.pair_parts
     # tuple.__new__ builds the named tuples without their Python-level __new__ (hot path).
-    closest = _new(PairResult, (*names[p], d, _RELATIONS[closest_rel])) if p >= 0 else None
+    closest = _new(PairResult, (*names[p], d, _RELATIONS[closest_rel], *parts[p])) if p >= 0 else None
     collisions = ()
     if n_hits:
-        collisions = tuple([_new(PairResult, (*names[k], dist, _RELATIONS[r])) for k, dist, r in
-                            zip(ws.hits[:n_hits].tolist(), ws.hit_distance[:n_hits].tolist(),
-                                ws.hit_relation[:n_hits].tolist())])  # fmt: skip
+        collisions = _collisions(names, parts, ws.hits[:n_hits].tolist(), ws.hit_distance[:n_hits].tolist(),
+                                 ws.hit_relation[:n_hits].tolist())  # fmt: skip
     violations = ()
     if n_limit:
         lower, upper = a.joint_f[:, JOINT_LOWER], a.joint_f[:, JOINT_UPPER]
@@ -379,9 +402,10 @@ def frame_poses(cell: Cell, q) -> np.ndarray:
 
 @dataclass(frozen=True, slots=True)
 class WorldShape:
-    """A shape placed in the world (m). Fields by kind: capsule a, b, radius; sphere center,
-    radius; box center, axes (3x3, rows = the box's x, y, z unit vectors), half_extents;
-    plane point, normal."""
+    """A shape placed in the world (m). Fields by kind: capsule a, b, radius; cylinder a, b (the
+    centres of its end caps), radius; sphere center, radius; box center, axes (3x3, rows = the
+    box's x, y, z unit vectors), half_extents; plane point, normal; hull points (its
+    vertices). `part`: the shape's index among its link's shapes (-1: the link's only shape)."""
 
     name: str
     kind: str
@@ -393,10 +417,14 @@ class WorldShape:
     half_extents: tuple | None = None
     point: tuple | None = None
     normal: tuple | None = None
+    points: tuple | None = None
+    part: int = -1
 
     def as_dict(self) -> dict:
         out = {"name": self.name, "kind": self.kind}
-        for key in ("a", "b", "radius", "center", "axes", "half_extents", "point", "normal"):
+        if self.part >= 0:
+            out["part"] = self.part
+        for key in ("a", "b", "radius", "center", "axes", "half_extents", "point", "normal", "points"):
             value = getattr(self, key)
             if value is not None:
                 out[key] = value
@@ -417,30 +445,42 @@ def world_shapes(cell: Cell, q, workspace: Workspace | None = None) -> list[Worl
     kernels.forward_kinematics(q, a.joint_i, a.joint_f, ws.frames)
     kernels.world_shapes_kernel(ws.frames, a.shape_i, a.shape_f, ws.world, ws.spheres)
     out = []
-    for name, kind, w in zip(cell.shape_names, cell.shape_kinds, ws.world):
-        if kind == ShapeKind.CAPSULE:
-            out.append(WorldShape(name, kind.label, a=_vec3(w, ROUND_A), b=_vec3(w, ROUND_B), radius=float(w[ROUND_RADIUS])))
+    for name, kind, part, w in zip(cell.shape_names, cell.shape_kinds, cell.shape_parts, ws.world):
+        if kind in (ShapeKind.CAPSULE, ShapeKind.CYLINDER):
+            out.append(WorldShape(name, kind.label, a=_vec3(w, ROUND_A), b=_vec3(w, ROUND_B), radius=float(w[ROUND_RADIUS]),
+                                  part=part))  # fmt: skip
         elif kind == ShapeKind.SPHERE:
-            out.append(WorldShape(name, kind.label, center=_vec3(w, ROUND_A), radius=float(w[ROUND_RADIUS])))
+            out.append(WorldShape(name, kind.label, center=_vec3(w, ROUND_A), radius=float(w[ROUND_RADIUS]), part=part))
         elif kind == ShapeKind.BOX:
             axes = (_vec3(w, BOX_AXIS_X), _vec3(w, BOX_AXIS_Y), _vec3(w, BOX_AXIS_Z))
             out.append(WorldShape(name, kind.label, center=_vec3(w, BOX_CENTER), axes=axes,
-                                  half_extents=_vec3(w, BOX_HALF_EXTENTS)))  # fmt: skip
+                                  half_extents=_vec3(w, BOX_HALF_EXTENTS), part=part))  # fmt: skip
+        elif kind == ShapeKind.HULL:
+            n = int(w[HULL_COUNT])
+            points = tuple(_vec3(w, HULL_VERTICES + 3 * v) for v in range(n))
+            out.append(WorldShape(name, kind.label, points=points, part=part))
         else:
-            out.append(WorldShape(name, kind.label, point=_vec3(w, PLANE_POINT), normal=_vec3(w, PLANE_NORMAL)))
+            out.append(WorldShape(name, kind.label, point=_vec3(w, PLANE_POINT), normal=_vec3(w, PLANE_NORMAL), part=part))
     return out
 
 
 def witness_points(cell: Cell, q, a: str, b: str) -> tuple[float, np.ndarray, np.ndarray]:
-    """Signed distance (m) of shapes `a` and `b` at state `q` and a witness point on each."""
+    """Signed distance (m) of shapes `a` and `b` at state `q` and a witness point on each (for
+    a link of several shapes, its shape closest to the other)."""
     q = validate_state(cell, q)
-    ia, ib = cell.shape_index(a), cell.shape_index(b)
+    cell.shape_index(a), cell.shape_index(b)  # raise for unknown names
     ws = workspace_for(cell)
     world_shapes(cell, q, ws)
     out = np.zeros(6)
+    best = (np.inf, None)
     kinds = cell.arrays.shape_i[:, SHAPE_KIND]
-    d = closest_points(kinds[ia], ws.world[ia], kinds[ib], ws.world[ib], out)
-    return float(d), out[:3].copy(), out[3:].copy()
+    for ia in (i for i, n in enumerate(cell.shape_names) if n == a):
+        for ib in (i for i, n in enumerate(cell.shape_names) if n == b):
+            d = closest_points(kinds[ia], ws.world[ia], kinds[ib], ws.world[ib], out)
+            if best[1] is None or d < best[0]:
+                best = (float(d), out.copy())
+    d, points = best
+    return d, points[:3].copy(), points[3:].copy()
 
 
 __all__ = [

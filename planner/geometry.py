@@ -12,6 +12,19 @@ coordinates world coordinates.
                       extents (hx, hy, hz) along u, v, w
     kind 3 HALFSPACE  row[0:3] a point p on the plane, row[3:6] unit normal n; the solid is
                       {x : (x - p) . n <= 0}, the free side is where n points
+    kind 4 CYLINDER   the capsule layout: row[0:3], row[3:6] the centres of the two end caps,
+                      row[6] radius; a solid right circular cylinder (A == B: the sphere of
+                      that centre and radius, which holds every such disc)
+    kind 5 HULL       row[0] vertex count m (a float), row[1:4] and row[4] a sphere holding the
+                      vertices, row[5:5+3m] the vertices; the solid is their convex hull. Its
+                      rows are longer than ROW_LENGTH (`layout.hull_row_length`)
+
+Pairs with a cylinder or a hull are computed in `convex.py`: closed forms for cylinder-half-space,
+hull-half-space and sphere-cylinder, else GJK (apart) and EPA (overlapping), exact for
+polytopes (boxes, hulls, capsule and sphere cores) and iterated to 1e-12 m (GJK) and 1e-12 m
+plus rounding (EPA) for cylinders; the value returned is always a lower bound of the true
+signed distance (see its docstring). Capsule, sphere, box and half-space pairs among
+themselves use the closed forms and exact searches below.
 
 Sign convention: the signed distance of two solids is their surface distance when they are
 apart, zero when they touch, and minus the penetration depth (the length of the shortest
@@ -26,7 +39,17 @@ from enum import IntEnum
 
 from numba import njit
 
-from .layout import KIND_BOX, KIND_CAPSULE, KIND_HALFSPACE, KIND_SPHERE, ROW_LENGTH  # the one definition
+from .convex import cylinder_pair_distance, cylinder_pair_points, hull_pair_distance, hull_pair_points
+from .layout import (  # the one definition
+    KIND_BOX,
+    KIND_CAPSULE,
+    KIND_CYLINDER,
+    KIND_HALFSPACE,
+    KIND_HULL,
+    KIND_SPHERE,
+    ROW_LENGTH,
+)
+from .vec3 import _add, _axpy, _cross, _dot, _load, _max_abs, _put, _scale, _sub, _vec
 
 # relation() codes; `Relation` below is the same table for Python code.
 _NON_COPLANAR = 0
@@ -37,6 +60,8 @@ _COLLINEAR = 4
 _POINT = 5
 _BOX = 6
 _PLANE = 7
+_CYLINDER = 8
+_HULL = 9
 
 ANGLE_TOLERANCE = 1e-9  # |sin| below: parallel; |cos| below: perpendicular
 LENGTH_TOLERANCE = 1e-9  # m: zero-length axis, coplanar, collinear
@@ -53,6 +78,8 @@ class Relation(IntEnum):
     POINT = _POINT
     BOX = _BOX
     PLANE = _PLANE
+    CYLINDER = _CYLINDER
+    HULL = _HULL
 
     @property
     def label(self) -> str:
@@ -65,57 +92,6 @@ class Relation(IntEnum):
 
 # ---------------------------------------------------------------------------------------------
 # 3-vectors are tuples of floats: numba keeps them in registers (no allocation).
-
-
-@njit(cache=True, nogil=True)
-def _load(row):
-    """The first 15 entries of a row as a tuple. The kernels below take rows as tuples: an array
-    passed to a function that is not inlined costs reference counting (~35 ns a call here)."""
-    return (
-        row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7],
-        row[8], row[9], row[10], row[11], row[12], row[13], row[14],
-    )  # fmt: skip
-
-
-@njit(cache=True, nogil=True)
-def _vec(row, i):
-    return (row[i], row[i + 1], row[i + 2])
-
-
-@njit(cache=True, nogil=True)
-def _add(a, b):
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
-
-
-@njit(cache=True, nogil=True)
-def _sub(a, b):
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
-@njit(cache=True, nogil=True)
-def _scale(a, s):
-    return (a[0] * s, a[1] * s, a[2] * s)
-
-
-@njit(cache=True, nogil=True)
-def _axpy(s, a, b):
-    """b + s * a"""
-    return (b[0] + s * a[0], b[1] + s * a[1], b[2] + s * a[2])
-
-
-@njit(cache=True, nogil=True)
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-@njit(cache=True, nogil=True)
-def _max_abs(a):
-    return max(abs(a[0]), abs(a[1]), abs(a[2]))
-
-
-@njit(cache=True, nogil=True)
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 @njit(cache=True, nogil=True)
@@ -568,7 +544,7 @@ def _halfspace_box(rh, rb):
 
 @njit(cache=True, nogil=True)
 def _family(kind):
-    """0 round (capsule, sphere), 2 box, 3 half-space."""
+    """0 round (capsule, sphere), 2 box, 3 half-space, 4 cylinder, 5 hull (the canonical order)."""
     if kind == KIND_SPHERE:
         return 0
     return kind
@@ -584,7 +560,7 @@ def _swap(ka, ra, kb, rb):
     fb = _family(kb)
     if fa != fb:
         return fa > fb
-    n = 7 if fa == 0 else (15 if fa == KIND_BOX else 6)
+    n = 7 if fa == 0 or fa == KIND_CYLINDER else (6 if fa == KIND_HALFSPACE else 15)
     for i in range(n):
         if ra[i] != rb[i]:
             return rb[i] < ra[i]
@@ -592,11 +568,13 @@ def _swap(ka, ra, kb, rb):
 
 
 @njit(cache=True, nogil=True)
-def _pair_distance(ka, ra, kb, rb):
+def _pair_distance(ka, ra, kb, rb, until):
     if _swap(ka, ra, kb, rb):
         ka, ra, kb, rb = kb, rb, ka, ra
     fa = _family(ka)
     fb = _family(kb)
+    if fb == KIND_CYLINDER:
+        return cylinder_pair_distance(ka, ra, rb, until)
     if fb == 0:
         return _capsule_capsule(ra, rb)
     if fb == KIND_BOX:
@@ -617,20 +595,27 @@ def pair_distance(ka: int, ra, kb: int, rb) -> float:
     """Exact signed surface distance (m) between shape a (kind ka, row ra) and shape b.
 
     Rows follow the module's layout. Positive: gap; zero: touching; negative: minus the
-    penetration depth. Symmetric in (a, b), bit for bit. Two half-spaces: +inf.
+    penetration depth. Symmetric in (a, b), bit for bit. Two half-spaces: +inf. A pair with a
+    hull passes the rows themselves (longer than `_load` reads) to `convex.py`.
     """
-    return _pair_distance(ka, _load(ra), kb, _load(rb))
+    if ka == KIND_HULL or kb == KIND_HULL:
+        return hull_pair_distance(ka, ra, kb, rb, math.inf)
+    return _pair_distance(ka, _load(ra), kb, _load(rb), math.inf)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def pair_distance_until(ka: int, ra, kb: int, rb, until: float) -> float:
+    """`pair_distance`, exact when it is below `until` (m); otherwise a lower bound of it that
+    is at least `until`. The iterative pairs (with a cylinder or a hull) stop as soon as their
+    lower bound reaches `until`: a check that only asks "below the margin?" needs no more; the
+    closed forms are exact either way."""
+    if ka == KIND_HULL or kb == KIND_HULL:
+        return hull_pair_distance(ka, ra, kb, rb, until)
+    return _pair_distance(ka, _load(ra), kb, _load(rb), until)
 
 
 # ---------------------------------------------------------------------------------------------
 # Witness points
-
-
-@njit(cache=True, nogil=True)
-def _put(out, i, x):
-    out[i] = x[0]
-    out[i + 1] = x[1]
-    out[i + 2] = x[2]
 
 
 # Gaps below this fraction of the coordinates' size are rounding noise: their direction is not
@@ -801,6 +786,8 @@ def closest_points(ka: int, ra, kb: int, rb, out) -> float:
     b's point inside a. In both cases translating b by out[0:3] - out[3:6] makes the shapes
     touch, and |out[0:3] - out[3:6]| is |distance|. Two half-spaces: NaN points, +inf.
     """
+    if ka == KIND_HULL or kb == KIND_HULL:
+        return hull_pair_points(ka, ra, kb, rb, out)
     ra = _load(ra)
     rb = _load(rb)
     swap = _swap(ka, ra, kb, rb)
@@ -808,7 +795,9 @@ def closest_points(ka: int, ra, kb: int, rb, out) -> float:
         ka, ra, kb, rb = kb, rb, ka, ra
     fa = _family(ka)
     fb = _family(kb)
-    if fb == 0:
+    if fb == KIND_CYLINDER:
+        dist = cylinder_pair_points(ka, ra, rb, out)
+    elif fb == 0:
         dist = _capsule_capsule_points(ra, rb, out)
     elif fb == KIND_BOX:
         if fa == 0:
@@ -842,16 +831,21 @@ def _line_distance(x, a, d, length):
 def relation(ka: int, ra, kb: int, rb) -> int:
     """Class of the axes of shapes a and b (segments AB, CD); codes of `Relation`.
 
-    Precedence PLANE, BOX, POINT, COLLINEAR, PARALLEL, PERPENDICULAR, INTERSECTING,
-    NON_COPLANAR. POINT: a sphere, or an axis shorter than LENGTH_TOLERANCE. COLLINEAR: C, D
-    within LENGTH_TOLERANCE of line AB and A, B within it of line CD. PARALLEL: |sin angle| <
+    Precedence PLANE, HULL, BOX, CYLINDER, POINT, COLLINEAR, PARALLEL, PERPENDICULAR,
+    INTERSECTING, NON_COPLANAR (the last six for pairs of capsules and spheres). POINT: a
+    sphere, or an axis shorter than LENGTH_TOLERANCE. COLLINEAR: C, D within
+    LENGTH_TOLERANCE of line AB and A, B within it of line CD. PARALLEL: |sin angle| <
     ANGLE_TOLERANCE. PERPENDICULAR: |cos angle| < ANGLE_TOLERANCE, coplanar or not.
     INTERSECTING: lines closer than LENGTH_TOLERANCE (coplanar), else NON_COPLANAR.
     """
     if ka == KIND_HALFSPACE or kb == KIND_HALFSPACE:
         return _PLANE
+    if ka == KIND_HULL or kb == KIND_HULL:
+        return _HULL
     if ka == KIND_BOX or kb == KIND_BOX:
         return _BOX
+    if ka == KIND_CYLINDER or kb == KIND_CYLINDER:
+        return _CYLINDER
     if ka == KIND_SPHERE or kb == KIND_SPHERE:
         return _POINT
     ra = _load(ra)
@@ -886,12 +880,15 @@ __all__ = [
     "ANGLE_TOLERANCE",
     "KIND_BOX",
     "KIND_CAPSULE",
+    "KIND_CYLINDER",
     "KIND_HALFSPACE",
+    "KIND_HULL",
     "KIND_SPHERE",
     "LENGTH_TOLERANCE",
     "ROW_LENGTH",
     "Relation",
     "closest_points",
     "pair_distance",
+    "pair_distance_until",
     "relation",
 ]

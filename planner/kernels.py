@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .geometry import pair_distance, relation
+from .geometry import pair_distance, pair_distance_until, relation
 from .layout import (
     BOX_AXIS_X,
     BOX_AXIS_Y,
@@ -32,6 +32,11 @@ from .layout import (
     CHECK_VALID,
     DH_STANDARD,
     FORM_URDF,
+    GROUP_SPHERE,
+    HULL_CENTER,
+    HULL_COUNT,
+    HULL_RADIUS,
+    HULL_VERTICES,
     JOINT_A,
     JOINT_AXIS,
     JOINT_CHILD,
@@ -54,17 +59,21 @@ from .layout import (
     JOINT_UPPER,
     KIND_BOX,
     KIND_CAPSULE,
+    KIND_CYLINDER,
+    KIND_HALFSPACE,
+    KIND_HULL,
     KIND_SPHERE,
     MODE_MINIMUM,
     MODE_VERDICT,
+    PAIR_RUN_END,
     PLANE_NORMAL,
     PLANE_POINT,
     ROUND_A,
     ROUND_B,
     ROUND_RADIUS,
-    ROW_LENGTH,
     SHAPE_FRAME,
     SHAPE_FRAME_B,
+    SHAPE_GROUP,
     SHAPE_KIND,
     SPHERE_WIDTH,
 )
@@ -164,7 +173,7 @@ def world_shapes_kernel(frames, shape_i, shape_f, world, spheres):
         loc = shape_f[s]
         w = world[s]
         fa = frames[shape_i[s, SHAPE_FRAME]]
-        if kind == KIND_CAPSULE or kind == KIND_SPHERE:
+        if kind == KIND_CAPSULE or kind == KIND_SPHERE or kind == KIND_CYLINDER:  # a cylinder lies in its capsule
             A, B, R = ROUND_A, ROUND_B, ROUND_RADIUS
             _point(fa, loc[A], loc[A + 1], loc[A + 2], w, A)
             _point(frames[shape_i[s, SHAPE_FRAME_B]], loc[B], loc[B + 1], loc[B + 2], w, B)
@@ -189,14 +198,99 @@ def world_shapes_kernel(frames, shape_i, shape_f, world, spheres):
             spheres[s, 1] = w[C + 1]
             spheres[s, 2] = w[C + 2]
             spheres[s, 3] = math.sqrt(loc[H] * loc[H] + loc[H + 1] * loc[H + 1] + loc[H + 2] * loc[H + 2])
+        elif kind == KIND_HULL:
+            n = int(loc[HULL_COUNT])
+            w[HULL_COUNT] = loc[HULL_COUNT]
+            _point(fa, loc[HULL_CENTER], loc[HULL_CENTER + 1], loc[HULL_CENTER + 2], w, HULL_CENTER)
+            w[HULL_RADIUS] = loc[HULL_RADIUS]
+            for v in range(n):
+                k = HULL_VERTICES + 3 * v
+                _point(fa, loc[k], loc[k + 1], loc[k + 2], w, k)
+            spheres[s, 0] = w[HULL_CENTER]
+            spheres[s, 1] = w[HULL_CENTER + 1]
+            spheres[s, 2] = w[HULL_CENTER + 2]
+            spheres[s, 3] = loc[HULL_RADIUS]
         else:  # half-space: no finite bound
             P, N = PLANE_POINT, PLANE_NORMAL
             _point(fa, loc[P], loc[P + 1], loc[P + 2], w, P)
             _vector(fa, loc[N], loc[N + 1], loc[N + 2], w, N)
-            spheres[s, 0] = w[P]
+            spheres[s, 0] = w[P]  # a half-space: its point, radius inf, and its normal where a group's sphere goes
             spheres[s, 1] = w[P + 1]
             spheres[s, 2] = w[P + 2]
             spheres[s, 3] = np.inf
+            spheres[s, GROUP_SPHERE] = w[N]
+            spheres[s, GROUP_SPHERE + 1] = w[N + 1]
+            spheres[s, GROUP_SPHERE + 2] = w[N + 2]
+            spheres[s, GROUP_SPHERE + 3] = np.inf
+    group_spheres(shape_i, spheres)
+
+
+@njit(cache=True, nogil=True)
+def group_spheres(shape_i, spheres):
+    """For each group (the consecutive shapes of one link, load or obstacle: SHAPE_GROUP), a
+    sphere holding its shapes' spheres, on its first shape's row (GROUP_SPHERE columns):
+    centre the mean of theirs, radius the largest distance to it plus their radius; a group of
+    one shape gets that shape's sphere, but a half-space (always a group of its own, radius
+    inf) keeps its normal there (`world_shapes_kernel`)."""
+    n = shape_i.shape[0]
+    G = GROUP_SPHERE
+    s = 0
+    while s < n:
+        e = s + 1
+        while e < n and shape_i[e, SHAPE_GROUP] == s:
+            e += 1
+        if e == s + 1:
+            if spheres[s, 3] != np.inf:
+                for k in range(4):
+                    spheres[s, G + k] = spheres[s, k]
+        else:
+            cx = 0.0
+            cy = 0.0
+            cz = 0.0
+            for t in range(s, e):
+                cx += spheres[t, 0]
+                cy += spheres[t, 1]
+                cz += spheres[t, 2]
+            m = 1.0 / (e - s)
+            cx *= m
+            cy *= m
+            cz *= m
+            r = 0.0
+            for t in range(s, e):
+                dx = spheres[t, 0] - cx
+                dy = spheres[t, 1] - cy
+                dz = spheres[t, 2] - cz
+                r = max(r, math.sqrt(dx * dx + dy * dy + dz * dz) + spheres[t, 3])
+            spheres[s, G] = cx
+            spheres[s, G + 1] = cy
+            spheres[s, G + 2] = cz
+            spheres[s, G + 3] = r
+        s = e
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _above_plane(spheres, col, i, h):
+    """Lower bound of the distance of the sphere in columns col.. of row i to the half-space h
+    (its point in columns 0..2, its normal in GROUP_SPHERE..): the centre's height minus the radius."""
+    G = GROUP_SPHERE
+    return ((spheres[i, col] - spheres[h, 0]) * spheres[h, G] + (spheres[i, col + 1] - spheres[h, 1]) * spheres[h, G + 1]
+            + (spheres[i, col + 2] - spheres[h, 2]) * spheres[h, G + 2] - spheres[i, col + 3])  # fmt: skip
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _group_lower_bound(spheres, i, j):
+    """The lower bound of every pair of the groups whose first shapes are i and j."""
+    G = GROUP_SPHERE
+    ri = spheres[i, G + 3]
+    rj = spheres[j, G + 3]
+    if ri == np.inf or rj == np.inf:
+        if ri == np.inf and rj == np.inf:
+            return -np.inf
+        return _above_plane(spheres, G, j, i) if ri == np.inf else _above_plane(spheres, G, i, j)
+    dx = spheres[i, G] - spheres[j, G]
+    dy = spheres[i, G + 1] - spheres[j, G + 1]
+    dz = spheres[i, G + 2] - spheres[j, G + 2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz) - ri - rj
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -204,7 +298,9 @@ def _lower_bound(spheres, i, j):
     ri = spheres[i, 3]
     rj = spheres[j, 3]
     if ri == np.inf or rj == np.inf:
-        return -np.inf
+        if ri == np.inf and rj == np.inf:
+            return -np.inf
+        return _above_plane(spheres, 0, j, i) if ri == np.inf else _above_plane(spheres, 0, i, j)
     dx = spheres[i, 0] - spheres[j, 0]
     dy = spheres[i, 1] - spheres[j, 1]
     dz = spheres[i, 2] - spheres[j, 2]
@@ -232,27 +328,60 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
     """
     n_pairs = pairs.shape[0]
     if mode == MODE_VERDICT:
-        for p in range(n_pairs):
-            i = pairs[p, 0]
-            j = pairs[p, 1]
-            if _lower_bound(spheres, i, j) >= margin:
-                continue
-            d = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
-            if d < margin:
-                return d, p
+        p = 0
+        while p < n_pairs:
+            end = pairs[p, PAIR_RUN_END]
+            if end > p + 1:  # the pairs of two links of several shapes: their groups' spheres first
+                gi = shape_i[pairs[p, 0], SHAPE_GROUP]
+                gj = shape_i[pairs[p, 1], SHAPE_GROUP]
+                if _group_lower_bound(spheres, gi, gj) >= margin:
+                    p = end
+                    continue
+            for k in range(p, end):
+                i = pairs[k, 0]
+                j = pairs[k, 1]
+                if _lower_bound(spheres, i, j) >= margin:
+                    continue
+                ki = shape_i[i, SHAPE_KIND]
+                kj = shape_i[j, SHAPE_KIND]
+                if ki == KIND_BOX or kj == KIND_BOX:
+                    if _slab_bound(ki, world[i], kj, world[j]) - ENCLOSING_SLACK >= margin:
+                        continue  # a face axis of a box separates them by the margin
+                if ki == KIND_CYLINDER or kj == KIND_CYLINDER:
+                    if pair_distance(_enclosing(ki), world[i], _enclosing(kj), world[j]) - ENCLOSING_SLACK >= margin:
+                        continue  # the enclosing capsule is clear, so is the cylinder
+                d = pair_distance_until(ki, world[i], kj, world[j], margin)
+                if d < margin:
+                    return d, k
+            p = end
         return np.inf, -1
     first = -1
     prune = mode == MODE_MINIMUM
     if prune:
         # Start from the pair with the smallest lower bound: usually the closest, so the
-        # running minimum prunes most of the others.
+        # running minimum prunes most of the others. A run of pairs between two groups whose
+        # spheres are apart by the margin gets the groups' bound (a lower bound of each).
         lb_min = np.inf
-        for p in range(n_pairs):
-            lb = _lower_bound(spheres, pairs[p, 0], pairs[p, 1])
-            pair_d[p] = lb
-            if -np.inf < lb < lb_min:
-                lb_min = lb
-                first = p
+        p = 0
+        while p < n_pairs:
+            end = pairs[p, PAIR_RUN_END]
+            if end > p + 1:
+                lb = _group_lower_bound(spheres, shape_i[pairs[p, 0], SHAPE_GROUP], shape_i[pairs[p, 1], SHAPE_GROUP])
+                if lb >= margin:
+                    for k in range(p, end):
+                        pair_d[k] = lb
+                    if lb < lb_min:
+                        lb_min = lb
+                        first = p
+                    p = end
+                    continue
+            for k in range(p, end):
+                lb = _lower_bound(spheres, pairs[k, 0], pairs[k, 1])
+                pair_d[k] = lb
+                if -np.inf < lb < lb_min:
+                    lb_min = lb
+                    first = k
+            p = end
     return minimum_from_bounds(shape_i, pairs, world, pair_d, first, prune, margin)
 
 
@@ -280,12 +409,98 @@ def minimum_from_bounds(shape_i, pairs, world, pair_d, first, prune, margin):
                 continue  # pair_d[p] keeps the lower bound
         i = pairs[p, 0]
         j = pairs[p, 1]
-        d = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
+        ki = shape_i[i, SHAPE_KIND]
+        kj = shape_i[j, SHAPE_KIND]
+        if prune:
+            if ki == KIND_BOX or kj == KIND_BOX:
+                lb = _slab_bound(ki, world[i], kj, world[j]) - ENCLOSING_SLACK
+                if lb >= best and lb >= margin:
+                    pair_d[p] = max(lb, pair_d[p])
+                    continue
+            if ki == KIND_CYLINDER or kj == KIND_CYLINDER:
+                lb = pair_distance(_enclosing(ki), world[i], _enclosing(kj), world[j]) - ENCLOSING_SLACK
+                if lb >= best and lb >= margin:
+                    pair_d[p] = lb
+                    continue
+            # exact below the margin and the running minimum, else a lower bound above both
+            d = pair_distance_until(ki, world[i], kj, world[j], max(best, margin))
+        else:
+            d = pair_distance(ki, world[i], kj, world[j])
         pair_d[p] = d
         if d < best:
             best = d
             arg = p
     return best, arg
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _box_interval(w, ax, ay, az):
+    """Centre and half width of box row w projected on the unit axis (ax, ay, az)."""
+    c = w[BOX_CENTER] * ax + w[BOX_CENTER + 1] * ay + w[BOX_CENTER + 2] * az
+    half = 0.0
+    for k in range(3):
+        u = BOX_AXIS_X + 3 * k
+        half += w[BOX_HALF_EXTENTS + k] * abs(w[u] * ax + w[u + 1] * ay + w[u + 2] * az)
+    return c, half
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _shape_interval(kind, w, ax, ay, az):
+    """Centre and half width of a bounded shape's projection on a unit axis (a hull's: of its sphere)."""
+    if kind == KIND_BOX:
+        return _box_interval(w, ax, ay, az)
+    if kind == KIND_HULL:
+        return w[HULL_CENTER] * ax + w[HULL_CENTER + 1] * ay + w[HULL_CENTER + 2] * az, w[HULL_RADIUS]
+    pa = w[ROUND_A] * ax + w[ROUND_A + 1] * ay + w[ROUND_A + 2] * az
+    pb = w[ROUND_B] * ax + w[ROUND_B + 1] * ay + w[ROUND_B + 2] * az
+    return 0.5 * (pa + pb), 0.5 * abs(pa - pb) + w[ROUND_RADIUS]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _slab_gap(ki, wi, kj, wj, b):
+    """Largest gap between the projections of shapes i and j on the three axes of the box that
+    is shape b of the two (0: i, 1: j): a lower bound of their distance (a separating axis)."""
+    wb = wi if b == 0 else wj
+    best = -np.inf
+    for k in range(3):
+        u = BOX_AXIS_X + 3 * k
+        ax, ay, az = wb[u], wb[u + 1], wb[u + 2]
+        ci, hi = _shape_interval(ki, wi, ax, ay, az)
+        cj, hj = _shape_interval(kj, wj, ax, ay, az)
+        best = max(best, abs(ci - cj) - hi - hj)
+    return best
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _slab_bound(ki, wi, kj, wj):
+    """A cheap lower bound of the distance of a pair with a box and no half-space (-inf for
+    others): the largest gap of the two projections on a box's face axes. A box's bounding
+    sphere is loose (an upper arm's is 0.28 m for a 0.06 m thick link); this bound is as tight
+    as the box's own extent along its faces, at a tenth of an exact box distance's cost."""
+    if ki == KIND_HALFSPACE or kj == KIND_HALFSPACE:
+        return -np.inf
+    if ki == KIND_BOX:
+        gap = _slab_gap(ki, wi, kj, wj, 0)
+        if kj == KIND_BOX:
+            gap = max(gap, _slab_gap(ki, wi, kj, wj, 1))
+        return gap
+    if kj == KIND_BOX:
+        return _slab_gap(ki, wi, kj, wj, 1)
+    return -np.inf
+
+
+# m: the enclosing capsule's distance is a lower bound of the cylinder's in exact arithmetic;
+# the two are computed by different formulas, so where they coincide (a cylinder lying flat on
+# a plane) rounding may put the capsule's a few 1e-17 m above: it is trusted only this much lower.
+ENCLOSING_SLACK = 1e-9
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _enclosing(kind):
+    """The kind of a closed-form solid that holds a shape of `kind` with the same row: a
+    cylinder lies in the capsule of its axis and radius, so their distance is a lower bound of
+    the cylinder's (signed distances only shrink when a solid grows), at a closed form's cost."""
+    return KIND_CAPSULE if kind == KIND_CYLINDER else kind
 
 
 @njit(cache=True, nogil=True)
@@ -359,7 +574,7 @@ def check_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f,
         start = c * n // n_chunks
         stop = (c + 1) * n // n_chunks
         frames = fixed_frames.copy()
-        world = np.zeros((n_shapes, ROW_LENGTH))
+        world = np.zeros((n_shapes, shape_f.shape[1]))
         spheres = np.zeros((n_shapes, SPHERE_WIDTH))
         scratch = np.empty(pairs.shape[0])
         for k in range(start, stop):

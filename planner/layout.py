@@ -26,10 +26,13 @@ Tables of a compiled cell (n joints, F frames, S shapes, P pairs):
     own). Every row's JOINT_PARENT is a fixed frame or the child of an earlier row.
     fixed_frames (F, 3, 4) float64        world poses of frames no joint drives (world, bases)
     shape_i (S, SHAPE_I_WIDTH) int64      SHAPE_KIND       ShapeKind code
-                                          SHAPE_FRAME      frame of end A / the centre / the point
-                                          SHAPE_FRAME_B    frame of end B (capsule; a sphere's own frame)
-    shape_f (S, ROW_LENGTH) float64       the shape's geometry in its frame(s): a shape row
-    pairs (P, 2) int64                    shape indices of the collision matrix
+                                          SHAPE_FRAME      frame of end A / the centre / the point / the hull
+                                          SHAPE_FRAME_B    frame of end B (capsule, cylinder; others their own)
+                                          SHAPE_GROUP      first shape of its link, load or obstacle
+    shape_f (S, W) float64                the shape's geometry in its frame(s): a shape row
+                                          (W = ROW_LENGTH, or hull_row_length of the largest hull)
+    pairs (P, PAIRS_WIDTH) int64          PAIR_A, PAIR_B the shape indices of the collision matrix,
+                                          PAIR_RUN_END the end of the run of pairs of two groups
     reach (S, n) float64                  motion bound of shape s per unit motion of coordinate j
     pair_sweep (P, n) float64             distance-change bound of pair p per unit of coordinate j
 
@@ -39,8 +42,8 @@ sin(v) ROT_SIN + (1 - cos(v)) ROT_VERS, t' = t (ROT_COS = R, ROT_SIN = R [u]x, R
 (R u) u^T, all row-major: Rodrigues' formula premultiplied by R), and for a prismatic one
 M = ROT_COS, t' = t + v AXIS (AXIS = R u, the axis in the parent frame).
 
-Shape rows (`shape_f` in the shape's frames, the kernels' world rows `world` (S, ROW_LENGTH)
-in world coordinates; lengths in metres; unused entries are zero):
+Shape rows (`shape_f` in the shape's frames, the kernels' world rows `world` (S, W) in world
+coordinates; lengths in metres; unused entries are zero):
 
     CAPSULE  ROUND_A:+3 axis end A, ROUND_B:+3 axis end B, ROUND_RADIUS radius
     SPHERE   the capsule row with A == B (centre), ROUND_RADIUS radius
@@ -48,6 +51,9 @@ in world coordinates; lengths in metres; unused entries are zero):
              (columns of its rotation), BOX_HALF_EXTENTS:+3 half extents along them
     PLANE    PLANE_POINT:+3 a point on the plane, PLANE_NORMAL:+3 its unit normal; the solid
              is the half-space opposite the normal (geometry's "half-space")
+    CYLINDER the capsule row: ROUND_A, ROUND_B the centres of its flat ends, ROUND_RADIUS
+    HULL     HULL_COUNT n, HULL_CENTER:+3 and HULL_RADIUS a sphere holding the vertices,
+             HULL_VERTICES:+3n the vertices (obstacles only)
 
 Results of the kernels: `check_kernel` returns (distance, pair, joint-limit count); the batch
 kernel writes `CHECK_*` status codes; certification returns a tuple that Python wraps into a
@@ -96,6 +102,8 @@ KIND_CAPSULE = 0
 KIND_SPHERE = 1
 KIND_BOX = 2
 KIND_HALFSPACE = 3  # ShapeKind.PLANE: the solid behind a plane
+KIND_CYLINDER = 4  # a solid right circular cylinder between two cap centres (the capsule row)
+KIND_HULL = 5  # a convex polytope given by its vertices (obstacles only)
 
 
 class ShapeKind(IntEnum):
@@ -105,6 +113,8 @@ class ShapeKind(IntEnum):
     SPHERE = KIND_SPHERE
     BOX = KIND_BOX
     PLANE = KIND_HALFSPACE
+    CYLINDER = KIND_CYLINDER
+    HULL = KIND_HULL
 
     @property
     def label(self) -> str:
@@ -141,9 +151,16 @@ JOINT_F_WIDTH = 42
 SHAPE_KIND = 0
 SHAPE_FRAME = 1
 SHAPE_FRAME_B = 2
-SHAPE_I_WIDTH = 3
+SHAPE_GROUP = 3  # the first shape of the shape's link, load or obstacle (the shapes of one are consecutive)
+SHAPE_I_WIDTH = 4
 
-ROW_LENGTH = 16  # floats per shape row (local and world)
+PAIR_A = 0  # pairs (P, PAIRS_WIDTH) int64: the two shape indices of a pair
+PAIR_B = 1
+PAIR_RUN_END = 2  # one past the last pair of the run of pairs between the same two links (groups)
+PAIRS_WIDTH = 3
+
+ROW_LENGTH = 16  # floats per shape row (local and world) of a cell without hulls; with hulls,
+#                  `hull_row_length` of its largest hull (the tables take their width from shape_f)
 
 ROUND_A = 0  # capsule and sphere
 ROUND_B = 3
@@ -158,7 +175,23 @@ BOX_HALF_EXTENTS = 12
 PLANE_POINT = 0
 PLANE_NORMAL = 3
 
-SPHERE_WIDTH = 4  # bounding spheres (S, 4): centre x, y, z, radius (inf: unbounded)
+# CYLINDER uses the capsule row: ROUND_A, ROUND_B the centres of its two end caps, ROUND_RADIUS.
+
+HULL_COUNT = 0  # number of vertices (stored as a float)
+HULL_CENTER = 1  # :+3 centre of a sphere holding every vertex
+HULL_RADIUS = 4  # its radius
+HULL_VERTICES = 5  # :+3*count the vertices, x y z each
+HULL_MAX_VERTICES = 64  # the most vertices a hull row holds
+
+
+def hull_row_length(count: int) -> int:
+    """Floats in the row of a hull of `count` vertices (at least ROW_LENGTH)."""
+    return max(ROW_LENGTH, HULL_VERTICES + 3 * count)
+
+
+SPHERE_WIDTH = 8  # bounding spheres (S, 8): centre x, y, z, radius (inf: unbounded) of the shape; on the
+#                  first shape of a group, columns 4..7 the same of its whole group (GROUP_SPHERE)
+GROUP_SPHERE = 4
 
 # --- check results ---------------------------------------------------------------------------
 

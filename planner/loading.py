@@ -18,11 +18,13 @@ import numpy as np
 from beatguard import robots as robot_files
 
 from .errors import BadInput, ModelError, UnknownName
+from .layout import HULL_MAX_VERTICES
 from .model import (
     IDENTITY3,
     Cell,
     Convention,
     Cover,
+    Geometry,
     Joint,
     JointType,
     Load,
@@ -166,8 +168,11 @@ def _pose(table: _Table, scale: float) -> Pose:
 
 
 _JOINT_KEYS = ("name", "type", "a", "alpha", "d", "theta", "range", "max_velocity", "max_acceleration", "max_jerk", "home")
-_LINK_KEYS = ("name", "shape", "radius", "from", "to", "frame", "xyz", "rpy", "size", "covers")
-_COVER_KEYS = ("mesh", "scale", "box", "cylinder", "sphere", "frame", "xyz", "rpy")
+_SHAPE_KEYS = ("shape", "radius", "from", "to", "frame", "xyz", "rpy", "size")
+_LINK_KEYS = ("name", *_SHAPE_KEYS, "shapes", "covers")
+_LINK_SHAPE_KEYS = {"capsule": ("radius", "from", "to"), "cylinder": ("radius", "from", "to"),
+                    "sphere": ("frame", "xyz", "radius"), "box": ("frame", "xyz", "rpy", "size")}  # fmt: skip
+_COVER_KEYS = ("mesh", "scale", "box", "cylinder", "sphere", "frame", "xyz", "rpy", "sha256")
 _COVER_KINDS = ("mesh", "box", "cylinder", "sphere")
 
 
@@ -230,33 +235,56 @@ def _moved(pose: np.ndarray | None, xyz: tuple[float, float, float]) -> tuple[fl
     return tuple((pose[:3, :3] @ np.asarray(xyz) + pose[:3, 3]).tolist())
 
 
-def _link(t: _Table, scale: float, frames: _Frames) -> ShapeSpec:
-    """A link shape, its geometry in the moving frames its named frames are folded into."""
+def _link(t: _Table, scale: float, frames: _Frames) -> tuple[ShapeSpec, ...]:
+    """A link's shapes (one: the entry's own `shape`; several: its `[[links.shapes]]`), their
+    geometry in the moving frames their named frames are folded into."""
     name = t.string("name")
+    if not name:
+        raise t.error("name", "expected a link name, got an empty string")
     if "/" in name:
         raise t.error("name", f"'/' is reserved for instance prefixes, got {name!r}")
-    kind = ShapeKind[t.string("shape", choices=("capsule", "box", "sphere")).upper()]
-    if kind == ShapeKind.CAPSULE:
+    if "shapes" not in t.data:
+        return (_link_shape(t, name, 0, scale, frames),)
+    given = [k for k in _SHAPE_KEYS if k in t.data]
+    if given:
+        raise t.error(given[0], "a link with `shapes` gives each shape's keys in its `shapes` entries, not on the link")
+    tables = t.tables("shapes", _SHAPE_KEYS)
+    if not tables:
+        raise t.error("shapes", "expected at least one shape")
+    return tuple(_link_shape(u, name, k, scale, frames) for k, u in enumerate(tables))
+
+
+def _link_shape(t: _Table, name: str, part: int, scale: float, frames: _Frames) -> ShapeSpec:
+    """One shape of link `name` (its `part`-th): capsule or cylinder (`from`, `to`, `radius`),
+    sphere (`frame`, `xyz`, `radius`) or box (`frame`, `xyz`, `rpy`, `size`)."""
+    shape = t.string("shape", choices=tuple(_LINK_SHAPE_KEYS))
+    for key in _SHAPE_KEYS[1:]:
+        if key in t.data and key not in _LINK_SHAPE_KEYS[shape]:
+            raise t.error(key, f"a {shape} takes {', '.join(_LINK_SHAPE_KEYS[shape])}, not `{key}`")
+    kind = ShapeKind[shape.upper()]
+    if kind in (ShapeKind.CAPSULE, ShapeKind.CYLINDER):
         ends = []
         for key in ("from", "to"):
             end = t.table(key, ("frame", "xyz"))
             frame, pose = frames.resolve(end, "frame")
             ends.append((frame, _moved(pose, end.vector("xyz", 3, (0.0, 0.0, 0.0)))))
+        if kind == ShapeKind.CYLINDER and ends[0] == ends[1]:
+            raise t.error("to", "a cylinder's two ends must differ (its axis has no direction)")
         return ShapeSpec(
             name=name, kind=kind, frame=ends[0][0], xyz=ends[0][1], frame_b=ends[1][0], xyz_b=ends[1][1],
-            radius=t.number("radius", positive=True),
+            radius=t.number("radius", positive=True), part=part,
         )  # fmt: skip
     frame, fold = frames.resolve(t, "frame")
     if kind == ShapeKind.SPHERE:
         return ShapeSpec(name=name, kind=kind, frame=frame, xyz=_moved(fold, t.vector("xyz", 3, (0.0, 0.0, 0.0))),
-                         frame_b=frame, radius=t.number("radius", positive=True))  # fmt: skip
+                         frame_b=frame, radius=t.number("radius", positive=True), part=part)  # fmt: skip
     pose = _pose(t, scale)
     rotation = pose.rotation
     if fold is not None:
         rotation = tuple((fold[:3, :3] @ np.asarray(pose.rotation).reshape(3, 3)).ravel().tolist())
     half = tuple(0.5 * v for v in t.vector("size", 3, positive=True))
     return ShapeSpec(name=name, kind=kind, frame=frame, xyz=_moved(fold, pose.xyz), frame_b=frame, rotation=rotation,
-                     half_extents=half)  # fmt: skip
+                     half_extents=half, part=part)  # fmt: skip
 
 
 def _covers(t: _Table, scale: float, frames: _Frames, file: str) -> tuple[Cover, ...]:
@@ -265,7 +293,8 @@ def _covers(t: _Table, scale: float, frames: _Frames, file: str) -> tuple[Cover,
     (default: the shape's, `from.frame` for a capsule), folded into that frame's moving frame."""
     if "covers" not in t.data:
         return ()
-    shape_frame = t.table("from", ("frame", "xyz")) if "from" in t.data else t
+    first = t.tables("shapes", _SHAPE_KEYS)[0] if "shapes" in t.data else t
+    shape_frame = first.table("from", ("frame", "xyz")) if "from" in first.data else first
     out = []
     for c in t.tables("covers", _COVER_KEYS):
         kinds = [k for k in _COVER_KINDS if k in c.data]
@@ -278,8 +307,9 @@ def _covers(t: _Table, scale: float, frames: _Frames, file: str) -> tuple[Cover,
         if fold is not None:
             m = fold @ m
         origin = Pose(xyz=tuple(m[:3, 3].tolist()), rotation=tuple(m[:3, :3].ravel().tolist()))
-        if kind != "mesh" and "scale" in c.data:
-            raise c.error("scale", f"only a mesh has a scale (this cover is a {kind})")
+        for key in ("scale", "sha256"):
+            if kind != "mesh" and key in c.data:
+                raise c.error(key, f"only a mesh has a {key} (this cover is a {kind})")
         if kind == "mesh":
             name = c.string("mesh")
             if not name:
@@ -288,7 +318,10 @@ def _covers(t: _Table, scale: float, frames: _Frames, file: str) -> tuple[Cover,
             if 0.0 in factors:
                 raise c.error("scale", f"every entry must be non-zero, got {list(factors)}")
             path = Path(name) if Path(name).is_absolute() else Path(file).absolute().parent / name
-            out.append(Cover(kind, frame, origin, mesh=str(path), scale=factors))
+            digest = c.string("sha256", "")
+            if digest and not re.fullmatch(r"[0-9a-f]{64}", digest):
+                raise c.error("sha256", f"expected 64 lower-case hex digits, got {digest!r}")
+            out.append(Cover(kind, frame, origin, mesh=str(path), scale=factors, sha256=digest))
         elif kind == "box":
             out.append(Cover(kind, frame, origin, size=c.vector("box", 3, positive=True)))  # full edge lengths
         elif kind == "cylinder":
@@ -451,7 +484,8 @@ def _robot_from_toml(robot_id: str, data: dict, path: str) -> Robot:
     """A robot from the parsed TOML `data` of a robot file; errors name `path` and the field."""
     top = _Table(data, "", path, ("angle_unit", "robot", "joints", "flange", "links", "collision"))
     scale = _angle_scale(top)
-    head = top.table("robot", ("name", "maker", "convention", "source", "notes", "root"))
+    head = top.table("robot", ("name", "maker", "convention", "source", "notes", "root", "geometry"))
+    geometry = Geometry(head.string("geometry", Geometry.UNVERIFIED.value, choices=tuple(g.value for g in Geometry)))
     convention = Convention[head.string("convention", choices=("standard", "modified", "urdf")).upper()]
     mimics = ()
     if convention == Convention.URDF:
@@ -465,10 +499,11 @@ def _robot_from_toml(robot_id: str, data: dict, path: str) -> Robot:
     if not joints:
         raise top.error("joints", "a robot needs at least one joint that moves")
     link_tables = top.tables("links", _LINK_KEYS)
-    links = tuple(_link(t, scale, frames) for t in link_tables)
+    per_link = [_link(t, scale, frames) for t in link_tables]
+    links = tuple(shape for shapes in per_link for shape in shapes)
     if not links:
         raise top.error("links", "a robot needs at least one link shape")
-    link_names = [link.name for link in links]
+    link_names = [shapes[0].name for shapes in per_link]
     _unique(link_names, top, "links")
     flange = top.table("flange", ("frame", "xyz", "rpy", "links"))
     flange_links = flange.strings("links", ())
@@ -503,7 +538,8 @@ def _robot_from_toml(robot_id: str, data: dict, path: str) -> Robot:
         mimics=mimics,
         named_frames=named,
         adjacent=_urdf_adjacent(links, joints, mimics) if convention == Convention.URDF else None,
-        covers=tuple((link.name, c) for link, t in zip(links, link_tables) if (c := _covers(t, scale, frames, path))),
+        covers=tuple((n, c) for n, t in zip(link_names, link_tables) if (c := _covers(t, scale, frames, path))),
+        geometry=geometry,
     )
 
 
@@ -515,7 +551,8 @@ def _unique(names: list[str], top: _Table, key: str) -> None:
         seen.add(n)
 
 
-_LOAD_KEYS = ("name", "robot", "shape", "radius", "size", "xyz", "rpy")
+_LOAD_KEYS = ("name", "robot", "shape", "radius", "size", "length", "xyz", "rpy")
+_LOAD_SHAPE_KEYS = {"box": ("size",), "sphere": ("radius",), "cylinder": ("radius", "length")}
 
 
 def _load(t: _Table, scale: float, robot_names: tuple[str, ...]) -> Load:
@@ -525,14 +562,17 @@ def _load(t: _Table, scale: float, robot_names: tuple[str, ...]) -> Load:
     robot = t.string("robot", robot_names[0] if len(robot_names) == 1 else _MISSING)
     if robot not in robot_names:
         raise t.error("robot", f"unknown robot {robot!r}; robots: {', '.join(robot_names)}")
-    kind = ShapeKind[t.string("shape", choices=("box", "sphere")).upper()]
+    shape = t.string("shape", choices=tuple(_LOAD_SHAPE_KEYS))
+    for key in ("radius", "size", "length"):
+        if key in t.data and key not in _LOAD_SHAPE_KEYS[shape]:
+            raise t.error(key, f"a {shape} load takes {', '.join(f'`{k}`' for k in _LOAD_SHAPE_KEYS[shape])}, not `{key}`")
+    kind = ShapeKind[shape.upper()]
     pose = _pose(t, scale)
     if kind == ShapeKind.SPHERE:
-        if "size" in t.data:
-            raise t.error("size", "a sphere load takes `radius`, not `size`")
         return Load(name=name, robot=robot, kind=kind, offset=pose, radius=t.number("radius", positive=True))
-    if "radius" in t.data:
-        raise t.error("radius", "a box load takes `size`, not `radius`")
+    if kind == ShapeKind.CYLINDER:  # axis along the load's own z, centred at xyz
+        return Load(name=name, robot=robot, kind=kind, offset=pose, radius=t.number("radius", positive=True),
+                    length=t.number("length", positive=True))  # fmt: skip
     half = tuple(0.5 * v for v in t.vector("size", 3, positive=True))
     return Load(name=name, robot=robot, kind=kind, offset=pose, half_extents=half)
 
@@ -560,27 +600,51 @@ def _check_load_names(loads: tuple[Load, ...], field: str, file: str) -> None:
         seen.add(key)
 
 
-_OBSTACLE_KEYS = ("name", "shape", "xyz", "rpy", "size", "radius", "from", "to")
-_OBSTACLE_SHAPE_KEYS = {"box": ("xyz", "rpy", "size"), "sphere": ("xyz", "rpy", "radius"), "capsule": ("from", "to", "radius")}
+_OBSTACLE_KEYS = ("name", "shape", "xyz", "rpy", "size", "radius", "from", "to", "points")
+_OBSTACLE_SHAPE_KEYS = {"box": ("xyz", "rpy", "size"), "sphere": ("xyz", "rpy", "radius"), "capsule": ("from", "to", "radius"),
+                        "cylinder": ("from", "to", "radius"), "hull": ("xyz", "rpy", "points")}  # fmt: skip
 
 
 def _obstacle(t: _Table, scale: float) -> ShapeSpec:
-    """A fixed shape in the world frame: a box (`xyz`, `rpy`, `size`), a sphere (`xyz`, `radius`)
-    or a capsule (axis ends `from`, `to`, `radius`), lengths in m."""
+    """A fixed shape in the world frame: a box (`xyz`, `rpy`, `size`), a sphere (`xyz`, `radius`),
+    a capsule (axis ends `from`, `to`, `radius`), a cylinder (cap centres `from`, `to`,
+    `radius`) or a convex hull (`points`, its vertices, placed by `xyz`, `rpy`), lengths in m."""
     name = t.string("name")
+    if not name:
+        raise t.error("name", "expected an obstacle name, got an empty string")
     shape = t.string("shape", choices=tuple(_OBSTACLE_SHAPE_KEYS))
     for key in _OBSTACLE_KEYS[2:]:
         if key in t.data and key not in _OBSTACLE_SHAPE_KEYS[shape]:
             raise t.error(key, f"a {shape} obstacle takes {', '.join(_OBSTACLE_SHAPE_KEYS[shape])}, not `{key}`")
     kind = ShapeKind[shape.upper()]
-    if kind == ShapeKind.CAPSULE:
-        return ShapeSpec(name=name, kind=kind, xyz=t.vector("from", 3), xyz_b=t.vector("to", 3),
-                         radius=t.number("radius", positive=True))  # fmt: skip
+    if kind in (ShapeKind.CAPSULE, ShapeKind.CYLINDER):
+        ends = t.vector("from", 3), t.vector("to", 3)
+        if kind == ShapeKind.CYLINDER and ends[0] == ends[1]:
+            raise t.error("to", "a cylinder's two ends must differ (its axis has no direction)")
+        return ShapeSpec(name=name, kind=kind, xyz=ends[0], xyz_b=ends[1], radius=t.number("radius", positive=True))
     pose = _pose(t, scale)
+    if kind == ShapeKind.HULL:
+        return ShapeSpec(name=name, kind=kind, points=_hull_points(t, pose))
     if kind == ShapeKind.BOX:
         return ShapeSpec(name=name, kind=kind, xyz=pose.xyz, rotation=pose.rotation,
                          half_extents=tuple(0.5 * v for v in t.vector("size", 3, positive=True)))  # fmt: skip
     return ShapeSpec(name=name, kind=kind, xyz=pose.xyz, radius=t.number("radius", positive=True))
+
+
+def _hull_points(t: _Table, pose: Pose) -> tuple[tuple[float, float, float], ...]:
+    """A hull obstacle's vertices in the world: `points` ([x, y, z] each, m) placed by the pose."""
+    raw = t.get("points")
+    if not isinstance(raw, list) or not 4 <= len(raw) <= HULL_MAX_VERTICES:
+        raise t.error("points", f"expected 4..{HULL_MAX_VERTICES} points [x, y, z], got "
+                                f"{len(raw) if isinstance(raw, list) else repr(raw)}")  # fmt: skip
+    rows = _Table({f"points[{i}]": p for i, p in enumerate(raw)}, t.path, t.file, tuple(f"points[{i}]" for i in range(len(raw))))
+    local = np.array([rows.vector(f"points[{i}]", 3) for i in range(len(raw))])
+    centred = local - local.mean(axis=0)
+    if np.linalg.matrix_rank(centred, tol=1e-9 * max(1.0, float(np.abs(centred).max()))) < 3:
+        raise t.error("points", "the points lie on one plane (or line): a hull needs volume")
+    m = pose.matrix()
+    world = local @ m[:3, :3].T + m[:3, 3]
+    return tuple(tuple(p) for p in world.tolist())
 
 
 def load_cell(name_or_path: str | Path) -> Cell:

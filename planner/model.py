@@ -16,13 +16,33 @@ import math
 import threading
 import weakref
 from dataclasses import dataclass, field, replace
-from enum import IntEnum
+from enum import IntEnum, StrEnum
 
 import numpy as np
 
 from . import layout
 from .errors import ModelError, UnknownName
 from .layout import Convention, JointType, ShapeKind
+
+
+class Geometry(StrEnum):
+    """Where a robot's link shapes come from (the robot file's `[robot] geometry`).
+
+    COVERING: fitted to the collision meshes the file names (with their SHA-256), every
+    point of them inside the shapes. PAPER: the capsules of the paper's model, not verified
+    against the real robot (a reproduction model). UNVERIFIED: shapes written by hand or by
+    a tool that made neither claim."""
+
+    COVERING = "covering"
+    PAPER = "paper"
+    UNVERIFIED = "unverified"
+
+    @property
+    def label(self) -> str:
+        return self.value
+
+    def __str__(self) -> str:
+        return self.value
 
 
 class Role(IntEnum):
@@ -87,12 +107,16 @@ class ShapeSpec:
     """A shape fixed in one or two frames of its owner.
 
     capsule: axis end A = `xyz` in `frame`, end B = `xyz_b` in `frame_b`, `radius`.
+    cylinder: the centres of its end caps A = `xyz` in `frame` and B = `xyz_b` in `frame_b`, `radius`.
     sphere: centre `xyz` in `frame`, `radius`.
     box: centre `xyz` and orientation `rotation` (row-major 3x3 whose columns are the box's
     x, y, z axes in the frame) in `frame`, `half_extents`.
     plane: point `xyz` and unit `normal` in `frame`; the solid lies opposite the normal.
+    hull: the convex hull of `points` ((x, y, z) each) in `frame`.
     Frames are the owner's local indices (robot: 0 = base, i = after joint i, then the frames
-    of its mimic joints; cell: 0 = world).
+    of its mimic joints; cell: 0 = world). A link may have several shapes: they share its
+    `name` and are numbered by `part` (0, 1, ...); the link is one entry of the collision
+    matrix, checked shape by shape.
     """
 
     name: str
@@ -105,6 +129,8 @@ class ShapeSpec:
     radius: float = 0.0
     half_extents: tuple[float, float, float] = (0.0, 0.0, 0.0)
     normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    points: tuple[tuple[float, float, float], ...] = ()
+    part: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,6 +149,7 @@ class Cover:
     mesh: str = ""
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     size: tuple[float, ...] = ()
+    sha256: str = ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,6 +163,8 @@ class Robot:
     `adjacent`: pairs of link shapes that are never checked (joined by a joint or rigidly
     fixed together); None: consecutive links of the `links` list (DH robots).
     `covers`: (link name, its `Cover`s) for the links whose file records them (metadata only).
+    `geometry`: where the link shapes come from (`Geometry`): fitted to the maker's meshes
+    and covering them, the paper's capsules, or stated by the file without either claim.
     """
 
     id: str
@@ -154,10 +183,16 @@ class Robot:
     named_frames: tuple[tuple[str, int, Pose], ...] = ()
     adjacent: frozenset[frozenset[str]] | None = None
     covers: tuple[tuple[str, tuple[Cover, ...]], ...] = ()
+    geometry: Geometry = Geometry.UNVERIFIED
 
     @property
     def n_joints(self) -> int:
         return len(self.joints)
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """The links in file order, each once (a link may have several shapes)."""
+        return tuple(dict.fromkeys(link.name for link in self.links))
 
     @property
     def n_frames(self) -> int:
@@ -182,7 +217,8 @@ class RobotInstance:
 
 @dataclass(frozen=True, slots=True)
 class Load:
-    """A cuboid or sphere carried at a robot's flange, at offset `offset` from the flange frame."""
+    """A cuboid, sphere or cylinder carried at a robot's flange, at offset `offset` from the
+    flange frame (the centre; a cylinder's axis along the offset frame's z, `length` long)."""
 
     name: str
     robot: str
@@ -190,6 +226,7 @@ class Load:
     offset: Pose
     radius: float = 0.0
     half_extents: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    length: float = 0.0
 
     def as_dict(self, angle_unit: str = "rad") -> dict:
         """The load in the cell-file/request schema (lengths m, `rpy` in `angle_unit`)."""
@@ -201,6 +238,9 @@ class Load:
         out = {"name": self.name, "robot": self.robot, "shape": self.kind.label}
         if self.kind == ShapeKind.SPHERE:
             out["radius"] = self.radius
+        elif self.kind == ShapeKind.CYLINDER:
+            out["radius"] = self.radius
+            out["length"] = self.length
         else:
             out["size"] = [2.0 * h for h in self.half_extents]
         out["xyz"] = list(self.offset.xyz)
@@ -274,6 +314,9 @@ class Cell:
     shape_kinds: tuple[ShapeKind, ...] = ()
     shape_roles: tuple[Role, ...] = ()
     pair_names: tuple[tuple[str, str], ...] = ()  # the collision matrix, by shape name
+    shape_parts: tuple[int, ...] = ()  # each shape's index among its link's shapes (-1: its link's only shape)
+    pair_parts: tuple[tuple[int, int], ...] = ()  # the shape indices of each pair (as shape_parts)
+    static_pairs: tuple[tuple[str, str, float], ...] = ()  # pairs no coordinate moves: names, distance (m)
     arrays: CellArrays | None = field(default=None, repr=False, compare=False)
     frame_offsets: tuple[int, ...] = ()
     dof: int = 0  # the state-vector length, set when compiled
@@ -348,9 +391,10 @@ def _robot_shape_specs(cell: Cell) -> tuple[list[tuple[str, ShapeSpec, Role, str
     offset = 1  # frame 0 is the world
     for inst in cell.robots:
         offsets.append(offset)
-        for k, link in enumerate(inst.robot.links):
+        ordinal = {name: k for k, name in enumerate(inst.robot.link_names)}
+        for link in inst.robot.links:
             spec = replace(link, frame=link.frame + offset, frame_b=link.frame_b + offset)
-            out.append((f"{inst.name}/{link.name}", spec, Role.LINK, inst.name, k))
+            out.append((f"{inst.name}/{link.name}", spec, Role.LINK, inst.name, ordinal[link.name]))
         offset += inst.robot.n_frames
     by_name = {r.name: (r, off) for r, off in zip(cell.robots, offsets)}
     for load in cell.loads:
@@ -371,13 +415,17 @@ def load_spec(cell: Cell, by_name: dict, load: Load, flange: np.ndarray | None =
     inst, off = by_name[load.robot]
     flange_T_load = (inst.robot.flange.matrix() if flange is None else flange) @ load.offset.matrix()
     xyz = tuple(flange_T_load[:3, 3].tolist())
+    xyz_b = xyz
+    if load.kind == ShapeKind.CYLINDER:  # the cap centres, half the length along the load's z either side
+        half = 0.5 * load.length * flange_T_load[:3, 2]
+        xyz, xyz_b = tuple((flange_T_load[:3, 3] - half).tolist()), tuple((flange_T_load[:3, 3] + half).tolist())
     spec = ShapeSpec(
         name=load.name,
         kind=load.kind,
         frame=inst.robot.flange_frame + off,
         xyz=xyz,
         frame_b=inst.robot.flange_frame + off,
-        xyz_b=xyz,
+        xyz_b=xyz_b,
         rotation=tuple(flange_T_load[:3, :3].ravel().tolist()),
         radius=load.radius,
         half_extents=load.half_extents,
@@ -402,6 +450,8 @@ def _default_pair(cell: Cell, a: tuple, b: tuple) -> bool:
         return True
     robot = robots[owner_a]
     if roles == {Role.LINK}:
+        if link_a == link_b:
+            return False  # two shapes of one link
         key = frozenset((name_a.split("/", 1)[1], name_b.split("/", 1)[1]))
         if abs(link_a - link_b) <= 1 if robot.adjacent is None else key in robot.adjacent:
             return False  # adjacent links share a joint
@@ -416,8 +466,9 @@ def compile_cell(cell: Cell) -> Cell:
     """Build the flat tables and the collision matrix of `cell`; returns the compiled copy."""
     specs, offsets = _robot_shape_specs(cell)
     names = [s[0] for s in specs]
-    if len(set(names)) != len(names):
-        dup = sorted({n for n in names if names.count(n) > 1})
+    keys = [(s[0], s[1].part) for s in specs]
+    if len(set(keys)) != len(keys):
+        dup = sorted({n for n, k in zip(names, keys) if keys.count(k) > 1})
         raise ModelError(f"duplicate shape names {dup}", file=cell.file, field="loads.name")
     index = {n: i for i, n in enumerate(names)}
     for field_name, overrides in (("collision.allow", cell.allow), ("collision.check", cell.check)):
@@ -466,6 +517,20 @@ def compile_cell(cell: Cell) -> Cell:
     shape_i, shape_f = shape_rows([spec for _, spec, _, _, _ in specs])
     reach = _reach_table(cell, specs, offsets)
     pair_array = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+    sweep = pair_sweep_table(cell, offsets, shape_i, pair_array, reach)
+    # Static pairs: no coordinate changes their distance (a zero sweep bound is exact: the
+    # shapes ride on no joint that moves one relative to the other), so they are left out
+    # of the matrix; their distance is a fact of the model, computed once here.
+    moving = np.any(sweep > 0.0, axis=1) if len(pair_array) else np.zeros(0, dtype=bool)
+    static = pair_array[~moving]
+    groups = group_firsts(names)
+    shape_i[:, layout.SHAPE_GROUP] = groups
+    pair_array = matrix_order(pair_array[moving], groups)
+    sweep = pair_sweep_table(cell, offsets, shape_i, pair_array, reach)
+    counts = {}
+    for name in names:
+        counts[name] = counts.get(name, 0) + 1
+    parts = tuple(s[1].part if counts[s[0]] > 1 else -1 for s in specs)
 
     arrays = CellArrays(
         joint_i=frozen(joint_i, np.int64),
@@ -475,18 +540,82 @@ def compile_cell(cell: Cell) -> Cell:
         shape_f=frozen(shape_f, np.float64),
         pairs=frozen(pair_array, np.int64),
         reach=frozen(reach, np.float64),
-        pair_sweep=frozen(pair_sweep_table(cell, offsets, shape_i, pair_array, reach), np.float64),
+        pair_sweep=frozen(sweep, np.float64),
     )
+    static_d = _static_distances(arrays, static, cell.home)
     return replace(
         cell,
         shape_names=tuple(names),
         shape_kinds=tuple(s[1].kind for s in specs),
         shape_roles=tuple(s[2] for s in specs),
-        pair_names=tuple((names[i], names[j]) for i, j in pairs),
+        pair_names=tuple((names[i], names[j]) for i, j, _ in pair_array.tolist()),
+        shape_parts=parts,
+        pair_parts=tuple((parts[i], parts[j]) for i, j, _ in pair_array.tolist()),
+        static_pairs=_by_name(names, static, static_d),
         arrays=arrays,
         frame_offsets=tuple(offsets),
         dof=n_state,
     )
+
+
+def group_firsts(names) -> np.ndarray:
+    """`shape_i`'s SHAPE_GROUP column: for each shape, the index of the first shape of its link,
+    load or obstacle (a link's shapes share its name and are consecutive)."""
+    out = np.empty(len(names), dtype=np.int64)
+    first = 0
+    for s, name in enumerate(names):
+        if s == 0 or name != names[s - 1]:
+            first = s
+        out[s] = first
+    return out
+
+
+def matrix_order(pairs: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """`pairs` (P, 2) as the compiled pairs table (P, PAIRS_WIDTH): ordered by the two shapes'
+    groups, then the shapes, so that the pairs between two links are one run, each pair with
+    the end of its run (PAIR_RUN_END: the kernels test the run's group spheres first)."""
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    ga, gb = groups[pairs[:, 0]], groups[pairs[:, 1]]
+    order = np.lexsort((pairs[:, 1], pairs[:, 0], gb, ga))
+    pairs, ga, gb = pairs[order], ga[order], gb[order]
+    out = np.zeros((len(pairs), layout.PAIRS_WIDTH), dtype=np.int64)
+    out[:, layout.PAIR_A] = pairs[:, 0]
+    out[:, layout.PAIR_B] = pairs[:, 1]
+    p = 0
+    while p < len(pairs):
+        e = p + 1
+        while e < len(pairs) and ga[e] == ga[p] and gb[e] == gb[p]:
+            e += 1
+        out[p:e, layout.PAIR_RUN_END] = e
+        p = e
+    return out
+
+
+def _by_name(names, pairs: np.ndarray, distances: list[float]) -> tuple[tuple[str, str, float], ...]:
+    """Pairs of shapes as pairs of names, each once, with the smallest of their distances."""
+    out: dict[tuple[str, str], float] = {}
+    for (i, j), d in zip(pairs.tolist(), distances):
+        key = (names[i], names[j])
+        out[key] = min(d, out.get(key, math.inf))
+    return tuple((a, b, d) for (a, b), d in out.items())
+
+
+def _static_distances(arrays: CellArrays, static: np.ndarray, q: np.ndarray) -> list[float]:
+    """Signed distances (m) of the static pairs `static` (P, 2), placed at state `q` (any
+    state gives the same: nothing moves them relative to each other)."""
+    if len(static) == 0:
+        return []
+    from .geometry import closest_points  # numba kernels: imported when a cell has static pairs
+    from .kernels import forward_kinematics, world_shapes_kernel
+
+    frames = arrays.fixed_frames.copy()
+    world = np.zeros(arrays.shape_f.shape)
+    spheres = np.zeros((len(world), layout.SPHERE_WIDTH))
+    forward_kinematics(np.ascontiguousarray(q, dtype=np.float64), arrays.joint_i, arrays.joint_f, frames)
+    world_shapes_kernel(frames, arrays.shape_i, arrays.shape_f, world, spheres)
+    kinds = arrays.shape_i[:, layout.SHAPE_KIND]
+    out = np.zeros(6)
+    return [float(closest_points(kinds[i], world[i], kinds[j], world[j], out)) for i, j in static.tolist()]
 
 
 def _put_joint_row(row_i: np.ndarray, row_f: np.ndarray, j: Joint, convention: Convention, child: int, parent: int,
@@ -528,21 +657,41 @@ def frozen(a: np.ndarray, dtype) -> np.ndarray:
 def shape_rows(specs: list[ShapeSpec]) -> tuple[np.ndarray, np.ndarray]:
     """The `CellArrays.shape_i` and `shape_f` rows of shapes (frames already global)."""
     shape_i = np.zeros((len(specs), layout.SHAPE_I_WIDTH), dtype=np.int64)
-    shape_f = np.zeros((len(specs), layout.ROW_LENGTH))
+    width = max([layout.hull_row_length(len(spec.points)) for spec in specs if spec.kind == ShapeKind.HULL],
+                default=layout.ROW_LENGTH)  # fmt: skip
+    shape_f = np.zeros((len(specs), width))
     for s, spec in enumerate(specs):
         shape_i[s, layout.SHAPE_KIND] = spec.kind
         shape_i[s, layout.SHAPE_FRAME] = spec.frame
-        shape_i[s, layout.SHAPE_FRAME_B] = spec.frame if spec.kind == ShapeKind.SPHERE else spec.frame_b
+        two_ends = spec.kind in (ShapeKind.CAPSULE, ShapeKind.CYLINDER)
+        shape_i[s, layout.SHAPE_FRAME_B] = spec.frame_b if two_ends else spec.frame
         _put_shape_row(shape_f[s], spec)
     return shape_i, shape_f
 
 
+def hull_sphere(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """A sphere holding every point of `points` (V, 3): centre the middle of their bounding
+    box, radius the largest distance from it (m)."""
+    centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    return centre, float(np.sqrt(((points - centre) ** 2).sum(axis=1)).max())
+
+
 def _put_shape_row(row: np.ndarray, spec: ShapeSpec) -> None:
     """Write `spec`'s local geometry into a shape row (`layout.py`: one layout per kind)."""
-    if spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE):
+    if spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE, ShapeKind.CYLINDER):
         row[layout.ROUND_A : layout.ROUND_A + 3] = spec.xyz
-        row[layout.ROUND_B : layout.ROUND_B + 3] = spec.xyz_b if spec.kind == ShapeKind.CAPSULE else spec.xyz
+        row[layout.ROUND_B : layout.ROUND_B + 3] = spec.xyz if spec.kind == ShapeKind.SPHERE else spec.xyz_b
         row[layout.ROUND_RADIUS] = spec.radius
+    elif spec.kind == ShapeKind.HULL:
+        points = np.asarray(spec.points, dtype=np.float64).reshape(-1, 3)
+        if not 4 <= len(points) <= layout.HULL_MAX_VERTICES:
+            raise ModelError(f"shape {spec.name!r}: a hull has 4..{layout.HULL_MAX_VERTICES} vertices, got {len(points)}",
+                             field="points")  # fmt: skip
+        centre, radius = hull_sphere(points)
+        row[layout.HULL_COUNT] = len(points)
+        row[layout.HULL_CENTER : layout.HULL_CENTER + 3] = centre
+        row[layout.HULL_RADIUS] = radius
+        row[layout.HULL_VERTICES : layout.HULL_VERTICES + 3 * len(points)] = points.ravel()
     elif spec.kind == ShapeKind.BOX:
         rot = np.asarray(spec.rotation).reshape(3, 3)
         row[layout.BOX_CENTER : layout.BOX_CENTER + 3] = spec.xyz
@@ -707,7 +856,10 @@ def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:
         if owner is None:
             continue  # obstacles and the platform never move
         first, off, robot, tree = starts[owner]
-        if spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE):
+        if spec.kind == ShapeKind.HULL:
+            raise ModelError(f"shape {spec.name!r}: a hull is an obstacle shape, it cannot move", field="shape")
+        if spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE, ShapeKind.CYLINDER):
+            # every point of a cylinder, as of a capsule, lies within `radius` of its axis segment
             extent = spec.radius
             points = [(spec.frame - off, spec.xyz), (spec.frame_b - off, spec.xyz_b)]
         else:
@@ -725,6 +877,23 @@ def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:
             if bound > 0.0:
                 reach[s, first + tree.source[r]] += tree.weight[r] * bound
     return reach
+
+
+def cell_notices(cell: Cell) -> tuple[str, ...]:
+    """What a user of `cell` should be told once, on loading it: robots whose geometry is the
+    paper's (not verified against the real robot), and static pairs that overlap or lie
+    closer than the margin (a modelling fact no motion changes: they are not checked)."""
+    out = []
+    for model in dict.fromkeys(r.robot for r in cell.robots if r.robot.geometry == Geometry.PAPER):
+        users = ", ".join(r.name for r in cell.robots if r.robot is model)
+        out.append(f"{users} ({model.id}): paper geometry, the paper's capsules, not verified against the real "
+                   "robot's meshes (docs/ROBOTS.md)")  # fmt: skip
+    for a, b, d in cell.static_pairs:
+        if not d >= cell.margin:
+            depth = f"overlap {-d * 1000:.1f} mm" if d < 0 else f"{d * 1000:.1f} mm apart, below the margin"
+            out.append(f"static pair {a} - {b}: {depth}; nothing moves them relative to each other, so the pair "
+                       "is not checked (a modelling fact, not a motion hazard)")  # fmt: skip
+    return tuple(out)
 
 
 def cell_digest(cell: Cell) -> str:
@@ -834,8 +1003,9 @@ def _attach(cell: Cell, sk: _Skeleton, loads: tuple[Load, ...]) -> Cell:
     load_reach = np.empty((k, cell.n_joints))
     for m, (_, spec, _, owner, _) in enumerate(specs):
         cols, weight, length, prismatic, distinct = sk.flange[owner][1]
-        extent = spec.radius if spec.kind == ShapeKind.SPHERE else _norm3(spec.half_extents)
-        values = weight * np.where(prismatic, 1.0, length + _norm3(spec.xyz) + extent)
+        extent = spec.radius if spec.kind in (ShapeKind.SPHERE, ShapeKind.CYLINDER) else _norm3(spec.half_extents)
+        far = max(_norm3(spec.xyz), _norm3(spec.xyz_b)) if spec.kind == ShapeKind.CYLINDER else _norm3(spec.xyz)
+        values = weight * np.where(prismatic, 1.0, length + far + extent)  # as `_reach_table` (its larger end)
         load_reach[m] = 0.0
         if distinct:
             load_reach[m, cols] = values
@@ -845,7 +1015,9 @@ def _attach(cell: Cell, sk: _Skeleton, loads: tuple[Load, ...]) -> Cell:
     def insert(rows: np.ndarray, new: np.ndarray, dtype) -> np.ndarray:
         return frozen(np.concatenate([rows[:n_links], new, rows[n_links:]]), dtype)
 
-    shape_i = insert(a.shape_i, load_i, np.int64)
+    shape_i = np.concatenate([a.shape_i[:n_links], load_i, a.shape_i[n_links:]])
+    shape_i[:, layout.SHAPE_GROUP] = matrix.groups
+    shape_i = frozen(shape_i, np.int64)
     reach = insert(a.reach, load_reach, np.float64)
     arrays = CellArrays(
         joint_i=a.joint_i,
@@ -858,7 +1030,8 @@ def _attach(cell: Cell, sk: _Skeleton, loads: tuple[Load, ...]) -> Cell:
         pair_sweep=frozen((reach[matrix.pairs[:, 0]] + reach[matrix.pairs[:, 1]]) * matrix.sweep_mask, np.float64),
     )
     return replace(bare, loads=loads, shape_names=matrix.shape_names, shape_kinds=matrix.shape_kinds,
-                   shape_roles=matrix.shape_roles, pair_names=matrix.pair_names, arrays=arrays)  # fmt: skip
+                   shape_roles=matrix.shape_roles, pair_names=matrix.pair_names, shape_parts=matrix.shape_parts,
+                   pair_parts=matrix.pair_parts, arrays=arrays)  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -871,7 +1044,10 @@ class _LoadMatrix:
     shape_roles: tuple[Role, ...]
     pairs: np.ndarray
     pair_names: tuple[tuple[str, str], ...]
+    shape_parts: tuple[int, ...]
+    pair_parts: tuple[tuple[int, int], ...]
     sweep_mask: np.ndarray  # `sweep_mask` of these pairs
+    groups: np.ndarray  # `shape_i`'s SHAPE_GROUP column
 
 
 _LOAD_MATRICES_PER_CELL = 64  # load patterns (robot, name, kind per load) kept per cell
@@ -890,7 +1066,7 @@ def _load_matrix(sk: _Skeleton, pattern: tuple[tuple[str, str, ShapeKind], ...])
     # The rules of `_default_pair` (no override names a load here): links of other robots and
     # their own robot's links off the flange, loads of other robots, obstacles, and the
     # platform unless the load is on its ignore list.
-    pairs = [bare.arrays.pairs.copy()]
+    pairs = [bare.arrays.pairs[:, : layout.PAIR_B + 1].copy()]
     pairs[0][pairs[0] >= n_links] += k
     for m, (robot, _, _) in enumerate(pattern):
         li = n_links + m
@@ -903,21 +1079,25 @@ def _load_matrix(sk: _Skeleton, pattern: tuple[tuple[str, str, ShapeKind], ...])
         block[:, 0] = np.minimum(partners, li)
         block[:, 1] = np.maximum(partners, li)
         pairs.append(block)
-    pairs = np.concatenate(pairs)
-    pairs = frozen(pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))], np.int64)
     shape_names = bare.shape_names[:n_links] + tuple(names) + bare.shape_names[n_links:]
+    groups = group_firsts(shape_names)
+    pairs = frozen(matrix_order(np.concatenate(pairs), groups), np.int64)
+    shape_parts = bare.shape_parts[:n_links] + (-1,) * k + bare.shape_parts[n_links:]
     load_frames = np.zeros((k, layout.SHAPE_I_WIDTH), dtype=np.int64)  # only the frame columns matter here
     for m, (robot, _, _) in enumerate(pattern):
         inst, off = sk.by_name[robot]
         load_frames[m, layout.SHAPE_FRAME] = load_frames[m, layout.SHAPE_FRAME_B] = inst.robot.flange_frame + off
     frames = np.concatenate([bare.arrays.shape_i[:n_links], load_frames, bare.arrays.shape_i[n_links:]])
     matrix = _LoadMatrix(
+        groups=groups,
         sweep_mask=frozen(sweep_mask(bare, bare.frame_offsets, frames, pairs), np.float64),
         shape_names=shape_names,
         shape_kinds=bare.shape_kinds[:n_links] + tuple(kind for _, _, kind in pattern) + bare.shape_kinds[n_links:],
         shape_roles=bare.shape_roles[:n_links] + (Role.LOAD,) * k + bare.shape_roles[n_links:],
         pairs=pairs,
-        pair_names=tuple((shape_names[i], shape_names[j]) for i, j in pairs.tolist()),
+        pair_names=tuple((shape_names[i], shape_names[j]) for i, j, _ in pairs.tolist()),
+        shape_parts=shape_parts,
+        pair_parts=tuple((shape_parts[i], shape_parts[j]) for i, j, _ in pairs.tolist()),
     )
     with _skeleton_lock:
         if len(sk.matrices) >= _LOAD_MATRICES_PER_CELL:

@@ -102,7 +102,10 @@ class Backend:
         if self.client is None:
             from .handlers import handle
 
-            return handle(load_cell(cell_arg), op, body)[0]
+            cell = load_cell(cell_arg)
+            if op != "info":
+                tell_notices(cell)
+            return handle(cell, op, body)[0]
         cell_id = self.cell_id(cell_arg)
         try:
             return self.client.request(cell_id, op, body)
@@ -117,6 +120,21 @@ class Backend:
     def close(self) -> None:
         if self.client is not None:
             self.client.close()
+
+
+_told: set[str] = set()
+
+
+def tell_notices(cell) -> None:
+    """The cell's notices (`model.cell_notices`: paper geometry, overlapping static pairs) on
+    stderr, once per cell file and process."""
+    from beatguard.model import cell_notices
+
+    if cell.file in _told:
+        return
+    _told.add(cell.file)
+    for line in cell_notices(cell):
+        print(f"beatguard: note: cell {cell.id!r}: {line}", file=sys.stderr)
 
 
 def _read_text(path: str, label: str, field: str) -> str:
@@ -221,6 +239,8 @@ def _print_pairs(data: dict, all_pairs: bool) -> None:
             print(f"    {_pair_line(p, margin)}")
         return
     by_distance = sorted(pairs, key=lambda p: -math.inf if p["distance"] is None else p["distance"])
+    seen = set()  # a link of several shapes: its closest shape pair stands for the pair of links
+    by_distance = [p for p in by_distance if (p["a"], p["b"]) not in seen and not seen.add((p["a"], p["b"]))]
     below = [p for p in by_distance if p["distance"] is None or p["distance"] < margin]
     clear = by_distance[len(below) :]
     print(f"  pairs below the margin {margin} m: {len(below)}")
@@ -346,7 +366,7 @@ PAPER_PAIRS = {
     "paper-table2": {
         "sr5a": ("arm/L3", "arm/L7"),
         "sr10c": ("arm/L1", "arm/L6"),
-        "dual-ur5": ("left/L6", "right/L6"),
+        "dual-ur5": ("left/wrist_3_link", "right/wrist_3_link"),  # the paper's L6 (the flange link)
         "dual-ur5-paper": ("left/L6", "right/L6"),
         "zu3-g10": ("zu3/L6", "g10/L4"),
         "zu3-g10-paper": ("zu3/L7", "g10/L4"),  # the paper's Zu3 "L6" (P6-P7) is L7 there
@@ -354,7 +374,7 @@ PAPER_PAIRS = {
     "paper-table3": {
         "sr5a": ("arm/L5", "arm/load"),
         "sr10c": ("arm/L2", "arm/load"),  # the paper's "L1" (P1-P2)
-        "dual-ur5": ("right/L3", "left/ball"),
+        "dual-ur5": ("right/forearm_link", "left/ball"),  # the paper's L3
         "dual-ur5-paper": ("right/L3", "left/ball"),
         "zu3-g10": ("zu3/load", "g10/ball"),
         "zu3-g10-paper": ("zu3/ball", "g10/load"),
@@ -487,7 +507,7 @@ def cmd_robots(args, backend: Backend) -> int:
     for rid in robot_files.robot_ids():
         r = load_robot(rid)
         out["robots"].append({"id": rid, "name": r.name, "maker": r.maker, "joints": r.n_joints,
-                              "convention": r.convention.label})  # fmt: skip
+                              "convention": r.convention.label, "geometry": r.geometry.value})  # fmt: skip
     for cid in robot_files.cell_ids():
         c = load_cell(cid)
         out["cells"].append({"id": cid, "description": c.description, "joints": c.n_joints,
@@ -498,7 +518,7 @@ def cmd_robots(args, backend: Backend) -> int:
         return EXIT_VALID
     print("robots:")
     for r in out["robots"]:
-        print(f"  {r['id']:<10} {r['maker']} {r['name']}, {r['joints']} joints, {r['convention']} DH")
+        print(f"  {r['id']:<10} {r['maker']} {r['name']}, {r['joints']} joints, {r['convention']} DH, {r['geometry']} geometry")
     print("cells:")
     for c in out["cells"]:
         loads = ", ".join(c["loads"]) or "no loads"
@@ -514,6 +534,8 @@ def cmd_info(args, backend: Backend) -> int:
         return EXIT_VALID
     print(f"{info['cell']}: {info['description']}")
     print(f"  margin {info['margin']} m, beat {info['beat']} s, {info['pairs']} pairs checked")
+    for r in info["robots"]:
+        print(f"  robot {r['name']}: {r['model']}, {r['joints']} joints, {r.get('geometry', 'unverified')} geometry")
     for j in info["joints"]:
         lo, hi = j["range"]
         if j["type"] == "revolute":
@@ -524,11 +546,17 @@ def cmd_info(args, backend: Backend) -> int:
     for shape in info["shapes"]:
         if "radius" in shape:
             size = f"radius {shape['radius']:.6g} m"
+        elif "vertices" in shape:
+            size = f"{shape['vertices']} vertices"
         elif "half_extents" in shape:
             size = "size " + " x ".join(f"{2 * h:.6g}" for h in shape["half_extents"]) + " m"
         else:
             size = ""
-        print(f"  shape {shape['name']:<18} {shape['kind']:<8} {shape['role']:<9} {size}".rstrip())
+        name = shape["name"] + (f" [{shape['part']}]" if "part" in shape else "")
+        print(f"  shape {name:<18} {shape['kind']:<8} {shape['role']:<9} {size}".rstrip())
+    for pair in info.get("static_pairs", []):
+        d = "null" if pair["distance"] is None else f"{pair['distance']:.6g} m"
+        print(f"  static {pair['a']} - {pair['b']}: {d} (not checked: nothing moves them)")
     revolute = [j["type"] == "revolute" for j in info["joints"]]
     units = "deg" if all(revolute) else ("m" if not any(revolute) else "deg for revolute joints, m for prismatic")
     print(f"  poses ({units}):")
@@ -553,6 +581,12 @@ def cmd_matrix(args, backend: Backend) -> int:
         row = "".join("  x" if frozenset((a, b)) in checked else ("  ." if i != k else "  -")
                       for k, b in enumerate(names))  # fmt: skip
         print(f"{a:<{width}} {row}   {i}")
+    static = data["static_pairs"]
+    if static:
+        print(f"static pairs, not checked (nothing moves them relative to each other): {len(static)}")
+        for pair in static:
+            d = "null" if pair["distance"] is None else f"{pair['distance']:.6g} m"
+            print(f"  {pair['a']} - {pair['b']}: {d}")
     return EXIT_VALID
 
 
@@ -653,10 +687,21 @@ def cmd_import_mesh(args, backend: Backend) -> int:
     name = args.name if args.name is not None else Path(args.mesh).stem
     if not name or "/" in name:
         raise BadInput(f"--name: {name!r} is not an obstacle name (not empty, no '/')", field="name")
+    if args.shape != "hull" and args.max_vertices is not None:
+        raise BadInput("--max-vertices: only with --as hull", field="max-vertices")
+    limit = 32 if args.max_vertices is None else args.max_vertices
+    if args.shape == "hull" and not 4 <= limit <= 64:
+        raise BadInput(f"--max-vertices: expected 4..64, got {limit}", field="max-vertices")
     vertices = mesh.load_vertices(args.mesh, args.scale)
-    fit = mesh.fit_vertices(vertices, args.shape)
-    text = mesh.obstacle_entry(fit, name=name, source=Path(args.mesh).name, digest=mesh.sha256_of(args.mesh), scale=args.scale,
-                               angle_unit=args.angle_unit)  # fmt: skip
+    digest = mesh.sha256_of(args.mesh)
+    if args.shape == "hull":
+        text = mesh.hull_entry(vertices, limit, name=name, source=Path(args.mesh).name, digest=digest, scale=args.scale)
+        summary = f"hull {name!r}"
+    else:
+        fit = mesh.fit_vertices(vertices, args.shape)
+        text = mesh.obstacle_entry(fit, name=name, source=Path(args.mesh).name, digest=digest, scale=args.scale,
+                                   angle_unit=args.angle_unit)  # fmt: skip
+        summary = f"{fit.kind} {name!r}, volume {fit.volume_ratio:.3f} x the convex hull's"
     if args.output is None:
         print(text, end="")
         return EXIT_VALID
@@ -664,7 +709,7 @@ def cmd_import_mesh(args, backend: Backend) -> int:
         Path(args.output).write_text(text)
     except OSError as exc:
         raise BadInput(f"--output: cannot write {args.output}: {exc.strerror}", field="output") from None
-    print(f"{args.output}: {fit.kind} {name!r}, volume {fit.volume_ratio:.3f} x the convex hull's", file=sys.stderr)
+    print(f"{args.output}: {summary}", file=sys.stderr)
     return EXIT_VALID
 
 
@@ -680,11 +725,15 @@ def cmd_import_urdf(args, backend: Backend) -> int:
     shapes = {}
     for spec in args.shape:
         link, sep, kind = spec.partition("=")
-        if not sep or kind not in ("capsule", "box", "sphere"):
-            raise BadInput(f"--shape: {spec!r}: expected LINK=capsule|box|sphere", field="shape")
+        if not sep or kind not in ("capsule", "box", "sphere", "cylinder"):
+            raise BadInput(f"--shape: {spec!r}: expected LINK=capsule|box|sphere|cylinder", field="shape")
         shapes[link] = kind
+    text = args.max_shapes.strip()
+    if not (text.isascii() and text.isdigit() and int(text) >= 1):
+        raise BadInput(f"--max-shapes: expected a whole number >= 1, got {args.max_shapes!r}", field="max_shapes")
     imported = urdf.import_urdf(args.urdf, srdf=args.srdf, package_dirs=args.package_dir, packages=packages, shapes=shapes,
-                                flange=args.flange, name=args.name, output=args.output)  # fmt: skip
+                                flange=args.flange, name=args.name, output=args.output,
+                                max_shapes=int(text), workers=None)  # fmt: skip
     output = Path(args.output)
     partial = output.with_name(output.name + ".partial")
     try:
@@ -699,7 +748,8 @@ def cmd_import_urdf(args, backend: Backend) -> int:
     finally:
         partial.unlink(missing_ok=True)
     print(imported.table())
-    print(f"{args.output}: {len(imported.fits)} link shapes, root {imported.root!r}, flange {imported.flange!r}", file=sys.stderr)
+    print(f"{args.output}: {imported.n_shapes} shapes on {len(imported.fits)} links (at most {imported.max_shapes} per link), "
+          f"root {imported.root!r}, flange {imported.flange!r}", file=sys.stderr)  # fmt: skip
     touching = _self_collisions_at_home(output)
     if touching:
         print(f"{args.output}: note: at its home pose the robot collides with itself: {'; '.join(touching)}. Links that "
@@ -742,6 +792,7 @@ def cmd_serve(args, backend: Backend) -> int:
         cell = load_cell(n)  # a bad cell is bad input before anything opens
         if seen.setdefault(cell.id, cell.file) != cell.file:
             raise BadInput(f"--cell: two cells with the id {cell.id!r}: {seen[cell.id]} and {cell.file}", field="cell")
+        tell_notices(cell)
     if args.workers < 1:
         raise BadInput("--workers: expected at least 1", field="workers")
     config = ServiceConfig(cells=args.cells or [], listen=args.listen or ([] if args.config else [DEFAULT_LISTEN]),
@@ -826,6 +877,13 @@ def cmd_bench(args, backend: Backend) -> int:
         if args.served and not 1024 <= args.port <= 65535:
             raise BadInput(f"--port: expected a port in [1024, 65535], got {args.port}", field="port")
         return bench_main(json_out=args.json, requests=args.requests, served=args.served, port=args.port)
+    if args.what == "scenes":
+        from beatguard.bench.scenes import main as bench_main
+
+        argv = ["--robots", args.robots, "--scenes", str(args.scenes), "--states", str(args.states), "--plans",
+                str(args.plans), "--seed", str(args.seed), "--margin", str(args.margin), "--time-limit",
+                str(args.time_limit), "--mount", str(args.mount), "--table-top", str(args.table_top)]  # fmt: skip
+        return bench_main(argv + (["--json"] if args.json else []))
     if args.what == "service":
         from beatguard.bench.service import main as bench_main
 
@@ -917,7 +975,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = imports.add_parser("mesh", help="a covering box, capsule or sphere of a mesh, as an [[obstacles]] entry of a cell file",
                            epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("mesh", help="mesh file (STL, OBJ, PLY, ...), its vertices in the cell's world frame (times --scale)")
-    p.add_argument("--as", dest="shape", required=True, choices=["box", "capsule", "sphere"], help="the covering shape")
+    p.add_argument("--as", dest="shape", required=True, choices=["box", "capsule", "sphere", "cylinder", "hull"],
+                   help="the covering shape (hull: the convex hull, simplified outward to --max-vertices)")  # fmt: skip
+    p.add_argument("--max-vertices", type=int, default=None,
+                   help="with --as hull: at most this many vertices, 4..64 (default 32)")  # fmt: skip
     p.add_argument("--name", help="obstacle name (default: the file name without its suffix)")
     p.add_argument("--scale", type=float, default=1.0, help="mesh units to m (0.001 for a mesh in mm; default 1)")
     p.add_argument("--angle-unit", choices=["deg", "rad"], default="deg", help="the cell file's angle unit for rpy (default deg)")
@@ -932,7 +993,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--package", action="append", default=[], metavar="NAME=DIR",
                    help="package://NAME/... is DIR/... (repeatable; for packages whose folder has another name)")  # fmt: skip
     p.add_argument("--shape", action="append", default=[], metavar="LINK=KIND",
-                   help="fit this link with a box, capsule or sphere (default: capsule; a lone box or sphere kept)")  # fmt: skip
+                   help="fit this link with one box, capsule, sphere or cylinder (default: up to --max-shapes of the "
+                        "smallest kinds)")  # fmt: skip
+    from beatguard.importer.union import DEFAULT_MAX_SHAPES  # numpy only: cheap, no import extra needed
+
+    p.add_argument("--max-shapes", default=str(DEFAULT_MAX_SHAPES), metavar="K",
+                   help=f"at most K covering shapes per link (default {DEFAULT_MAX_SHAPES}; 1: one capsule per link, a lone "
+                        "box or sphere kept)")  # fmt: skip
     p.add_argument("--flange", metavar="LINK", help="the link loads attach to (default: the last moving joint's child)")
     p.add_argument("--name", help="the robot's display name (default: the URDF's robot name)")
     p.add_argument("-o", "--output", required=True, help="the robot file to write (.toml)")
@@ -972,7 +1039,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_robots)
 
     p = sub.add_parser("bench", help="benchmarks")
-    p.add_argument("what", choices=["detector", "plan", "loads", "service", "startup", "bound"])
+    p.add_argument("what", choices=["detector", "plan", "loads", "service", "startup", "bound", "scenes"])
     p.add_argument("--json", action="store_true")
     p.add_argument("--cell", help="detector: the cell to measure (default dual-ur5); plan: only this cell (default all)")
     p.add_argument("--seconds", type=float, default=1.0, help="detector: time budget per measured figure")
@@ -989,6 +1056,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--requests", type=int, default=100_000, help="loads: requests with new loads for the memory figure")
     p.add_argument("--port", type=int, default=7570,
                    help="service: first of 3 loopback ports; loads --served: its server's (default 7570)")  # fmt: skip
+    scenes = p.add_argument_group("scenes: beatguard's robot model against the real meshes (docs/BENCHMARKS.md)")
+    scenes.add_argument("--robots", default="ur5,panda", help="scenes: the robots, comma-separated (ur5, panda)")
+    scenes.add_argument("--scenes", type=int, default=4, help="scenes: scenes per robot (the families in turn)")
+    scenes.add_argument("--states", type=int, default=40, help="scenes: random states per scene (and as many near it)")
+    scenes.add_argument("--plans", type=int, default=4, help="scenes: plans per robot")
+    scenes.add_argument("--seed", type=int, default=1, help="scenes: the seed of scenes, states and plans")
+    scenes.add_argument("--margin", type=float, default=0.01, help="scenes: the cells' margin, m (also measured at 0)")
+    scenes.add_argument("--mount", type=float, default=0.0, help="scenes: robot base above the table top, m")
+    scenes.add_argument("--table-top", type=float, default=0.75, help="scenes: table top height, m")
     p.set_defaults(func=cmd_bench)
     parser.value_options = {name: _value_options(p) for name, p in sub.choices.items()}
     return parser

@@ -160,6 +160,9 @@ class BatchReporter:
         self.n_pairs = a.pairs.shape[0]
         self.batch = max(256, HIT_ENTRIES // max(self.n_pairs, 1))
         self._pairs_checked = len(cell.pair_names)
+        # Links of several shapes: a pair of links is reported once, by its closest shapes, with
+        # their indices; the compiled line writer knows neither, so such cells take Python's.
+        self._several = any(part >= 0 for part in cell.shape_parts)
         self._joint_names = cell.joint_names
         self._out = self._text = None  # arrays reused from batch to batch
         d = json.dumps
@@ -215,11 +218,24 @@ class BatchReporter:
 
     def state_dict(self, r: BatchReport, k: int) -> dict:
         """State k's object, as `schema.verdict_json` makes it (elapsed_us: the batch's share)."""
-        names, relations = self.cell.pair_names, _RELATION_LABELS
+        names, parts, relations = self.cell.pair_names, self.cell.pair_parts, _RELATION_LABELS
 
         def pair(p: int, d: float, rel: int) -> dict:
-            return {"a": names[p][0], "b": names[p][1], "distance": d if math.isfinite(d) else None,
-                    "relation": relations[rel]}  # fmt: skip
+            out = {"a": names[p][0], "b": names[p][1], "distance": d if math.isfinite(d) else None,
+                   "relation": relations[rel]}  # fmt: skip
+            if parts[p][0] >= 0:
+                out["a_shape"] = parts[p][0]
+            if parts[p][1] >= 0:
+                out["b_shape"] = parts[p][1]
+            return out
+
+        def collisions(hits: list[int], distances: list[float], rels: list[int]) -> list[dict]:
+            out, seen = [], set()  # hits come closest first: each pair of names once
+            for h, dist, rel in zip(hits, distances, rels):
+                if names[h] not in seen:
+                    seen.add(names[h])
+                    out.append(pair(h, dist, rel))
+            return out
 
         d, p, n_hits = float(r.distance[k]), int(r.pair[k]), int(r.n_hits[k])
         status = CheckStatus(int(r.status[k]))
@@ -230,8 +246,8 @@ class BatchReporter:
             "min_distance": d if math.isfinite(d) else None,
             "margin": self.cell.margin,
             "closest": pair(p, d, int(r.relation[k])) if p >= 0 else None,
-            "collisions": list(
-                map(pair, r.hits[k, :n_hits].tolist(), r.hit_distance[k, :n_hits].tolist(), r.hit_relation[k, :n_hits].tolist())
+            "collisions": collisions(
+                r.hits[k, :n_hits].tolist(), r.hit_distance[k, :n_hits].tolist(), r.hit_relation[k, :n_hits].tolist()
             ),  # fmt: skip
             "joint_limit_violations": self._limits(r.states[k]) if r.n_limit[k] else [],
             "pairs_checked": self._pairs_checked,
@@ -243,6 +259,8 @@ class BatchReporter:
         `batch_kernels.report_json_kernel` (a line with a number it leaves to Python's repr: here);
         bytes-like, valid until the next call."""
         n = len(r.states)
+        if self._several:
+            return b"".join(json.dumps(self.state_dict(r, k)).encode() + b"\n" for k in range(n))
         frags = list(self._fragments)
         frags[bk.F_TAIL] = f', "pairs_checked": {self._pairs_checked}, "elapsed_us": {round(r.elapsed_us, 3)!r}}}\n'.encode()
         frag_at = np.zeros(len(frags) + 1, dtype=np.int64)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 from beatguard import Cell, JointType, ShapeKind, Verdict, WorldShape, cell_digest
-from beatguard.layout import BOX_HALF_EXTENTS, ROUND_RADIUS
+from beatguard.layout import BOX_HALF_EXTENTS, HULL_COUNT, ROUND_RADIUS
 
 
 def _num(x: float) -> float | None:
@@ -46,15 +46,30 @@ def shape_description(cell: Cell) -> list[dict]:
     """Static description of every shape (what it is and where it is attached)."""
     out = []
     arrays = cell.arrays
-    for s, (name, kind, role) in enumerate(zip(cell.shape_names, cell.shape_kinds, cell.shape_roles)):
+    for s, (name, kind, role, part) in enumerate(zip(cell.shape_names, cell.shape_kinds, cell.shape_roles, cell.shape_parts)):
         row = arrays.shape_f[s]
         item = {"name": name, "kind": kind.label, "role": role.name.lower()}
-        if kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE):
+        if part >= 0:
+            item["part"] = part
+        if kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE, ShapeKind.CYLINDER):
             item["radius"] = float(row[ROUND_RADIUS])
         elif kind == ShapeKind.BOX:
             item["half_extents"] = [float(v) for v in row[BOX_HALF_EXTENTS : BOX_HALF_EXTENTS + 3]]
+        elif kind == ShapeKind.HULL:
+            item["vertices"] = int(row[HULL_COUNT])
         out.append(item)
     return out
+
+
+def link_pairs(cell: Cell) -> list[list[str]]:
+    """The collision matrix by name: each checked pair of links, loads, obstacles or the
+    platform once (a link of several shapes is checked shape by shape)."""
+    return [list(p) for p in dict.fromkeys(cell.pair_names)]
+
+
+def static_pairs_json(cell: Cell) -> list[dict]:
+    """The pairs left out of the matrix because nothing moves them relative to each other."""
+    return [{"a": a, "b": b, "distance": _num(d)} for a, b, d in cell.static_pairs]
 
 
 def cell_info_json(cell: Cell) -> dict:
@@ -75,7 +90,8 @@ def cell_info_json(cell: Cell) -> dict:
         "cell": cell.id,
         "name": cell.name,
         "description": cell.description,
-        "robots": [{"name": r.name, "model": r.robot.id, "joints": r.robot.n_joints} for r in cell.robots],
+        "robots": [{"name": r.name, "model": r.robot.id, "joints": r.robot.n_joints, "geometry": r.robot.geometry.value}
+                   for r in cell.robots],
         "n_joints": cell.n_joints,
         "joints": joints,
         "shapes": shape_description(cell),
@@ -85,15 +101,17 @@ def cell_info_json(cell: Cell) -> dict:
         "margin": cell.margin,
         "beat": cell.beat,
         "pairs": len(cell.arrays.pairs),
-        "checked_pairs": [list(p) for p in cell.pair_names],
+        "checked_pairs": link_pairs(cell),
+        "static_pairs": static_pairs_json(cell),
         "poses": {"home": [float(v) for v in cell.home], **{name: [float(v) for v in q] for name, q in cell.poses}},
         "digest": cell_digest(cell),
     }  # fmt: skip
 
 
 def matrix_json(cell: Cell) -> dict:
-    """The collision matrix: shape names and the checked pairs."""
-    return {"cell": cell.id, "shapes": list(cell.shape_names), "pairs": [list(p) for p in cell.pair_names]}
+    """The collision matrix: shape names, the checked pairs and the static pairs left out."""
+    return {"cell": cell.id, "shapes": list(dict.fromkeys(cell.shape_names)), "pairs": link_pairs(cell),
+            "static_pairs": static_pairs_json(cell)}  # fmt: skip
 
 
 def _floats(a) -> list:

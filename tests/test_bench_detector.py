@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from beatguard import check
+from beatguard import check, load_cell
 
 HAVE_PIN = importlib.util.find_spec("pinocchio") is not None and importlib.util.find_spec("coal") is not None
 BENCH = "from beatguard.service.cli import main; sys.exit(main(['bench', 'detector', '--json', '--seconds', '0.01']))"
@@ -25,7 +25,7 @@ def check_scaling_tables(figures: dict, with_pin: bool) -> None:
     assert [row["cell"] for row in rows] == ["sr5a", "dual-ur5", "quad-ur5"]
     assert [row["robots"] for row in rows] == [1, 2, 4] and rows[-1]["loads"] == 4
     pairs = [row["pairs"] for row in rows]
-    assert pairs == sorted(set(pairs)) and pairs[1] == 113
+    assert pairs == sorted(set(pairs)) and pairs[1] == len(load_cell("dual-ur5").arrays.pairs)
     for row in rows:
         assert row["check_us"] > 0 and row["check_valid_us"] > 0 and row["us_per_pair"] > 0
         assert (row["pinocchio_coal_us"] > 0) if with_pin else row["pinocchio_coal_us"] is None
@@ -46,7 +46,9 @@ def test_bench_detector_measures_pinocchio_on_the_same_run(tmp_path):
     peer_us = figures["pinocchio_coal_us"]
     assert figures["ratio_check_vs_pinocchio"] == pytest.approx(peer_us / figures["single_state_us"], rel=1e-2)
     assert figures["ratio_status_vs_pinocchio"] == pytest.approx(peer_us / figures["single_status_us"], rel=1e-2)
-    assert 0 <= figures["pinocchio_max_abs_diff_m"] < 1e-9
+    # The built-in UR5's cylinders: coal's GJK (the peer) converges on them to ~1e-8 m only
+    # (beatguard's to 1e-12, tests/test_convex.py); closed-form pairs agree to 1e-15.
+    assert 0 <= figures["pinocchio_max_abs_diff_m"] < 1e-7
     check_scaling_tables(figures, with_pin=True)
 
 

@@ -60,11 +60,11 @@ def test_untuned_problems_are_drawn_without_the_planner(monkeypatch):
 def test_failures_name_what_replays_them():
     """A run that was not approved is listed with its index, planner seed, status and ends."""
     cell = load_cell("dual-ur5")
-    problems = bench_plan.untuned_suite(cell, "dual-ur5", 2, seed=1)
-    assert problems[1]["detour"]  # its straight line collides: no plan within a microsecond
+    problems = bench_plan.untuned_suite(cell, "dual-ur5", 12, seed=1)
+    detour = next(k for k, p in enumerate(problems) if p["detour"])  # its straight line collides: no plan in 1 us
     runs = [bench_plan.plan_run(cell, p, k, time_limit=1e-6) for k, p in enumerate(problems)]
     listed = bench_plan.failures(problems, runs)
-    assert 1 in [f["index"] for f in listed]
+    assert detour in [f["index"] for f in listed]
     assert [f["index"] for f in listed] == [r["problem"] for r in runs if not r["approved"]]
     for f in listed:
         run_ = runs[f["index"]]

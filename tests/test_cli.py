@@ -155,22 +155,26 @@ def test_bench_detector_without_coal_reports_its_own_figures(tmp_path, coal_miss
 
 
 def test_explain_lists_collisions_first_then_the_closest_pairs(capsys):
-    code, out, _ = run(capsys, "check", "dual-ur5", "--pose", "paper-table2", "--explain", "--json")
+    code, out, _ = run(capsys, "check", "dual-ur5", "--pose", "paper-table3", "--explain", "--json")
     data = json.loads(out)
     pairs = data["pairs"]
-    assert code == 1 and len(pairs) == data["pairs_checked"] == 113  # JSON: every pair, in matrix order
-    code, out, _ = run(capsys, "check", "dual-ur5", "--pose", "paper-table2", "--explain")
+    n = data["pairs_checked"]
+    assert code == 1 and len(pairs) == n > 113  # JSON: every shape pair, in matrix order
+    code, out, _ = run(capsys, "check", "dual-ur5", "--pose", "paper-table3", "--explain")
     lines = [line.strip() for line in out.splitlines()]
     listed = [line for line in lines if " WARN " in line]
-    below = sorted((p for p in pairs if p["distance"] < data["margin"]), key=lambda p: p["distance"])
-    clear = sorted((p for p in pairs if p["distance"] >= data["margin"]), key=lambda p: p["distance"])
+    closest = {}  # a pair of links of several shapes is listed once, by its closest shapes
+    for p in sorted(pairs, key=lambda p: p["distance"]):
+        closest.setdefault((p["a"], p["b"]), p)
+    below = [p for p in closest.values() if p["distance"] < data["margin"]]
+    clear = [p for p in closest.values() if p["distance"] >= data["margin"]]
     assert below and len(listed) == len(below) + 10
     assert [line.split(":")[0] for line in listed] == [f"{p['a']} and {p['b']}" for p in below + clear[:10]]
     assert all(line.endswith("WARN 1") for line in listed[: len(below)])
     assert all(line.endswith("WARN 0") for line in listed[len(below) :])
     assert lines.index(f"pairs below the margin {data['margin']} m: {len(below)}") < lines.index(listed[0])
-    assert f"{len(clear) - 10} more clear pairs: --all-pairs lists all 113 in matrix order" in lines
-    code, out, _ = run(capsys, "check", "dual-ur5", "--pose", "paper-table2", "--all-pairs")
+    assert f"{len(clear) - 10} more clear pairs: --all-pairs lists all {n} in matrix order" in lines
+    code, out, _ = run(capsys, "check", "dual-ur5", "--pose", "paper-table3", "--all-pairs")
     listed = [line.strip() for line in out.splitlines() if " WARN " in line]
     assert [line.split(":")[0] for line in listed] == [f"{p['a']} and {p['b']}" for p in pairs]
 
@@ -192,7 +196,8 @@ def test_info_json_names_poses_and_checked_pairs(capsys):
     cell = load_cell("dual-ur5")
     code, out, _ = run(capsys, "info", "dual-ur5", "--json")
     info = json.loads(out)
-    assert code == 0 and info["pairs"] == 113 == len(info["checked_pairs"])
+    assert code == 0 and info["pairs"] == len(cell.arrays.pairs)  # shape pairs
+    assert info["checked_pairs"] == [list(p) for p in dict.fromkeys(cell.pair_names)]  # each pair of links once
     code, out, _ = run(capsys, "matrix", "dual-ur5", "--json")
     assert info["checked_pairs"] == json.loads(out)["pairs"]
     assert list(info["poses"]) == ["home", "paper-table2", "paper-table3"]

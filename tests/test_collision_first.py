@@ -7,6 +7,7 @@ from beatguard import CheckMode, approval, check, check_batch, kernels, load_cel
 from beatguard.approval import ViolationKind, approve_path, approve_trajectory
 from beatguard.layout import MODE_MINIMUM, ROW_LENGTH, SPHERE_WIDTH, CertifyStatus, certification
 from beatguard.timing import time_parametrize
+from conftest import DATA
 
 BEAT = 0.05  # s: one beat long enough for the ends of a graze to be valid within the velocity limits
 DEPTH = 3e-4  # m: how far inside the margin the constructed grazes reach
@@ -14,12 +15,14 @@ DEPTH = 3e-4  # m: how far inside the margin the constructed grazes reach
 
 @pytest.fixture(scope="module")
 def ur5():
-    return load_cell("dual-ur5")
+    """The dual-UR5 cell with capsule links (the states below were found in it)."""
+    return load_cell(DATA / "dual_ur5_capsules.toml")
 
 
 def pair_distance(cell, q, names):
+    """The distance of a pair of names (for links of several shapes: their closest shapes)."""
     verdict = check(cell, q, explain=True)
-    return next(p.distance for p in verdict.pairs if (p.a, p.b) == names)
+    return min(p.distance for p in verdict.pairs if (p.a, p.b) == names)
 
 
 def graze(cell, seed, target):
@@ -68,10 +71,13 @@ def grazes(cell, target, count, seeds=range(200)):
     raise AssertionError(f"only {len(found)} grazes found")
 
 
-def test_grazes_inside_the_margin_are_collisions_not_uncertified(ur5):
+@pytest.mark.parametrize("cell_id, count", [("capsules", 12), ("dual-ur5", 4)])
+def test_grazes_inside_the_margin_are_collisions_not_uncertified(ur5, cell_id, count):
     """Both samples valid, the state between them 0.3 mm inside the margin: a collision, found
-    by the search and reported where a configuration really is below the margin."""
-    for qa, qb, qc, names in grazes(ur5, ur5.margin - DEPTH, 12):
+    by the search and reported where a configuration really is below the margin (capsule links,
+    and the built-in UR5's links of several boxes and cylinders)."""
+    ur5 = ur5 if cell_id == "capsules" else load_cell(cell_id)
+    for qa, qb, qc, names in grazes(ur5, ur5.margin - DEPTH, count):
         assert check(ur5, qc).min_distance < ur5.margin
         result = approve_trajectory(ur5, [0.0, BEAT], [qa, qb], beat=BEAT)
         v = result.violation

@@ -218,7 +218,7 @@ def test_router_and_two_instances_as_deployed(tmp_path, procs):
             assert client.info(cell_id)["cell"] == cell_id
         verdict = client.check("dual-ur5", q=HOME12)
         assert verdict["valid"] is True and verdict["status"] == "valid"
-        collision = client.request("dual-ur5", "check", {"pose": "paper-table2"})
+        collision = client.request("dual-ur5", "check", {"pose": "paper-table3"})
         assert collision["valid"] is False
 
     def healthcheck(argv: list[str]) -> subprocess.CompletedProcess:

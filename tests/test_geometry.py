@@ -922,4 +922,6 @@ def test_relation_codes_and_labels():
         (5, "point"),
         (6, "box"),
         (7, "plane"),
+        (8, "cylinder"),
+        (9, "hull"),
     ]

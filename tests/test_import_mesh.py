@@ -9,7 +9,7 @@ import tomllib
 
 import numpy as np
 import pytest
-from beatguard import load_cell
+from beatguard import load_cell, world_shapes
 from beatguard.service.cli import main
 from conftest import DATA
 
@@ -238,3 +238,36 @@ def test_render_mesh_errors_are_exit_2(capsys, tmp_path, fixture_mesh, spec, mes
                  "--mesh", spec.format(**values)])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2 and message.format(**values) in err and "Traceback" not in err
+
+
+def test_hull_and_cylinder_entries_cover_the_mesh(tmp_path, capsys):
+    """`--as hull` writes at most --max-vertices points whose hull holds every mesh vertex (checked
+    here with scipy on the written numbers); the entry loads as a hull obstacle; `--as cylinder`
+    gives a cylinder obstacle."""
+    from beatguard.importer.mesh import load_vertices
+    from scipy.spatial import ConvexHull
+    from test_urdf_import import ERD
+
+    mesh = ERD / "ur_description/meshes/ur5/collision/forearm.stl"
+    vertices = load_vertices(mesh)
+    for limit in (8, 24):
+        out = tmp_path / f"hull{limit}.toml"
+        assert main(["import", "mesh", str(mesh), "--as", "hull", "--max-vertices", str(limit), "-o", str(out)]) == 0
+        entry = tomllib.loads(out.read_text())["obstacles"][0]
+        points = np.array(entry["points"])
+        assert entry["shape"] == "hull" and 4 <= len(points) <= limit
+        eq = ConvexHull(points).equations
+        assert (vertices @ eq[:, :3].T + eq[:, 3]).max() <= 1e-9
+        cell = tmp_path / f"cell{limit}.toml"
+        cell.write_text('[cell]\nname = "h"\n[[robots]]\nname = "arm"\nmodel = "ur5"\nxyz = [2.0, 0.0, 0.0]\n' + out.read_text())
+        shapes = {s.name: s for s in world_shapes(load_cell(cell), np.zeros(6))}
+        np.testing.assert_allclose(np.array(shapes["obstacle/forearm"].points), points, atol=1e-15)
+    assert main(["import", "mesh", str(mesh), "--as", "cylinder"]) == 0
+    assert 'shape = "cylinder"' in capsys.readouterr().out
+    for bad in (
+        ["--as", "hull", "--max-vertices", "3"],
+        ["--as", "hull", "--max-vertices", "65"],
+        ["--as", "box", "--max-vertices", "8"],
+    ):
+        assert main(["import", "mesh", str(mesh), *bad]) == 2
+        assert "--max-vertices" in capsys.readouterr().err

@@ -262,11 +262,12 @@ def test_dual_ur5_bases():
 def test_dual_ur5_table3_right_p2_p3():
     # The built-in cell's right arm is mounted as the paper's and joints 1-3 mean the same in both
     # conventions, so R-P2 and R-P3 x, z reproduce with UR's own DH too.
+    # Key point Pk is the DH frame k origin (the built-in UR5's shapes cover the real arm, not
+    # the paper's axis segments).
     cell = beatguard.load_cell("dual-ur5")
     q = state(cell, DUAL_T3_LEFT + DUAL_T3_RIGHT)
-    s = shapes(cell, q)
-    np.testing.assert_allclose(s["right/L3"].a, (0.3132, -0.0831, 0.2003), atol=TOL)  # R-P2
-    p3 = np.asarray(s["right/L3"].b)
+    np.testing.assert_allclose(origin(cell, q, "right", 2), (0.3132, -0.0831, 0.2003), atol=TOL)  # R-P2
+    p3 = origin(cell, q, "right", 3)
     # x, z of R-P3 reproduce to 2e-4 (the paper used a3 = 0.392, UR publishes 0.39225)
     assert p3[0] == pytest.approx(0.6434, abs=3e-4) and p3[2] == pytest.approx(0.4115, abs=3e-4)
 

@@ -20,7 +20,8 @@ from beatguard.model import (
 
 
 def test_kinds_and_codes_are_the_kernels_constants():
-    assert [int(k) for k in ShapeKind] == [layout.KIND_CAPSULE, layout.KIND_SPHERE, layout.KIND_BOX, layout.KIND_HALFSPACE]
+    assert [int(k) for k in ShapeKind] == [layout.KIND_CAPSULE, layout.KIND_SPHERE, layout.KIND_BOX, layout.KIND_HALFSPACE,
+                                           layout.KIND_CYLINDER, layout.KIND_HULL]  # fmt: skip
     # the distance kernels dispatch on the same objects, not on copies
     assert geometry.KIND_CAPSULE is layout.KIND_CAPSULE and geometry.KIND_BOX is layout.KIND_BOX
     assert geometry.KIND_SPHERE is layout.KIND_SPHERE and geometry.KIND_HALFSPACE is layout.KIND_HALFSPACE
@@ -48,18 +49,29 @@ def test_row_offsets_fit_the_row_and_do_not_overlap():
             (layout.BOX_HALF_EXTENTS, 3),
         ],  # fmt: skip
         "plane": [(layout.PLANE_POINT, 3), (layout.PLANE_NORMAL, 3)],
+        "hull": [
+            (layout.HULL_COUNT, 1),
+            (layout.HULL_CENTER, 3),
+            (layout.HULL_RADIUS, 1),
+            (layout.HULL_VERTICES, 3 * layout.HULL_MAX_VERTICES),
+        ],  # fmt: skip
     }
     for name, spans in fields.items():
         used = [i for start, width in spans for i in range(start, start + width)]
         assert len(used) == len(set(used)), name
-        assert max(used) < layout.ROW_LENGTH, name
+        width = layout.hull_row_length(layout.HULL_MAX_VERTICES) if name == "hull" else layout.ROW_LENGTH
+        assert max(used) < width, name
+    assert layout.hull_row_length(3) == layout.ROW_LENGTH and layout.hull_row_length(4) == layout.HULL_VERTICES + 12
+    pairs = [layout.PAIR_A, layout.PAIR_B, layout.PAIR_RUN_END]
+    assert sorted(pairs) == list(range(layout.PAIRS_WIDTH))
+    assert layout.GROUP_SPHERE + 4 == layout.SPHERE_WIDTH
     joint_i = [layout.JOINT_CHILD, layout.JOINT_TYPE, layout.JOINT_CONVENTION, layout.JOINT_PARENT, layout.JOINT_SOURCE]
     spans = [(layout.JOINT_A, 1), (layout.JOINT_COS_ALPHA, 1), (layout.JOINT_SIN_ALPHA, 1), (layout.JOINT_D, 1),
              (layout.JOINT_THETA, 1), (layout.JOINT_LOWER, 1), (layout.JOINT_UPPER, 1), (layout.JOINT_ROT_COS, 9),
              (layout.JOINT_ROT_SIN, 9), (layout.JOINT_ROT_VERS, 9), (layout.JOINT_ORIGIN_XYZ, 3), (layout.JOINT_AXIS, 3),
              (layout.JOINT_MIMIC_MULTIPLIER, 1), (layout.JOINT_MIMIC_OFFSET, 1)]  # fmt: skip
     joint_f = [i for start, width in spans for i in range(start, start + width)]
-    shape_i = [layout.SHAPE_KIND, layout.SHAPE_FRAME, layout.SHAPE_FRAME_B]
+    shape_i = [layout.SHAPE_KIND, layout.SHAPE_FRAME, layout.SHAPE_FRAME_B, layout.SHAPE_GROUP]
     for columns, width in ((joint_i, layout.JOINT_I_WIDTH), (joint_f, layout.JOINT_F_WIDTH), (shape_i, layout.SHAPE_I_WIDTH)):
         assert sorted(columns) == list(range(width))
 

@@ -121,15 +121,19 @@ def _loads_request(cell, k: int) -> dict:
 
 
 def test_memory_is_flat_over_requests_with_new_loads():
-    """A retained cell costs ~17 KB: 10,000 requests would keep ~170 MB; the bound is 1 MB."""
+    """A retained cell costs ~40 KB: 10,000 requests would keep ~400 MB; the bound is 1 MB (the
+    bounded caches are full and traced before the measurement starts)."""
     cell = load_cell("dual-ur5")
     for k in range(2_000):  # fill every cache first
         handle(cell, "check", _loads_request(cell, k))
     gc.collect()
     tracemalloc.start()
     try:
+        for k in range(2_000, 4_000):  # every cached cell replaced by one allocated while traced
+            handle(cell, "check", _loads_request(cell, k))
+        gc.collect()
         before = tracemalloc.get_traced_memory()[0]
-        for k in range(2_000, 12_000):
+        for k in range(4_000, 14_000):
             reply, _ = handle(cell, "check", _loads_request(cell, k))
         gc.collect()
         growth = tracemalloc.get_traced_memory()[0] - before

@@ -172,11 +172,13 @@ def test_zu3_g10_table3_loads_collide():
 
 def test_every_paper_pose_is_reported_invalid():
     # Whatever the pair, none of the paper's colliding poses may pass as valid in our cells,
-    # except Table 3 group 4 in the reproduction cell, which does not reproduce (see above).
+    # except Table 3 group 4 in the reproduction cell, which does not reproduce (see above), and
+    # Table 2 group 3 in `dual-ur5`: there the printed angles are read in UR's convention (another
+    # pose), and with the real UR5's shapes (robots/ur5.toml) the wrists are 2 cm apart.
     for cell_id in CELLS:
         cell = beatguard.load_cell(cell_id)
         for name in ("paper-table2", "paper-table3"):
-            expected = (cell_id, name) == ("zu3-g10-paper", "paper-table3")
+            expected = (cell_id, name) in (("zu3-g10-paper", "paper-table3"), ("dual-ur5", "paper-table2"))
             assert beatguard.check(cell, cell.pose(name)).valid is expected, (cell_id, name)
 
 

@@ -42,13 +42,13 @@ RUN = {
     "info dual-ur5 --json": 0,
     "matrix dual-ur5": 0,
     "check dual-ur5 --pose home": 0,
-    "check dual-ur5 --deg --q '54,-28.2,90,5,0,26.2, 54,25.2,-79.2,-46.8,0.2,3.7' --explain": 1,  # the paper's pose
+    "check dual-ur5 --deg --q '90,25.2,97.2,87.5,0,14.4, -57.4,151,28,0,-64.8,25' --explain": 1,  # the paper's Table 3 angles
     "check sr10c --q-file states.txt --json": 1,  # states.txt below: home and a colliding pose
     'check sr5a --pose home --loads \'[{"name":"load","shape":"box","size":[1.2,0.6,0.1],"xyz":[0,0,0.07]}]\'': 0,
     "plan dual-ur5 --deg --start '0,0,0,0,0,0, 0,0,0,0,0,0' --goal '60,-20,40,0,30,0, -60,20,-40,0,-30,0' "
     "--seed 1 --out plan.json": 0,
     "approve dual-ur5 plan.json": 0,
-    "render dual-ur5 --pose paper-table2 -o pose.png": 1,
+    "render dual-ur5 --pose paper-table3 -o pose.png": 1,
 }
 NOT_RUN = {"plan dual-ur5 ... --report out/", "bench detector", "bench plan", "bench loads", "bench startup", "bench bound",
            "serve --cell dual-ur5 --listen tcp/127.0.0.1:7447", "check dual-ur5 --pose home --remote",
@@ -56,8 +56,8 @@ NOT_RUN = {"plan dual-ur5 ... --report out/", "bench detector", "bench plan", "b
 # "Your own robot": its block runs as a whole through bash (it sets shell variables), but its
 # `serve` (test_own_robot_block_runs_verbatim).
 OWN_ROBOT = {"import urdf '$UR/urdf/ur5_robot.urdf' --srdf '$UR/srdf/ur5.srdf' --package-dir '$ERD' -o my-ur5.toml": 0,
-             "check my-cell.toml --pose home": 0,
-             "plan my-cell.toml --deg --start 0,-90,90,0,90,0 --goal 90,-45,45,-90,90,0 --seed 1": 0}  # fmt: skip
+             "check my-cell.toml --deg --q 0,-90,0,-90,0,0": 0,
+             "plan my-cell.toml --deg --start 0,-90,90,0,90,0 --goal 90,-90,90,-90,-90,0 --seed 1": 0}  # fmt: skip
 
 
 def key(argv: list[str]) -> str:

@@ -98,7 +98,7 @@ def test_import_urdf_writes_the_covers_of_every_link(ur5):
 def test_the_loader_keeps_the_covers_on_the_robot(ur5):
     robot = load_robot(ur5)
     expected = _urdf_collisions(UR5)
-    assert [name for name, _ in robot.covers] == [link.name for link in robot.links] == list(expected)
+    assert [name for name, _ in robot.covers] == list(robot.link_names) == list(expected)
     for name, covers in robot.covers:
         frame, fold = robot.frame(name)
         for cover, (kind, what, origin) in zip(covers, expected[name], strict=True):

@@ -46,7 +46,8 @@ PROBLEMS = json.loads((resources.files("beatguard.bench") / "problems.json").rea
 EASY = PROBLEMS[1]  # solved in ~10 ms
 DETOUR = next(p for p in PROBLEMS if p["detour"])  # its straight line is rejected
 HOME = [0.0] * 12
-TABLE2 = np.radians([54.0, 25.2, -79.2, -46.8, 0.2, 3.7, 54.0, -28.2, 90.0, 5.0, 0.0, 26.2]).tolist()
+# A colliding state (the paper's Table 3 angles; in dual-ur5 the right forearm meets its box).
+TABLE2 = np.radians([90.0, 25.2, 97.2, 87.5, 0.0, 14.4, -57.4, 151.0, 28.0, 0.0, -64.8, 25.0]).tolist()
 
 
 def endpoint(port: int) -> str:
@@ -701,7 +702,7 @@ def test_alarms_for_collision_and_rejection(server, client, cell):
         wait_until(lambda: server._publishers[CELL].matching_status.matching, 5.0, "the alarm subscription")
         tag = uuid.uuid4().hex[:8]
         valid = client.request(CELL, "check", {"q": HOME, "request_id": f"valid-{tag}"})
-        colliding = client.request(CELL, "check", {"pose": "paper-table2", "request_id": f"check-{tag}"})
+        colliding = client.request(CELL, "check", {"pose": "paper-table3", "request_id": f"check-{tag}"})
         rejected = client.request(CELL, "approve", {"path": [DETOUR["start"], DETOUR["goal"]],
                                                      "request_id": f"approve-{tag}"})  # fmt: skip
         with got:

@@ -1,7 +1,9 @@
 """The motion certificate's bound is sound: along a straight joint-space motion the distance of
 every pair changes by no more than `CellArrays.pair_sweep` allows (dense sampling, random
-motions, every built-in cell: revolute and prismatic joints, standard and modified DH; and a
-cell of two tree-shaped robots in the URDF joint form with fixed, continuous and mimic joints)."""
+motions, every built-in cell: revolute and prismatic joints, standard and modified DH; a
+cell of two tree-shaped robots in the URDF joint form with fixed, continuous and mimic joints;
+and a cell of links of several shapes with cylinders, a cylinder load, cylinder and hull
+obstacles)."""
 
 from __future__ import annotations
 
@@ -15,8 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 SAMPLES = 401  # configurations per motion, both ends included
-CELLS = [*robot_files.cell_ids(), "planar", "tree"]
-FILES = {"planar": "planar_cell.toml", "tree": "tree_cell.toml"}
+CELLS = [*robot_files.cell_ids(), "planar", "tree", "shapes"]
+FILES = {"planar": "planar_cell.toml", "tree": "tree_cell.toml", "shapes": "shapes_cell.toml"}
 
 
 def _cell(cell_id: str):
@@ -94,7 +96,7 @@ def test_same_robot_pairs_drop_the_joints_upstream_of_both(cell_id):
         if ra != rb or ra in ("obstacle", "platform"):
             assert np.array_equal(a.pair_sweep[p], full[p]), (na, nb)  # two robots, or a fixed shape
             continue
-        ia, ib = a.pairs[p]
+        ia, ib = a.pairs[p, :2]
         frames = {int(a.shape_i[s, c]) for s in (ia, ib) for c in (SHAPE_FRAME, SHAPE_FRAME_B)}
         for j in range(cell.n_joints):
             rows = [r for r in moves if a.joint_i[r, JOINT_SOURCE] == j and moves[r] & frames]

@@ -120,15 +120,18 @@ def test_the_imported_and_the_dh_ur5_agree_after_fixed_offsets(imported, tmp_pat
 
 
 def test_import_says_when_the_home_pose_collides_with_itself(tmp_path, capsys):
-    """Without its SRDF the UR5's base and upper-arm capsules touch at home: the import says so
-    (and which pairs), and still writes the file; with the SRDF it says nothing."""
+    """Without its SRDF the UR5's one covering capsule per link (--max-shapes 1) of the base and
+    the upper arm touch at home: the import says so (and which pairs), and still writes the
+    file; with the SRDF it says nothing. The default unions are tight enough not to touch."""
     urdf, options = ROBOTS["ur5"]
     bare = [o for k, o in enumerate(options) if o != "--srdf" and (k == 0 or options[k - 1] != "--srdf")]
-    assert main(["import", "urdf", str(urdf), *bare, "-o", str(tmp_path / "bare.toml")]) == 0
+    assert main(["import", "urdf", str(urdf), *bare, "--max-shapes", "1", "-o", str(tmp_path / "bare.toml")]) == 0
     err = capsys.readouterr().err
     assert "collides with itself: base_link - upper_arm_link" in err and "--srdf" in err
     assert load_robot(tmp_path / "bare.toml").name
-    assert main(["import", "urdf", str(urdf), *options, "-o", str(tmp_path / "full.toml")]) == 0
+    assert main(["import", "urdf", str(urdf), *options, "--max-shapes", "1", "-o", str(tmp_path / "full.toml")]) == 0
+    assert "collides with itself" not in capsys.readouterr().err
+    assert main(["import", "urdf", str(urdf), *bare, "-o", str(tmp_path / "union.toml")]) == 0
     assert "collides with itself" not in capsys.readouterr().err
 
 
@@ -155,10 +158,27 @@ def test_a_cell_of_two_imported_ur5_with_a_load_checks(imported, tmp_path):
     assert check(cell, q).valid
 
 
+def _gap(shape, points: np.ndarray) -> np.ndarray:
+    """How far each point lies outside a placed shape (> 0: outside)."""
+    if shape.kind in ("capsule", "cylinder"):
+        a, b = np.asarray(shape.a), np.asarray(shape.b)
+        u = (points - a) @ (b - a) / max((b - a) @ (b - a), 1e-300)
+        if shape.kind == "capsule":
+            u = np.clip(u, 0.0, 1.0)
+            return np.linalg.norm(points - (a + u[:, None] * (b - a)), axis=1) - shape.radius
+        radial = np.linalg.norm(points - (a + u[:, None] * (b - a)), axis=1) - shape.radius
+        return np.maximum(radial, (np.abs(u - 0.5) - 0.5) * np.linalg.norm(b - a))
+    if shape.kind == "sphere":
+        return np.linalg.norm(points - np.asarray(shape.center), axis=1) - shape.radius
+    inside = (points - np.asarray(shape.center)) @ np.asarray(shape.axes).T  # box: the excess over the half extents
+    return (np.abs(inside) - np.asarray(shape.half_extents)).max(axis=1)
+
+
 @pytest.mark.parametrize("name", list(ROBOTS))
-def test_after_import_every_mesh_vertex_lies_inside_its_link_s_shape(imported, tmp_path, name):
-    """Coverage as the cell uses it: each link shape of the written robot file, placed at random
-    states, holds every vertex of the meshes it records in `covers` (read again with trimesh)."""
+def test_after_import_every_mesh_vertex_lies_inside_its_link_s_shapes(imported, tmp_path, name):
+    """Coverage as the cell uses it: each link's shapes of the written robot file, placed at
+    random states, hold every vertex of the meshes it records in `covers` (read again with
+    trimesh): each vertex inside at least one of them."""
     cell = load_cell(_cell(tmp_path, {"r": imported[name]}))
     robot = cell.robots[0].robot
     meshes = [(link, c) for link, covers in robot.covers for c in covers if c.kind == "mesh"]
@@ -166,21 +186,14 @@ def test_after_import_every_mesh_vertex_lies_inside_its_link_s_shape(imported, t
     rng = np.random.default_rng(4)
     for q in rng.uniform(cell.lower, cell.upper, size=(3, cell.n_joints)):
         poses = frame_poses(cell, q)
-        shapes = {s.name: s for s in world_shapes(cell, q)}
+        shapes: dict[str, list] = {}
+        for s in world_shapes(cell, q):
+            shapes.setdefault(s.name, []).append(s)
         for link, cover in meshes:
-            shape = shapes[f"r/{link}"]
             local = np.asarray(trimesh.load(cover.mesh, force="mesh").vertices) * np.asarray(cover.scale)
             origin = poses[cell.frame_index("r", cover.frame)] @ cover.origin.matrix()
             points = local @ origin[:3, :3].T + origin[:3, 3]
-            if shape.kind == "capsule":
-                a, b = np.asarray(shape.a), np.asarray(shape.b)
-                u = np.clip((points - a) @ (b - a) / max((b - a) @ (b - a), 1e-300), 0.0, 1.0)
-                gap = np.linalg.norm(points - (a + u[:, None] * (b - a)), axis=1) - shape.radius
-            elif shape.kind == "sphere":
-                gap = np.linalg.norm(points - np.asarray(shape.center), axis=1) - shape.radius
-            else:  # box: the excess over the half extents along its axes
-                inside = (points - np.asarray(shape.center)) @ np.asarray(shape.axes).T
-                gap = (np.abs(inside) - np.asarray(shape.half_extents)).max(axis=1)
+            gap = np.min([_gap(shape, points) for shape in shapes[f"r/{link}"]], axis=0)
             assert gap.max() <= 1e-9, f"{name} {link}: {int((gap > 1e-9).sum())} vertices outside, up to {gap.max():.3g} m"
 
 

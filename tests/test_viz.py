@@ -45,7 +45,7 @@ def test_render_every_cell(tmp_path, cell_id, pose):
 
 def test_render_cli_exit_codes(tmp_path, capsys):
     assert main(["render", "dual-ur5", "--pose", "home", "-o", str(tmp_path / "a.png")]) == 0
-    assert main(["render", "dual-ur5", "--pose", "paper-table2", "-o", str(tmp_path / "b.png")]) == 1
+    assert main(["render", "dual-ur5", "--pose", "paper-table3", "-o", str(tmp_path / "b.png")]) == 1
     assert main(["render", "dual-ur5", "--q", "1,2", "-o", str(tmp_path / "c.png")]) == 2
     assert "expected 12 joint values" in capsys.readouterr().err
 

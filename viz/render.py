@@ -92,6 +92,31 @@ def _capsule(ax, a, b, radius, colour, alpha) -> None:
     _sphere(ax, b, radius, colour, alpha)
 
 
+def _cylinder(ax, a, b, radius, colour, alpha) -> None:
+    a, b = np.asarray(a), np.asarray(b)
+    axis = b - a
+    u, w = _frame(axis)
+    theta, s = np.meshgrid(np.linspace(0, 2 * np.pi, 18), np.linspace(0, 1, 2))
+    pts = (a[:, None, None] + axis[:, None, None] * s + radius * (u[:, None, None] * np.cos(theta)
+           + w[:, None, None] * np.sin(theta)))  # fmt: skip
+    ax.plot_surface(pts[0], pts[1], pts[2], color=colour, alpha=alpha, linewidth=0, shade=True)
+    ring = radius * (np.outer(np.cos(theta[0]), u) + np.outer(np.sin(theta[0]), w))
+    ax.add_collection3d(Poly3DCollection([a + ring, b + ring], facecolor=colour, alpha=alpha, edgecolor="none"))
+
+
+def _hull(ax, points, colour, alpha) -> None:
+    from scipy.spatial import ConvexHull  # the viz extra's matplotlib brings no hull; scipy is in the import extra
+
+    points = np.asarray(points)
+    try:
+        faces = ConvexHull(points).simplices
+    except Exception:  # a degenerate set: draw its points only
+        ax.scatter(*points.T, color=colour, s=4)
+        return
+    ax.add_collection3d(Poly3DCollection([points[f] for f in faces], facecolor=colour, alpha=alpha,
+                                         edgecolor="k", linewidths=0.2))  # fmt: skip
+
+
 def _box(ax, centre, axes, half, colour, alpha) -> None:
     centre, axes, half = np.asarray(centre), np.asarray(axes), np.asarray(half)
     signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
@@ -185,9 +210,11 @@ def cover_overlays(cell: Cell, *, skip_missing: bool = False) -> tuple[tuple[Mes
 def _extent(shapes) -> tuple[np.ndarray, float]:
     pts = []
     for s in shapes:
-        if s.kind == "capsule":
+        if s.kind in ("capsule", "cylinder"):
             pts += [np.asarray(s.a) - s.radius, np.asarray(s.a) + s.radius, np.asarray(s.b) - s.radius,
                     np.asarray(s.b) + s.radius]  # fmt: skip
+        elif s.kind == "hull":
+            pts += list(np.asarray(s.points))
         elif s.kind == "sphere":
             pts += [np.asarray(s.center) - s.radius, np.asarray(s.center) + s.radius]
         elif s.kind == "box":
@@ -248,7 +275,7 @@ def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("f
                                                  edgecolor=(0.1, 0.1, 0.1, 0.3), linewidths=0.2))  # fmt: skip
         for s in shapes:
             owner = s.name.split("/", 1)[0]
-            role = cell.shape_roles[cell.shape_names.index(s.name)].name
+            role = cell.shape_roles[cell.shape_names.index(s.name)].name  # every shape of a link has its role
             if s.name in hit_names:
                 colour, alpha = HIT, 0.85
             elif role == "OBSTACLE":
@@ -263,6 +290,10 @@ def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("f
                 _sphere(ax, np.asarray(s.center), s.radius, colour, alpha)
             elif s.kind == "box":
                 _box(ax, s.center, s.axes, s.half_extents, colour, alpha)
+            elif s.kind == "cylinder":
+                _cylinder(ax, s.a, s.b, s.radius, colour, alpha)
+            elif s.kind == "hull":
+                _hull(ax, s.points, colour, alpha)
             else:
                 _floor(ax, s, centre, half)
         for m, (p, wa, wb) in enumerate(witnesses):
