@@ -253,6 +253,59 @@ def scaling_samples(seconds: float) -> list[dict]:
     return rows
 
 
+UNION_ROBOTS = ("ur5", "panda")  # `beatguard.bench.scenes.ROBOTS`: example-robot-data's UR5 with gripper, Panda with hand
+
+
+def shape_unions(seconds: float, robots=UNION_ROBOTS, progress=None) -> list[dict]:
+    """One robot imported twice by `beatguard import urdf` (`bench.scenes.imported_robot`, cached):
+    one covering shape per link (`--max-shapes 1`) and the default union of several; each in the
+    same cell (the `table` scene of `beatguard bench scenes`, seed 1: platform, boxes, cylinders),
+    `check()` and `state_status` timed on the same uniform random states, the two models
+    alternated twice and the smaller median of each kept. Per robot: pairs, the most shapes of
+    a link, the four medians (us) and the ratios union / single."""
+    import tempfile
+    from pathlib import Path
+
+    from beatguard.bench import scenes as S
+
+    share = S.robot_data_share()
+    rows = []
+    folder = Path(tempfile.mkdtemp(prefix="beatguard-bench-unions-"))
+    for name in robots:
+        spec = S.ROBOTS[name]
+        files_ = {"single": S.imported_robot(spec, share, max_shapes=1), "union": S.imported_robot(spec, share)}
+        scene = S.make_scene("table", [1, S.zlib_id(name), 1])
+        cells = {k: S.load_scene_cell(scene, f, folder, margin=S.MARGIN, base_link_names=(), name=f"{name}-{k}")[0]
+                 for k, f in files_.items()}  # fmt: skip
+        states = random_states(cells["single"], 20_000, seed=11)
+        timed = {k: {"check": [], "status": []} for k in cells}
+        for _ in range(2):
+            for k, cell in cells.items():
+                ws = workspace_for(cell)
+                timed[k]["check"].append(_median_call_us(lambda q, c=cell, w=ws: check(c, q, workspace=w), states, seconds))
+                timed[k]["status"].append(_median_call_us(lambda q, c=cell, w=ws: state_status(c, q, w), states, seconds))
+        row = {"robot": name}
+        for k, cell in cells.items():
+            row[f"pairs_{k}"] = int(len(cell.arrays.pairs))
+            row[f"check_us_{k}"] = round(min(timed[k]["check"]), 3)
+            row[f"status_us_{k}"] = round(min(timed[k]["status"]), 3)
+        row["max_shapes_per_link"] = max(len(link_shapes) for link_shapes in _shapes_by_link(cells["union"]).values())
+        row["ratio_check"] = round(row["check_us_union"] / row["check_us_single"], 2)
+        row["ratio_status"] = round(row["status_us_union"] / row["status_us_single"], 2)
+        rows.append(row)
+        if progress:
+            progress(name)
+    return rows
+
+
+def _shapes_by_link(cell) -> dict:
+    out: dict = {}
+    for r in cell.robots:
+        for spec in r.robot.links:
+            out.setdefault((r.name, spec.name), []).append(spec)
+    return out
+
+
 def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool = False, peer: bool = True,
             pinocchio: bool = True) -> dict:  # fmt: skip
     """All detector figures for one cell and the scaling tables; coal's pair by pair unless
@@ -321,7 +374,9 @@ def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool
     }
 
 
-def main(json_out: bool = False, cell_id: str = "dual-ur5", seconds: float = 1.0) -> int:
+def main(json_out: bool = False, cell_id: str = "dual-ur5", seconds: float = 1.0, unions: bool = False) -> int:
+    if unions:
+        return _unions_main(json_out, seconds)
     skipped, pin_skipped = peer_missing(), pinocchio_missing()
     figures = measure(cell_id, seconds, show_progress=not json_out, peer=skipped is None, pinocchio=pin_skipped is None)
     if json_out:
@@ -362,6 +417,23 @@ def main(json_out: bool = False, cell_id: str = "dual-ur5", seconds: float = 1.0
         print(f"  {row['duration_s']:>10g} {row['samples']:>8} {row['approve_ms']:>11.2f} {row['us_per_sample']:>10.2f}"
               f"  {verdict}")  # fmt: skip
     return _status(figures)
+
+
+def _unions_main(json_out: bool, seconds: float) -> int:
+    """`beatguard bench detector --unions`: `shape_unions`, as JSON or a table."""
+    rows = shape_unions(seconds)
+    if json_out:
+        print(json.dumps({"shape_unions": rows, "cores": os.cpu_count(), "python": platform.python_version()}))
+        return 0
+    print("one covering shape per link against the default union (example-robot-data, imported by beatguard import urdf;")
+    print("the `table` scene of bench scenes, seed 1; the same uniform random states; medians, us):")
+    print(f"  {'robot':<6} {'shapes':>6} {'pairs 1/K':>10} {'check 1':>8} {'check K':>8} {'ratio':>6} {'status 1':>9}"
+          f" {'status K':>9} {'ratio':>6}")  # fmt: skip
+    for r in rows:
+        print(f"  {r['robot']:<6} {r['max_shapes_per_link']:>6} {r['pairs_single']:>4}/{r['pairs_union']:<5} "
+              f"{r['check_us_single']:>8.2f} {r['check_us_union']:>8.2f} {r['ratio_check']:>6.2f} "
+              f"{r['status_us_single']:>9.2f} {r['status_us_union']:>9.2f} {r['ratio_status']:>6.2f}")  # fmt: skip
+    return 0
 
 
 def _status(figures: dict) -> int:

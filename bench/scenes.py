@@ -145,24 +145,27 @@ def scenes_folder() -> Path:
     return cache_folder().parent / "scenes"
 
 
-def imported_robot(spec: RobotSpec, share: Path, folder: Path | None = None) -> Path:
-    """The robot file `beatguard import urdf URDF --srdf SRDF --package-dir SHARE` writes, stored as
-    `<folder>/<name>-<key>.toml` (the key is the importer cache's digest of every input)."""
+def imported_robot(spec: RobotSpec, share: Path, folder: Path | None = None, max_shapes: int | None = None) -> Path:
+    """The robot file `beatguard import urdf URDF --srdf SRDF --package-dir SHARE [--max-shapes K]`
+    writes, stored as `<folder>/<name>-<key>[-k<K>].toml` (the key is the importer cache's digest
+    of every input; `max_shapes` None: the importer's default)."""
     from beatguard.importer.cache import cache_key
     from beatguard.importer.urdf import import_urdf
 
     urdf, srdf = robot_paths(spec, share)
     key = cache_key(urdf, srdf=srdf, package_dirs=(share,))
     folder = Path(folder) if folder is not None else scenes_folder()
-    path = folder / f"{spec.name}-{key[:20]}.toml"
+    tail = "" if max_shapes is None else f"-k{max_shapes}"
+    path = folder / f"{spec.name}-{key[:20]}{tail}.toml"
     if path.exists():
         return path
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError:
         folder = Path(tempfile.mkdtemp(prefix="beatguard-scenes-"))
-        path = folder / f"{spec.name}-{key[:20]}.toml"
-    imported = import_urdf(urdf, srdf=srdf, package_dirs=(share,), output=path)
+        path = folder / f"{spec.name}-{key[:20]}{tail}.toml"
+    options = {} if max_shapes is None else {"max_shapes": max_shapes}
+    imported = import_urdf(urdf, srdf=srdf, package_dirs=(share,), output=path, **options)
     fd, partial = tempfile.mkstemp(dir=folder, suffix=".partial")
     with os.fdopen(fd, "w") as fh:
         fh.write(imported.text)

@@ -17,13 +17,32 @@ Figures (JSON keys):
   their liveliness tokens, per-instance keys) on the seeded dual-UR5 problems of
   `bench/problems.json`, with one server process, then two (the second joins the first as a
   peer); `scale_ratio` = 2 instances / 1. With 2 cores, 2 instances can at most double.
-- `plan_server_cores_*`: CPU time of the server processes per wall second during those runs
-  (one instance with its default 2 planning threads already keeps about 1.7 of 2 cores busy,
-  so a second instance adds little here); the `*_1_worker` figures repeat the measurement
-  with 1 planning thread per instance, where the second process does add a core.
+- `plan_server_cores_*`: CPU time of the server processes per wall second during those runs.
+  An instance runs at most P plans at once (`server.plan_capacity()`, half the cores: 1 on
+  2 cores) and answers `busy` beyond; the clients wait as the reply says (at most 50 ms) and
+  retry. The `*_1_worker` figures repeat the measurement with P = 1 set explicitly (the
+  default on 2 cores; on more cores it shows one planning thread per process).
 - `plan_approved_fraction`: approved replies among them (the rest `no_path` / `rejected`).
 - `load_average_before`: the 1-minute load average when the run began (other work on the
   machine skews every figure).
+
+The plan load (`plan_load_*`; `beatguard bench service --plan-load` runs only it), against one
+`beatguard serve` with its defaults (P = `server.plan_capacity()` plans at once): PLAN_LOAD_PLANS
+(20) RRTstar plans (time limit PLAN_LOAD_TIME_LIMIT, 2 s; the suite's problems, seeds 1...) sent
+at once, each from its own client session, while one more session sends a `check` of
+PLAN_LOAD_STATES (50) states (above the inline size: queued for a worker) every
+PLAN_LOAD_PERIOD (50 ms) on a fixed schedule (each from a pool thread, so a slow reply does not
+delay the next request), from 0.3 s before the plans until the last plan is answered.
+- `plan_load_check_p50_ms`, `_p95_ms`, `_p99_ms`, `_max_ms`, `plan_load_checks`: round trips of
+  those checks (every one must be a reply; an error is listed in `errors`).
+- `plan_load_answers`: the plans' answers by status (`approved`, `no_path`, `rejected`, or the
+  error code: `busy`, `timeout`, ...); `plan_load_busy_retry_after_s`: the least and largest
+  retry hint of the `busy` answers.
+- `plan_load_worst_answer_over_limit_s`: the latest answer, from its plan's sending, minus the
+  time limit (the target: at most 2 s).
+- `plan_load_idle_after_s`: from the last plan answer (the checks stop then) to the start of the
+  first PLAN_LOAD_IDLE_WINDOW (0.2 s) in which the server process used less than
+  PLAN_LOAD_IDLE_CORES (5 %) of a core: nothing planning any more.
 """
 
 from __future__ import annotations
@@ -50,6 +69,15 @@ CHECK_SECONDS = 3.0
 PLAN_SECONDS = 6.0
 PLAN_CLIENTS = 4
 PLAN_TIME_LIMIT = 2.0
+PLAN_LOAD_PLANS = 20
+PLAN_LOAD_PLANNER = "RRTstar"
+PLAN_LOAD_TIME_LIMIT = 2.0
+PLAN_LOAD_STATES = 50
+PLAN_LOAD_PERIOD = 0.05  # s between two checks
+PLAN_LOAD_LEAD = 0.3  # s of checks before the plans are sent
+PLAN_LOAD_IDLE_WINDOW = 0.2  # s
+PLAN_LOAD_IDLE_CORES = 0.05  # share of one core below which the server counts as idle
+PLAN_LOAD_IDLE_DEADLINE = 20.0  # s after the last answer: stop looking
 
 
 def _endpoint(port: int) -> str:
@@ -248,7 +276,7 @@ def _plan_work() -> list[dict]:
 
 
 def _plan_rate(endpoint: str, instances: int, work: list[dict], servers: list[_Process]) -> tuple[float, float, float, list]:
-    from beatguard.service.client import Client
+    from beatguard.service.client import Client, RemoteError
 
     statuses: list[str] = []
     lock = threading.Lock()
@@ -262,7 +290,16 @@ def _plan_rate(endpoint: str, instances: int, work: list[dict], servers: list[_P
         return c
 
     def call(c: Client, body: dict) -> None:
-        reply = c.request(CELL, "plan", body, timeout=PLAN_TIME_LIMIT + 30.0)
+        # An instance runs `plan_workers` plans at once and answers `busy` beyond: wait as it
+        # says, at most 50 ms (a fast plan frees its slot well before its deadline), and retry.
+        while True:
+            try:
+                reply = c.request(CELL, "plan", body, timeout=PLAN_TIME_LIMIT + 30.0)
+                break
+            except RemoteError as exc:
+                if exc.code != "busy":
+                    raise
+                time.sleep(min(exc.retry_after_s or 0.05, 0.05))
         with lock:
             statuses.append(reply["status"])
 
@@ -297,6 +334,145 @@ def _plan_scaling(port: int, plan_workers: int | None, procs: list[_Process], wo
             procs.remove(p)
     return {"rate1": rate1, "rate2": rate2, "cores1": cores1, "cores2": cores2,
             "approved": min(approved1, approved2), "errors": errors + errs}  # fmt: skip
+
+
+def _percentile_ms(samples: list[float], q: float) -> float | None:
+    return round(float(np.percentile(samples, q)) * 1e3, 2) if samples else None
+
+
+def plan_load(endpoint: str, server: _Process, states: list[list[float]]) -> dict:
+    """The plan load of the module docstring against the server at `endpoint` (`server`: its
+    process, for the CPU figures). Returns the `plan_load_*` figures and `errors`."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from beatguard.service.client import Client, RemoteError
+
+    problems = json.loads(SUITE.read_text())["cells"][CELL]
+    bodies = [{"start": problems[k % len(problems)]["start"], "goal": problems[k % len(problems)]["goal"],
+               "planner": PLAN_LOAD_PLANNER, "time_limit": PLAN_LOAD_TIME_LIMIT, "seed": k + 1}
+              for k in range(PLAN_LOAD_PLANS)]  # fmt: skip
+    check_body = {"states": [states[k % len(states)] for k in range(PLAN_LOAD_STATES)], "units": "rad"}
+    errors: list[str] = []
+    lock = threading.Lock()
+    latencies: list[float] = []
+    answers: list[tuple[str, float, float | None]] = []  # (status or error code, answered - sent, retry hint)
+    last_answer = [0.0]
+    clients = [Client(endpoint, timeout=PLAN_LOAD_TIME_LIMIT + 30.0) for _ in range(PLAN_LOAD_PLANS)]
+    checker = Client(endpoint, timeout=30.0)
+    try:
+        for c in clients[:1] + [checker]:
+            c.request(CELL, "check", check_body)  # warm the routes
+        for c in clients:
+            c.info(CELL)
+        stop_checks = threading.Event()
+
+        def one_check() -> None:
+            t0 = time.perf_counter()
+            try:
+                reply = checker.request(CELL, "check", check_body)
+                assert len(reply["results"]) == PLAN_LOAD_STATES
+                with lock:
+                    latencies.append(time.perf_counter() - t0)
+            except Exception as exc:
+                with lock:
+                    errors.append(f"plan load check: {exc!r}")
+
+        def schedule_checks(pool: ThreadPoolExecutor) -> None:
+            start = time.perf_counter()
+            k = 0
+            while not stop_checks.is_set():
+                pool.submit(one_check)
+                k += 1
+                stop_checks.wait(max(0.0, start + k * PLAN_LOAD_PERIOD - time.perf_counter()))
+
+        barrier = threading.Barrier(PLAN_LOAD_PLANS + 1)
+
+        def one_plan(k: int) -> None:
+            barrier.wait(30.0)
+            t0 = time.perf_counter()
+            try:
+                status, hint = clients[k].request(CELL, "plan", bodies[k])["status"], None
+            except RemoteError as exc:
+                status, hint = exc.code, exc.retry_after_s
+            done = time.perf_counter()
+            with lock:
+                answers.append((status, done - t0, hint))
+                last_answer[0] = max(last_answer[0], done)
+
+        with ThreadPoolExecutor(8) as pool:
+            scheduler = threading.Thread(target=schedule_checks, args=(pool,), daemon=True)
+            planners = [threading.Thread(target=one_plan, args=(k,), daemon=True) for k in range(PLAN_LOAD_PLANS)]
+            scheduler.start()
+            for t in planners:
+                t.start()
+            time.sleep(PLAN_LOAD_LEAD)
+            barrier.wait(30.0)
+            for t in planners:
+                t.join(PLAN_LOAD_TIME_LIMIT + 60.0)
+            stop_checks.set()
+            scheduler.join(10.0)
+        # the server's CPU from the last answer on, in windows: the first quiet one is idle
+        idle_after = None
+        cpu_prev, t_prev = server.cpu_s(), time.perf_counter()
+        while time.perf_counter() - last_answer[0] < PLAN_LOAD_IDLE_DEADLINE:
+            time.sleep(PLAN_LOAD_IDLE_WINDOW)
+            cpu, now = server.cpu_s(), time.perf_counter()
+            if (cpu - cpu_prev) / (now - t_prev) < PLAN_LOAD_IDLE_CORES:
+                idle_after = max(0.0, t_prev - last_answer[0])
+                break
+            cpu_prev, t_prev = cpu, now
+    finally:
+        for c in clients + [checker]:
+            c.close()
+    by_status: dict[str, int] = {}
+    for status, _, _ in answers:
+        by_status[status] = by_status.get(status, 0) + 1
+    hints = [h for status, _, h in answers if status == "busy" and h is not None]
+    if len(answers) != PLAN_LOAD_PLANS:
+        errors.append(f"plan load: {len(answers)} of {PLAN_LOAD_PLANS} plans answered")
+    return {
+        "plan_load_plans": PLAN_LOAD_PLANS,
+        "plan_load_planner": PLAN_LOAD_PLANNER,
+        "plan_load_time_limit_s": PLAN_LOAD_TIME_LIMIT,
+        "plan_load_checks": len(latencies),
+        "plan_load_check_states": PLAN_LOAD_STATES,
+        "plan_load_check_period_s": PLAN_LOAD_PERIOD,
+        "plan_load_check_p50_ms": _percentile_ms(latencies, 50),
+        "plan_load_check_p95_ms": _percentile_ms(latencies, 95),
+        "plan_load_check_p99_ms": _percentile_ms(latencies, 99),
+        "plan_load_check_max_ms": _percentile_ms(latencies, 100),
+        "plan_load_answers": dict(sorted(by_status.items())),
+        "plan_load_busy_retry_after_s": [min(hints), max(hints)] if hints else None,
+        "plan_load_worst_answer_over_limit_s": round(max(dt for _, dt, _ in answers) - PLAN_LOAD_TIME_LIMIT, 3)
+        if answers
+        else None,
+        "plan_load_idle_after_s": None if idle_after is None else round(idle_after, 2),
+        "errors": errors,
+    }
+
+
+def _plan_load_line(r: dict) -> str:
+    return (f"plan load: {r['plan_load_plans']} {r['plan_load_planner']} plans ({r['plan_load_time_limit_s']:g} s) with "
+            f"{r['plan_load_check_states']}-state checks every {r['plan_load_check_period_s'] * 1e3:g} ms: check p50 "
+            f"{r['plan_load_check_p50_ms']} ms, p95 {r['plan_load_check_p95_ms']} ms, p99 {r['plan_load_check_p99_ms']} ms "
+            f"(max {r['plan_load_check_max_ms']} ms, {r['plan_load_checks']} checks); plans {r['plan_load_answers']}, "
+            f"latest answer time limit + {r['plan_load_worst_answer_over_limit_s']} s; idle "
+            f"{r['plan_load_idle_after_s']} s after the last answer")  # fmt: skip
+
+
+def run_plan_load(port: int = 7570, progress=print, plan_workers: int | None = None) -> dict:
+    """Only the plan load, against a `beatguard serve` of its own (with `plan_workers`: that P)."""
+    states, _ = _states()
+    report: dict = {"cell": CELL, "cpus": os.cpu_count(), "load_average_before": round(os.getloadavg()[0], 2)}
+    server = _serve(port, "bench-load", plan_workers=plan_workers)
+    try:
+        server.wait_ready(_endpoint(port), _info_answers)
+        report.update(plan_load(_endpoint(port), server, states))
+    finally:
+        server.stop()
+    report["plan_workers"] = plan_workers or "default"
+    progress(_plan_load_line(report))
+    return report
 
 
 def run(port: int = 7570, progress=print) -> dict:
@@ -339,7 +515,13 @@ def run(port: int = 7570, progress=print) -> dict:
         progress(f"check: p50 {report['check_p50_ms']} ms, p99 {report['check_p99_ms']} ms, "
                  f"{report['checks_per_s_8_clients']}/s with 8 clients")  # fmt: skip
 
-        # --- plans: one instance, then two; with the default 2 planning threads per instance,
+        # --- checks alongside a burst of plans beyond the instance's capacity
+        load = plan_load(_endpoint(port), a, states)
+        errors += load.pop("errors")
+        report.update(load)
+        progress(_plan_load_line(report))
+
+        # --- plans: one instance, then two; with the default P planning threads per instance,
         # then with 1 (which shows the scaling over processes on a 2-core machine)
         work = _plan_work()
         default = _plan_scaling(port, None, procs, work, first=a)
@@ -370,8 +552,16 @@ def _echo_probe(c) -> bool:
         return False
 
 
-def main(json_out: bool = False, port: int = 7570) -> int:
-    report = run(port, progress=(lambda *_: None) if json_out else print)
+def main(json_out: bool = False, port: int = 7570, plan_load_only: bool = False) -> int:
+    progress = (lambda *_: None) if json_out else print
+    if plan_load_only:
+        report = run_plan_load(port, progress)
+        if json_out:
+            print(json.dumps(report))
+        elif report["errors"]:
+            print("errors:", *report["errors"][:10], sep="\n  ")
+        return 0 if not report["errors"] else 3
+    report = run(port, progress)
     if json_out:
         print(json.dumps(report))
     else:
@@ -388,4 +578,4 @@ if __name__ == "__main__":
         sys.exit(echo_main(int(sys.argv[2])))
     if len(sys.argv) == 6 and sys.argv[1] == "serve":
         serve_main(int(sys.argv[2]), sys.argv[3], int(sys.argv[4]), int(sys.argv[5]))
-    sys.exit(main(json_out="--json" in sys.argv))
+    sys.exit(main(json_out="--json" in sys.argv, plan_load_only="--plan-load" in sys.argv))

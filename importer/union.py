@@ -1,5 +1,6 @@
 """A link's collision geometry covered by a union of at most K primitives (capsule, box, sphere,
-cylinder), chosen to keep the union's volume small, with every point of the geometry inside.
+cylinder), chosen to keep the union's volume and its reach beyond the link small ("Choosing the
+cuts"), with every point of the geometry inside.
 
 `fit_union(elements, max_shapes)` takes a link's collision elements (`beatguard.importer.mesh`'s
 `Element`: meshes and primitives, placed in the link frame) and returns a `UnionFit`;
@@ -40,15 +41,28 @@ when the budget allows; otherwise it joins the meshes as its circumscribed polyh
 
 Choosing the cuts
 -----------------
+What a cover costs. A shape's distance to anything outside the link errs by at most how far
+the shape reaches beyond the link (its one-sided Hausdorff distance to the mesh), so a cover
+should be small in volume AND reach little beyond the link, in every direction: a box round a
+joint housing (a cylinder) has corners that stick out by 0.41 r, and as the joint turns they
+sweep down to the table. `excess` measures a shape's reach beyond the link's convex hull (at
+the shape's extreme points, where the convex distance function is largest; bounded below by
+the farthest hull facet plane). A piece's cost (`_estimate`) is
+`weight x excess x the piece's hull area + volume` (m^3: a shell as thick as the reach, over the
+piece, plus the shape), and a link's (`link_cost`) is `largest excess x the link's hull area +
+total volume`. The union is fitted once per weight in `EXCESS_WEIGHTS` (0: volume only; 1) and
+the one of the smaller link cost kept.
+
 Recursive binary splits, greedy: for every piece, candidate planes normal to the link frame's
-axes and to the piece's principal axes, at `POSITIONS` (11) across its extent; each side of a
-candidate is estimated by a quick covering fit (`_quick`: each kind along a few candidate axes)
-of its vertices (the piece's vertices on that side plus the crossing points of its edges;
-for a large piece, one per cell of a `SEARCH_CELLS` grid: estimates only); the split that most
-reduces the total estimated volume is made, until K pieces or no split gains `MIN_GAIN` of the
-link's hull volume. Greedy runs start from each of the `FIRST_CUTS` best first cuts (one per
-normal); the run with the smallest estimated total is kept. Each final piece is then fitted by
-`fit_vertices` with the kinds whose quick estimate is near the best, and the smallest kept.
+axes and to the piece's principal axes, at `POSITIONS` (11) across its extent; each side of a candidate is estimated by a
+quick covering fit (`_quick`: each kind along a few candidate axes, with its volume and
+excess) of its vertices (the piece's vertices on that side plus the crossing points of its
+edges; for a large piece, one per cell of a `SEARCH_CELLS` grid: estimates only); the split
+that most reduces the total estimated cost is made, until K pieces or no split gains `MIN_GAIN`
+of the link's hull volume. Greedy runs start from each of the `FIRST_CUTS` best first cuts (one
+per normal); the run with the smallest estimated total is kept. Each final piece is then fitted
+by `fit_vertices` with the kinds whose quick cost is within `NEAR_BEST` of the best, and the one
+of the smallest cost kept (excess measured on `fit_points`).
 With K = 1 the link gets exactly today's one-shape fit (`mesh.fit_link`). The cuts are our own
 code rather than trimesh's `slice_plane`, whose side test has a 1e-8 m dead band and whose
 caps are triangulated polygons: here the side of every vertex is exact in float64, and the
@@ -71,7 +85,7 @@ least one shape (signed distance <= 0 in float64, computed from the numbers as w
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -81,15 +95,16 @@ __all__ = ["DEFAULT_MAX_SHAPES", "MIN_GAIN", "SURFACE_SAMPLES", "UnionFit", "Ver
            "fit_union", "signed_distance", "union_table", "union_volume_estimate", "verify"]  # fmt: skip
 
 DEFAULT_MAX_SHAPES = 4
-MIN_GAIN = 0.01  # a split must cut the estimated total volume by 1 % of the link's hull volume
+MIN_GAIN = 0.01  # a split must cut the estimated total cost by 1 % of the link's hull volume
 SURFACE_SAMPLES = 20_000
 SAMPLE_SEED = 0
 MC_SAMPLES = 100_000  # Monte-Carlo samples of the union's volume (reported, not used for choices)
 POSITIONS = np.linspace(0.08, 0.92, 11)  # candidate cut positions, fractions of a piece's extent
-NEAR_BEST = 1.15  # kinds whose quick estimate is within 15 % of the best are fitted in full
+NEAR_BEST = 1.15  # kinds whose quick cost is within 15 % of the best are fitted in full
 SEARCH_CELLS = 48  # a large piece's shapes are searched on one hull vertex per grid cell, then cover all
 CIRCLE_STEPS = 10  # farthest-point steps of the quick circle estimate
-FIRST_CUTS = 3  # greedy runs, one from each of the best first cuts
+FIRST_CUTS = 3
+EXCESS_WEIGHTS = (0.0, 1.0)  # the fits tried per link (`_Target.weight`); the one of the smaller link cost is kept
 
 
 @dataclass(frozen=True)
@@ -302,43 +317,152 @@ def _circle(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return best_c, best_r
 
 
-def _quick(points: np.ndarray, directions: np.ndarray, kinds=KINDS) -> dict[str, float]:
-    """Volume of a quick covering fit of `points` per kind (over the candidate directions)."""
+@dataclass(frozen=True)
+class _Target:
+    """The link's convex hull, what a shape's reach is measured against: its facet planes (F, 4),
+    n.x + d <= 0 inside (unit n; None when flat), its vertices and its area (m^2)."""
+
+    planes: np.ndarray | None
+    points: np.ndarray
+    area: float
+    weight: float = 1.0  # how much a shape's reach beyond the hull counts in a piece's cost (`_estimate`)
+
+
+def _target(points: np.ndarray) -> _Target:
+    from scipy.spatial import ConvexHull, QhullError
+
+    hull = _hull_points(points)
+    try:
+        qhull = ConvexHull(hull)
+        return _Target(qhull.equations, hull, max(float(qhull.area), 1e-12))
+    except (QhullError, ValueError):
+        return _Target(None, hull, max(float(np.sum(np.ptp(points, axis=0) ** 2)), 1e-12))
+
+
+def excess(extreme: np.ndarray, target: _Target) -> np.ndarray:
+    """How far convex shapes reach beyond the link's hull, m, per shape: the largest over a
+    shape's extreme points (..., P, 3) of the distance to the hull, bounded below by the
+    farthest facet plane. The distance to a convex set is a convex function, so over a convex
+    shape its largest value is at an extreme point: a box's corners, a cylinder's rims, points
+    of a sphere or of a capsule's end balls. A flat hull (no planes): the distance to the
+    nearest hull point (an upper bound). What a shape holds beyond its own piece but inside the
+    link's hull costs nothing here: it is the volume's part of the cost (`_estimate`)."""
+    if target.planes is None:
+        flat = extreme.reshape(-1, 3)
+        d2 = np.min(np.sum((flat[:, None, :] - target.points[None, :, :]) ** 2, axis=2), axis=1)
+        return np.max(np.sqrt(d2).reshape(extreme.shape[:-1]), axis=-1)
+    height = extreme @ target.planes[:, :3].T + target.planes[:, 3]  # (..., P, F)
+    return np.maximum(np.max(height, axis=(-2, -1)), 0.0)
+
+
+def _ball_directions(n: int) -> np.ndarray:
+    """n unit vectors spread over the sphere (a Fibonacci lattice)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = math.pi * (1.0 + math.sqrt(5.0)) * k
+    rho = np.sqrt(1.0 - z * z)
+    return np.column_stack([rho * np.cos(phi), rho * np.sin(phi), z])
+
+
+_QUICK_RIM = np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False)
+_QUICK_BALL = _ball_directions(32)
+_BALL = _ball_directions(400)
+_RIM = np.linspace(0.0, 2.0 * math.pi, 180, endpoint=False)
+
+
+def _quick(points: np.ndarray, directions: np.ndarray, kinds, target: _Target) -> tuple[dict[str, tuple[float, float]], float]:
+    """A quick covering fit of `points` per kind, over the candidate directions: (how far it
+    reaches beyond the link's hull, m, `excess`; its volume, m^3), the direction with the
+    smallest excess kept (the smaller volume on a tie); and the area of the points' hull, m^2."""
+    from scipy.spatial import ConvexHull, QhullError
+
     hull = _hull_points(points)
     if len(hull) == 0:
-        return {k: 0.0 for k in kinds}
+        return {k: (0.0, 0.0) for k in kinds}, 0.0
+    try:
+        area = float(ConvexHull(hull).area) if len(hull) >= 4 else 0.0
+    except QhullError:
+        area = 0.0
     frames = _frames(directions)
     local = np.einsum("nk,dkj->dnj", hull, frames)  # (D, N, 3)
     t = local[:, :, 2]
-    length = np.ptp(t, axis=1)
+    t_lo, t_hi = t.min(axis=1), t.max(axis=1)
+    length = t_hi - t_lo
     center, radius = _circle(local[:, :, :2])
     out = {}
+
+    def world(local_points):  # (D, ..., 3) in each direction's frame -> the points' frame
+        return np.einsum("dij,d...j->d...i", frames, local_points)
+
+    def best(ex, vol):
+        k = int(np.lexsort((vol, ex))[0])
+        return float(ex[k]), float(vol[k])
+
     if "cylinder" in kinds:
-        out["cylinder"] = float(np.min(math.pi * radius**2 * length))
+        ring = np.stack([np.cos(_QUICK_RIM), np.sin(_QUICK_RIM)], axis=1)  # (R, 2)
+        xy = center[:, None, :] + radius[:, None, None] * ring[None]  # (D, R, 2)
+        rims = [np.concatenate([xy, np.broadcast_to(z[:, None, None], xy.shape[:2] + (1,))], axis=2) for z in (t_lo, t_hi)]
+        out["cylinder"] = best(excess(world(np.concatenate(rims, axis=1)), target), math.pi * radius**2 * length)
     if "capsule" in kinds:
         rho2 = np.sum((local[:, :, :2] - center[:, None]) ** 2, axis=2)  # (D, N)
         r_max = np.sqrt(radius**2 + 0.25 * length**2)
         grid = radius[:, None] + (r_max - radius)[:, None] * _RADIUS_STEPS  # (D, R)
         s = np.sqrt(np.maximum(grid[:, :, None] ** 2 - rho2[:, None, :], 0.0))  # (D, R, N)
-        span = np.maximum(np.max(t[:, None, :] - s, axis=2) - np.min(t[:, None, :] + s, axis=2), 0.0)
-        out["capsule"] = float(np.min(math.pi * grid**2 * span + 4.0 / 3.0 * math.pi * grid**3))
+        t_b, t_a = np.max(t[:, None, :] - s, axis=2), np.min(t[:, None, :] + s, axis=2)
+        volume = math.pi * grid**2 * np.maximum(t_b - t_a, 0.0) + 4.0 / 3.0 * math.pi * grid**3
+        k = np.argmin(volume, axis=1)  # the smallest capsule per direction
+        rows = np.arange(len(directions))
+        r, lo = grid[rows, k], t_a[rows, k]
+        hi = np.maximum(t_b[rows, k], lo)
+        ends = [np.column_stack([center, z]) for z in (lo, hi)]  # (D, 3) each
+        balls = np.concatenate([e[:, None, :] + r[:, None, None] * _QUICK_BALL[None] for e in ends], axis=1)
+        out["capsule"] = best(excess(world(balls), target), volume[rows, k])
     if "box" in kinds:
         x, y = local[:, :, 0], local[:, :, 1]
         cos, sin = np.cos(_ANGLES)[None, :, None], np.sin(_ANGLES)[None, :, None]
         u = x[:, None, :] * cos + y[:, None, :] * sin
         v = -x[:, None, :] * sin + y[:, None, :] * cos
-        area = np.ptp(u, axis=2) * np.ptp(v, axis=2)
-        out["box"] = float(np.min(area.min(axis=1) * length))
+        u0, u1, v0, v1 = u.min(axis=2), u.max(axis=2), v.min(axis=2), v.max(axis=2)  # (D, A)
+        c, s_ = np.cos(_ANGLES)[None, :], np.sin(_ANGLES)[None, :]
+        corners = []
+        for uu in (u0, u1):
+            for vv in (v0, v1):
+                for z in (t_lo, t_hi):
+                    zz = np.broadcast_to(z[:, None], uu.shape)
+                    corners.append(np.stack([uu * c - vv * s_, uu * s_ + vv * c, zz], axis=-1))
+        corners = np.stack(corners, axis=2)  # (D, A, 8, 3)
+        ex = excess(world(corners), target).reshape(-1)
+        out["box"] = best(ex, ((u1 - u0) * (v1 - v0) * length[:, None]).reshape(-1))
     if "sphere" in kinds:
         c3 = 0.5 * (hull.min(axis=0) + hull.max(axis=0))
-        r3 = math.inf
+        r3, best_c = math.inf, c3
         for i in range(24):
             d = np.linalg.norm(hull - c3, axis=1)
             far = int(np.argmax(d))
-            r3 = min(r3, float(d[far]))
+            if d[far] < r3:
+                r3, best_c = float(d[far]), c3.copy()
             c3 = c3 + (hull[far] - c3) * (0.6 / (i + 2.0))
-        out["sphere"] = 4.0 / 3.0 * math.pi * r3**3
-    return out
+        out["sphere"] = (float(excess((best_c + r3 * _QUICK_BALL)[None], target)[0]), 4.0 / 3.0 * math.pi * r3**3)
+    return out, area
+
+
+def fit_points(fit: Fit) -> np.ndarray:
+    """Extreme points of a fitted shape (P, 3), in its frame: a box's corners, a cylinder's rims
+    (180 points each), 400 points of a sphere or of each of a capsule's end balls."""
+    if fit.kind == "box":
+        signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
+        return fit.center + (signs * (0.5 * np.asarray(fit.size))) @ rotation_from_rpy(fit.rpy).T
+    if fit.kind == "sphere":
+        return np.asarray(fit.center) + fit.radius * _BALL
+    a, b = np.asarray(fit.a), np.asarray(fit.b)
+    if fit.kind == "capsule":
+        return np.vstack([a + fit.radius * _BALL, b + fit.radius * _BALL])
+    from .fit import _frame_with_z
+
+    axis = b - a
+    frame = _frame_with_z(axis if np.linalg.norm(axis) > 0.0 else np.array([0.0, 0.0, 1.0]))
+    ring = fit.radius * (np.outer(np.cos(_RIM), frame[:, 0]) + np.outer(np.sin(_RIM), frame[:, 1]))
+    return np.vstack([a + ring, b + ring])
 
 
 def _directions(points: np.ndarray) -> np.ndarray:
@@ -371,13 +495,20 @@ def _side_points(vertices: np.ndarray, edges: np.ndarray, normal: np.ndarray, of
 @dataclass
 class _Node:
     piece: _Piece
-    estimate: float  # quick covering volume, m^3
+    estimate: float  # the best quick covering fit's cost, m^3 (`_estimate`)
     best_split: tuple[float, np.ndarray, float] | None = None  # (estimated gain, normal, offset)
 
 
-def _node(piece: _Piece, kinds) -> _Node:
+def _estimate(quick: tuple[dict[str, tuple[float, float]], float], target: _Target) -> float:
+    """A piece's cost, m^3, of its best quick fit: how far the fit reaches beyond the link's hull
+    x the piece's hull area (the volume of a shell that thick over the piece) + its volume."""
+    fits, area = quick
+    return min(target.weight * e * area + v for e, v in fits.values())
+
+
+def _node(piece: _Piece, kinds, target: _Target) -> _Node:
     directions = _directions(piece.vertices)
-    return _Node(piece, min(_quick(piece.vertices, directions, kinds).values()))
+    return _Node(piece, _estimate(_quick(piece.vertices, directions, kinds, target), target))
 
 
 THIN_ABOVE = 2000  # pieces with more vertices are estimated on thinned vertex and edge sets
@@ -387,8 +518,9 @@ def _cell(points: np.ndarray) -> float:
     return max(float(np.max(np.ptp(points, axis=0))) / SEARCH_CELLS, 1e-300)
 
 
-def _top_splits(node: _Node, kinds, count: int) -> list[tuple[float, np.ndarray, float]]:
-    """The `count` best cuts of a node's piece (estimated gain, normal, offset), at most one per normal."""
+def _top_splits(node: _Node, kinds, count: int, target: _Target) -> list[tuple[float, np.ndarray, float]]:
+    """The `count` best cuts of a node's piece (estimated gain: the piece's `_estimate` less its
+    two sides', m^3; normal; offset), at most one per normal."""
     piece = node.piece
     vertices = piece.vertices
     if len(vertices) < 4:
@@ -413,7 +545,7 @@ def _top_splits(node: _Node, kinds, count: int) -> list[tuple[float, np.ndarray,
             left, right = _side_points(vertices, edges, normal, float(offset))
             if len(left) == 0 or len(right) == 0:
                 continue
-            total = min(_quick(left, directions, kinds).values()) + min(_quick(right, directions, kinds).values())
+            total = sum(_estimate(_quick(side, directions, kinds, target), target) for side in (left, right))
             gain = node.estimate - total
             if best is None or gain > best[0]:
                 best = (gain, normal, float(offset))
@@ -499,9 +631,20 @@ def fit_union(elements, max_shapes: int = DEFAULT_MAX_SHAPES, kinds=None) -> Uni
         parts = [_element_part(e) for e in meshes]
         solid = all(p.solid is not None for p in parts)
         solids = [p.solid for p in parts if p.solid is not None]
-        pieces = _cut(_Piece(parts, []), budget, allowed, hull_volume, solids)
+        from .mesh import link_vertices
+
+        target = _target(link_vertices(elements))
+        best = None
+        for weight in EXCESS_WEIGHTS:
+            run = replace(target, weight=weight)
+            pieces = _cut(_Piece(parts, []), budget, allowed, hull_volume, solids, run)
+            fits = [_fit_piece(p, allowed, run) for p in pieces]
+            cost = link_cost(fits, target)
+            if best is None or cost < best[0]:
+                best = (cost, pieces, fits)
+        _, pieces, fits = best
         cuts = len(pieces) - 1
-        shapes += [_fit_piece(p, allowed) for p in pieces]
+        shapes += fits
     kept = tuple(i for i, e in enumerate(elements) if exact and any(e is p for p in primitives))
     return UnionFit(tuple(shapes), hull_volume, solid=solid, cuts=cuts, kept=kept)
 
@@ -509,8 +652,6 @@ def fit_union(elements, max_shapes: int = DEFAULT_MAX_SHAPES, kinds=None) -> Uni
 def _inflated(fit: Fit) -> Fit:
     """An exact primitive grown by TOLERANCE (radius, half edges), like every fitted shape: its
     own surface points, placed by float64 rounding, then lie inside it in float64 too."""
-    from dataclasses import replace
-
     if fit.kind == "box":
         size = fit.size + 2.0 * TOLERANCE
         return replace(fit, size=size, volume=float(np.prod(size)), largest_vertex_distance=-TOLERANCE)
@@ -523,47 +664,57 @@ def _inflated(fit: Fit) -> Fit:
                    largest_vertex_distance=-TOLERANCE)  # fmt: skip
 
 
-def _cut(whole: _Piece, budget: int, kinds, hull_volume: float, solids: list[np.ndarray]) -> list[_Piece]:
+def _cut(whole: _Piece, budget: int, kinds, hull_volume: float, solids: list[np.ndarray], target: _Target) -> list[_Piece]:
     """Greedy splits from each of the `FIRST_CUTS` best first cuts (by estimated gain, distinct
     normals); the run with the smallest estimated total is kept."""
-    root = _node(whole, kinds)
+    root = _node(whole, kinds, target)
     if budget < 2:
         return [whole]
-    firsts = _top_splits(root, kinds, FIRST_CUTS)
+    firsts = _top_splits(root, kinds, FIRST_CUTS, target)
     threshold = MIN_GAIN * max(hull_volume, 1e-300)
     best_total, best = root.estimate, [whole]
     for gain, normal, offset in firsts:
         if not gain > threshold:
             continue
-        nodes = [_node(side, kinds) for side in _split(whole, normal, offset, solids) if len(side.vertices)]
-        nodes = _greedy(nodes, budget, kinds, threshold, solids)
+        nodes = [_node(side, kinds, target) for side in _split(whole, normal, offset, solids) if len(side.vertices)]
+        nodes = _greedy(nodes, budget, kinds, threshold, solids, target)
         total = sum(n.estimate for n in nodes)
         if total < best_total:
             best_total, best = total, [n.piece for n in nodes]
     return best
 
 
-def _greedy(nodes: list[_Node], budget: int, kinds, threshold: float, solids) -> list[_Node]:
+def _greedy(nodes: list[_Node], budget: int, kinds, threshold: float, solids, target: _Target) -> list[_Node]:
     while len(nodes) < budget:
         for node in nodes:
             if node.best_split is None:
-                node.best_split = (_top_splits(node, kinds, 1) or [(-math.inf, None, 0.0)])[0]
+                node.best_split = (_top_splits(node, kinds, 1, target) or [(-math.inf, None, 0.0)])[0]
         k = max(range(len(nodes)), key=lambda i: nodes[i].best_split[0])
         gain, normal, offset = nodes[k].best_split
         if not gain > threshold:
             break
         sides = _split(nodes[k].piece, normal, offset, solids)
-        nodes[k : k + 1] = [_node(side, kinds) for side in sides if len(side.vertices)]  # an empty side holds nothing
+        nodes[k : k + 1] = [_node(side, kinds, target) for side in sides if len(side.vertices)]  # an empty side holds nothing
     return nodes
 
 
-def _fit_piece(piece: _Piece, kinds) -> Fit:
-    quick = _quick(piece.vertices, _directions(piece.vertices), kinds)
-    best = min(quick.values())
-    # a capsule's round ends bulge over a cut's flat face: fitted in full only when it leads the estimate
-    near = [k for k in kinds if quick[k] <= NEAR_BEST * best and (k != "capsule" or quick[k] == best)]
+def _fit_piece(piece: _Piece, kinds, target: _Target) -> Fit:
+    """The piece's covering shape of the smallest cost: how far it reaches beyond the link's hull
+    (`excess`, on `fit_points`) x the piece's hull area + its volume, as `_estimate` weighs the
+    quick fits. Kinds are fitted in full when their quick cost is within NEAR_BEST of the best."""
+    quick, area = _quick(piece.vertices, _directions(piece.vertices), kinds, target)
+    cost = {k: target.weight * e * area + v for k, (e, v) in quick.items()}
+    best = min(cost.values())
+    near = [k for k in kinds if cost[k] <= NEAR_BEST * best]
     fits = [fit_vertices(piece.vertices, k, search_cells=SEARCH_CELLS) for k in near]
-    return min(fits, key=lambda f: f.volume)
+    return min(fits, key=lambda f: target.weight * float(excess(fit_points(f)[None], target)[0]) * area + f.volume)
+
+
+def link_cost(fits, target: _Target) -> float:
+    """A link's union, m^3: how far its shapes reach beyond the link's hull at most (`excess`)
+    x the hull's area (a shell that thick round the whole link) + the shapes' total volume."""
+    reach = max(float(excess(fit_points(f)[None], target)[0]) for f in fits)
+    return reach * target.area + sum(f.volume for f in fits)
 
 
 # --- independent checks ------------------------------------------------------------------------

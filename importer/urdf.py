@@ -23,19 +23,30 @@
   with the mesh file's SHA-256).
 - Collision matrix: links joined by a joint are never checked (the robot file's rule); the
   SRDF's `<disable_collisions link1 link2 reason>` become `[collision] allow`, the reason in a
-  comment.
+  comment. An SRDF none of whose links is the URDF's (another robot's) is refused naming them;
+  one naming some links or joints the URDF lacks is taken with a warning naming them.
+- Flange (`choose_flange`): `--flange`; else the SRDF's one `<end_effector parent_link>`; else
+  the end of the arm: the link the gripper's fingers hang from, or without fingers the child of
+  the arm's last moving joint. A link a finger joint moves (prismatic jaws, mimic joints, joints
+  named finger/gripper/jaw/knuckle) is never a default; several ends (two arms, legs, several
+  SRDF end-effectors) are a BadInput naming `--flange`.
+- Order: `validate_urdf` checks everything that needs no mesh (XML, tree, joints, limits,
+  origins, axes, collision elements' numbers and files, SRDF, flange, that the file loads) before
+  `fit_checked` reads and fits any mesh.
 - `package://NAME/rest`: `packages[NAME]/rest` when NAME is mapped (packages whose names do not
   match their folders), else `DIR/NAME/rest` for the first `package_dirs` DIR that has it;
   other relative names are relative to the URDF's folder.
 - `.xacro` files are expanded by the `xacro` package first (`urdf_source`), when it is installed.
 Bad input (unreadable XML, an unsupported joint type, a loop, a link without a parent, a
-non-finite number, a missing mesh) is a BadInput naming the element.
+non-finite number, a missing mesh, an SRDF of another robot, no one flange) is a BadInput naming
+the element.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -61,6 +72,8 @@ class Imported:
     root: str
     flange: str
     max_shapes: int = DEFAULT_MAX_SHAPES
+    flange_reason: str = ""
+    warnings: tuple[str, ...] = ()
 
     @property
     def n_shapes(self) -> int:
@@ -151,20 +164,70 @@ def collision_mesh_files(urdf: str | Path, source: bytes, *, package_dirs=(), pa
     return out
 
 
+def _xml(path: Path, source: bytes):
+    """The URDF's XML root, checked at the door (`_check_xml`): no yourdfpy, trimesh or scipy
+    import needed to refuse what the XML already shows is wrong."""
+    try:
+        root = ET.fromstring(source)  # a clear message for XML that is not well formed
+    except ET.ParseError as exc:
+        raise _error(f"{path}: not valid XML: {exc}") from None
+    _check_xml(root)
+    return root
+
+
 def _parse(path: Path, source: bytes):
     import io
 
     import yourdfpy
 
     try:
-        ET.fromstring(source)  # a clear message for XML that is not well formed
-    except ET.ParseError as exc:
-        raise _error(f"{path}: not valid XML: {exc}") from None
-    try:
         return yourdfpy.URDF.load(io.BytesIO(source), build_scene_graph=False, build_collision_scene_graph=False,
                                   load_meshes=False, load_collision_meshes=False)  # fmt: skip
     except Exception as exc:  # yourdfpy reports malformed elements with assorted exceptions
         raise _error(f"{path}: not a URDF yourdfpy can read: {type(exc).__name__}: {exc}") from None
+
+
+# The numeric attributes of a URDF, checked in the XML as written: (path below <joint> or a
+# link's <collision>, attribute, how many numbers or None for any).
+JOINT_NUMBERS = (("origin", "xyz", 3), ("origin", "rpy", 3), ("axis", "xyz", 3), ("limit", "lower", 1),
+                 ("limit", "upper", 1), ("limit", "velocity", 1), ("mimic", "multiplier", 1), ("mimic", "offset", 1))  # fmt: skip
+COLLISION_NUMBERS = (("origin", "xyz", 3), ("origin", "rpy", 3), ("geometry/box", "size", 3),
+                     ("geometry/cylinder", "radius", 1), ("geometry/cylinder", "length", 1),
+                     ("geometry/sphere", "radius", 1), ("geometry/mesh", "scale", None))  # fmt: skip
+DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")  # ASCII decimal: no nan, inf, 1_0
+
+
+def _check_xml(root) -> None:
+    """Every number a URDF's joints and collision elements hold is a finite ASCII decimal, as
+    many as the attribute takes (Python's float would take `nan`, `inf`, `1_0`, non-ASCII
+    digits); every joint's type is supported; every moving joint that is not a mimic has a
+    `<limit velocity>`. BadInput naming the joint or link, the element and the text."""
+
+    def check(element, table, owner: str) -> None:
+        for where, attribute, count in table:
+            for child in element.findall(where):
+                text = child.get(attribute)
+                if text is None:
+                    continue
+                words = text.split()
+                good = all(DECIMAL.fullmatch(w) and np.isfinite(float(w)) for w in words) and words
+                if not good or (count is not None and len(words) != count):
+                    many = f"{count} finite number{'s' if count > 1 else ''}" if count else "finite numbers"
+                    raise _error(f"{owner}: <{where.rsplit('/', 1)[-1]} {attribute}=\"{text}\">: expected {many}",
+                                 field="joint" if owner.startswith("joint") else "collision")  # fmt: skip
+
+    for joint in root.findall("joint"):  # the robot's joints (not a transmission's)
+        name, kind = joint.get("name"), joint.get("type")
+        check(joint, JOINT_NUMBERS, f"joint {name!r}")
+        if kind not in JOINT_TYPES:
+            raise _error(f"joint {name!r}: type {kind!r} is not supported (supported: {', '.join(JOINT_TYPES)})",
+                         field="joint")  # fmt: skip
+        limit = joint.find("limit")
+        if kind != "fixed" and joint.find("mimic") is None and (limit is None or limit.get("velocity") is None):
+            raise _error(f"joint {name!r}: needs <limit velocity> > 0 (got None)", field="joint")
+    for link in root.findall("link"):
+        for k, collision in enumerate(link.findall("collision")):
+            check(collision, COLLISION_NUMBERS, f"link {link.get('name')!r} collision {k}")
 
 
 def _tree_order(robot) -> tuple[str, list]:
@@ -252,112 +315,438 @@ def _joint_entry(j) -> list[str]:
     return lines
 
 
-def _srdf_pairs(path: Path) -> list[tuple[str, str, str]]:
+@dataclass(frozen=True)
+class Srdf:
+    """What an SRDF says that the import uses or checks: its `<robot name>`, the
+    `<disable_collisions>` pairs (link1, link2, reason), every link and joint name it names (in
+    order of first mention) and its `<end_effector>` elements (name, parent_link)."""
+
+    path: Path
+    robot: str
+    digest: str
+    pairs: tuple[tuple[str, str, str], ...]
+    links: tuple[str, ...]
+    joints: tuple[str, ...]
+    virtual_joints: tuple[str, ...]
+    end_effectors: tuple[tuple[str, str], ...]
+
+
+# Where an SRDF names links: element tag -> its attributes that hold a link name. Every <joint
+# name> (in groups, group states, rotor parameters) and <passive_joint name> names a joint.
+SRDF_LINK_ATTRIBUTES = {"disable_collisions": ("link1", "link2"), "enable_collisions": ("link1", "link2"),
+                        "link": ("name",), "chain": ("base_link", "tip_link"), "end_effector": ("parent_link",),
+                        "virtual_joint": ("child_link",), "link_sphere_approximation": ("link",)}  # fmt: skip
+
+
+def read_srdf(path: str | Path) -> Srdf:
+    """An SRDF file (module docstring); BadInput naming the file for one that cannot be read, is
+    not XML, is not a `<robot>`, or has a `disable_collisions` without both links."""
+    path = Path(path)
     try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise _error(f"{path}: not valid XML: {exc}", field="srdf") from None
+        data = path.read_bytes()
     except OSError as exc:
         raise _error(f"{path}: cannot read: {exc.strerror}", field="srdf") from None
-    out = []
+    try:
+        root = ET.fromstring(data)
+    except ET.ParseError as exc:
+        raise _error(f"{path}: not valid XML: {exc}", field="srdf") from None
+    if root.tag != "robot":
+        raise _error(f"{path}: not an SRDF: its root element is <{root.tag}>, expected <robot>", field="srdf")
+    links, joints, pairs, virtual, effectors = {}, {}, [], [], []
+    for element in root.iter():
+        for attribute in SRDF_LINK_ATTRIBUTES.get(element.tag, ()):
+            if element.get(attribute):
+                links.setdefault(element.get(attribute), None)
+        if element.tag in ("joint", "passive_joint") and element.get("name"):
+            joints.setdefault(element.get("name"), None)
     for k, element in enumerate(root.iter("disable_collisions")):
         a, b = element.get("link1"), element.get("link2")
         if not a or not b:
             raise _error(f"{path}: disable_collisions[{k}]: needs link1 and link2", field="srdf")
-        out.append((a, b, element.get("reason", "")))
-    return out
+        pairs.append((a, b, element.get("reason", "")))
+    for element in root.iter("virtual_joint"):
+        virtual.append(element.get("name", ""))
+    for k, element in enumerate(root.iter("end_effector")):
+        if element.get("parent_link"):
+            effectors.append((element.get("name") or f"end_effector[{k}]", element.get("parent_link")))
+    return Srdf(path=path, robot=root.get("name", ""), digest=hashlib.sha256(data).hexdigest(), pairs=tuple(pairs),
+                links=tuple(links), joints=tuple(joints), virtual_joints=tuple(virtual),
+                end_effectors=tuple(effectors))  # fmt: skip
 
 
-def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dirs=(), packages: dict | None = None,
-                shapes: dict | None = None, flange: str | None = None, name: str | None = None,
-                output: str | Path | None = None, max_shapes: int = DEFAULT_MAX_SHAPES,
-                workers: int | None = 1) -> Imported:  # fmt: skip
-    """The robot file (text) of a URDF; see the module docstring. `shapes`: link name -> "capsule",
-    "box", "sphere" or "cylinder": that link gets one covering shape of that kind; `max_shapes`: at
-    most this many shapes per link (1: one covering shape as before); `workers`: processes that
-    fit links (default 1: this process; None: up to 2, see `union.fit_links`); `flange`: the link loads attach to
-    (default: the child link of the last moving joint); `output`: where the file will be written
-    (mesh paths under its folder are written relative to it; without it, absolute)."""
+def _names(names, limit: int = 12) -> str:
+    names = list(names)
+    text = ", ".join(repr(n) for n in names[:limit])
+    return text + (f" and {len(names) - limit} more" if len(names) > limit else "")
+
+
+def match_srdf(srdf: Srdf, robot_name: str, links, joints) -> list[str]:
+    """Whether `srdf` is about this URDF (its `links` and `joints` names): BadInput naming the
+    unmatched links when none of the links it names is one of the URDF's (or, naming no link,
+    none of its joints is); else the warnings naming the links and joints it names that the
+    URDF lacks (those entries are ignored)."""
+    links, joints = set(links), set(joints) | set(srdf.virtual_joints)
+    lost_links = [n for n in srdf.links if n not in links]
+    lost_joints = [n for n in srdf.joints if n not in joints]
+    robots = f"(SRDF robot {srdf.robot!r}, URDF robot {robot_name!r})"
+    if srdf.links and len(lost_links) == len(srdf.links):
+        raise _error(f"{srdf.path}: names none of the URDF's links {robots}: is it another robot's SRDF? "
+                     f"Links not in the URDF: {_names(lost_links)}", field="srdf")  # fmt: skip
+    if not srdf.links and srdf.joints and len(lost_joints) == len(srdf.joints):
+        raise _error(f"{srdf.path}: names none of the URDF's joints {robots}: is it another robot's SRDF? "
+                     f"Joints not in the URDF: {_names(lost_joints)}", field="srdf")  # fmt: skip
+    warnings = []
+    if lost_links:
+        warnings.append(f"SRDF {srdf.path.name}: {len(lost_links)} of the {len(srdf.links)} links it names are not in "
+                        f"the URDF {robots}, their entries ignored: {_names(lost_links)}")  # fmt: skip
+    if lost_joints:
+        warnings.append(f"SRDF {srdf.path.name}: {len(lost_joints)} of the {len(srdf.joints)} joints it names are not in "
+                        f"the URDF: {_names(lost_joints)}")  # fmt: skip
+    if not srdf.links and not srdf.joints:
+        warnings.append(f"SRDF {srdf.path.name}: names no link and no joint: nothing taken from it")
+    return warnings
+
+
+# --- the flange -------------------------------------------------------------------------------
+
+# Words in a moving joint's name that make it finger-like; not its child's name: SO-101's wrist_roll moves gripper_link.
+FINGER_WORDS = ("finger", "gripper", "jaw", "knuckle")
+
+
+@dataclass(frozen=True)
+class FlangeChoice:
+    """The flange link, why it was chosen (for the file's comments and the summary line), and
+    what the user should know about it."""
+
+    link: str
+    reason: str
+    warnings: tuple[str, ...] = ()
+
+
+def _finger_joints(joints) -> dict[str, object]:
+    """The gripper's moving joints, name -> joint: a moving joint that is finger-like (a mimic
+    joint or one another mimics; a joint name with a FINGER_WORDS word in it; a
+    prismatic joint beside another prismatic joint on one link: two sliding jaws) and below
+    which every moving joint is finger-like as well (so a rail or an arm is never a finger)."""
+    children: dict[str, list] = {}
+    for j in joints:
+        children.setdefault(j.parent, []).append(j)
+    mimicked = {j.mimic.joint for j in joints if j.mimic is not None}
+
+    def finger_like(j) -> bool:
+        if j.mimic is not None or j.name in mimicked:
+            return True
+        if any(word in j.name.lower() for word in FINGER_WORDS):
+            return True
+        return j.type == "prismatic" and sum(k.type == "prismatic" for k in children.get(j.parent, [])) >= 2
+
+    def below(link: str):
+        for k in children.get(link, []):
+            yield k
+            yield from below(k.child)
+
+    return {j.name: j for j in joints if j.type != "fixed" and finger_like(j)
+            and all(finger_like(k) for k in below(j.child) if k.type != "fixed")}  # fmt: skip
+
+
+def choose_flange(joints, root: str, *, requested: str | None = None, end_effectors=()) -> FlangeChoice:
+    """The link loads attach to, from the URDF's `joints` (tree order) rooted at `root`:
+    `requested` (--flange) when given; else the one SRDF `end_effectors` (name, parent_link)
+    link of the URDF; else the end of the arm. A link a finger joint moves (`_finger_joints`) is
+    never a default: the end of the arm is the link the fingers hang from (their common parent
+    link; without fingers, the child of the arm's last moving joint). BadInput, naming --flange,
+    when that is not one link: several SRDF end-effectors, or an arm with several ends (two arms,
+    legs)."""
+    by_child = {j.child: j for j in joints}
+    links = {root} | set(by_child)
+    fingers = _finger_joints(joints)
+    top = [j for j in fingers.values() if not _moved_by(j.parent, by_child, fingers)]
+
+    def finger_moving(link: str):
+        """The top finger joint that moves `link`, or None."""
+        while link in by_child:
+            j = by_child[link]
+            if j.name in fingers and not _moved_by(j.parent, by_child, fingers):
+                return j
+            link = j.parent
+        return None
+
+    def hand_of(group: set[str]) -> str | None:
+        hands = [j.parent for j in top if j.parent in group]
+        return _common_ancestor(hands, by_child) if hands else None
+
+    if requested is not None:
+        if requested not in links:
+            raise _error(f"--flange: {requested!r} is not a link of the URDF", field="flange")
+        moved = finger_moving(requested)
+        warnings = ()
+        if moved is not None:
+            warnings = (f"--flange {requested!r} is moved by the finger joint {moved.name!r}: a load there rides on "
+                        f"that finger (the link before the fingers is {moved.parent!r})",)  # fmt: skip
+        return FlangeChoice(requested, "--flange", warnings)
+    named = list(dict.fromkeys(link for _, link in end_effectors if link in links))
+    if len(named) > 1:
+        effectors = ", ".join(f"{n!r} at {link!r}" for n, link in end_effectors if link in links)
+        raise _error(f"cannot choose the flange: the SRDF names {len(named)} end-effector links ({effectors}): give "
+                     "--flange LINK", field="flange")  # fmt: skip
+    if named:
+        link = named[0]
+        name = next(n for n, lk in end_effectors if lk == link)
+        moved = finger_moving(link)
+        if moved is None:
+            return FlangeChoice(link, f"the SRDF's end_effector {name!r}")
+        hand = hand_of(_rigid_group(moved.parent, joints)) or moved.parent
+        return FlangeChoice(hand, f"the link before the fingers (the SRDF's end_effector {name!r} names {link!r})",
+                            (f"the SRDF's end_effector {name!r} names {link!r}, which the finger joint {moved.name!r} "
+                             f"moves: the flange is {hand!r}, the link before the fingers (--flange {link} to take the "
+                             "SRDF's)",))  # fmt: skip
+    arm = [j for j in joints if j.type != "fixed" and j.mimic is None and j.name not in fingers]
+    if not arm and not top:
+        raise _error("no joint moves", field="joint")
+    ends = []
+    for j in arm:
+        if not any(k is not j and _moved_by(k.child, by_child, {j.name: j}) for k in arm):
+            hand = hand_of(_rigid_group(j.child, joints))
+            ends.append((hand or j.child, j, hand is not None))
+    if not arm:  # a gripper alone: its fingers hang from one body
+        hand = _common_ancestor([j.parent for j in top], by_child)
+        ends = [(hand, None, True)]
+    if len(ends) > 1:
+        where = ", ".join(f"{link!r} (after joint {j.name!r})" for link, j, _ in ends)
+        raise _error(f"cannot choose the flange: the robot has {len(ends)} ends: {where}: give --flange LINK (one of "
+                     "them or a link fixed to one)", field="flange")  # fmt: skip
+    link, j, before_fingers = ends[0]
+    if before_fingers:
+        moved = [f.name for f in top if f.parent in _rigid_group(link, joints)]
+        return FlangeChoice(link, f"the link before the fingers ({_names(moved)})")
+    return FlangeChoice(link, f"the child of the last moving joint {j.name!r}")
+
+
+def _moved_by(link: str, by_child: dict, joints: dict) -> bool:
+    """Whether one of `joints` (name -> joint) lies on the path from the root to `link`."""
+    while link in by_child:
+        j = by_child[link]
+        if j.name in joints:
+            return True
+        link = j.parent
+    return False
+
+
+def _common_ancestor(links: list[str], by_child: dict) -> str:
+    """The deepest link on the root paths of every one of `links` (a tree: one such link)."""
+
+    def path(link: str) -> list[str]:
+        out = [link]
+        while link in by_child:
+            link = by_child[link].parent
+            out.append(link)
+        return out[::-1]
+
+    paths = [path(link) for link in links]
+    common = paths[0][0]
+    for step in zip(*paths):
+        if len(set(step)) > 1:
+            break
+        common = step[0]
+    return common
+
+
+# --- validation before any mesh, then the fit ---------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Checked:
+    """A URDF (+ SRDF) validated for import (`validate_urdf`): everything the robot file needs
+    except the link shapes. `jobs`: (link, collision elements, kinds or None) per link with
+    collision geometry, for `union.fit_links`; `joint_entries`: the `[[joints]]` text;
+    `allow`: the SRDF pairs of links with shapes (link1, link2, reason)."""
+
+    urdf: Path
+    digest: str
+    name: str
+    root: str
+    joint_entries: tuple[str, ...]
+    jobs: tuple[tuple[str, tuple, tuple[str, ...] | None], ...]
+    flange: FlangeChoice
+    flange_links: tuple[str, ...]
+    srdf: Srdf | None
+    allow: tuple[tuple[str, str, str], ...]
+    warnings: tuple[str, ...]
+    max_shapes: int
+
+
+def _check_element(element, label: str) -> None:
+    """The numbers of a collision element: finite, sizes > 0, a mesh scale non-zero."""
+    _finite(element.origin, f"{label}: origin")
+    if element.kind == "mesh":
+        scale = _finite(element.scale, f"{label}: mesh scale")
+        if not np.all(scale != 0.0):
+            raise _error(f"{label}: mesh scale must be non-zero, got {scale.tolist()}", field="collision")
+        return
+    sizes = {"box": element.size, "cylinder": (element.radius, element.length), "sphere": (element.radius,)}[element.kind]
+    values = _finite(sizes, f"{label}: {element.kind} size")
+    if not np.all(values > 0.0):
+        raise _error(f"{label}: {element.kind} sizes must be > 0, got {values.tolist()}", field="collision")
+
+
+def validate_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dirs=(), packages: dict | None = None,
+                  shapes: dict | None = None, flange: str | None = None, name: str | None = None,
+                  max_shapes: int = DEFAULT_MAX_SHAPES) -> Checked:  # fmt: skip
+    """Every check of the import that needs no mesh, before any mesh is read or fitted (options
+    as `import_urdf`): the XML, the tree, every joint (type, origin, axis, limits, mimic), every
+    collision element's numbers and that its mesh file exists, the SRDF (readable, about this
+    URDF: `match_srdf`), the flange (`choose_flange`), and that the robot file made of these
+    (with a placeholder shape per link) loads. BadInput naming the element at the first error."""
     urdf = Path(urdf)
     source = urdf_source(urdf)
-    digest = hashlib.sha256(source).hexdigest()
+    xml = _xml(urdf, source)
+    srdf_model, warnings = None, []
+    if srdf is not None:  # before yourdfpy (and trimesh, scipy) is imported: another robot's SRDF is refused at once
+        srdf_model = read_srdf(srdf)
+        warnings += match_srdf(srdf_model, xml.get("name", ""), [e.get("name") for e in xml.findall("link")],
+                               [e.get("name") for e in xml.findall("joint")])  # fmt: skip
     model = _parse(urdf, source)
     robot = model.robot
     root, joints = _tree_order(robot)
+    joint_entries = tuple("\n".join(_joint_entry(j)) + "\n" for j in joints)
     link_names = [link.name for link in robot.links]
+    if not (isinstance(max_shapes, int) and max_shapes >= 1):
+        raise _error(f"--max-shapes: expected a whole number >= 1, got {max_shapes!r}", field="max_shapes")
     shapes = dict(shapes or {})
     for link in shapes:
         if link not in link_names:
             raise _error(f"--shape: {link!r} is not a link of the URDF", field="shape")
     resolve = _resolver(urdf, tuple(Path(d) for d in package_dirs), {k: Path(v) for k, v in (packages or {}).items()})
-    if not (isinstance(max_shapes, int) and max_shapes >= 1):
-        raise _error(f"--max-shapes: expected a whole number >= 1, got {max_shapes!r}", field="max_shapes")
-    jobs, covered = [], {}
+    jobs = []
     for link in robot.links:
         if not link.collisions:
             continue
         for k, collision in enumerate(link.collisions):
-            label = f"link {link.name!r} collision {k}"
-            if collision.origin is not None:
-                _finite(collision.origin, f"{label}: origin")
             if collision.geometry.mesh is not None:
-                resolve(collision.geometry.mesh.filename, label)
+                resolve(collision.geometry.mesh.filename, f"link {link.name!r} collision {k}")
         elements = elements_of_urdf_link(link, lambda f, n=link.name: resolve(f, f"link {n!r}"))
-        jobs.append((link.name, elements, (shapes[link.name],) if link.name in shapes else None))
-        covered[link.name] = elements
+        for element in elements:
+            _check_element(element, element.label)
+        jobs.append((link.name, tuple(elements), (shapes[link.name],) if link.name in shapes else None))
+    with_shape = [n for n, _, _ in jobs]
+    for link in shapes:
+        if link not in with_shape:
+            raise _error(f"--shape: link {link!r} has no collision geometry to fit", field="shape")
     if not jobs:
         raise _error(f"{urdf}: no link has collision geometry: nothing to check", field="urdf")
-    moving = [j for j in joints if j.type != "fixed" and j.mimic is None]
-    if not moving:
+    if not any(j.type != "fixed" and j.mimic is None for j in joints):
         raise _error(f"{urdf}: no joint moves", field="joint")
-    flange = flange or moving[-1].child
-    if flange not in link_names:
-        raise _error(f"--flange: {flange!r} is not a link of the URDF", field="flange")
-    rigid = _rigid_group(flange, joints)
+    allow = []
+    if srdf_model is not None:
+        allow = [(a, b, reason) for a, b, reason in srdf_model.pairs if a in with_shape and b in with_shape and a != b]
+    choice = choose_flange(joints, root, requested=flange,
+                           end_effectors=srdf_model.end_effectors if srdf_model is not None else ())  # fmt: skip
+    warnings += choice.warnings
+    rigid = _rigid_group(choice.link, joints)
+    checked = Checked(urdf=urdf, digest=hashlib.sha256(source).hexdigest(), name=name or robot.name, root=root,
+                      joint_entries=joint_entries, jobs=tuple(jobs), flange=choice,
+                      flange_links=tuple(n for n in with_shape if n in rigid), srdf=srdf_model, allow=tuple(allow),
+                      warnings=tuple(warnings), max_shapes=max_shapes)  # fmt: skip
+    _load_skeleton(checked)
+    return checked
+
+
+def _load_skeleton(checked: Checked) -> None:
+    """Load the robot file `checked` makes, each link a placeholder sphere: whatever the robot
+    file loader refuses about names, joints, mimics or the flange comes before the fit."""
+    import tempfile
+
+    from beatguard import load_robot
+
+    links = [f"[[links]]\nname = {_string(n)}\nshape = \"sphere\"\nframe = {_string(n)}\nxyz = [0.0, 0.0, 0.0]\n"
+             "radius = 0.001\n" for n, _, _ in checked.jobs]  # fmt: skip
+    text = "\n".join(['angle_unit = "rad"', *_head(checked), *checked.joint_entries, *_flange_entry(checked), *links,
+                      *_collision_entry(checked)]) + "\n"  # fmt: skip
+    with tempfile.TemporaryDirectory(prefix="beatguard-import-") as folder:
+        path = Path(folder) / f"{checked.urdf.stem}.toml"
+        path.write_text(text)
+        try:
+            load_robot(path)
+        except BadInput as exc:
+            message = str(exc).removeprefix(f"{getattr(exc, 'file', None) or path}: ")
+            raise _error(f"{checked.urdf}: the robot file it makes would not load: {message}",
+                         field=exc.field or "urdf") from None  # fmt: skip
+
+
+def _head(checked: Checked) -> list[str]:
+    return ["[robot]", f"name = {_string(checked.name)}", 'convention = "urdf"', f"root = {_string(checked.root)}",
+            f"source = {_string(str(checked.urdf))}"]  # fmt: skip
+
+
+def _flange_entry(checked: Checked) -> list[str]:
+    return ["[flange]", f"# {checked.flange.reason}", f"frame = {_string(checked.flange.link)}",
+            f"links = [{', '.join(_string(n) for n in checked.flange_links)}]", ""]  # fmt: skip
+
+
+def _collision_entry(checked: Checked) -> list[str]:
+    allow = [f"  [{_string(a)}, {_string(b)}],  # SRDF: {reason or 'no reason given'}" for a, b, reason in checked.allow]
+    return ["[collision]", "# Links joined by a joint are never checked (adjacent)."] + (
+        ["allow = ["] + allow + ["]"] if allow else ["allow = []"])  # fmt: skip
+
+
+def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dirs=(), packages: dict | None = None,
+                shapes: dict | None = None, flange: str | None = None, name: str | None = None,
+                output: str | Path | None = None, max_shapes: int = DEFAULT_MAX_SHAPES,
+                workers: int | None = 1, on_warning=None) -> Imported:  # fmt: skip
+    """The robot file (text) of a URDF; see the module docstring. `validate_urdf` runs first, so
+    every error that needs no mesh comes before any mesh is read; its warnings go to
+    `on_warning(message)` as soon as they are known (and into the file's comments and
+    `Imported.warnings`). `shapes`: link name -> "capsule", "box", "sphere" or "cylinder": that
+    link gets one covering shape of that kind; `max_shapes`: at most this many shapes per link
+    (1: one covering shape as before); `workers`: processes that fit links (default 1: this
+    process; None: up to 2, see `union.fit_links`); `flange`: the link loads attach to (default:
+    `choose_flange`); `output`: where the file will be written (mesh paths under its folder are
+    written relative to it; without it, absolute)."""
+    checked = validate_urdf(urdf, srdf=srdf, package_dirs=package_dirs, packages=packages, shapes=shapes, flange=flange,
+                            name=name, max_shapes=max_shapes)  # fmt: skip
+    for message in checked.warnings:
+        if on_warning is not None:
+            on_warning(message)
+    return fit_checked(checked, output=output, workers=workers)
+
+
+def fit_checked(checked: Checked, *, output: str | Path | None = None, workers: int | None = 1) -> Imported:
+    """The robot file of a validated URDF (`validate_urdf`): its links' meshes read and fitted
+    (`union.fit_links`), the file's text assembled."""
     fits = []
-    for link_name, union, failure in fit_links(jobs, max_shapes, workers):
+    for link_name, union, failure in fit_links([(n, list(e), k) for n, e, k in checked.jobs], checked.max_shapes, workers):
         if failure is not None:
             raise _error(failure[0], field=failure[1])
         fits.append((link_name, union))
-    flange_links = [n for n, _ in fits if n in rigid]
-
+    urdf = checked.urdf
     lines = [f"# Imported by `beatguard import urdf` from {urdf.name}",
-             f"# URDF SHA-256 {digest}" + (" (as xacro expanded it)" if is_xacro(urdf) else "")]  # fmt: skip
-    srdf_pairs = []
-    if srdf is not None:
-        srdf_pairs = _srdf_pairs(Path(srdf))
-        lines.append(f"# SRDF {Path(srdf).name} SHA-256 {hashlib.sha256(Path(srdf).read_bytes()).hexdigest()}")
+             f"# URDF SHA-256 {checked.digest}" + (" (as xacro expanded it)" if is_xacro(urdf) else "")]  # fmt: skip
+    if checked.srdf is not None:
+        lines.append(f"# SRDF {checked.srdf.path.name} SHA-256 {checked.srdf.digest}")
+    lines += [f"# Warning: {message}" for message in checked.warnings]
     lines += [
         "#",
         "# Joints: origins, axes, ranges and velocities from the URDF (effort ignored). URDF has no",
         f"# acceleration or jerk limits: the values marked `# default` are max_acceleration = "
         f"{ACCELERATION_PER_VELOCITY:g} x max_velocity",
         f"# per s and max_jerk = {JERK_PER_ACCELERATION:g} x max_acceleration per s: replace them with the maker's.",
-        *_fit_comment(fits, max_shapes),
+        *_fit_comment(fits, checked.max_shapes),
         'angle_unit = "rad"',
         "",
-        "[robot]",
-        f"name = {_string(name or robot.name)}",
-        'convention = "urdf"',
-        f"root = {_string(root)}",
-        f"source = {_string(str(urdf))}",
+        *_head(checked),
         'geometry = "covering"  # the link shapes are fitted to the meshes named in covers, every point inside',
         "",
     ]
-    for j in joints:
-        lines += _joint_entry(j) + [""]
-    lines += ["[flange]", f"frame = {_string(flange)}", f"links = [{', '.join(_string(n) for n in flange_links)}]", ""]
+    lines += [entry for j in checked.joint_entries for entry in (j.rstrip("\n"), "")]
+    lines += _flange_entry(checked)
     base = None if output is None else Path(os.path.abspath(output)).parent
+    elements = {n: e for n, e, _ in checked.jobs}
     for link_name, union in fits:
-        lines.append(_link_entries(link_name, union, _covers_entry(covered[link_name], base)))
-    lines += ["[collision]", "# Links joined by a joint are never checked (adjacent)."]
-    allow = []
-    with_shape = {n for n, _ in fits}
-    for a, b, reason in srdf_pairs:
-        if a in with_shape and b in with_shape and a != b:
-            allow.append(f"  [{_string(a)}, {_string(b)}],  # SRDF: {reason or 'no reason given'}")
-    lines += ["allow = ["] + allow + ["]"] if allow else ["allow = []"]
-    return Imported(text="\n".join(lines) + "\n", fits=tuple(fits), root=root, flange=flange, max_shapes=max_shapes)
+        lines.append(_link_entries(link_name, union, _covers_entry(elements[link_name], base)))
+    lines += _collision_entry(checked)
+    return Imported(text="\n".join(lines) + "\n", fits=tuple(fits), root=checked.root, flange=checked.flange.link,
+                    max_shapes=checked.max_shapes, flange_reason=checked.flange.reason,
+                    warnings=checked.warnings)  # fmt: skip
 
 
 def _fit_comment(fits, max_shapes: int) -> list[str]:

@@ -83,7 +83,9 @@ def sweep_motion_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f
     (N, n), valid and finite (checked by the caller), in `n_chunks` parallel runs of
     consecutive states: the same out_status, out_distance (exact minimum, m), out_pair as
     `kernels.check_batch_kernel` in MODE_MINIMUM, and `out_pair_d` (N, P) holding every pair's
-    exact distance, or a lower bound >= the margin and >= the state's minimum.
+    exact distance, or a lower bound >= the margin and >= the state's minimum (in a colliding
+    state, a shape pair of a run may keep a bound >= its run's exact smallest instead:
+    `kernels.minimum_from_bounds`).
 
     Consecutive states are close (a beat apart), so besides the bounding spheres each pair has
     the bound of the state before: its distance changes by at most sum_j pair_sweep[p, j]

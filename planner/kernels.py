@@ -323,8 +323,9 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
 
     Returns (distance, pair index): in MODE_VERDICT the first pair below `margin` (or
     (inf, -1)) and `pair_d` is not written; otherwise the exact minimum. In MODE_MINIMUM
-    `pair_d[p]` is the exact signed distance of every pair that could be below the margin or
-    the minimum, and a lower bound (>= both) for the pairs skipped; in MODE_ALL it is exact.
+    `pair_d[p]` is the exact signed distance of every link pair that could be below the margin
+    or the minimum (of a run of shape pairs, its smallest: `minimum_from_bounds`), and a lower
+    bound for the pairs skipped; in MODE_ALL it is exact.
     """
     n_pairs = pairs.shape[0]
     if mode == MODE_VERDICT:
@@ -391,7 +392,14 @@ def minimum_from_bounds(shape_i, pairs, world, pair_d, first, prune, margin):
     lower bound of every pair's distance (with `prune`; without, every pair is computed):
     `first` (or -1) is computed first, then every pair whose bound is below the margin or the
     running minimum. `pair_d[p]` becomes exact for those and keeps its bound (>= both) for
-    the others."""
+    the others.
+
+    The shape pairs of two links of several shapes are one run (`PAIR_RUN_END`) whose smallest
+    distance is the link pair's; with `prune`, a shape pair whose bound is not below the run's
+    smallest exact distance so far is skipped as well (it cannot change the link pair's
+    distance): so in a run, only the run's minimum is sure to be exact, and a skipped shape
+    pair keeps a bound >= it. In a state clear of the margin that bound is >= the margin and
+    the minimum, as above."""
     best = np.inf
     arg = -1
     if first >= 0:
@@ -400,33 +408,41 @@ def minimum_from_bounds(shape_i, pairs, world, pair_d, first, prune, margin):
         best = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
         pair_d[first] = best
         arg = first
+    run_end = 0
+    run_best = np.inf
     for p in range(pairs.shape[0]):
+        if p >= run_end:  # a new run: its best so far is `first` when it holds it
+            run_end = pairs[p, PAIR_RUN_END]
+            run_best = pair_d[first] if p <= first < run_end else np.inf
         if p == first:
             continue
         if prune:
             lb = pair_d[p]
-            if lb >= best and lb >= margin:
+            if lb >= run_best or (lb >= best and lb >= margin):
                 continue  # pair_d[p] keeps the lower bound
         i = pairs[p, 0]
         j = pairs[p, 1]
         ki = shape_i[i, SHAPE_KIND]
         kj = shape_i[j, SHAPE_KIND]
         if prune:
+            need = min(max(best, margin), run_best)  # exact below this; above it, a bound will do
             if ki == KIND_BOX or kj == KIND_BOX:
                 lb = _slab_bound(ki, world[i], kj, world[j]) - ENCLOSING_SLACK
-                if lb >= best and lb >= margin:
+                if lb >= need:
                     pair_d[p] = max(lb, pair_d[p])
                     continue
             if ki == KIND_CYLINDER or kj == KIND_CYLINDER:
                 lb = pair_distance(_enclosing(ki), world[i], _enclosing(kj), world[j]) - ENCLOSING_SLACK
-                if lb >= best and lb >= margin:
-                    pair_d[p] = lb
+                if lb >= need:
+                    pair_d[p] = max(lb, pair_d[p])
                     continue
-            # exact below the margin and the running minimum, else a lower bound above both
-            d = pair_distance_until(ki, world[i], kj, world[j], max(best, margin))
+            # exact below `need`, else a lower bound above it
+            d = pair_distance_until(ki, world[i], kj, world[j], need)
         else:
             d = pair_distance(ki, world[i], kj, world[j])
         pair_d[p] = d
+        if d < run_best:
+            run_best = d
         if d < best:
             best = d
             arg = p
@@ -522,7 +538,8 @@ def check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, sp
 def report_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margin,
                   hits, hit_relation, hit_distance):  # fmt: skip
     """`check_kernel` plus what a report needs, in one call: returns (distance, pair, joint-limit
-    count, number of pairs below the margin, relation code of the closest pair); `hits[:n]`
+    count, number of pairs below the margin (of a run, its closest shape pair only: one per
+    link pair), relation code of the closest pair); `hits[:n]`
     gets those pairs sorted by distance, `hit_relation[:n]` and `hit_distance[:n]` their
     relation codes and distances. A state with a non-finite value returns joint-limit count -1
     and checks nothing."""
@@ -532,15 +549,22 @@ def report_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, s
     d, p, n_limit = check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d,
                                  mode, margin)  # fmt: skip
     n = 0
-    for k in range(pairs.shape[0]):
-        if pair_d[k] < margin:
+    k = 0
+    while k < pairs.shape[0]:
+        end = pairs[k, PAIR_RUN_END]
+        low = k  # a run's closest shape pair stands for its link pair (the only sure-exact one)
+        for r in range(k + 1, end):
+            if pair_d[r] < pair_d[low]:
+                low = r
+        if pair_d[low] < margin:
             # insertion sort by distance: hits are few
             m = n
-            while m > 0 and pair_d[hits[m - 1]] > pair_d[k]:
+            while m > 0 and pair_d[hits[m - 1]] > pair_d[low]:
                 hits[m] = hits[m - 1]
                 m -= 1
-            hits[m] = k
+            hits[m] = low
             n += 1
+        k = end
     for m in range(n):
         k = hits[m]
         i = pairs[k, 0]

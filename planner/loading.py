@@ -39,10 +39,26 @@ from .transforms import rpy_to_rotation
 
 _MISSING = object()
 
-# A cell id is one zenoh key chunk of `beatguard/<cell>/<op>` (docs/ROBOT_FORMAT.md); `instance`
-# is taken by the per-instance keys `beatguard/instance/<id>/...`.
-CELL_ID = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+# One rule for every name (docs/ROBOT_FORMAT.md, "Names"): cell ids, robot instances, joints,
+# links, loads, obstacles and poses. A name is part of longer names ("left/L3", "obstacle/post")
+# and of zenoh keys (`beatguard/<cell>/<op>`), so it is one key chunk of plain ASCII: nothing
+# empty, no '/', no space, no look-alike letter from another script.
+NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+NAME_RULE = "1 to 64 ASCII letters, digits, '_', '-' and '.', not starting with '-' or '.'"
+CELL_ID = NAME  # a cell id is a name; `instance` is taken by the per-instance keys `beatguard/instance/<id>/...`
 RESERVED_CELL_IDS = ("instance",)
+RESERVED_ROBOT_NAMES = ("obstacle", "platform")  # the prefixes of obstacles' shape names, and the platform's
+
+
+def name_problem(name: Any) -> str | None:
+    """Why `name` is not a valid name (`NAME`), or None when it is."""
+    if not isinstance(name, str):
+        return f"expected a name, got {name!r}"
+    if not name:
+        return f"a name may not be empty ({NAME_RULE})"
+    if not NAME.fullmatch(name):
+        return f"{name!r} is not a valid name ({NAME_RULE})"
+    return None
 
 
 class _Table:
@@ -98,6 +114,14 @@ class _Table:
             raise self.error(key, f"expected one of {', '.join(choices)}, got {value!r}")
         return value
 
+    def name(self, key: str, default: Any = _MISSING) -> str:
+        """A name (`NAME`: the one rule of every name)."""
+        value = self.get(key, default)
+        problem = name_problem(value)
+        if problem:
+            raise self.error(key, problem)
+        return value
+
     def boolean(self, key: str, default: Any = _MISSING) -> bool:
         value = self.get(key, default)
         if not isinstance(value, bool):
@@ -144,7 +168,7 @@ class _Table:
 def _read_toml(path: Path) -> dict:
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            return tomllib.loads(fh.read().decode("utf-8").removeprefix("\ufeff"))  # a byte-order mark is skipped
     except FileNotFoundError:
         raise ModelError("file not found", file=str(path)) from None
     except tomllib.TOMLDecodeError as exc:
@@ -195,7 +219,7 @@ def _limits(t: _Table, unit: float, span: tuple[float, float] | None = None) -> 
 def _joint(t: _Table, scale: float) -> Joint:
     kind = JointType[t.string("type", choices=("revolute", "prismatic")).upper()]
     unit = scale if kind == JointType.REVOLUTE else 1.0  # prismatic values are metres
-    return Joint(name=t.string("name"), type=kind, a=t.number("a"), alpha=t.number("alpha") * scale, d=t.number("d"),
+    return Joint(name=t.name("name"), type=kind, a=t.number("a"), alpha=t.number("alpha") * scale, d=t.number("d"),
                  theta=t.number("theta", 0.0) * scale, **_limits(t, unit))  # fmt: skip
 
 
@@ -238,11 +262,7 @@ def _moved(pose: np.ndarray | None, xyz: tuple[float, float, float]) -> tuple[fl
 def _link(t: _Table, scale: float, frames: _Frames) -> tuple[ShapeSpec, ...]:
     """A link's shapes (one: the entry's own `shape`; several: its `[[links.shapes]]`), their
     geometry in the moving frames their named frames are folded into."""
-    name = t.string("name")
-    if not name:
-        raise t.error("name", "expected a link name, got an empty string")
-    if "/" in name:
-        raise t.error("name", f"'/' is reserved for instance prefixes, got {name!r}")
+    name = t.name("name")
     if "shapes" not in t.data:
         return (_link_shape(t, name, 0, scale, frames),)
     given = [k for k in _SHAPE_KEYS if k in t.data]
@@ -348,7 +368,7 @@ def _urdf_joints(top: _Table, head: _Table, scale: float) -> tuple[tuple[Joint, 
         elif "mimic" in t.data:
             _Table(t.data, t.path, t.file, _MIMIC_JOINT_KEYS)  # a mimic joint has no limits of its own
         kinds.append(kind)
-    names = [t.string("name") for t in tables]
+    names = [t.string("name") if kinds[i] == "fixed" else t.name("name") for i, t in enumerate(tables)]
     _unique(names, top, "joints")
     state = [i for i, t in enumerate(tables) if kinds[i] != "fixed" and "mimic" not in t.data]
     mimic = [i for i, t in enumerate(tables) if kinds[i] != "fixed" and "mimic" in t.data]
@@ -556,9 +576,7 @@ _LOAD_SHAPE_KEYS = {"box": ("size",), "sphere": ("radius",), "cylinder": ("radiu
 
 
 def _load(t: _Table, scale: float, robot_names: tuple[str, ...]) -> Load:
-    name = t.string("name", "load")
-    if "/" in name:
-        raise t.error("name", f"'/' is reserved for instance prefixes, got {name!r}")
+    name = t.name("name", "load")
     robot = t.string("robot", robot_names[0] if len(robot_names) == 1 else _MISSING)
     if robot not in robot_names:
         raise t.error("robot", f"unknown robot {robot!r}; robots: {', '.join(robot_names)}")
@@ -609,9 +627,7 @@ def _obstacle(t: _Table, scale: float) -> ShapeSpec:
     """A fixed shape in the world frame: a box (`xyz`, `rpy`, `size`), a sphere (`xyz`, `radius`),
     a capsule (axis ends `from`, `to`, `radius`), a cylinder (cap centres `from`, `to`,
     `radius`) or a convex hull (`points`, its vertices, placed by `xyz`, `rpy`), lengths in m."""
-    name = t.string("name")
-    if not name:
-        raise t.error("name", "expected an obstacle name, got an empty string")
+    name = t.name("name")
     shape = t.string("shape", choices=tuple(_OBSTACLE_SHAPE_KEYS))
     for key in _OBSTACLE_KEYS[2:]:
         if key in t.data and key not in _OBSTACLE_SHAPE_KEYS[shape]:
@@ -662,7 +678,7 @@ def _cell_id(head: _Table, path: str) -> str:
     if CELL_ID.fullmatch(cell_id) and cell_id not in RESERVED_CELL_IDS:
         return cell_id
     given = "" if "name" in head.data else f" (no name given: the file name {stem!r})"
-    rule = "up to 64 letters, digits, '-', '_' and '.', not starting with '-' or '.'"
+    rule = NAME_RULE
     if cell_id in RESERVED_CELL_IDS:
         rule = f"{cell_id!r} is reserved"
     raise head.error("name", f"{cell_id!r}{given} is not a valid cell id ({rule}); the id names the cell in every "
@@ -671,18 +687,52 @@ def _cell_id(head: _Table, path: str) -> str:
 
 @lru_cache(maxsize=64)
 def _load_cell_file(path: str, _mtime: int) -> Cell:
-    top = _Table(_read_toml(Path(path)), "", path,
+    return _cell_from_toml(_read_toml(Path(path)), path)
+
+
+def cell_from_text(text: str, robot_files: dict[str, str], file: str) -> Cell:
+    """Compile a cell from the text of its file and the texts of the robot files it names
+    (`robot_files`: keyed by each `[[robots]] model` exactly as written; a URDF model's text is
+    the robot file its import made), opening no file: a cell a caller sent. `file` labels the
+    cell in messages and gives the default id (its stem). Errors as for files (ModelError)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"not valid TOML: {exc}", file=file) from None
+    return _cell_from_toml(data, file, robot_files)
+
+
+def _sent_robot(t: _Table, model: str, robot_files: dict[str, str], file: str) -> Robot:
+    """A `[[robots]]` entry of a sent cell: its model's text from `robot_files`, never a file
+    (a URDF entry's import options were applied where the robot file was made)."""
+    if model not in robot_files:
+        raise t.error("model", f"{model!r} is not among the robot files sent ({', '.join(map(repr, robot_files)) or 'none'})")
+    robot_id = Path(model).name.split(".")[0] if is_urdf(model) else Path(model).stem if is_path(model) else model.lower()
+    label = f"{file}: robot file {model!r}"
+    try:
+        data = tomllib.loads(robot_files[model])
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"not valid TOML: {exc}", file=label) from None
+    return _robot_from_toml(robot_id or "robot", data, label)
+
+
+def _cell_from_toml(data: dict, path: str, sent_robots: dict[str, str] | None = None) -> Cell:
+    """The cell of a cell file's parsed TOML; `sent_robots` (a sent cell): the robot files' texts
+    by model name, looked up there only."""
+    top = _Table(data, "", path,
                  ("angle_unit", "cell", "platform", "robots", "loads", "obstacles", "collision", "poses"))  # fmt: skip
     scale = _angle_scale(top)
     head = top.table("cell", ("name", "description", "margin", "beat"))
     cell_id = _cell_id(head, path)
     instances = []
     for t in top.tables("robots", ("name", "model", "xyz", "rpy", *_URDF_OPTIONS)):
-        name = t.string("name")
-        if "/" in name or name in ("obstacle", "platform"):
-            raise t.error("name", f"reserved or invalid instance name {name!r}")
+        name = t.name("name")
+        if name in RESERVED_ROBOT_NAMES:
+            raise t.error("name", f"{name!r} is reserved (obstacles' shapes are 'obstacle/<name>', the platform's 'platform')")
         model = t.string("model")
-        if is_urdf(model):
+        if sent_robots is not None:
+            robot = _sent_robot(t, model, sent_robots, path)
+        elif is_urdf(model):
             robot = _urdf_robot(t, model, Path(path).parent)
         else:
             for key in _URDF_OPTIONS:
@@ -741,6 +791,9 @@ def _poses(top: _Table, cell: Cell, scale: float) -> tuple[tuple[str, tuple[floa
     for name in table:
         if name == "home":
             raise top.error("poses.home", "`home` comes from the robot files and cannot be redefined")
+        problem = name_problem(name)
+        if problem:
+            raise top.error(f"poses.{name}", problem)
         t = _Table(table, "poses", top.file, tuple(table))
         vec = t.vector(name, cell.n_joints)
         out.append((name, tuple(v * scale if rev else v for v, rev in zip(vec, revolute))))

@@ -898,13 +898,19 @@ def cell_notices(cell: Cell) -> tuple[str, ...]:
 
 def cell_digest(cell: Cell) -> str:
     """SHA-256 (hex) of the cell's compiled definition: kinematics, shapes (loads included),
-    collision matrix and margin. Equal digests check the same geometry."""
+    collision matrix and margin, and what timing and approval read besides (each joint's
+    velocity, acceleration and jerk limits and home, the beat) and the named poses. Equal
+    digests check, plan and approve alike."""
     h = hashlib.sha256()
     a = cell.arrays
     for array in (a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs):
         h.update(np.ascontiguousarray(array).astype(array.dtype.newbyteorder("<")).tobytes())
     h.update(np.float64(cell.margin).astype("<f8").tobytes())
     h.update("\n".join(cell.shape_names).encode())
+    limits = [(j.max_velocity, j.max_acceleration, j.max_jerk, j.home) for j in cell.joints]
+    h.update(np.array(limits + [(cell.beat, 0.0, 0.0, 0.0)], dtype="<f8").tobytes())
+    for name, q in cell.poses:
+        h.update(b"\npose " + name.encode() + b" " + np.array(q, dtype="<f8").tobytes())
     return h.hexdigest()
 
 

@@ -11,6 +11,13 @@ same proof the approval uses, see `approval.py`); `setup_ompl` wires both into a
 
 Only an exact OMPL solution goes on to time parametrization and approval; an approximate
 one is `no_path`. Units: rad / m, seconds.
+
+A `Deadline` bounds a plan in wall time (the service's: counted from the request's arrival):
+OMPL's search stops at `solve_by` through its termination condition, the checker and the
+motion validator refuse everything once `answer_by` has passed (so the path simplifier gives
+up at once), and `plan` raises `PlanStopped` instead of returning a result when the deadline
+passed or the plan was cancelled before its answer was complete. The approval itself is not
+interrupted: it is bounded by its work budget (`approval.APPROVAL_BUDGET`).
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from __future__ import annotations
 import ctypes
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
@@ -113,22 +121,97 @@ class StateReader:
         return out
 
 
+class PlanStopped(Exception):
+    """A plan ended before its answer was complete: its deadline passed (`cancelled` False) or
+    it was cancelled (True, e.g. the service is stopping). There is no result: never an approval."""
+
+    def __init__(self, message: str, *, cancelled: bool = False) -> None:
+        super().__init__(message)
+        self.cancelled = cancelled
+
+
+class Cancel:
+    """A cancellation that plans share: `set()` stops every plan whose `Deadline` carries it,
+    its OMPL search included (`PlannerTerminationCondition.terminate`), from any thread."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self._lock = threading.Lock()
+        self._searches: set = set()  # the termination conditions of the searches running now
+
+    def is_set(self) -> bool:
+        return self._event.is_set()
+
+    def set(self) -> None:
+        self._event.set()
+        with self._lock:
+            for condition in self._searches:
+                condition.terminate()
+
+    def _add(self, condition) -> None:
+        with self._lock:
+            self._searches.add(condition)
+        if self._event.is_set():  # set just before the search was registered
+            condition.terminate()
+
+    def _remove(self, condition) -> None:
+        with self._lock:
+            self._searches.discard(condition)
+
+
+@dataclass(frozen=True, slots=True)
+class Deadline:
+    """When a plan must end, as `time.monotonic()` instants (s): OMPL's search stops at
+    `solve_by` at the latest; past `answer_by` (>= solve_by) the plan stops and raises
+    `PlanStopped`; `cancel` (optional) stops it at once when set."""
+
+    solve_by: float
+    answer_by: float
+    cancel: Cancel | None = None
+
+    @classmethod
+    def after(cls, start: float, time_limit: float, grace: float, cancel: Cancel | None = None) -> Deadline:
+        """Search until `start` + `time_limit`, answer by `grace` s later (`start`: time.monotonic())."""
+        return cls(start + time_limit, start + time_limit + max(0.0, grace), cancel)
+
+    @property
+    def cancelled(self) -> bool:
+        return self.cancel is not None and self.cancel.is_set()
+
+    def passed(self) -> bool:
+        """True once the plan must stop: `answer_by` has passed or the plan was cancelled."""
+        return self.cancelled or time.monotonic() >= self.answer_by
+
+    def check(self, what: str) -> None:
+        """Raise PlanStopped when the plan must stop (`what`: the step it stops before)."""
+        if self.cancelled:
+            raise PlanStopped(f"the plan was cancelled before {what}", cancelled=True)
+        late = time.monotonic() - self.answer_by
+        if late >= 0.0:
+            raise PlanStopped(f"the plan's deadline passed {late:.2f} s before {what}")
+
+
 class DetectorValidityChecker(ob.StateValidityChecker):
     """beatguard's detector as an OMPL state validity checker (thread-safe: one workspace per thread).
 
     `isValid`: inside the joint ranges and no pair of the collision matrix below the margin.
     `clearance`: the exact minimum signed distance (m; negative = penetration depth).
+    `stop` (optional, a callable): once it returns True, every state is refused unchecked (a
+    plan past its deadline: whatever still asks, the simplifier, ends at once).
     """
 
-    def __init__(self, si, cell: Cell) -> None:
+    def __init__(self, si, cell: Cell, stop: Callable[[], bool] | None = None) -> None:
         super().__init__(si)
         self.cell = cell
         self.n = cell.n_joints
         self.checks = 0
+        self.stop = stop
         self._lock = threading.Lock()  # OMPL calls from several threads (PRM): counts stay exact
         self._reader = StateReader(si.getStateSpace(), cell.n_joints)
 
     def isValid(self, state) -> bool:
+        if self.stop is not None and self.stop():
+            return False
         with self._lock:
             self.checks += 1
         return state_status(self.cell, self._reader.read(state), workspace_for(self.cell)) == CheckStatus.VALID
@@ -144,13 +227,15 @@ class CertifiedMotionValidator(ob.MotionValidator):
     Thread-safe, as OMPL requires: each thread certifies with its own workspace and scratch;
     the counts `motions`, `configurations` and `unproven` (motions refused although no
     contact was found: the budget or the resolution was reached) are kept under a lock.
+    `stop` (optional, a callable): once it returns True, every motion is refused unchecked.
     """
 
-    def __init__(self, si, cell: Cell, budget: int = MOTION_BUDGET) -> None:
+    def __init__(self, si, cell: Cell, budget: int = MOTION_BUDGET, stop: Callable[[], bool] | None = None) -> None:
         super().__init__(si)
         self.cell = cell
         self.n = cell.n_joints
         self.budget = budget
+        self.stop = stop
         self.motions = 0
         self.configurations = 0
         self.unproven = 0  # motions refused with no contact found (budget or resolution reached)
@@ -164,6 +249,8 @@ class CertifiedMotionValidator(ob.MotionValidator):
         return certification(detector.segment_certificate(self.cell, qa, qb, self.budget))
 
     def checkMotion(self, s1, s2) -> bool:
+        if self.stop is not None and self.stop():
+            return False
         found = self.certify(self._reader.read(s1, 0), self._reader.read(s2, 1))
         with self._lock:
             self.motions += 1
@@ -193,14 +280,15 @@ class OmplSetup:
     motion: CertifiedMotionValidator
 
 
-def setup_ompl(cell: Cell) -> OmplSetup:
-    """A `SimpleSetup` on the cell's joint space with beatguard's checker and motion validator."""
+def setup_ompl(cell: Cell, stop: Callable[[], bool] | None = None) -> OmplSetup:
+    """A `SimpleSetup` on the cell's joint space with beatguard's checker and motion validator
+    (`stop`: see `DetectorValidityChecker`)."""
     space = state_space(cell)
     ss = og.SimpleSetup(space)
     si = ss.getSpaceInformation()
-    checker = DetectorValidityChecker(si, cell)
+    checker = DetectorValidityChecker(si, cell, stop)
     ss.setStateValidityChecker(checker)
-    motion = CertifiedMotionValidator(si, cell)
+    motion = CertifiedMotionValidator(si, cell, stop=stop)
     si.setMotionValidator(motion)
     return OmplSetup(ss, space, checker, motion)
 
@@ -254,10 +342,13 @@ def _endpoint_problem(verdict, which: str) -> dict | None:
 
 def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit: float = 1.0, simplify: bool = True,
          seed: int | None = None, beat: float | None = None, speed_scale: float = 1.0,
-         padding: float = PLANNING_PADDING) -> PlanResult:  # fmt: skip
+         padding: float = PLANNING_PADDING, deadline: Deadline | None = None) -> PlanResult:  # fmt: skip
     """Plan from `start` to `goal` (rad / m), time the path with ruckig, approve it at the beat.
 
     The planner keeps `padding` (m) beyond the cell's margin; the approval checks the margin.
+    With a `deadline`, the search gets `time_limit` s or until `deadline.solve_by`, whichever
+    comes first, and the plan raises `PlanStopped` when the deadline passes (or it is
+    cancelled) before the answer is complete (checked before each step; see the module).
 
     Raises BadInput for malformed arguments; an invalid start or goal is a REJECTED result
     naming the colliding pair (or the joint) before any planning.
@@ -289,7 +380,7 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
         ou.setLogLevel(ou.LOG_NONE)
         ou.RNG.setSeed(seed)
         ou.setLogLevel(ou.LOG_WARN)
-        wired = setup_ompl(replace(cell, margin=cell.margin + padding))
+        wired = setup_ompl(replace(cell, margin=cell.margin + padding), None if deadline is None else deadline.passed)
         wired.motion.configurations = 0
         ss, space = wired.setup, wired.space
         s_start, s_goal = space.allocState(), space.allocState()
@@ -303,7 +394,22 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
         ss.setPlanner(algorithm)
         ss.setup()
     t0 = time.perf_counter()
-    status = ss.solve(time_limit)
+    if deadline is None:
+        status = ss.solve(time_limit)
+    else:
+        deadline.check("the search")
+        # OMPL's own timed condition (evaluated in C++: a Python one deadlocks planners that
+        # search on threads of their own, PRM) for the time limit from now and the deadline
+        # (which counts from the request's arrival), terminated at once by a cancellation.
+        condition = ob.timedPlannerTerminationCondition(max(0.0, min(time_limit, deadline.solve_by - time.monotonic())))
+        if deadline.cancel is not None:
+            deadline.cancel._add(condition)
+        try:
+            status = ss.solve(condition)
+        finally:
+            if deadline.cancel is not None:
+                deadline.cancel._remove(condition)
+        deadline.check("the simplification")
     t_plan = (time.perf_counter() - t0) * 1e3
     timing = {"plan": t_plan}
     # PlannerStatus is truthy for approximate solutions too: only EXACT_SOLUTION counts.
@@ -318,11 +424,17 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
         simplify_path(ss.getPathSimplifier(), solution)
     timing["simplify"] = (time.perf_counter() - t0) * 1e3
     path = np.array([_state_array(solution.getState(k), cell.n_joints) for k in range(solution.getStateCount())])
+    if deadline is not None:  # past the deadline the simplifier was refused everything: the plan ends here
+        deadline.check("the time parametrization")
     t0 = time.perf_counter()
     timed = time_parametrize(cell, path, speed_scale)
     timing["parametrize"] = (time.perf_counter() - t0) * 1e3
+    if deadline is not None:
+        deadline.check("the approval")
     t0 = time.perf_counter()
     approval = approve_timed_path(cell, timed, beat)
+    if deadline is not None:  # an answer complete only after the deadline is not given
+        deadline.check("the answer")
     timing["approve"] = (time.perf_counter() - t0) * 1e3
     timing["total"] = (time.perf_counter() - t_total) * 1e3
     checks = wired.checker.checks + wired.motion.configurations

@@ -9,6 +9,8 @@ Exit status (the same list is in `beatguard --help` and README.md):
   `unavailable`, `internal`): never a verdict;
 - 4: no beatguard service answered at the `--remote` endpoint (nothing accepts connections
   there, or nothing there serves the cell): never a verdict;
+- 5: the service serves another cell under that id (`cell_mismatch`: a cell file's digest is
+  not the service's; `--send-cell` has the file's own cell checked): never a verdict;
 - 130: interrupted;
 - 141: the output was cut off (a pipe its reader closed early, as `| head` does) and every
   state computed so far was valid; with an invalid one the status is 1. Never 0: the run stops at once.
@@ -32,17 +34,20 @@ from beatguard.service.schema import matrix_json
 from . import outcome
 from .defaults import DEFAULT_LISTEN
 from .handlers import MAX_EXPLAIN_STATES
-from .statetext import parse_state_text
+from .jsontext import parse_json
+from .statetext import decimal, fields, float_arg, int_arg, parse_state_text
 
 Q_FILE_CHUNK = 5000  # states per request when checking a file (one request each, in order)
 
-EXIT_VALID, EXIT_INVALID, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_NO_SERVICE = 0, 1, 2, 3, 4
+EXIT_VALID, EXIT_INVALID, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_NO_SERVICE, EXIT_CELL_MISMATCH = 0, 1, 2, 3, 4, 5
+EXIT_INTERRUPTED = 130
 EXIT_STATUS_HELP = """exit status:
   0  valid: every state checked is valid, the plan or trajectory is approved
   1  invalid: a collision or joint-limit violation, a rejection, or no path found
   2  bad input: the message names the file and the field
   3  internal error, or a beatguard service that answered with an error (never a verdict)
-  4  no beatguard service answered at the --remote endpoint (never a verdict)
+  4  no beatguard service answered at the --remote endpoint, or it does not serve the cell (never a verdict)
+  5  the service serves another cell under that id: the digests differ (never a verdict; --send-cell sends yours)
   130 interrupted
   141 output cut off (a pipe closed early) with every state computed so far valid (1 if one was not)"""
 EXPLAIN_CLOSEST = 10  # clear pairs listed by --explain after the collisions (--all-pairs: every pair)
@@ -56,15 +61,26 @@ class NoService(Exception):
     """No beatguard service answered at the --remote endpoint (exit status 4: never a verdict)."""
 
 
+class CellMismatch(Exception):
+    """The service's cell of that id is not the caller's (exit status 5: never a verdict)."""
+
+
 class Backend:
     """Where requests go: the in-process handlers, or a beatguard service over zenoh.
     Both take the same request objects and give the same reply objects."""
 
     def __init__(self, args) -> None:
+        from beatguard.loading import is_path
+
         self.remote = getattr(args, "remote", None) if args.func in REMOTE_COMMANDS else None
         self.client = None
+        self.send_cell = getattr(args, "send_cell", False)
+        self._caller: dict[str, dict] = {}  # CELL -> what its requests carry of the caller's cell
         if getattr(args, "zenoh_config", None) is not None and not self.remote:
             raise BadInput("--zenoh-config: only with --remote (without it, nothing goes over zenoh)", field="zenoh-config")
+        if self.send_cell and not (self.remote and is_path(args.cell)):
+            raise BadInput("--send-cell: only with --remote and a cell file (it sends that file's cell to be checked)",
+                           field="send-cell")  # fmt: skip
         if self.remote:
             from .client import Client, RemoteError
 
@@ -98,6 +114,23 @@ class Backend:
         outcome.note_reply(op, reply)  # before anything is printed: the exit status of a cut-off output
         return reply
 
+    def caller_cell(self, cell_arg: str) -> dict:
+        """What a remote request about CELL carries of the caller's cell: for a cell file, its
+        digest (always: the service must hold that cell, or answer cell_mismatch), and with
+        --send-cell the cell itself (sentcell.definition_of); nothing for a service's cell id."""
+        from beatguard.loading import is_path
+
+        from .sentcell import definition_of, digest_of
+
+        if cell_arg not in self._caller:
+            extra = {}
+            if is_path(cell_arg):
+                extra["cell_digest"] = digest_of(load_cell(cell_arg))
+                if self.send_cell:
+                    extra["cell_definition"] = definition_of(cell_arg)
+            self._caller[cell_arg] = extra
+        return self._caller[cell_arg]
+
     def _request(self, cell_arg: str, op: str, body: dict) -> dict:
         if self.client is None:
             from .handlers import handle
@@ -108,10 +141,18 @@ class Backend:
             return handle(cell, op, body)[0]
         cell_id = self.cell_id(cell_arg)
         try:
-            return self.client.request(cell_id, op, body)
+            return self.client.request(cell_id, op, {**body, **self.caller_cell(cell_arg)})
         except self._remote_error as exc:
-            if exc.code in ("bad_request", "unknown_cell", "too_large"):
+            if exc.code in ("bad_request", "too_large"):
                 raise BadInput(exc.message, field=exc.field) from None
+            if exc.code == "unknown_cell":
+                raise NoService(f"the beatguard service at {self.remote} does not serve the cell {cell_id!r}: "
+                                f"{exc.message}") from None  # fmt: skip
+            if exc.code == "cell_mismatch":
+                raise CellMismatch(f"the beatguard service at {self.remote} serves another cell {cell_id!r} than "
+                                   f"{cell_arg}: its digest is {exc.digests.get('cell_digest')}, the file's "
+                                   f"{exc.digests.get('caller_cell_digest')}; nothing was checked (--send-cell has "
+                                   "the file's cell checked)") from None  # fmt: skip
             if exc.code == "no_reply":
                 raise NoService(f"no beatguard service answered at {self.remote} for {cell_id}/{op}: nothing there "
                                 f"serves the cell {cell_id!r}, access was denied, or the service stopped") from None  # fmt: skip
@@ -154,29 +195,22 @@ def _read_text(path: str, label: str, field: str) -> str:
         raise BadInput(f"{label}: not UTF-8 text (byte 0x{data[exc.start]:02x} on line {line})", field=field) from None
 
 
-def _json_error(exc: json.JSONDecodeError) -> str:
-    return f"not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})"
-
-
 def _loads_arg(args):
     """--loads: a JSON list, or a file holding one; None when not given. Text that starts like
-    JSON is JSON; otherwise an existing path is read, and anything else must be JSON."""
+    JSON is JSON; otherwise an existing path is read, and anything else must be JSON. Read by
+    the service's strict reader (`jsontext`): errors name `loads[i].key`."""
     text = getattr(args, "loads", None)
     if text is None:
         return None
-    looks_json = text.lstrip().startswith(("[", "{"))
+    looks_json = text.lstrip().removeprefix("\ufeff").startswith(("[", "{"))
     if not looks_json and text and Path(text).exists():
         label = f"--loads: {text}"
-        content = _read_text(text, label, "loads")
-        try:
-            return json.loads(content)
-        except json.JSONDecodeError as exc:
-            raise BadInput(f"{label}: {_json_error(exc)}", field="loads") from None
+        return parse_json(_read_text(text, label, "loads"), "loads", label, root="loads")
     try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
+        return parse_json(text, "loads", "--loads", root="loads")
+    except BadInput:
         if looks_json:
-            raise BadInput(f"--loads: {_json_error(exc)}", field="loads") from None
+            raise
         raise BadInput(f"--loads: no such file: {text!r} (and not a JSON list of loads either)", field="loads") from None
 
 
@@ -253,11 +287,12 @@ def _print_pairs(data: dict, all_pairs: bool) -> None:
         print(f"  {len(clear) - EXPLAIN_CLOSEST} more clear pairs: --all-pairs lists all {len(pairs)} in matrix order")
 
 
-def _print_verdict(data: dict, explain: bool, all_pairs: bool = False) -> None:
+def _print_verdict(data: dict, explain: bool, all_pairs: bool = False, line: str | None = None) -> None:
+    """The summary line (after `line`, `FILE:LINE: ` of a --q-file state, when given)."""
     head = data["status"].upper().replace("_", " ")
     closest = data["closest"]
     where = f" ({closest['a']} - {closest['b']}, {closest['relation']})" if closest else ""
-    print(f"{data['cell']}: {head}  min distance {_fmt_m(data['min_distance'])}{where}  "
+    print(f"{line + ': ' if line else ''}{data['cell']}: {head}  min distance {_fmt_m(data['min_distance'])}{where}  "
           f"margin {data['margin']} m, {data['pairs_checked']} pairs, {data['elapsed_us']:.0f} us")  # fmt: skip
     for c in data["collisions"]:
         print(f"  collision: {c['a']} and {c['b']}: {c['relation']}, distance {c['distance']:.4f} m")
@@ -302,9 +337,10 @@ def _check_q_file(args, backend: Backend, body: dict) -> int:
             from .qfile import BatchReporter
 
             reporter = BatchReporter(cell)
-            for _, q in states.blocks():
+            for lines, q in states.blocks():
                 if args.deg:
                     q = np.where(cell.revolute_mask, np.radians(q), q)
+                done = 0  # states of the block reported so far
                 for report in reporter.reports(q):
                     outcome.note(report.all_valid)  # before printing: the status of a cut-off output
                     valid = valid and report.all_valid
@@ -312,8 +348,9 @@ def _check_q_file(args, backend: Backend, body: dict) -> int:
                         sys.stdout.flush()
                         sys.stdout.buffer.write(reporter.json_bytes(report))
                     else:
-                        for data in reporter.dicts(report):
-                            _show_verdict(args, data)
+                        for k, data in enumerate(reporter.dicts(report)):
+                            _show_verdict(args, data, f"{args.q_file}:{lines[done + k]}")
+                    done += len(report.states)
                     bar.advance(len(report.states))
             return EXIT_VALID if valid else EXIT_INVALID
         size = MAX_EXPLAIN_STATES if args.explain else Q_FILE_CHUNK
@@ -321,15 +358,16 @@ def _check_q_file(args, backend: Backend, body: dict) -> int:
             for first in range(0, len(q), size):
                 chunk = q[first : first + size]
                 try:
-                    results = backend.request(args.cell, "check", {**body, "states": chunk.tolist()})["results"]
+                    reply = backend.request(args.cell, "check", {**body, "states": chunk.tolist()})
                 except BadInput as exc:
                     if exc.index is None:
                         raise BadInput(f"{args.q_file}: lines {lines[first]}-{lines[first + len(chunk) - 1]}: {exc}",
                                        field="q-file") from None  # fmt: skip
                     raise BadInput(f"{args.q_file}:{lines[first + exc.index]}: {exc.detail}", field="q-file") from None
-                for data in results:
+                for k, data in enumerate(reply["results"]):
+                    data = {**data, "cell_digest": reply["cell_digest"]}  # per state, as checked here
                     valid = valid and data["valid"]
-                    _show_verdict(args, data)
+                    _show_verdict(args, data, f"{args.q_file}:{lines[first + k]}")
                 bar.advance(len(chunk))
     return EXIT_VALID if valid else EXIT_INVALID
 
@@ -352,12 +390,13 @@ def cmd_check(args, backend: Backend) -> int:
     return EXIT_VALID if all(d["valid"] for d in results) else EXIT_INVALID
 
 
-def _show_verdict(args, data: dict) -> None:
-    """One state's verdict on stdout: its JSON line (--json), or the text summary."""
+def _show_verdict(args, data: dict, line: str | None = None) -> None:
+    """One state's verdict on stdout: its JSON line (--json), or the text summary (after
+    `line`, the `FILE:LINE` of a --q-file state)."""
     if args.json:
         print(json.dumps(data))
     else:
-        _print_verdict(data, args.explain, args.all_pairs)
+        _print_verdict(data, args.explain, args.all_pairs, line)
 
 
 # The pair each of the paper's Tables 2 and 3 reports as colliding, in each built-in cell's shape
@@ -458,22 +497,32 @@ def _check_plan_outputs(args) -> None:
         _viz()
 
 
+def _state_or_pose(text: str, flag: str) -> list[float] | str:
+    """--start / --goal: joint values, or the name of a pose of the cell (`home`, a `[poses]`
+    name), which the request carries as its name (the service resolves it, as `check --pose`):
+    one field that is a name and not a number."""
+    from beatguard.loading import NAME
+
+    parts = fields(text)
+    if len(parts) == 1 and decimal(parts[0][1]) is None and NAME.fullmatch(parts[0][1]):
+        return parts[0][1]
+    return parse_state_text(text, flag)
+
+
 def cmd_plan(args, backend: Backend) -> int:
     _check_plan_outputs(args)
-    body = {**_base_request(args), "start": parse_state_text(args.start, "--start"),
-            "goal": parse_state_text(args.goal, "--goal"), "planner": args.planner, "time_limit": args.time_limit,
+    body = {**_base_request(args), "start": _state_or_pose(args.start, "--start"),
+            "goal": _state_or_pose(args.goal, "--goal"), "planner": args.planner, "time_limit": args.time_limit,
             "beat": args.beat, "speed_scale": args.speed_scale, "seed": args.seed}  # fmt: skip
     return _emit(args, backend.request(args.cell, "plan", body), backend.cell_id(args.cell))
 
 
 def _approve_body(args, path: str) -> dict:
-    try:
-        data = json.loads(_read_text(path, path, "file"))
-    except json.JSONDecodeError as exc:
-        raise BadInput(f"{path}: {_json_error(exc)}", field="file") from None
+    data = parse_json(_read_text(path, path, "file"), "file", path)
     if not isinstance(data, dict):
         raise BadInput(f'{path}: expected a JSON object with "path" or "trajectory"', field="file")
     body = dict(data)
+    body.pop("cell_digest", None)  # a plan's output names the cell it was made on: CELL decides here
     for key, value in (("beat", args.beat), ("speed_scale", args.speed_scale), ("loads", _loads_arg(args))):
         if value is not None:
             body[key] = value
@@ -684,9 +733,12 @@ def cmd_import_mesh(args, backend: Backend) -> int:
     _check_output(args.output, "--output")
     if not (math.isfinite(args.scale) and args.scale > 0.0):
         raise BadInput(f"--scale: expected a positive number, got {args.scale}", field="scale")
+    from beatguard.loading import NAME_RULE, name_problem
+
     name = args.name if args.name is not None else Path(args.mesh).stem
-    if not name or "/" in name:
-        raise BadInput(f"--name: {name!r} is not an obstacle name (not empty, no '/')", field="name")
+    if name_problem(name):
+        given = "" if args.name is not None else " (no --name given: the file name)"
+        raise BadInput(f"--name: {name!r}{given} is not an obstacle name ({NAME_RULE})", field="name")
     if args.shape != "hull" and args.max_vertices is not None:
         raise BadInput("--max-vertices: only with --as hull", field="max-vertices")
     limit = 32 if args.max_vertices is None else args.max_vertices
@@ -732,8 +784,8 @@ def cmd_import_urdf(args, backend: Backend) -> int:
     if not (text.isascii() and text.isdigit() and int(text) >= 1):
         raise BadInput(f"--max-shapes: expected a whole number >= 1, got {args.max_shapes!r}", field="max_shapes")
     imported = urdf.import_urdf(args.urdf, srdf=args.srdf, package_dirs=args.package_dir, packages=packages, shapes=shapes,
-                                flange=args.flange, name=args.name, output=args.output,
-                                max_shapes=int(text), workers=None)  # fmt: skip
+                                flange=args.flange, name=args.name, output=args.output, max_shapes=int(text), workers=None,
+                                on_warning=lambda m: print(f"{args.urdf}: warning: {m}", file=sys.stderr))  # fmt: skip
     output = Path(args.output)
     partial = output.with_name(output.name + ".partial")
     try:
@@ -749,7 +801,7 @@ def cmd_import_urdf(args, backend: Backend) -> int:
         partial.unlink(missing_ok=True)
     print(imported.table())
     print(f"{args.output}: {imported.n_shapes} shapes on {len(imported.fits)} links (at most {imported.max_shapes} per link), "
-          f"root {imported.root!r}, flange {imported.flange!r}", file=sys.stderr)  # fmt: skip
+          f"root {imported.root!r}, flange {imported.flange!r} ({imported.flange_reason})", file=sys.stderr)  # fmt: skip
     touching = _self_collisions_at_home(output)
     if touching:
         print(f"{args.output}: note: at its home pose the robot collides with itself: {'; '.join(touching)}. Links that "
@@ -851,7 +903,7 @@ def cmd_bench(args, backend: Backend) -> int:
     if args.what == "detector":
         from beatguard.bench.detector import main as bench_main
 
-        return bench_main(json_out=args.json, cell_id=args.cell or "dual-ur5", seconds=args.seconds)
+        return bench_main(json_out=args.json, cell_id=args.cell or "dual-ur5", seconds=args.seconds, unions=args.unions)
     if args.what == "plan":
         from beatguard.bench.plan import main as bench_main
 
@@ -889,7 +941,7 @@ def cmd_bench(args, backend: Backend) -> int:
 
         if not 1024 <= args.port <= 65533:
             raise BadInput(f"--port: expected a port in [1024, 65533], got {args.port}", field="port")
-        return bench_main(json_out=args.json, port=args.port)
+        return bench_main(json_out=args.json, port=args.port, plan_load_only=args.plan_load)
     raise BadInput(f"unknown benchmark {args.what!r}", field="bench")
 
 
@@ -917,6 +969,10 @@ def build_parser() -> argparse.ArgumentParser:
                 help=f"ask a beatguard service over zenoh instead (default {DEFAULT_LISTEN})",
             )
             p.add_argument("--zenoh-config", help="zenoh JSON5 config for --remote (TLS, credentials)")
+            p.add_argument("--send-cell", action="store_true",
+                           help="with --remote and a cell file: send the cell itself (the file and its robot files) "
+                                "to be checked against; without it the service's own cell is checked, and only if its "
+                                "digest is the file's (exit 5 otherwise)")  # fmt: skip
         return p
 
     p = cell_command("check", "check states for collisions and joint limits")
@@ -930,13 +986,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_check)
 
     p = cell_command("plan", "plan a collision-free path with OMPL, time it with ruckig, approve it at the beat")
-    p.add_argument("--start", required=True, help="start state (rad, or deg with --deg; prismatic in m)")
-    p.add_argument("--goal", required=True, help="goal state")
+    p.add_argument("--start", required=True,
+                   help="start state (rad, or deg with --deg; prismatic in m), or a pose name (home, ...)")  # fmt: skip
+    p.add_argument("--goal", required=True, help="goal state, or a pose name")
     p.add_argument("--planner", default="RRTConnect", help="OMPL planner (RRTConnect, RRTstar, PRM, BITstar, KPIECE1, ...)")
-    p.add_argument("--time-limit", type=float, default=1.0, help="planning time limit, s (default 1)")
-    p.add_argument("--beat", type=float, help="working-beat interval, s (default: the cell's)")
-    p.add_argument("--speed-scale", type=float, default=1.0, help="scale of the velocity limits, (0, 1]")
-    p.add_argument("--seed", type=int, help="random seed (reported; same seed, same path)")
+    p.add_argument("--time-limit", type=float_arg, default=1.0, help="planning time limit, s (default 1)")
+    p.add_argument("--beat", type=float_arg, help="working-beat interval, s (default: the cell's)")
+    p.add_argument("--speed-scale", type=float_arg, default=1.0, help="scale of the velocity limits, (0, 1]")
+    p.add_argument("--seed", type=int_arg, help="random seed (reported; same seed, same path)")
     p.add_argument("--out", help="also write the JSON result to this file (approve accepts it back)")
     p.add_argument("--report", metavar="DIR", help="write clearance.png, joints.png, worst.png, report.html (viz extra)")
     p.set_defaults(func=cmd_plan)
@@ -948,8 +1005,8 @@ def build_parser() -> argparse.ArgumentParser:
         help='JSON {"path": [[...], ...]} or {"trajectory": {"t": [...], "q": [[...], ...]}}; '
         "several files: one result each, in order",
     )
-    p.add_argument("--beat", type=float, help="working-beat interval, s (default: the cell's)")
-    p.add_argument("--speed-scale", type=float, default=1.0, help="for a path: scale of the velocity limits, (0, 1]")
+    p.add_argument("--beat", type=float_arg, help="working-beat interval, s (default: the cell's)")
+    p.add_argument("--speed-scale", type=float_arg, default=1.0, help="for a path: scale of the velocity limits, (0, 1]")
     p.add_argument("--out", help="also write the JSON result to this file")
     p.add_argument("--report", metavar="DIR", help="write clearance.png, joints.png, worst.png, report.html (viz extra)")
     p.set_defaults(func=cmd_approve)
@@ -961,7 +1018,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--views", default="front,side,top,iso", help="comma-separated: front, side, top, iso")
     p.add_argument("--mesh", action="append", default=[], metavar="[ROBOT/FRAME=]FILE",
                    help="a mesh drawn faintly under the shapes, in a robot's frame or the world (repeatable)")  # fmt: skip
-    p.add_argument("--mesh-scale", type=float, default=1.0, help="mesh units to m for --mesh (default 1)")
+    p.add_argument("--mesh-scale", type=float_arg, default=1.0, help="mesh units to m for --mesh (default 1)")
     covers = p.add_mutually_exclusive_group()
     covers.add_argument("--meshes", action="store_true",
                         help="draw every link's recorded covers (the meshes and primitives its shape was fitted to) faintly "
@@ -977,10 +1034,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("mesh", help="mesh file (STL, OBJ, PLY, ...), its vertices in the cell's world frame (times --scale)")
     p.add_argument("--as", dest="shape", required=True, choices=["box", "capsule", "sphere", "cylinder", "hull"],
                    help="the covering shape (hull: the convex hull, simplified outward to --max-vertices)")  # fmt: skip
-    p.add_argument("--max-vertices", type=int, default=None,
+    p.add_argument("--max-vertices", type=int_arg, default=None,
                    help="with --as hull: at most this many vertices, 4..64 (default 32)")  # fmt: skip
     p.add_argument("--name", help="obstacle name (default: the file name without its suffix)")
-    p.add_argument("--scale", type=float, default=1.0, help="mesh units to m (0.001 for a mesh in mm; default 1)")
+    p.add_argument("--scale", type=float_arg, default=1.0, help="mesh units to m (0.001 for a mesh in mm; default 1)")
     p.add_argument("--angle-unit", choices=["deg", "rad"], default="deg", help="the cell file's angle unit for rpy (default deg)")
     p.add_argument("-o", "--output", help="write the entry to this file (default: stdout)")
     p.set_defaults(func=cmd_import_mesh)
@@ -1000,7 +1057,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-shapes", default=str(DEFAULT_MAX_SHAPES), metavar="K",
                    help=f"at most K covering shapes per link (default {DEFAULT_MAX_SHAPES}; 1: one capsule per link, a lone "
                         "box or sphere kept)")  # fmt: skip
-    p.add_argument("--flange", metavar="LINK", help="the link loads attach to (default: the last moving joint's child)")
+    p.add_argument("--flange", metavar="LINK", help="the link loads attach to (default: the SRDF's end_effector, else the link "
+                   "before the gripper's fingers, else the last moving joint's child)")  # fmt: skip
     p.add_argument("--name", help="the robot's display name (default: the URDF's robot name)")
     p.add_argument("-o", "--output", required=True, help="the robot file to write (.toml)")
     p.set_defaults(func=cmd_import_urdf)
@@ -1017,7 +1075,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT", help="zenoh router or peer to join (repeatable)")
     p.add_argument("--config", help="zenoh JSON5 config file used as the base (TLS, access control)")
-    p.add_argument("--workers", type=int, default=8, help="request worker threads (default 8)")
+    p.add_argument("--workers", type=int_arg, default=8, help="request worker threads (default 8)")
     p.add_argument("--instance", help="instance id (default: random)")
     p.set_defaults(func=cmd_serve)
 
@@ -1042,29 +1100,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("what", choices=["detector", "plan", "loads", "service", "startup", "bound", "scenes"])
     p.add_argument("--json", action="store_true")
     p.add_argument("--cell", help="detector: the cell to measure (default dual-ur5); plan: only this cell (default all)")
-    p.add_argument("--seconds", type=float, default=1.0, help="detector: time budget per measured figure")
-    p.add_argument("--time-limit", type=float, default=2.0, help="plan, bound: planning time limit per problem, s")
+    p.add_argument("--seconds", type=float_arg, default=1.0, help="detector: time budget per measured figure")
+    p.add_argument("--unions", action="store_true",
+                   help="detector: only one shape per link against the default union, imported UR5 and Panda")  # fmt: skip
+    p.add_argument("--time-limit", type=float_arg, default=2.0, help="plan, bound: planning time limit per problem, s")
     p.add_argument("--regenerate", action="store_true", help="plan: make a new problem suite first")
-    p.add_argument("--untuned", type=int, default=100, help="plan: problems per cell of the untuned suite (default 100)")
-    p.add_argument("--untuned-seed", type=int, default=1, help="plan: seed of the untuned suite (default 1)")
-    p.add_argument("--untuned-spread", type=float, default=1.0, help="plan: untuned suite within this of home, rad (default 1)")
-    p.add_argument("--retry-time-limit", type=float, default=10.0,
+    p.add_argument("--untuned", type=int_arg, default=100, help="plan: problems per cell of the untuned suite (default 100)")
+    p.add_argument("--untuned-seed", type=int_arg, default=1, help="plan: seed of the untuned suite (default 1)")
+    p.add_argument("--untuned-spread", type=float_arg, default=1.0,
+                   help="plan: untuned suite within this of home, rad (default 1)")  # fmt: skip
+    p.add_argument("--retry-time-limit", type=float_arg, default=10.0,
                    help="plan: each untuned failure is planned again with this limit, s (0: not; default 10)")  # fmt: skip
     p.add_argument("--ompl-log", metavar="FILE", help="plan: also write OMPL benchmark logs, FILE.<cell>.<suite>")
-    p.add_argument("--rounds", type=int, default=10, help="startup: rounds of the three commands")
+    p.add_argument("--rounds", type=int_arg, default=10, help="startup: rounds of the three commands")
     p.add_argument("--served", action="store_true", help="loads: also through a `beatguard serve` on loopback (--port)")
-    p.add_argument("--requests", type=int, default=100_000, help="loads: requests with new loads for the memory figure")
-    p.add_argument("--port", type=int, default=7570,
+    p.add_argument("--requests", type=int_arg, default=100_000, help="loads: requests with new loads for the memory figure")
+    p.add_argument("--port", type=int_arg, default=7570,
                    help="service: first of 3 loopback ports; loads --served: its server's (default 7570)")  # fmt: skip
+    p.add_argument("--plan-load", action="store_true",
+                   help="service: only the plan load (20 RRTstar plans at once beside 50-state checks every 50 ms)")  # fmt: skip
     scenes = p.add_argument_group("scenes: beatguard's robot model against the real meshes (docs/BENCHMARKS.md)")
     scenes.add_argument("--robots", default="ur5,panda", help="scenes: the robots, comma-separated (ur5, panda)")
-    scenes.add_argument("--scenes", type=int, default=4, help="scenes: scenes per robot (the families in turn)")
-    scenes.add_argument("--states", type=int, default=40, help="scenes: random states per scene (and as many near it)")
-    scenes.add_argument("--plans", type=int, default=4, help="scenes: plans per robot")
-    scenes.add_argument("--seed", type=int, default=1, help="scenes: the seed of scenes, states and plans")
-    scenes.add_argument("--margin", type=float, default=0.01, help="scenes: the cells' margin, m (also measured at 0)")
-    scenes.add_argument("--mount", type=float, default=0.0, help="scenes: robot base above the table top, m")
-    scenes.add_argument("--table-top", type=float, default=0.75, help="scenes: table top height, m")
+    scenes.add_argument("--scenes", type=int_arg, default=4, help="scenes: scenes per robot (the families in turn)")
+    scenes.add_argument("--states", type=int_arg, default=40, help="scenes: random states per scene (and as many near it)")
+    scenes.add_argument("--plans", type=int_arg, default=4, help="scenes: plans per robot")
+    scenes.add_argument("--seed", type=int_arg, default=1, help="scenes: the seed of scenes, states and plans")
+    scenes.add_argument("--margin", type=float_arg, default=0.01, help="scenes: the cells' margin, m (also measured at 0)")
+    scenes.add_argument("--mount", type=float_arg, default=0.0, help="scenes: robot base above the table top, m")
+    scenes.add_argument("--table-top", type=float_arg, default=0.75, help="scenes: table top height, m")
     p.set_defaults(func=cmd_bench)
     parser.value_options = {name: _value_options(p) for name, p in sub.choices.items()}
     return parser
@@ -1119,7 +1182,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()  # a closed pipe shows here at the latest, not at interpreter exit
         return code
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED
     except BadInput as exc:
         print(f"beatguard: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -1129,6 +1192,9 @@ def main(argv: list[str] | None = None) -> int:
     except NoService as exc:
         print(f"beatguard: {exc}", file=sys.stderr)
         return EXIT_NO_SERVICE
+    except CellMismatch as exc:
+        print(f"beatguard: cell mismatch: {exc}", file=sys.stderr)
+        return EXIT_CELL_MISMATCH
     except BrokenPipeError:  # output cut off: never 0 (see the module docstring)
         # Python's advice: point stdout at devnull so that the exit's flush cannot fail again.
         with contextlib.suppress(OSError, ValueError):

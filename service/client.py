@@ -5,11 +5,17 @@
         result = bg.plan("dual-ur5", start=..., goal=..., seed=7)
 
 Replies are the JSON objects of docs/PROTOCOL.md. Failures raise `RemoteError` with the
-service's error code (`bad_request`, `unknown_cell`, `timeout`, `busy`, `internal`, ...),
+service's error code (`bad_request`, `unknown_cell`, `cell_mismatch`, `timeout`, `busy`,
+`internal`, ...),
 `unreachable` when nothing accepts connections at the endpoint, or `no_reply` when nothing
 answered: no server for that key, an access-control denial (zenoh answers those with
 silence), or a server that died. Nothing unanswered is ever taken as an
 approval.
+
+The caller's own cell: `cell_digest=` (check, plan, approve, info) has the service compare
+it with its cell's (`cell_mismatch` when they differ, never a verdict), and `cell_definition=`
+(`sentcell.definition_of(path)`) sends the cell itself to be checked against; every reply
+names the digest it was computed on (`cell_digest`).
 """
 
 from __future__ import annotations
@@ -33,9 +39,11 @@ class RemoteError(Exception):
     accepts connections at the endpoint) or `"no_reply"` (nothing there answers the key);
     `"bad_config"` for an endpoint or zenoh config file that cannot be used."""
 
-    def __init__(self, code: str, message: str, field: str | None = None) -> None:
+    def __init__(self, code: str, message: str, field: str | None = None, retry_after_s: float | None = None) -> None:
         super().__init__(f"{code}: {message}")
         self.code, self.message, self.field = code, message, field
+        self.retry_after_s = retry_after_s  # `busy` plan replies: when a planning slot is free at the latest (s)
+        self.digests: dict = {}  # cell_mismatch: {"cell_digest": the service's, "caller_cell_digest": the request's}
 
 
 def zenoh_message(exc: Exception) -> str:
@@ -55,7 +63,7 @@ def endpoint_problem(endpoint: str) -> str | None:
     return None
 
 
-_VERDICT_KEYS = ("valid", "status", "approval_id", "results")
+_VERDICT_KEYS = ("valid", "status", "approval_id", "results", "cell_digest")
 
 
 def _agree(replies, cell: str, op: str) -> None:
@@ -158,14 +166,18 @@ class Client:
         raw = reply.err.payload.to_bytes()
         try:
             err = json.loads(raw)
-            raise RemoteError(err.get("error", "internal"), err.get("message", ""), err.get("field"))
+            error = RemoteError(err.get("error", "internal"), err.get("message", ""), err.get("field"),
+                                err.get("retry_after_s"))  # fmt: skip
+            error.digests = {k: err[k] for k in ("cell_digest", "caller_cell_digest") if k in err}
+            raise error
         except (json.JSONDecodeError, AttributeError):
             text = raw.decode(errors="replace")
             code = "timeout" if "timeout" in text.lower() else "transport"
             raise RemoteError(code, text) from None
 
-    def check(self, cell: str, q=None, *, states=None, units: str = "rad", loads=None, explain: bool = False) -> dict:
-        body = {"units": units, "explain": explain}
+    def check(self, cell: str, q=None, *, states=None, units: str = "rad", loads=None, explain: bool = False,
+              cell_digest: str | None = None, cell_definition: dict | None = None) -> dict:  # fmt: skip
+        body = _caller_cell({"units": units, "explain": explain}, cell_digest, cell_definition)
         if q is not None:
             body["q"] = list(map(float, q))
         if states is not None:
@@ -180,8 +192,17 @@ class Client:
         limit = float(limit) if isinstance(limit, (int, float)) and 0 < limit < 1e6 else 1.0  # the server checks it
         return self.request(cell, "plan", body, timeout=max(self.timeout, limit + 30.0))
 
-    def approve(self, cell: str, body: dict) -> dict:
-        return self.request(cell, "approve", body)
+    def approve(self, cell: str, body: dict, *, cell_digest: str | None = None,
+                cell_definition: dict | None = None) -> dict:  # fmt: skip
+        return self.request(cell, "approve", _caller_cell(dict(body), cell_digest, cell_definition))
 
-    def info(self, cell: str) -> dict:
-        return self.request(cell, "info", {})
+    def info(self, cell: str, *, cell_digest: str | None = None, cell_definition: dict | None = None) -> dict:
+        return self.request(cell, "info", _caller_cell({}, cell_digest, cell_definition))
+
+
+def _caller_cell(body: dict, cell_digest: str | None, cell_definition: dict | None) -> dict:
+    if cell_digest is not None:
+        body["cell_digest"] = cell_digest
+    if cell_definition is not None:
+        body["cell_definition"] = cell_definition
+    return body

@@ -17,9 +17,11 @@ from beatguard.service.requests import (
     parse_approve,
     reject_unknown,
     require_object,
+    state_or_pose,
     units_scale,
 )
 from beatguard.service.schema import approval_json, cell_info_json, plan_json, verdict_json
+from beatguard.service.sentcell import compare_digest
 
 OPS = ("check", "plan", "approve", "info")
 MAX_EXPLAIN_STATES = 1000  # states of one check request with explain (each adds every shape and pair)
@@ -64,7 +66,8 @@ def do_check(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
     return reply, alarms
 
 
-def do_plan(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
+def do_plan(cell: Cell, data: dict, deadline=None) -> tuple[dict, list[dict]]:
+    """`deadline`: a `beatguard.planning.Deadline` (the service's), or None."""
     from beatguard.planning import DEFAULT_PLANNER, plan
 
     reject_unknown(data, ("start", "goal", "units", "planner", "time_limit", "beat", "speed_scale", "seed", "loads",
@@ -77,13 +80,14 @@ def do_plan(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
     seed = data.get("seed")
     result = plan(
         cell,
-        joint_vector(cell, data["start"], "start", units),
-        joint_vector(cell, data["goal"], "goal", units),
+        state_or_pose(cell, data["start"], "start", units),
+        state_or_pose(cell, data["goal"], "goal", units),
         planner=data.get("planner") or DEFAULT_PLANNER,
         time_limit=optional_number(data, "time_limit", 1.0),
         seed=seed,
         beat=data.get("beat"),
         speed_scale=optional_number(data, "speed_scale", 1.0),
+        deadline=deadline,
     )
     reply = plan_json(result)
     return reply, _approval_alarms("plan", reply)
@@ -116,11 +120,20 @@ def _approval_alarms(op: str, reply: dict) -> list[dict]:
 _HANDLERS = {"check": do_check, "plan": do_plan, "approve": do_approve, "info": do_info}
 
 
-def handle(cell: Cell, op: str, request) -> tuple[dict, list[dict]]:
-    """Reply and alarms for `op` on `cell`; BadInput for a bad request."""
+def handle(cell: Cell, op: str, request, *, deadline=None) -> tuple[dict, list[dict]]:
+    """Reply and alarms for `op` on `cell`, the reply naming the cell's digest (`cell_digest`);
+    BadInput for a bad request, `sentcell.CellRefused` when it names another cell's digest
+    (the base cell's, before the request's loads). `deadline` (plan only):
+    a `beatguard.planning.Deadline`; past it the plan raises `planning.PlanStopped`."""
     if op not in _HANDLERS:
         raise BadInput(f"unknown operation {op!r}; operations: {', '.join(OPS)}", field="key")
-    return _HANDLERS[op](cell, require_object(request))
+    # The caller's cell digest first: a request for another cell gets no verdict (CellRefused).
+    digest, request = compare_digest(cell, require_object(request))
+    if op == "plan":
+        reply, alarms = do_plan(cell, request, deadline)
+    else:
+        reply, alarms = _HANDLERS[op](cell, request)
+    return {**reply, "cell_digest": digest}, alarms
 
 
 __all__ = ["MAX_EXPLAIN_STATES", "MAX_STATES", "OPS", "handle"]

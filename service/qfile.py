@@ -5,7 +5,10 @@ file's size: `validate()` parses every line first (a bad line is BadInput naming
 the column, before any state is checked or printed), then `blocks()` parses it again for
 checking. A file that cannot be read twice (a pipe) is copied to a temporary file by the
 first pass. Lines end at '\\n'; '#' starts a comment; blank lines are skipped; each state
-line follows `statetext` (exactly one finite number per joint).
+line follows `statetext` (exactly one finite number per joint). A UTF-8 byte-order mark at
+the start of the file is skipped. A line longer than `MAX_LINE_BYTES` is refused, naming
+it, as soon as that many bytes without a '\\n' have been read: memory stays bounded by the
+block size whatever the file holds (one line of a gigabyte included).
 
 `BatchReporter` checks the states of a block with `batch_kernels.report_batch_kernel` and
 writes each state's JSON exactly as `schema.verdict_json` + `json.dumps` do, except
@@ -28,9 +31,12 @@ from beatguard import BadInput, Cell, CheckStatus, Relation
 from beatguard import batch_kernels as bk
 from beatguard.batch_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines, report_batch_kernel
 
+from .sentcell import digest_of
 from .statetext import parse_state_line
 
 BLOCK_BYTES = 1 << 20  # bytes of the file parsed at once
+MAX_LINE_BYTES = 1 << 16  # bytes of one line, its '\n' and comment included (a state of 1,000 joints takes ~25 KB)
+_BOM = b"\xef\xbb\xbf"
 HIT_ENTRIES = 1_000_000  # states x pairs of one batch's hit arrays (the batch size follows; 24 MB)
 
 
@@ -82,6 +88,9 @@ class StateFile:
                 lines, states, n_lines = self._parse(block, first, convert)
                 first += n_lines
                 yield lines, states
+        except _LongLine as exc:
+            raise BadInput(f"{self.path}:{first + exc.line}: line longer than {MAX_LINE_BYTES} bytes (the limit of "
+                           "one state's line)", field="q-file") from None  # fmt: skip
         except OSError as exc:
             raise BadInput(f"--q-file: cannot read {self.path}: {exc.strerror}", field="q-file") from None
 
@@ -91,6 +100,9 @@ class StateFile:
         buf = np.frombuffer(block, dtype=np.uint8)
         starts = np.concatenate(([0], np.flatnonzero(buf == 10) + 1)).astype(np.int64)
         n_lines = len(starts) - 1
+        long = np.flatnonzero(np.diff(starts) > MAX_LINE_BYTES + 1)  # + 1: the '\n'
+        if len(long):
+            raise _LongLine(int(long[0]))
         values = np.empty((n_lines, len(self.joint_names)))
         kind = np.empty(n_lines, dtype=np.int8)
         parse_state_lines(buf, starts, values, kind, convert)
@@ -109,25 +121,38 @@ class StateFile:
 _RELATION_LABELS = tuple(r.label for r in Relation)
 
 
+class _LongLine(Exception):
+    """A line longer than MAX_LINE_BYTES: `line` counts from the first line of the block being read (0)."""
+
+    def __init__(self, line: int) -> None:
+        self.line = line
+
+
 def _line_blocks(source, copy) -> Iterator[bytes]:
-    """Blocks of whole lines, each ending with '\\n' (one is added at the end when missing);
-    every block read is also written to `copy` when given."""
+    """Blocks of whole lines, each ending with '\\n' (one is added at the end when missing), a
+    leading UTF-8 byte-order mark left out; every block read is also written to `copy` when
+    given. _LongLine (line 0: the first of the next block) once more than MAX_LINE_BYTES follow
+    the last '\\n', before anything more is read: memory stays within a block and a line."""
     rest = b""
+    first = True
     while True:
         data = source.read(BLOCK_BYTES)
         if copy is not None and data:
             copy.write(data)
+        if first:
+            data = data.removeprefix(_BOM)
+            first = False
         if not data:
             if rest:
                 yield rest + b"\n"
             return
         data = rest + data
         cut = data.rfind(b"\n") + 1
-        if cut == 0:
-            rest = data  # one line longer than a block so far
-            continue
         rest = data[cut:]
-        yield data[:cut]
+        if cut:
+            yield data[:cut]
+        if len(rest) > MAX_LINE_BYTES:
+            raise _LongLine(0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -160,6 +185,7 @@ class BatchReporter:
         self.n_pairs = a.pairs.shape[0]
         self.batch = max(256, HIT_ENTRIES // max(self.n_pairs, 1))
         self._pairs_checked = len(cell.pair_names)
+        self._digest = digest_of(cell)  # each state's `cell_digest`, as `handlers.handle` names it
         # Links of several shapes: a pair of links is reported once, by its closest shapes, with
         # their indices; the compiled line writer knows neither, so such cells take Python's.
         self._several = any(part >= 0 for part in cell.shape_parts)
@@ -181,7 +207,8 @@ class BatchReporter:
         relation_tails = [f', "relation": {d(r.label)}}}' for r in Relation]
         self._fragments = [f.encode() for f in fixed + pair_heads + relation_tails]
         longest_pair = max(map(len, pair_heads + [""])) + max(map(len, relation_tails))
-        self._line_bound = sum(map(len, self._fragments[: bk.F_PAIR])) + longest_pair + 2 * 25 + 100  # bytes
+        self._line_bound = (sum(map(len, self._fragments[: bk.F_PAIR])) + longest_pair + 2 * 25 + 100
+                            + len(self._digest) + 20)  # bytes; the tail's `cell_digest` too  # fmt: skip
         self._hit_bound = longest_pair + 25 + 2
 
     def reports(self, states: np.ndarray) -> Iterator[BatchReport]:
@@ -252,6 +279,7 @@ class BatchReporter:
             "joint_limit_violations": self._limits(r.states[k]) if r.n_limit[k] else [],
             "pairs_checked": self._pairs_checked,
             "elapsed_us": round(r.elapsed_us, 3),
+            "cell_digest": self._digest,
         }
 
     def json_bytes(self, r: BatchReport) -> bytes | memoryview:
@@ -262,7 +290,8 @@ class BatchReporter:
         if self._several:
             return b"".join(json.dumps(self.state_dict(r, k)).encode() + b"\n" for k in range(n))
         frags = list(self._fragments)
-        frags[bk.F_TAIL] = f', "pairs_checked": {self._pairs_checked}, "elapsed_us": {round(r.elapsed_us, 3)!r}}}\n'.encode()
+        frags[bk.F_TAIL] = (f', "pairs_checked": {self._pairs_checked}, "elapsed_us": {round(r.elapsed_us, 3)!r}, '
+                            f'"cell_digest": "{self._digest}"}}\n').encode()  # fmt: skip
         frag_at = np.zeros(len(frags) + 1, dtype=np.int64)
         frag_at[1:] = np.cumsum([len(f) for f in frags])
         limited = np.flatnonzero(r.n_limit).tolist()
@@ -298,4 +327,4 @@ class BatchReporter:
         return [self.state_dict(r, k) for k in range(len(r.states))]
 
 
-__all__ = ["BLOCK_BYTES", "BatchReport", "BatchReporter", "StateFile"]
+__all__ = ["BLOCK_BYTES", "MAX_LINE_BYTES", "BatchReport", "BatchReporter", "StateFile"]

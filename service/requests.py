@@ -63,6 +63,17 @@ def joint_vector(cell: Cell, value, field: str, units: str) -> np.ndarray:
     return q
 
 
+def state_or_pose(cell: Cell, value, field: str, units: str) -> np.ndarray:
+    """One state (rad / m): a JSON list in `units`, or the name of one of the cell's poses
+    (`"home"`, a `[poses]` name of the cell file; its values are the cell's, whatever `units`)."""
+    if not isinstance(value, str):
+        return joint_vector(cell, value, field, units)
+    try:
+        return cell.pose(value)
+    except BadInput as exc:
+        raise BadInput(f"{field}: {exc} (or give joint values: a list of {cell.n_joints} numbers)", field=field) from None
+
+
 def joint_matrix(cell: Cell, value, field: str, units: str, *, min_rows: int = 1) -> np.ndarray:
     """Many states (K, n) from a JSON list of lists; a bad row is a BadInput with `index` = its position."""
     if not isinstance(value, (list, tuple)):
@@ -151,8 +162,9 @@ PLAN_OUTPUT_KEYS = ("status", "reason", "planner", "seed", "timing_ms", "min_dis
 
 
 def parse_approve(cell: Cell, data, extra_keys: tuple[str, ...] = ()) -> ApproveRequest:
-    """`{"path": [[...], ...]}` or `{"trajectory": {"t": [...], "q": [[...], ...]}}` (the trajectory
-    wins when both are given, as in a plan's output)."""
+    """`{"path": [[...], ...]}` or `{"trajectory": {"t": [...], "q": [[...], ...]}}`. Both at once
+    only as a plan's output gives them: the trajectory is what is checked, and the path must be
+    its path (`_same_path`), else BadInput naming `path`."""
     data = require_object(data)
     reject_unknown(data, ("path", "trajectory", "units", "loads", "beat", "speed_scale") + PLAN_OUTPUT_KEYS + extra_keys)
     units = units_scale(data)
@@ -164,7 +176,32 @@ def parse_approve(cell: Cell, data, extra_keys: tuple[str, ...] = ()) -> Approve
             raise BadInput(f"trajectory.{missing}: required field is missing", field=f"trajectory.{missing}")
         t = np.array(_number_list(trajectory["t"], "trajectory.t"))
         q = joint_matrix(cell, trajectory["q"], "trajectory.q", units, min_rows=2)
+        if data.get("path") is not None:
+            _same_path(cell, joint_matrix(cell, data["path"], "path", units, min_rows=2), q, trajectory.get("beat"))
         return ApproveRequest(None, t, q)
     if data.get("path") is None:
         raise BadInput('path: give "path" (waypoints) or "trajectory" ({"t", "q"})', field="path")
     return ApproveRequest(joint_matrix(cell, data["path"], "path", units, min_rows=2), None, None)
+
+
+def _same_path(cell: Cell, path: np.ndarray, q: np.ndarray, beat) -> None:
+    """A request with both `path` and `trajectory` (a plan's output): the trajectory must be that
+    path timed, or the request gives two motions and only one would be checked. It starts at the
+    first waypoint, ends at the last, and passes every waypoint in order, each to within one
+    beat's travel at the joints' velocity limits (the motion rests at each waypoint; the beat
+    samples need not fall on it). BadInput naming `path`."""
+    step = float(beat) if isinstance(beat, (int, float)) and not isinstance(beat, bool) and 0 < beat <= 1 else cell.beat
+    reach = np.array([j.max_velocity for j in cell.joints]) * step
+    for end, k, i in (("first", 0, 0), ("last", -1, -1)):
+        if not (np.abs(path[k] - q[i]) <= reach).all():
+            raise BadInput(f"path: its {end} waypoint is not the trajectory's {end} state: give either \"path\" or "
+                           "\"trajectory\", or both as a plan's output has them (the trajectory timing the path)",
+                           field="path")  # fmt: skip
+    at = 0
+    for k, waypoint in enumerate(path):
+        near = np.flatnonzero((np.abs(q[at:] - waypoint) <= reach).all(axis=1))
+        if not len(near):
+            raise BadInput(f"path[{k}]: the trajectory does not pass this waypoint (after the ones before it): give "
+                           "either \"path\" or \"trajectory\", or both as a plan's output has them",
+                           field="path", index=k, detail="the trajectory does not pass this waypoint")  # fmt: skip
+        at += int(near[0])

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import zenoh
 
-from .server import endpoints, stop_on_signals, zenoh_config
+from .server import endpoints, stop_on_signals, stop_status, zenoh_config
 
 
 def run_router(listen: list[str], connect: list[str], config_file: str | None = None) -> int:
@@ -19,6 +19,6 @@ def run_router(listen: list[str], connect: list[str], config_file: str | None = 
             print(f"beatguard router; {endpoints(config)}", flush=True)
             while not stop.wait(0.5):
                 pass
-            return 0
+            return stop_status(stop)  # 130 after SIGINT, 0 after SIGTERM
         finally:
             session.close()

@@ -78,8 +78,9 @@ def test_q_file_one_object_per_line_in_order(capsys, tmp_path):
     "argv, message",
     [
         (["check", CELL, "--q", "1,2,3"], "expected 6 joint values"),
-        (["check", CELL, "--q", "1,2,3,4,5,nan"], "non-finite value for joint(s) b/j3"),
-        (["check", CELL, "--q", "1,2,3,4,5,inf"], "non-finite"),
+        (["check", CELL, "--q", "1,2,3,4,5,1e999"], "non-finite value for joint(s) b/j3"),
+        (["check", CELL, "--q", "1,2,3,4,5,nan"], "--q: value 6 'nan' is not a number"),
+        (["check", CELL, "--q", "1,2,3,4,5,inf"], "--q: value 6 'inf' is not a number"),
         (["check", CELL, "--q", "1,2,x,4,5,6"], "--q: value 3 'x' is not a number"),
         (["check", CELL], "give exactly one of --q, --q-file or --pose"),
         (["check", "no-such-cell", "--q", "1"], "unknown cell 'no-such-cell'"),
@@ -277,3 +278,21 @@ def test_demo_shows_every_paper_pose_beside_the_papers_pair(capsys):
     assert code == 1
     assert "paper: right/L3 - left/ball: among the pairs found" in text
     assert "paper: zu3/ball - g10/load: NOT among the pairs found" in text
+
+
+def test_plan_takes_pose_names_for_start_and_goal(capsys, tmp_path):
+    """`plan --start home --goal ready` is the plan between those poses' values (as `check --pose`)."""
+    cell = tmp_path / "cell.toml"
+    cell.write_text('angle_unit = "deg"\n[cell]\nname = "posed"\n[platform]\nenabled = false\n[[robots]]\nname = "arm"\n'
+                    'model = "ur5"\n[poses]\nready = [30.0, -20.0, 20.0, 0.0, 30.0, 0.0]\n')  # fmt: skip
+    code, out, _ = run(capsys, "info", str(cell), "--json")
+    poses = json.loads(out)["poses"]
+    code, by_name, err = run(capsys, "plan", str(cell), "--start", "home", "--goal", "ready", "--seed", "5", "--json")
+    assert code == 0, err
+    values = [",".join(map(repr, poses[name])) for name in ("home", "ready")]
+    code, by_value, _ = run(capsys, "plan", str(cell), "--start", values[0], "--goal", values[1], "--seed", "5", "--json")
+    assert code == 0
+    same = [{k: v for k, v in json.loads(text).items() if k not in ("timing_ms",)} for text in (by_name, by_value)]
+    assert same[0] == same[1] and same[0]["path"][0] == poses["home"] and same[0]["path"][-1] == poses["ready"]
+    code, out, err = run(capsys, "plan", str(cell), "--start", "home", "--goal", "nowhere")
+    assert code == 2 and out == "" and "goal: cell 'posed' has no pose 'nowhere'; poses: home, ready" in err

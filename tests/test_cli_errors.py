@@ -3,6 +3,7 @@ naming the file and field (never `internal error`), exit 4 when no service answe
 id in every command, reply and service key."""
 
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -58,7 +59,8 @@ def test_negative_first_value_in_q(capsys, form):
         (["plan", CELL, "--start", "0,0,0,0,0,0", "--goal", "-1,0,0,0,0"], "goal: expected 6 joint values"),
         (["plan", CELL, "--start=-1,0,0,0,0", "--goal", "0,0,0,0,0,0"], "start: expected 6 joint values"),
         (["render", CELL, "--q", "-1,2", "-o", "x.png"], "--q: expected 6 joint values"),
-        (["check", CELL, "--q", "-inf,0,0,0,0,0"], "non-finite value for joint(s) a/j1"),
+        (["check", CELL, "--q", "-1e999,0,0,0,0,0"], "non-finite value for joint(s) a/j1"),
+        (["check", CELL, "--q", "-inf,0,0,0,0,0"], "--q: value 1 '-inf' is not a number"),
         (["plan", CELL, "--start", NEG, "--goal", NEG, "--deg", "--beat", "-1"], "beat: expected a number of seconds"),
         (["plan", CELL, "--start", NEG, "--goal", NEG, "--deg", "--beat", "-1e-3"], "beat: expected a number of seconds"),
         (["plan", CELL, "--start", NEG, "--goal", NEG, "--deg", "--time-limit", "-.5"], "time_limit: expected seconds"),
@@ -323,7 +325,7 @@ def test_the_cell_id_is_served_and_reachable_remotely(capsys, my_ur5):
                            "--seed", "1", "--remote", endpoint)  # fmt: skip
         assert code == 0 and out.startswith("my-ur5: APPROVED")
         code, out, err = run(capsys, "check", "myur5", "--pose", "home", "--remote", endpoint)
-        assert code == 2 and "unknown cell 'myur5'; cells: my-ur5" in err
+        assert code == 4 and "unknown cell 'myur5'; cells: my-ur5" in err
     finally:
         server.stop()
 
@@ -365,3 +367,167 @@ def test_serving_two_cells_with_one_id_is_refused(my_ur5):
     assert proc.returncode == 2 and "two cells with the id 'my-ur5'" in proc.stderr
     with pytest.raises(BadInput, match="two cells with the id 'my-ur5'"):
         Server(ServiceConfig(cells=[str(my_ur5), str(other)], listen=[]))
+
+
+# --------------------------------------------------------------------------- input taken exactly: JSON, names, BOM
+
+SPHERE = '{"name": "ball", "shape": "sphere", "radius": 0.05}'
+
+
+@pytest.mark.parametrize("loads, message", [
+    ("[" * 5000 + "]" * 5000, "--loads: nested deeper than 32 arrays and objects"),
+    ("[" * 40 + "]" * 40, "--loads: loads[0][0]"),
+    ('[{"name": "ball", "shape": "sphere", "radius": 0.05, "radius": 5}]', "--loads: loads[0].radius: key 'radius' given twice"),
+    ('[{"name": "ball", "shape": "sphere", "radius": NaN}]', "--loads: loads[0].radius: NaN is not JSON"),
+    ('[{"name": "ball", "shape": "sphere", "radius": 0.05, "xyz": [0, Infinity, 0]}]', "loads[0].xyz[1]: Infinity is not JSON"),
+    ('[{"name": "ball", "shape": "sphere", "radius": 0x10}]', "--loads: not valid JSON"),
+    ('[{"name": "ball", "shape": "sphere", "radius": 1_0}]', "--loads: not valid JSON"),
+    ('[{"name": "ball", "shape": "sphere", "radius": \u0661}]', "--loads: not valid JSON"),
+    ('[{"name": "", "shape": "sphere", "radius": 0.05}]', "loads[0].name: a name may not be empty"),
+    ('[{"name": "a/b", "shape": "sphere", "radius": 0.05}]', "loads[0].name: 'a/b' is not a valid name"),
+    ('[{"name": "ball", "robot": "", "shape": "sphere", "radius": 0.05}]', "loads[0].robot: unknown robot ''"),
+])  # fmt: skip
+def test_loads_json_is_read_strictly(capsys, loads, message):
+    code, out, err = run(capsys, "check", "sr10c", "--pose", "home", "--loads", loads)
+    assert code == 2 and out == "" and message in err, err
+    assert "internal error" not in err and "Recursion" not in err
+
+
+def test_json_files_may_start_with_a_byte_order_mark(capsys, tmp_path):
+    loads = tmp_path / "loads.json"
+    loads.write_bytes(b"\xef\xbb\xbf[" + SPHERE.encode() + b"]")
+    code, out, err = run(capsys, "check", "sr10c", "--pose", "home", "--loads", str(loads), "--json")
+    assert code in (0, 1) and "error" not in err and json.loads(out)["cell"] == "sr10c"
+    path = tmp_path / "path.json"
+    path.write_bytes(b"\xef\xbb\xbf" + json.dumps({"path": [[0.0] * 6, [0.1] + [0.0] * 5]}).encode())
+    code, out, err = run(capsys, "approve", "sr10c", str(path), "--json")
+    assert code in (0, 1) and "error" not in err and json.loads(out)["status"] in ("approved", "rejected")
+
+
+@pytest.mark.parametrize("text, message", [
+    ('{"path": ' + "[" * 40 + "]" * 40 + "}", "path.json: path[0]"),
+    ('{"path": ' + "[" * 5000 + "]" * 5000 + "}", "path.json: nested deeper than 32"),
+    ('{"path": [[0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]], "path": [[1, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]]}',
+     "path.json: path: key 'path' given twice"),
+    ('{"path": [[0, 0, 0, 0, 0, 0], [0, 0, NaN, 0, 0, 0]]}', "path.json: path[1][2]: NaN is not JSON"),
+    ('{"path": [[0, 0, 0, 0, 0, 0], [0, 0, 0x1, 0, 0, 0]]}', "path.json: not valid JSON"),
+    ('{"path": [[0.0, 0, 0, 0, 0, 0], [0.5, 0, 0, 0, 0, 0]], "trajectory": {"t": [0, 1], "q": [[0, 0, 0, 0, 0, 0], '
+     '[0.2, 0, 0, 0, 0, 0]]}}', "path: its last waypoint is not the trajectory's last state"),
+    ('{"path": [[0.0, 0, 0, 0, 0, 0], [0.5, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]], "trajectory": {"t": [0, 1], '
+     '"q": [[0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]]}}', "path[1]: the trajectory does not pass this waypoint"),
+])  # fmt: skip
+def test_approve_file_is_read_strictly(capsys, tmp_path, text, message):
+    path = tmp_path / "path.json"
+    path.write_text(text)
+    code, out, err = run(capsys, "approve", "sr10c", str(path))
+    assert code == 2 and out == "" and message in err, err
+    assert "internal error" not in err
+
+
+def test_a_plans_output_is_approved_back_with_its_path(capsys, tmp_path):
+    """A plan's output gives both `path` and `trajectory` (the path timed): accepted as it is;
+    once its path is edited it is refused, naming `path`, not ignored."""
+    from importlib import resources
+
+    problems = json.loads((resources.files("beatguard.bench") / "problems.json").read_text())["cells"]["dual-ur5"]
+    easy = problems[1]
+    out_file = tmp_path / "plan.json"
+    code, out, _ = run(capsys, "plan", "dual-ur5", "--start", ",".join(map(repr, easy["start"])), "--goal",
+                       ",".join(map(repr, easy["goal"])), "--seed", "2", "--json", "--out", str(out_file))  # fmt: skip
+    plan = json.loads(out)
+    assert plan["path"] and plan["trajectory"], plan["reason"]
+    again, out, err = run(capsys, "approve", "dual-ur5", str(out_file), "--json")
+    assert again == code and json.loads(out)["approval_id"] == plan["approval_id"], err
+    edited = json.loads(out_file.read_text())
+    edited["path"][-1][0] += 0.5
+    out_file.write_text(json.dumps(edited))
+    code, out, err = run(capsys, "approve", "dual-ur5", str(out_file), "--json")
+    assert code == 2 and out == "" and "path: its last waypoint is not the trajectory's last state" in err
+
+
+CELL_HEAD = '[cell]\nname = "names"\n[[robots]]\nname = "arm"\nmodel = "sr10c"\n'
+
+
+@pytest.mark.parametrize("extra, message", [
+    ('[[obstacles]]\nname = ""\nshape = "sphere"\nxyz = [2, 2, 2]\nradius = 0.1\n', "obstacles[0].name: a name may not be empty"),
+    ('[[obstacles]]\nname = "a/b"\nshape = "sphere"\nxyz = [2, 2, 2]\nradius = 0.1\n',
+     "obstacles[0].name: 'a/b' is not a valid name"),
+    ('[[obstacles]]\nname = "wall one"\nshape = "sphere"\nxyz = [2, 2, 2]\nradius = 0.1\n', "obstacles[0].name: 'wall one'"),
+    ('[[loads]]\nname = ""\nshape = "sphere"\nradius = 0.1\n', "loads[0].name: a name may not be empty"),
+    ('[[robots]]\nname = ""\nmodel = "sr10c"\n', "robots[1].name: a name may not be empty"),
+    ('[[robots]]\nname = "platform"\nmodel = "sr10c"\n', "robots[1].name: 'platform' is reserved"),
+    ('[poses]\n"r\u00e9ady" = [0, 0, 0, 0, 0, 0]\n', "poses.r\u00e9ady: 'r\u00e9ady' is not a valid name"),
+])  # fmt: skip
+def test_one_name_rule_for_every_name(capsys, tmp_path, extra, message):
+    cell = tmp_path / "cell.toml"
+    cell.write_text(CELL_HEAD + extra, encoding="utf-8")
+    code, out, err = run(capsys, "check", str(cell), "--pose", "home")
+    assert code == 2 and out == "" and message in err, err
+
+
+def test_robot_file_link_and_joint_names_follow_the_rule(tmp_path):
+    from beatguard import load_robot, robots
+
+    text = robots.robot_file("sr10c").read_text()
+    for old, new, field in (('name = "L1"', 'name = ""', "links[0].name"), ('name = "j1"', 'name = "j 1"', "joints[0].name")):
+        assert old in text
+        path = tmp_path / "robot.toml"
+        path.write_text(text.replace(old, new, 1))
+        with pytest.raises(BadInput, match=rf"{re.escape(field)}: .*(empty|not a valid name)"):
+            load_robot(path)
+
+
+def test_toml_files_may_start_with_a_byte_order_mark(capsys, tmp_path):
+    from beatguard import robots
+
+    robot = tmp_path / "arm.toml"
+    robot.write_bytes(b"\xef\xbb\xbf" + robots.robot_file("sr10c").read_bytes())
+    cell = tmp_path / "cell.toml"
+    cell.write_bytes(b"\xef\xbb\xbf" + CELL_HEAD.replace('"sr10c"', '"arm.toml"').encode())
+    code, out, err = run(capsys, "check", str(cell), "--pose", "home", "--json")
+    cell.write_text(CELL_HEAD)  # the built-in robot file, no mark
+    reference = run(capsys, "check", str(cell), "--pose", "home", "--json")
+    assert code == reference[0] and "error" not in err
+    assert verdict(out)["min_distance"] == verdict(reference[1])["min_distance"]
+
+
+def test_service_reads_json_as_strictly_as_the_cli():
+    """The same inputs through a real service: bad_request naming the field, never internal."""
+    port = free_port()
+    server = Server(ServiceConfig(cells=["sr10c"], listen=[f"tcp/127.0.0.1:{port}"], instance_id="strict"))
+    server.start()
+    q = "[0, 0, 0, 0, 0, 0]"
+    cases = [
+        ('{"q": ' + q + ', "q": ' + q + "}", "q", "given twice"),
+        ('{"q": ' + q + ', "loads": [{"name": "b", "shape": "sphere", "radius": 0.05, "radius": 5}]}', "loads[0].radius",
+         "given twice"),
+        ('{"q": [0, 0, NaN, 0, 0, 0]}', "q", "q[2]: NaN is not JSON"),
+        ('{"q": ' + q + ', "loads": ' + "[" * 40 + "]" * 40 + "}", "loads[0][0][0]", "nested deeper than 32"),
+        ('{"q": ' + q + ', "loads": ' + "[" * 100000 + "]" * 100000 + "}", "payload", "nested deeper than 32"),
+        ('{"q": ' + q + ', "loads": [{"name": "", "shape": "sphere", "radius": 0.05}]}', "loads[0].name", "empty"),
+        ('{"path": [' + q + ", " + q + '], "trajectory": {"t": [0, 1], "q": [' + q + ", [1, 0, 0, 0, 0, 0]]}}", "path",
+         "last waypoint"),
+        ('\ufeff{"q": ' + q + "}", None, None),
+        ('{"start": "home", "goal": "nowhere"}', "goal", "has no pose 'nowhere'"),
+    ]  # fmt: skip
+    try:
+        session = zenoh.open(zenoh_config("peer", [], [f"tcp/127.0.0.1:{port}"], None))
+        try:
+            for payload, field, message in cases:
+                op = "approve" if '"path"' in payload else "plan" if '"start"' in payload else "check"
+                deadline = threading.Event()
+                for _ in range(100):
+                    replies = list(session.get(f"beatguard/sr10c/{op}", payload=payload.encode(), timeout=10.0))
+                    if replies:
+                        break
+                    deadline.wait(0.1)
+                (reply,) = replies
+                if field is None:
+                    assert reply.ok is not None and json.loads(reply.ok.payload.to_bytes())["cell"] == "sr10c"
+                    continue
+                err = json.loads(reply.err.payload.to_bytes())
+                assert err["error"] == "bad_request" and err["field"].startswith(field) and message in err["message"], err
+        finally:
+            session.close()
+    finally:
+        server.stop()

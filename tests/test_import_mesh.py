@@ -67,12 +67,12 @@ def test_the_entry_loads_and_the_loaded_obstacle_holds_every_vertex(capsys, tmp_
 @pytest.mark.parametrize("angle_unit", ["deg", "rad"])
 def test_a_capsule_entry_loads_and_the_loaded_obstacle_holds_every_vertex(capsys, tmp_path, fixture_mesh, angle_unit):
     path, vertices = fixture_mesh
-    code, out, _ = run(capsys, "import", "mesh", str(path), "--as", "capsule", "--scale", "0.001", "--name", "post 1")
+    code, out, _ = run(capsys, "import", "mesh", str(path), "--as", "capsule", "--scale", "0.001", "--name", "post-1")
     assert code == 0
     (entry,) = tomllib.loads(out)["obstacles"]
-    assert (entry["name"], entry["shape"]) == ("post 1", "capsule")
+    assert (entry["name"], entry["shape"]) == ("post-1", "capsule")
     (obstacle,) = cell_with(tmp_path, out, angle_unit).obstacles  # capsule ends are points in m: no angle
-    assert obstacle.name == "post 1" and obstacle.kind.label == "capsule"
+    assert obstacle.name == "post-1" and obstacle.kind.label == "capsule"
     a, b, radius = np.asarray(obstacle.xyz), np.asarray(obstacle.xyz_b), obstacle.radius
     assert (a.tolist(), b.tolist(), radius) == (entry["from"], entry["to"], entry["radius"])
     t = np.clip((vertices - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
@@ -169,7 +169,7 @@ NAN_STL, GOOD_STL = stl("nan"), stl("0.5")
         (lambda d: write(d, "nan.stl", NAN_STL), [], "nan.stl: vertex 1 is not finite"),
         (lambda d: write(d, "notes.docx", "words"), [], "notes.docx: not a mesh trimesh can read"),
         (lambda d: write(d, "ok.stl", GOOD_STL), ["--scale", "0"], "--scale: expected a positive number"),
-        (lambda d: write(d, "ok.stl", GOOD_STL), ["--scale", "nan"], "--scale: expected a positive number"),
+        (lambda d: write(d, "ok.stl", GOOD_STL), ["--scale", "1e999"], "--scale: expected a positive number"),
         (lambda d: write(d, "ok.stl", GOOD_STL), ["--name", "a/b"], "--name: 'a/b' is not an obstacle name"),
         (lambda d: write(d, "ok.stl", GOOD_STL), ["-o", "/nonexistent-folder/x.toml"], "--output: cannot write"),
     ],

@@ -304,3 +304,32 @@ def test_group_spheres_prune_without_changing_a_verdict_or_a_minimum():
     for s, g in enumerate(a.shape_i[:, SHAPE_GROUP]):
         gap = np.linalg.norm(spheres[s, :3] - spheres[g, GROUP_SPHERE : GROUP_SPHERE + 3]) + spheres[s, 3]
         assert gap <= spheres[g, GROUP_SPHERE + 3] + 1e-12 or np.isinf(spheres[g, GROUP_SPHERE + 3])
+
+
+def test_a_link_pair_reports_its_closest_shapes_exactly_although_other_shape_pairs_are_skipped():
+    """In a run of shape pairs (two links of several shapes), a shape pair that cannot come below
+    the run's closest so far is skipped: every colliding link pair is still reported once, at
+    the exact smallest distance of its shapes (as computing every pair gives), by its closest
+    shapes, and the verdict's minimum and closest pair are exact."""
+    cell = load_cell(DATA / "shapes_cell.toml")
+    rng = np.random.default_rng(9)
+    states = rng.uniform(cell.lower, cell.upper, size=(900, cell.n_joints))
+    several = 0
+    for q in states:
+        every = check(cell, q, explain=True)
+        fast = check(cell, q)
+        links: dict = {}
+        for p in every.pairs:
+            key = (p.a, p.b)
+            if key not in links or p.distance < links[key].distance:
+                links[key] = p
+        want = {k: p for k, p in links.items() if p.distance < cell.margin}
+        got = {(p.a, p.b): p for p in fast.collisions}
+        assert set(got) == set(want)
+        for k, p in got.items():
+            assert p.distance == want[k].distance
+            assert (p.a_shape, p.b_shape) == (want[k].a_shape, want[k].b_shape)
+        assert fast.min_distance == every.min_distance
+        assert fast.status == every.status
+        several += sum(1 for p in fast.collisions if p.a_shape >= 0 and p.b_shape >= 0)
+    assert several >= 20  # link pairs of several shapes on both sides collide, many times

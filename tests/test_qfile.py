@@ -71,8 +71,8 @@ def test_degrees_and_text_output_match_per_state(capsys, tmp_path):
     assert streamed == expected and code == (0 if all(e["valid"] for e in expected) else 1)
     main(["check", "dual-ur5", "--q-file", str(path), "--deg"])
     text = capsys.readouterr()[0].splitlines()
-    heads = [line for line in text if line.startswith("dual-ur5: ")]
-    assert [h.split()[1] for h in heads] == [e["status"].upper().replace("_", " ").split()[0] for e in expected]
+    heads = [line for line in text if line.startswith(f"{path}:")]  # each verdict after its FILE:LINE
+    assert [h.split()[2] for h in heads] == [e["status"].upper().replace("_", " ").split()[0] for e in expected]
 
 
 def test_bad_last_line_prints_nothing(capsys, tmp_path, monkeypatch):
@@ -86,7 +86,7 @@ def test_bad_last_line_prints_nothing(capsys, tmp_path, monkeypatch):
 
 def test_unusual_numbers_and_no_final_newline(capsys, tmp_path):
     path = tmp_path / "states.txt"
-    path.write_text("0,0,0,0,0,1_0e-1\n  0 ,\t0, 0,0 ,0,0  # comment\n0,0,0,0,0,0")
+    path.write_text("0,0,0,0,0,+10.e-1\n  0 ,\t0, 0,0 ,0,0  # comment\n0,0,0,0,0,0")  # 1_0e-1: refused (test_statetext)
     assert main(["check", "sr10c", "--q-file", str(path), "--json"]) in (0, 1)
     lines = capsys.readouterr()[0].splitlines()
     assert len(lines) == 3
@@ -168,3 +168,56 @@ def test_compiled_repr_is_python_repr():
             assert text[at[k] : at[k + 1]].decode() == repr(x)
             written += 1
     assert written > 0.9 * len(xs)  # left to Python: |x| outside [1e-6, 2**52), powers of two, ties
+
+
+# --------------------------------------------------------------------------- long lines, bounded memory
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_a_line_longer_than_the_limit_is_refused_naming_it(capsys, tmp_path):
+    limit = qfile.MAX_LINE_BYTES
+    path = tmp_path / "long.txt"
+    ok = "0,0,0,0,0,0  # " + "x" * (limit - 15) + "\n"  # exactly the limit, its '\n' aside
+    assert len(ok) == limit + 1
+    path.write_text("0,0,0,0,0,0\n" + ok + "0," * (limit // 2 + 1) + "\n")  # inside one block
+    code, out, err = run(capsys, "check", "sr10c", "--q-file", str(path), "--json")
+    assert code == 2 and out == "" and f"{path}:3: line longer than {limit} bytes" in err
+    path.write_text("0,0,0,0,0,0\n" * 3 + "1" * (3 * qfile.BLOCK_BYTES))  # across blocks, no '\n' at the end
+    code, out, err = run(capsys, "check", "sr10c", "--q-file", str(path), "--json")
+    assert code == 2 and out == "" and f"{path}:4: line longer than {limit} bytes" in err
+
+
+_PEAK = """
+import resource, subprocess, sys
+size = int(sys.argv[1])
+cmd = [sys.executable, "-m", "beatguard.service.cli", "check", "sr10c", "--q-file", "/dev/stdin", "--json"]
+proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+chunk = b"1" * (1 << 20)
+try:  # one line of `size` bytes, written as the reader takes it: it never exists whole
+    proc.stdin.write(b"0,0,0,0,0,0\\n")
+    for _ in range(size >> 20):
+        proc.stdin.write(chunk)
+    proc.stdin.write(b"\\n")
+    proc.stdin.close()
+except BrokenPipeError:
+    pass
+out, err = proc.communicate(timeout=300)
+print(proc.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, err.decode().strip().splitlines()[-1])
+"""
+
+
+@pytest.mark.parametrize("size", [20 << 20, 1 << 30])
+def test_one_huge_line_is_refused_in_bounded_memory(size):
+    """The defect: a 20 MB line took 1.6 GB before it was refused (a 1 GB line ended the
+    process). Now it is refused once MAX_LINE_BYTES are read: peak RSS that of any check
+    (~170 MB with numba loaded), within 300 MB, for a 20 MB and a 1 GB line from a pipe."""
+    proc = subprocess.run([sys.executable, "-c", _PEAK, str(size)], capture_output=True, text=True, timeout=600,
+                          cwd=os.path.dirname(__file__))  # fmt: skip
+    code, peak_kb, message = proc.stdout.split(" ", 2)
+    assert int(code) == 2 and f"/dev/stdin:2: line longer than {qfile.MAX_LINE_BYTES} bytes" in message, proc.stdout
+    assert int(peak_kb) < 300 * 1024, f"peak RSS {int(peak_kb) / 1024:.0f} MB"

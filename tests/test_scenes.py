@@ -140,3 +140,16 @@ def test_ur5_placement_agreement(tmp_path):
     assert result["vertices_checked"] > 1000 and result["vertices_outside"] == 0, result
     assert result["frame_error_m"] < 1e-9
     assert truth.base_links == ("base_link",)
+
+
+def test_the_imported_ur5_is_tight_against_the_table():
+    """Covers that hold the mesh can still be too fat to use: boxes round the UR5's round joint
+    housings have corners that stick out, and as the joints turn they sweep within the 1 cm
+    margin of the table while the real arm stays 2.4 cm above it (the volume-only fit refused
+    40 % of the truly clear states, most to the platform). With the shapes' reach beyond the
+    link weighed, nine in ten truly clear states are valid, and none that is not."""
+    report = scenes.measure(("ur5",), scenes=2, states=40, plans=0, seed=3, families=("table", "shelf"),
+                            agreement_states=0)  # fmt: skip
+    m = report["robots"]["ur5"]["margins"]["0.01"]
+    assert m["soundness_violations"] == 0, m["unsound_examples"]
+    assert m["truly_clear"] >= 30 and m["tightness"] >= 0.9, m

@@ -28,6 +28,7 @@ from beatguard.service.cli import main as cli_main
 from beatguard.service.client import Client, RemoteError
 from beatguard.service.handlers import handle
 from beatguard.service.server import MAX_PAYLOAD, Server, ServiceConfig, zenoh_config
+from conftest import wait_until
 
 CELL = "dual-ur5"
 HOST = "tcp/127.0.0.1"
@@ -61,17 +62,6 @@ def strip(x):
     if isinstance(x, list):
         return [strip(v) for v in x]
     return x
-
-
-def wait_until(predicate, timeout: float, what: str, interval: float = 0.01):
-    end = time.monotonic() + timeout
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > end:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(interval)
 
 
 # --------------------------------------------------------------------------- fixtures
@@ -230,7 +220,8 @@ def test_small_and_large_checks_take_both_server_paths_alike(client, cell):
 
     many = STATES * 8
     assert len(json.dumps({"q": HOME})) < INLINE_PAYLOAD < len(json.dumps({"states": many}))
-    batch = client.request(CELL, "check", {"states": many})["results"]
+    reply = client.request(CELL, "check", {"states": many})
+    batch = [{**r, "cell_digest": reply["cell_digest"]} for r in reply["results"]]  # named once, beside results
     singles = [client.request(CELL, "check", {"q": q}) for q in many]
     assert [strip(r) for r in batch] == [strip(r) for r in singles]
 
@@ -650,7 +641,7 @@ def test_exits_promptly_on_signal(spawn, sig):
     proc.proc.send_signal(sig)
     code = proc.proc.wait(10.0)
     elapsed = time.monotonic() - t0
-    assert code == 0, proc.output()
+    assert code == (130 if sig == signal.SIGINT else 0), proc.output()  # README: 130 interrupted
     assert elapsed < 5.0, f"exit took {elapsed:.2f} s"
 
 
@@ -677,7 +668,7 @@ def test_exits_promptly_on_signal_during_a_plan(spawn, sig):
         elapsed = time.monotonic() - t0
         t.join(10.0)
         assert not t.is_alive()
-    assert code == 0, proc.output()
+    assert code == (130 if sig == signal.SIGINT else 0), proc.output()
     assert elapsed < 5.0, f"exit took {elapsed:.2f} s with a plan running"
     assert "reply" not in outcome
     assert outcome["error"].code in ("unavailable", "no_reply"), outcome["error"]
@@ -859,14 +850,6 @@ def test_eight_threads_get_correct_answers(server, cell):
 
 
 def test_checks_answer_while_a_plan_runs(server, client):
-    submitted = threading.Event()
-    original = server._plans.submit
-
-    def submit(*args, **kwargs):
-        future = original(*args, **kwargs)
-        submitted.set()
-        return future
-
     outcome: dict = {}
 
     def long_plan() -> None:
@@ -876,11 +859,10 @@ def test_checks_answer_while_a_plan_runs(server, client):
         except RemoteError as exc:
             outcome["error"] = exc
 
-    server._plans.submit = submit
     planner = threading.Thread(target=long_plan, daemon=True)
     try:
         planner.start()
-        assert submitted.wait(10.0), "the plan never reached the planning pool"
+        wait_until(lambda: server.plans_active == 1, 10.0, "the plan to reach a planning thread")
         latencies = []
         for k in range(30):
             t0 = time.perf_counter()
@@ -890,7 +872,6 @@ def test_checks_answer_while_a_plan_runs(server, client):
         assert planner.is_alive(), "the plan finished before the checks: the test proves nothing"
         assert max(latencies) < 1.0, latencies
     finally:
-        server._plans.submit = original
         planner.join(30.0)  # leave no plan running in this process
     assert not planner.is_alive()
     assert outcome["reply"]["status"] in ("approved", "no_path"), outcome

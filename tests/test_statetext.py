@@ -9,7 +9,7 @@ from beatguard import BadInput, load_cell
 from beatguard.batch_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines
 from beatguard.service.cli import main
 from beatguard.service.requests import joint_matrix
-from beatguard.service.statetext import fields, parse_state_line, parse_state_text
+from beatguard.service.statetext import decimal, fields, float_arg, int_arg, parse_state_line, parse_state_text
 
 
 def run(capsys, *argv):
@@ -62,7 +62,7 @@ def test_file_line_messages_name_line_and_column():
         parse_state_line("0.1,,0", "s.txt:3", "c", names)
     with pytest.raises(BadInput, match=r"^s\.txt:7: expected 3 joint values for cell 'c', got 4$"):
         parse_state_line("1 2 3 4", "s.txt:7", "c", names)
-    with pytest.raises(BadInput, match=r"^s\.txt:2:3: value 2 'x' is not a number$"):
+    with pytest.raises(BadInput, match=r"^s\.txt:2:3: value 2 'x' is not a number \(ASCII decimal"):
         parse_state_line("1 x 3", "s.txt:2", "c", names)
     with pytest.raises(BadInput, match=r"^s\.txt:2: non-finite value for joint\(s\) j2$"):
         parse_state_line("1 1e999 3", "s.txt:2", "c", names)
@@ -142,3 +142,86 @@ def test_parse_kernel_accepts_only_plain_numbers_and_matches_float():
     kind, values = _kernel_parse("\n  \t\n# only a comment\n1 2 3 # and a comment\r\n1,2\t,3#x\n", 3)
     assert kind.tolist() == [LINE_BLANK, LINE_BLANK, LINE_BLANK, LINE_OK, LINE_OK]
     assert values[3:].tolist() == [[1, 2, 3], [1, 2, 3]]
+
+
+# --------------------------------------------------------------------------- numbers are ASCII decimal
+
+
+NOT_DECIMAL = ["1_0", "4_5", "0x10", "\uff11", "\u0661", "1\u0660", "inf", "-inf", "nan", "Infinity", "1e", ".", "+"]
+
+
+@pytest.mark.parametrize("token", NOT_DECIMAL)
+def test_q_numbers_are_ascii_decimal(capsys, token):
+    """`1_0` is not 10, `4_5` not 45 degrees, a full-width or Arabic-Indic digit not 1: exit 2
+    naming the value's index, never a verdict."""
+    for deg in ([], ["--deg"]):
+        code, out, err = run(capsys, "check", "sr10c", *deg, "--q", f"0,{token},0,0,0,0", "--json")
+        assert code == 2 and out == "", err
+        assert f"--q: value 2 {token!r} is not a number" in err
+
+
+@pytest.mark.parametrize("option", ["--start", "--goal"])
+def test_plan_states_are_ascii_decimal(capsys, option):
+    states = {"--start": "0,0,0,0,0,0", "--goal": "0,0,0,0,0,0"}
+    states[option] = "0,0,1_0,0,0,0"
+    code, out, err = run(capsys, "plan", "sr10c", "--start", states["--start"], "--goal", states["--goal"])
+    assert code == 2 and out == "" and f"{option}: value 3 '1_0' is not a number" in err
+
+
+def test_decimal_grammar_is_the_compiled_parsers():
+    """What `statetext.decimal` takes is exactly what the compiled parser takes (LINE_OK), and
+    both read it as Python's float does."""
+    good = ["0", "-0.0", "+1.5", ".5", "5.", "1e5", "1E+05", "-2.5e-3", "007", "0.1000000000000000055511151231257827"]
+    for token in good:
+        assert decimal(token) == float(token)
+        kind, values = _kernel_parse(f"{token} 0 0\n", 3)
+        assert kind.tolist() == [LINE_OK] and values[0, 0] == float(token)
+    for token in NOT_DECIMAL + ["1 0", " 1", "1.2.3", "--1", "e5"]:
+        assert decimal(token) is None, token
+    for token in NOT_DECIMAL:
+        kind, _ = _kernel_parse(f"{token} 0 0\n", 3)
+        assert kind.tolist() == [LINE_OTHER], token  # left to statetext, which refuses it
+
+
+@pytest.mark.parametrize("token", NOT_DECIMAL)
+def test_q_file_numbers_are_ascii_decimal(capsys, tmp_path, token):
+    path = tmp_path / "states.txt"
+    path.write_text(f"0,0,0,0,0,0\n# comment\n0,0, {token},0,0,0\n", encoding="utf-8")
+    code, out, err = run(capsys, "check", "sr10c", "--q-file", str(path), "--json")
+    assert code == 2 and out == ""
+    assert f"{path}:3:6: value 3 {token!r} is not a number" in err
+
+
+def test_q_file_may_start_with_a_byte_order_mark(capsys, tmp_path):
+    plain, marked = tmp_path / "plain.txt", tmp_path / "marked.txt"
+    plain.write_bytes(b"0,0,0,0,0,0\n0.1 0.2 0 0 0 0\n")
+    marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    code, out, err = run(capsys, "check", "sr10c", "--q-file", str(plain), "--json")
+    marked_code, marked_out, marked_err = run(capsys, "check", "sr10c", "--q-file", str(marked), "--json")
+    strip = [{k: v for k, v in json.loads(line).items() if k != "elapsed_us"} for line in out.splitlines()]
+    assert marked_code == code and len(strip) == 2 and "error" not in marked_err
+    assert [{k: v for k, v in json.loads(line).items() if k != "elapsed_us"} for line in marked_out.splitlines()] == strip
+    marked.write_bytes(b"0,0,0,0,0,0\n\xef\xbb\xbf0,0,0,0,0,0\n")  # only at the start of the file
+    code, out, err = run(capsys, "check", "sr10c", "--q-file", str(marked), "--json")
+    assert code == 2 and out == "" and f"{marked}:2:1: value 1 '\\ufeff0' is not a number" in err
+
+
+@pytest.mark.parametrize("argv, flag, value", [
+    (["plan", "sr10c", "--start", "home", "--goal", "home", "--time-limit"], "--time-limit", "1_0"),
+    (["plan", "sr10c", "--start", "home", "--goal", "home", "--beat"], "--beat", "0x1"),
+    (["plan", "sr10c", "--start", "home", "--goal", "home", "--speed-scale"], "--speed-scale", "nan"),
+    (["plan", "sr10c", "--start", "home", "--goal", "home", "--seed"], "--seed", "\u0661"),
+    (["plan", "sr10c", "--start", "home", "--goal", "home", "--seed"], "--seed", "1_0"),
+    (["approve", "sr10c", "x.json", "--beat"], "--beat", "inf"),
+    (["serve", "--workers"], "--workers", "\uff18"),
+    (["bench", "detector", "--seconds"], "--seconds", "1_0"),
+])  # fmt: skip
+def test_number_options_are_ascii_decimal(capsys, argv, flag, value):
+    with pytest.raises(SystemExit) as info:
+        main(argv + [value])
+    _, err = capsys.readouterr()
+    assert info.value.code == 2 and f"argument {flag}: {value!r} is not " in err, err
+
+
+def test_number_options_take_decimal_forms():
+    assert float_arg(" -5e-1") == -0.5 and float_arg("2.") == 2.0 and int_arg("+7") == 7

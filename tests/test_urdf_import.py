@@ -122,7 +122,8 @@ def test_the_imported_and_the_dh_ur5_agree_after_fixed_offsets(imported, tmp_pat
 def test_import_says_when_the_home_pose_collides_with_itself(tmp_path, capsys):
     """Without its SRDF the UR5's one covering capsule per link (--max-shapes 1) of the base and
     the upper arm touch at home: the import says so (and which pairs), and still writes the
-    file; with the SRDF it says nothing. The default unions are tight enough not to touch."""
+    file; with the SRDF it says nothing. With the default unions, whatever the note names is a
+    pair the SRDF disables (links that are near by construction)."""
     urdf, options = ROBOTS["ur5"]
     bare = [o for k, o in enumerate(options) if o != "--srdf" and (k == 0 or options[k - 1] != "--srdf")]
     assert main(["import", "urdf", str(urdf), *bare, "--max-shapes", "1", "-o", str(tmp_path / "bare.toml")]) == 0
@@ -132,7 +133,18 @@ def test_import_says_when_the_home_pose_collides_with_itself(tmp_path, capsys):
     assert main(["import", "urdf", str(urdf), *options, "--max-shapes", "1", "-o", str(tmp_path / "full.toml")]) == 0
     assert "collides with itself" not in capsys.readouterr().err
     assert main(["import", "urdf", str(urdf), *bare, "-o", str(tmp_path / "union.toml")]) == 0
-    assert "collides with itself" not in capsys.readouterr().err
+    err = capsys.readouterr().err
+    disabled = _srdf_pairs(options[options.index("--srdf") + 1])
+    if "collides with itself: " in err:
+        named = err.split("collides with itself: ", 1)[1].split(". ", 1)[0].split("; ")
+        pairs = [frozenset(n.split(" (")[0].split(" - ")) for n in named]
+        assert pairs and all(pair in disabled for pair in pairs), err
+
+
+def _srdf_pairs(srdf: str) -> set:
+    import xml.etree.ElementTree as ET
+
+    return {frozenset((e.get("link1"), e.get("link2"))) for e in ET.parse(srdf).getroot().iter("disable_collisions")}
 
 
 def test_the_ur5_file_carries_the_digest_defaults_and_srdf_pairs(imported):
@@ -251,7 +263,7 @@ def test_a_small_good_urdf_imports(probe):
         ('type="revolute"', 'type="floating"', "joint 'j1': type 'floating' is not supported"),
         ('<child link="tip"/>', '<child link="base"/>', "joints 'j1', 'j2' form a kinematic loop"),
         ('<link name="tip"/>', '<link name="tip"/><link name="stray"/>', "link 'stray' has no parent"),
-        ('<origin xyz="0 0 0.1"', '<origin xyz="0 nan 0.1"', "joint 'j1': origin"),
+        ('<origin xyz="0 0 0.1"', '<origin xyz="0 nan 0.1"', "joint 'j1': <origin xyz=\"0 nan 0.1\">: expected 3 finite"),
         ('velocity="1"', 'velocity="0"', "joint 'j1': needs <limit velocity>"),
         ('filename="arm.stl"', 'filename="package://nowhere/arm.stl"', "package 'nowhere' not found"),
         ('<link name="tip"/>', "<link", "not valid XML"),

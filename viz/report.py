@@ -2,7 +2,8 @@
 
 - clearance.png: the minimum clearance (m) at every beat sample over time, the margin line,
   the samples, the worst moment marked (and the violation, for a rejection).
-- joints.png: joint positions and velocities over time, with their limits.
+- joints.png: joint positions and velocities over time, each axis scaled to the motion's own
+  range, with the limits that are near it.
 - worst.png: the cell at the worst moment (the violation, or the smallest clearance).
 - report.html: the three pictures and the verdict summary, in one page.
 """
@@ -76,27 +77,45 @@ def _clearance_png(cell, t, clearance, k_worst, violation, path) -> str:
     return str(path)
 
 
+NEAR = 0.15  # a limit within this fraction of the motion's span beyond it is drawn (and the axis reaches it)
+PAD = 0.05  # the axis beyond the motion (and the limits drawn), as a fraction of its span
+
+
+def _motion_axis(ax, values: np.ndarray, limits, colours, minimum_span: float) -> None:
+    """Scale `ax`'s y axis to the motion's own range (`values` (N, J)) with a small pad, and draw the
+    limits (`limits`: per joint (lower, upper)) only where they are near that range: limits
+    far off (a UR5's +-2 pi beside a motion of 1 rad) would flatten the motion to a line."""
+    lo, hi = float(values.min()), float(values.max())
+    span = max(hi - lo, minimum_span)
+    shown = [lo, hi]
+    for j, pair in enumerate(limits):
+        for limit in pair:
+            if lo - NEAR * span <= limit <= hi + NEAR * span:
+                ax.axhline(limit, color=colours[j], linestyle=":", linewidth=0.9)
+                shown.append(limit)
+    lo, hi = min(shown), max(shown)
+    pad = PAD * max(hi - lo, minimum_span)
+    ax.set_ylim(lo - pad, hi + pad)
+
+
 def _joints_png(cell, t, q, qd, violation, path) -> str:
     joints = cell.joints
-    fig, (ax_q, ax_v) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    fig, (ax_q, ax_v) = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
     colours = plt.cm.tab20(np.linspace(0, 1, max(len(joints), 2)))
-    for j, (name, joint) in enumerate(zip(cell.joint_names, joints)):
+    for j, name in enumerate(cell.joint_names):
         ax_q.plot(t, q[:, j], color=colours[j], linewidth=1, label=name)
         ax_v.plot(t, qd[:, j], color=colours[j], linewidth=1)
-        ax_v.axhline(joint.max_velocity, color=colours[j], linestyle=":", linewidth=0.7)
-        ax_v.axhline(-joint.max_velocity, color=colours[j], linestyle=":", linewidth=0.7)
-        moved = q[:, j].max() - q[:, j].min() > 1e-9
-        if moved:  # range lines only for the joints that move, or the plot is all limits
-            ax_q.axhline(joint.lower, color=colours[j], linestyle=":", linewidth=0.7)
-            ax_q.axhline(joint.upper, color=colours[j], linestyle=":", linewidth=0.7)
+    moved = q.max(axis=0) - q.min(axis=0) > 1e-9  # range lines only for the joints that move
+    _motion_axis(ax_q, q, [(jt.lower, jt.upper) if m else () for jt, m in zip(joints, moved)], colours, 0.05)
+    _motion_axis(ax_v, qd, [(-jt.max_velocity, jt.max_velocity) for jt in joints], colours, 0.05)
     if violation.get("t") is not None:
         for ax in (ax_q, ax_v):
             ax.axvline(violation["t"], color=HIT, linewidth=2)
     ax_q.set_ylabel("position (rad or m)")
     ax_v.set_ylabel("velocity (rad/s or m/s)")
     ax_v.set_xlabel("t (s)")
-    ax_q.set_title(f"{cell.id}: joints (dotted: limits)")
-    ax_q.legend(fontsize=7, ncol=4, loc="upper left")
+    ax_q.set_title(f"{cell.id}: joints (dotted: limits, drawn where near the motion)")
+    ax_q.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside, not over, the curves
     for ax in (ax_q, ax_v):
         ax.grid(alpha=0.3)
     fig.tight_layout()
