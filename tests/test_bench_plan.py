@@ -151,7 +151,7 @@ def test_ompl_log_of_runs_that_found_nothing(tmp_path, capsys):
 
 def test_bench_plan_refuses_bad_options(capsys, tmp_path):
     for argv, field in ((["--untuned", "-1"], "--untuned"), (["--untuned-seed", "-2"], "--untuned-seed"),
-                        (["--untuned-spread", "0"], "--untuned-spread"), (["--untuned-spread", "nan"], "--untuned-spread"),
+                        (["--untuned-spread", "0"], "--untuned-spread"), (["--untuned-spread", "1e999"], "--untuned-spread"),
                         (["--retry-time-limit", "-1"], "--retry-time-limit"),
                         (["--cell", "nope"], "--cell"),
                         (["--ompl-log", str(tmp_path / "missing" / "x.log")], "--ompl-log")):  # fmt: skip

@@ -50,7 +50,8 @@ RUN = {
     "approve dual-ur5 plan.json": 0,
     "render dual-ur5 --pose paper-table3 -o pose.png": 1,
 }
-NOT_RUN = {"plan dual-ur5 ... --report out/", "bench detector", "bench plan", "bench loads", "bench startup", "bench bound",
+NOT_RUN = {"plan dual-ur5 ... --report out/", "bench detector", "bench detector --unions", "bench plan", "bench loads",
+           "bench startup", "bench bound",
            "serve --cell dual-ur5 --listen tcp/127.0.0.1:7447", "check dual-ur5 --pose home --remote",
            "serve --cell my-cell.toml"}  # fmt: skip
 # "Your own robot": its block runs as a whole through bash (it sets shell variables), but its

@@ -102,7 +102,10 @@ def link_shapes(entry: dict) -> list[dict]:
 def test_the_default_k_meets_the_volume_targets(imported, name):
     result, _ = imported[name]
     print(f"\n{name}, K = {result.max_shapes}\n{result.table()}")
-    ratios = [u.volume_ratio for _, u in result.fits if not u.exact]
+    # the union's volume over the hull's: the Monte-Carlo estimate + 3 standard errors, at most
+    # the shapes' total (which counts overlaps twice)
+    ratios = [min(u.volume, u.estimate[0] + 3.0 * u.estimate[1] if u.estimate else u.volume) / u.hull_volume
+              for _, u in result.fits if not u.exact]  # fmt: skip
     assert all(len(u.shapes) <= union.DEFAULT_MAX_SHAPES for _, u in result.fits)
     assert float(np.median(ratios)) <= MEDIAN and max(ratios) <= WORST, (name, ratios)
     for link, u in result.fits:  # the sum of volumes bounds the union's: the estimate is not above it (5 sigma)
