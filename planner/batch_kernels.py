@@ -125,7 +125,7 @@ def sweep_motion_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f
                 if arg < 0 and -np.inf < lb < lb_min:
                     lb_min = lb
                     first = p
-            best, arg = kernels.minimum_from_bounds(shape_i, pairs, world, pair_d, first, True, margin)
+            best, arg = kernels.minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, True, margin)
             out_distance[k] = best
             out_pair[k] = arg
             out_status[k] = kernels.status_code(n_limit, best, margin)

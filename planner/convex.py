@@ -39,7 +39,12 @@ than the truth (up to rounding of the support computations, ~1e-16 of the coordi
   scene), when no vertex is left (EPA_MAX_VERTICES), or when rounding breaks the polytope
   (its nearest face comes nearer): the smallest h, the upper bound, is the depth reported.
   Polytopes (boxes, hulls, segments, points) end on a face of M: exact to rounding. Cylinders
-  are iterated to the tolerance (measured: bounds within 1e-11 m on random pairs).
+  are iterated to the tolerance (measured: bounds within 1e-11 m on random pairs). Each face
+  knows its three neighbours, so adding a vertex costs the faces it removes, not a search of
+  the polytope (a third of EPA's time on the covers' cylinders). A verdict needs no depth:
+  `depth=False` returns at GJK's proof of overlap with an upper bound (`geometry.pair_distance_below`).
+- Two boxes: GJK first (its distance when it proves them apart: ~4x faster than the closed
+  form's separated branch); touching or overlapping boxes keep the closed form (SAT).
 - Witness points: GJK's (or EPA's nearest face's) barycentric combination of the support
   points, moved by the radii. For cylinders the distance converges quadratically in the
   direction, so to GJK's 1e-13 the points are good to ~1e-7 m tangentially (their distance
@@ -453,9 +458,23 @@ def _face(vw, fv, fn, fd, f, i, j, k):
 
 
 @njit(cache=True, nogil=True)
-def _insert(vw, va, vb, fv, fn, fd, alive, visible, mark, edges, stamp, nfaces, nverts, seed, w, pa, pb, see):
+def _link(adj, f, e, g, eg):
+    """Faces f and g meet at edge e of f and edge eg of g."""
+    adj[f, e] = g
+    adj[f, 3 + e] = eg
+    adj[g, eg] = f
+    adj[g, 3 + eg] = e
+
+
+@njit(cache=True, nogil=True)
+def _insert(vw, va, vb, fv, fn, fd, adj, alive, visible, mark, edges, first, stamp, nfaces, nverts, seed, w, pa,
+            pb, see):  # fmt: skip
     """Add vertex w (= pa - pb) to the polytope: remove the faces that see it, connected to face
-    seed (which does), and join the horizon to it. Returns (done, faces, vertices)."""
+    seed (which does), and join the horizon to it. Returns (done, faces, vertices).
+
+    `adj[f, e]` is the face across edge e of face f (edge e runs from fv[f, e] to fv[f, e + 1]),
+    `adj[f, 3 + e]` that edge's index in it: the walk over the visible faces and the horizon
+    costs what they hold, not the polytope's size."""
     # the faces that see w, connected to the nearest one (flood fill), and the edges where
     # they meet faces that do not (the horizon); coplanar faces (within rounding) do not see it
     visible[0] = seed
@@ -467,31 +486,31 @@ def _insert(vw, va, vb, fv, fn, fd, alive, visible, mark, edges, stamp, nfaces, 
         f = visible[q]
         q += 1
         for e in range(3):
-            i = fv[f, e]
-            j = fv[f, (e + 1) % 3]
-            g = -1
-            for f2 in range(nfaces):
-                if alive[f2] and (
-                    (fv[f2, 0] == j and fv[f2, 1] == i)
-                    or (fv[f2, 1] == j and fv[f2, 2] == i)
-                    or (fv[f2, 2] == j and fv[f2, 0] == i)
-                ):
-                    g = f2
-                    break
-            if g >= 0 and mark[g] == stamp:
+            g = adj[f, e]
+            if mark[g] == stamp:
                 continue
-            if g >= 0:
-                x = fv[g, 0]
-                if fn[g, 0] * (w[0] - vw[x, 0]) + fn[g, 1] * (w[1] - vw[x, 1]) + fn[g, 2] * (w[2] - vw[x, 2]) > see:
-                    mark[g] = stamp
-                    visible[nvis] = g
-                    nvis += 1
-                    continue
-            edges[nedges, 0] = i
-            edges[nedges, 1] = j
+            x = fv[g, 0]
+            if fn[g, 0] * (w[0] - vw[x, 0]) + fn[g, 1] * (w[1] - vw[x, 1]) + fn[g, 2] * (w[2] - vw[x, 2]) > see:
+                mark[g] = stamp
+                visible[nvis] = g
+                nvis += 1
+                continue
+            edges[nedges, 0] = fv[f, e]
+            edges[nedges, 1] = fv[f, (e + 1) % 3]
+            edges[nedges, 2] = g
+            edges[nedges, 3] = adj[f, 3 + e]
             nedges += 1
     if nfaces + nedges - nvis > fv.shape[0]:
         return False, nfaces, nverts
+    # The horizon must be one loop round the visible region: every vertex starts one edge and
+    # ends one. Rounding near convergence can break that (a visible region with a hole): stop.
+    for e in range(nedges):
+        if first[edges[e, 0], 1] == stamp:
+            return False, nfaces, nverts
+        first[edges[e, 0], 1] = stamp
+    for e in range(nedges):
+        if first[edges[e, 1], 1] != stamp:
+            return False, nfaces, nverts
     for c in range(3):
         vw[nverts, c] = w[c]
         va[nverts, c] = pa[c]
@@ -506,6 +525,12 @@ def _insert(vw, va, vb, fv, fn, fd, alive, visible, mark, edges, stamp, nfaces, 
             nfaces += 1
         _face(vw, fv, fn, fd, f, edges[e, 0], edges[e, 1], nverts)
         alive[f] = True
+        mark[f] = 0
+        _link(adj, f, 0, edges[e, 2], edges[e, 3])
+        first[edges[e, 0], 0] = f
+    for e in range(nedges):  # face (i, j, w) meets the new face that starts at j along (j, w)
+        f = first[edges[e, 0], 0]
+        _link(adj, f, 1, first[edges[e, 1], 0], 2)
     nverts += 1
     return True, nfaces, nverts
 
@@ -529,7 +554,9 @@ def _epa(ka, sa, kb, sb, n, W, A, B):
     visible = np.empty(nf_cap, np.int64)
     mark = np.zeros(nf_cap, np.int64)
     stamp = 0
-    edges = np.empty((3 * nf_cap, 2), np.int64)
+    edges = np.empty((3 * nf_cap, 4), np.int64)
+    adj = np.full((nf_cap, 6), -1, np.int64)
+    first = np.zeros((nv_cap + 1, 2), np.int64)  # per vertex: the new face it starts, its stamp
     scale = _size(ka, sa) + _size(kb, sb)
     tol = EPA_ABS + EPA_REL * scale
     see = 1e-15 * scale  # a vertex this close to a face's plane does not see it
@@ -611,6 +638,15 @@ def _epa(ka, sa, kb, sb, n, W, A, B):
         _face(vw, fv, fn, fd, f, i, j, k)
         alive[f] = True
         nfaces += 1
+    for f in range(4):  # each face of a tetrahedron meets each other one at one edge
+        for e in range(3):
+            for g in range(4):
+                for eg in range(3):
+                    if g != f and fv[g, eg] == fv[f, (e + 1) % 3] and fv[g, (eg + 1) % 3] == fv[f, e]:
+                        adj[f, e] = g
+                        adj[f, 3 + e] = eg
+            if adj[f, e] < 0:  # not a closed tetrahedron (rounding of a flat one): its bounds so far
+                return hi, hi, hn, ha, hb
     nverts = 4
     # GJK's last tetrahedron can be a sliver: grow it first by the supports along the axes and
     # the diagonals, so that the polytope EPA refines is well shaped
@@ -640,9 +676,8 @@ def _epa(ka, sa, kb, sb, n, W, A, B):
                     seed = f
         if seed >= 0:
             stamp += 1
-            ok, nfaces, nverts = _insert(
-                vw, va, vb, fv, fn, fd, alive, visible, mark, edges, stamp, nfaces, nverts, seed, w, pa, pb, see
-            )
+            ok, nfaces, nverts = _insert(vw, va, vb, fv, fn, fd, adj, alive, visible, mark, edges, first, stamp,
+                                         nfaces, nverts, seed, w, pa, pb, see)  # fmt: skip
             if not ok:
                 break
     best = 0
@@ -673,9 +708,8 @@ def _epa(ka, sa, kb, sb, n, W, A, B):
         if hi - lo <= tol or nverts >= nv_cap:
             break
         stamp += 1
-        ok, nfaces, nverts = _insert(
-            vw, va, vb, fv, fn, fd, alive, visible, mark, edges, stamp, nfaces, nverts, best, w, pa, pb, see
-        )
+        ok, nfaces, nverts = _insert(vw, va, vb, fv, fn, fd, adj, alive, visible, mark, edges, first, stamp,
+                                     nfaces, nverts, best, w, pa, pb, see)  # fmt: skip
         if not ok:
             break
     # witnesses: the foot of the origin on the nearest face, in its barycentric coordinates;
@@ -717,15 +751,48 @@ def _epa(ka, sa, kb, sb, n, W, A, B):
 
 
 @njit(cache=True, nogil=True)
-def _convex_distance(ka, sa, kb, sb, until):
+def _convex_distance(ka, sa, kb, sb, until, depth):
     """Signed distance of two prepared shapes (GJK, then EPA when the cores overlap); when it
-    is at least `until` (m), a lower bound of it that is at least `until` (inf: exact)."""
+    is at least `until` (m), a lower bound of it that is at least `until` (inf: exact). Without
+    `depth`, cores that GJK finds overlapping give -r (minus the radii's sum), an upper bound of
+    the distance, at once when it is below `until`: the pair is proven below it, without EPA."""
     r = _radius(ka, sa) + _radius(kb, sb)
     status, lb, n, W, A, B, lam, it = _gjk(ka, sa, kb, sb, until + r)
     if lb > 0.0 and status != _GJK_OVERLAP:
         return lb - r
+    if not depth and status == _GJK_OVERLAP and -r < until:
+        return -r
     hi, lo, nrm, pa, pb = _epa(ka, sa, kb, sb, n, W, A, B)
     return max(lb, -hi) - r
+
+
+@njit(cache=True, nogil=True)
+def box_pair_bound(ra, rb, until):
+    """GJK on two boxes (rows as tuples): (d, proven). proven: the boxes are apart and d is
+    their distance (m; exact to GJK's tolerance, 1e-12 m: polytopes end on the closest point)
+    or, when at least `until`, a lower bound of it that is at least `until`. Otherwise they
+    may touch or overlap and d means nothing: the caller takes the closed form (SAT), which is
+    exact for penetrations. GJK is ~4x faster than the closed form's separated branch on the
+    box pairs of real robots (and stops at `until` after one or two supports when far)."""
+    status, lb, n, W, A, B, lam, it = _gjk(KIND_BOX, ra, KIND_BOX, rb, until)
+    return lb, lb > 0.0 and status != _GJK_OVERLAP
+
+
+@njit(cache=True, nogil=True)
+def box_pair_points(ra, rb, out):
+    """`box_pair_bound` (to the tolerance) with witness points (out[0:3] on a, out[3:6] on b)
+    when proven apart: the same distance, bit for bit."""
+    status, lb, n, W, A, B, lam, it = _gjk(KIND_BOX, ra, KIND_BOX, rb, math.inf)
+    if not (lb > 0.0 and status != _GJK_OVERLAP):
+        return lb, False
+    pa = (0.0, 0.0, 0.0)
+    pb = (0.0, 0.0, 0.0)
+    for t in range(n):
+        pa = _axpy(lam[t], A[t], pa)
+        pb = _axpy(lam[t], B[t], pb)
+    _put(out, 0, pa)
+    _put(out, 3, pb)
+    return lb, True
 
 
 @njit(cache=True, nogil=True)
@@ -883,10 +950,11 @@ def _is_point(k, t):
 
 
 @njit(cache=True, nogil=True)
-def cylinder_pair_distance(ka, ta, tb, until):
+def cylinder_pair_distance(ka, ta, tb, until, depth):
     """Signed distance of shape a (capsule, sphere, box, half-space or cylinder; row tuple ta)
     to cylinder tb (row tuple); when it is at least `until` (m), possibly only a lower bound of
-    it that is at least `until` (inf: always exact)."""
+    it that is at least `until` (inf: always exact); without `depth`, overlapping solids may
+    give an upper bound <= 0 instead of minus the depth (`_convex_distance`)."""
     kb, sb = _prepare(KIND_CYLINDER, tb)
     if ka == KIND_HALFSPACE:
         return _halfspace_cylinder(ta, tb)
@@ -895,7 +963,7 @@ def cylinder_pair_distance(ka, ta, tb, until):
         return _sphere_cylinder(sa, tb)
     if kb == KIND_SPHERE and ka == KIND_CYLINDER:  # b degenerate: a sphere against cylinder a
         return _sphere_cylinder(tb, sa)
-    return _convex_distance(ka, sa, kb, sb, until)
+    return _convex_distance(ka, sa, kb, sb, until, depth)
 
 
 @njit(cache=True, nogil=True)
@@ -931,23 +999,24 @@ def hull_swap(ka, ra, kb, rb):
 
 
 @njit(cache=True, nogil=True)
-def _hull_pair(ka, ra, rb, until):
+def _hull_pair(ka, ra, rb, until, depth):
     """Signed distance of shape a (row array) to hull rb (a is not a hull unless ka says so)."""
     if ka == KIND_HULL:
-        return _convex_distance(KIND_HULL, ra, KIND_HULL, rb, until)
+        return _convex_distance(KIND_HULL, ra, KIND_HULL, rb, until, depth)
     if ka == KIND_HALFSPACE:
         return _halfspace_hull(ra, rb)
     k, t = _prepare(ka, _load(ra))
-    return _convex_distance(k, t, KIND_HULL, rb, until)
+    return _convex_distance(k, t, KIND_HULL, rb, until, depth)
 
 
 @njit(cache=True, nogil=True)
-def hull_pair_distance(ka, ra, kb, rb, until):
+def hull_pair_distance(ka, ra, kb, rb, until, depth):
     """Signed distance of two shapes, one of them a hull (rows as arrays, any order); when it
-    is at least `until` (m), possibly only a lower bound of it that is at least `until`."""
+    is at least `until` (m), possibly only a lower bound of it that is at least `until`;
+    `depth` as in `cylinder_pair_distance`."""
     if hull_swap(ka, ra, kb, rb):
-        return _hull_pair(kb, rb, ra, until)
-    return _hull_pair(ka, ra, rb, until)
+        return _hull_pair(kb, rb, ra, until, depth)
+    return _hull_pair(ka, ra, rb, until, depth)
 
 
 @njit(cache=True, nogil=True)
@@ -978,6 +1047,8 @@ __all__ = [
     "GJK_ABS",
     "GJK_MAX_ITERATIONS",
     "GJK_REL",
+    "box_pair_bound",
+    "box_pair_points",
     "cylinder_pair_distance",
     "cylinder_pair_points",
     "hull_pair_distance",

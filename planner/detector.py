@@ -140,7 +140,9 @@ class Verdict(NamedTuple):
 class BatchResult:
     """Verdicts of many states: `status` (N,) CheckStatus codes; `distance` (N,) m; `pair` (N,).
 
-    In VERDICT mode `distance`/`pair` are the first colliding pair (inf/-1 for valid states);
+    In VERDICT mode `distance`/`pair` are the first colliding pair (inf/-1 for valid states;
+    `distance` an upper bound <= 0 where the solids of a pair with a cylinder or a hull overlap:
+    a verdict computes no penetration depth);
     in MINIMUM mode the exact minimum distance and its pair. NaN/-1 where a joint limit was
     violated in VERDICT mode.
     """

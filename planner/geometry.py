@@ -39,7 +39,14 @@ from enum import IntEnum
 
 from numba import njit
 
-from .convex import cylinder_pair_distance, cylinder_pair_points, hull_pair_distance, hull_pair_points
+from .convex import (
+    box_pair_bound,
+    box_pair_points,
+    cylinder_pair_distance,
+    cylinder_pair_points,
+    hull_pair_distance,
+    hull_pair_points,
+)
 from .layout import (  # the one definition
     KIND_BOX,
     KIND_CAPSULE,
@@ -568,19 +575,20 @@ def _swap(ka, ra, kb, rb):
 
 
 @njit(cache=True, nogil=True)
-def _pair_distance(ka, ra, kb, rb, until):
+def _pair_distance(ka, ra, kb, rb, until, depth):
     if _swap(ka, ra, kb, rb):
         ka, ra, kb, rb = kb, rb, ka, ra
     fa = _family(ka)
     fb = _family(kb)
     if fb == KIND_CYLINDER:
-        return cylinder_pair_distance(ka, ra, rb, until)
+        return cylinder_pair_distance(ka, ra, rb, until, depth)
     if fb == 0:
         return _capsule_capsule(ra, rb)
     if fb == KIND_BOX:
         if fa == 0:
             return _capsule_box(ra, rb)
-        return _box_box(ra, rb)
+        d, apart = box_pair_bound(ra, rb, until)
+        return d if apart else _box_box(ra, rb)
     if fa == 0:
         return _halfspace_capsule(rb, ra)
     if fa == KIND_BOX:
@@ -599,8 +607,8 @@ def pair_distance(ka: int, ra, kb: int, rb) -> float:
     hull passes the rows themselves (longer than `_load` reads) to `convex.py`.
     """
     if ka == KIND_HULL or kb == KIND_HULL:
-        return hull_pair_distance(ka, ra, kb, rb, math.inf)
-    return _pair_distance(ka, _load(ra), kb, _load(rb), math.inf)
+        return hull_pair_distance(ka, ra, kb, rb, math.inf, True)
+    return _pair_distance(ka, _load(ra), kb, _load(rb), math.inf, True)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -610,8 +618,20 @@ def pair_distance_until(ka: int, ra, kb: int, rb, until: float) -> float:
     lower bound reaches `until`: a check that only asks "below the margin?" needs no more; the
     closed forms are exact either way."""
     if ka == KIND_HULL or kb == KIND_HULL:
-        return hull_pair_distance(ka, ra, kb, rb, until)
-    return _pair_distance(ka, _load(ra), kb, _load(rb), until)
+        return hull_pair_distance(ka, ra, kb, rb, until, True)
+    return _pair_distance(ka, _load(ra), kb, _load(rb), until, True)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def pair_distance_below(ka: int, ra, kb: int, rb, margin: float) -> float:
+    """A value below `margin` (m) exactly when the pair's distance is: `pair_distance_until`
+    of the margin, except that two solids of an iterative pair (a cylinder or a hull) whose
+    cores GJK finds overlapping give an upper bound <= 0 (minus their radii, when that is below
+    the margin) instead of minus their penetration depth: a verdict needs no depth, and EPA
+    costs ten GJKs."""
+    if ka == KIND_HULL or kb == KIND_HULL:
+        return hull_pair_distance(ka, ra, kb, rb, margin, False)
+    return _pair_distance(ka, _load(ra), kb, _load(rb), margin, False)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -803,7 +823,9 @@ def closest_points(ka: int, ra, kb: int, rb, out) -> float:
         if fa == 0:
             dist = _capsule_box_points(ra, rb, out)
         else:
-            dist = _box_box_points(ra, rb, out)
+            dist, apart = box_pair_points(ra, rb, out)
+            if not apart:
+                dist = _box_box_points(ra, rb, out)
     elif fa != KIND_HALFSPACE:
         dist = _shape_halfspace_points(ka, ra, rb, out)
     else:
@@ -889,6 +911,7 @@ __all__ = [
     "Relation",
     "closest_points",
     "pair_distance",
+    "pair_distance_below",
     "pair_distance_until",
     "relation",
 ]

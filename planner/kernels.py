@@ -16,8 +16,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .geometry import pair_distance, pair_distance_until, relation
+from .geometry import pair_distance, pair_distance_below, pair_distance_until, relation
 from .layout import (
+    AXIS_BOX,
     BOX_AXIS_X,
     BOX_AXIS_Y,
     BOX_AXIS_Z,
@@ -185,6 +186,9 @@ def world_shapes_kernel(frames, shape_i, shape_f, world, spheres):
             spheres[s, 1] = 0.5 * (w[A + 1] + w[B + 1])
             spheres[s, 2] = 0.5 * (w[A + 2] + w[B + 2])
             spheres[s, 3] = 0.5 * math.sqrt(dx * dx + dy * dy + dz * dz) + loc[R]
+            spheres[s, AXIS_BOX] = 0.5 * abs(dx) + loc[R]
+            spheres[s, AXIS_BOX + 1] = 0.5 * abs(dy) + loc[R]
+            spheres[s, AXIS_BOX + 2] = 0.5 * abs(dz) + loc[R]
         elif kind == KIND_BOX:
             C, H = BOX_CENTER, BOX_HALF_EXTENTS
             _point(fa, loc[C], loc[C + 1], loc[C + 2], w, C)
@@ -198,6 +202,9 @@ def world_shapes_kernel(frames, shape_i, shape_f, world, spheres):
             spheres[s, 1] = w[C + 1]
             spheres[s, 2] = w[C + 2]
             spheres[s, 3] = math.sqrt(loc[H] * loc[H] + loc[H + 1] * loc[H + 1] + loc[H + 2] * loc[H + 2])
+            for k in range(3):
+                spheres[s, AXIS_BOX + k] = (loc[H] * abs(w[BOX_AXIS_X + k]) + loc[H + 1] * abs(w[BOX_AXIS_Y + k])
+                                            + loc[H + 2] * abs(w[BOX_AXIS_Z + k]))  # fmt: skip
         elif kind == KIND_HULL:
             n = int(loc[HULL_COUNT])
             w[HULL_COUNT] = loc[HULL_COUNT]
@@ -210,6 +217,8 @@ def world_shapes_kernel(frames, shape_i, shape_f, world, spheres):
             spheres[s, 1] = w[HULL_CENTER + 1]
             spheres[s, 2] = w[HULL_CENTER + 2]
             spheres[s, 3] = loc[HULL_RADIUS]
+            for k in range(3):
+                spheres[s, AXIS_BOX + k] = loc[HULL_RADIUS]
         else:  # half-space: no finite bound
             P, N = PLANE_POINT, PLANE_NORMAL
             _point(fa, loc[P], loc[P + 1], loc[P + 2], w, P)
@@ -222,6 +231,8 @@ def world_shapes_kernel(frames, shape_i, shape_f, world, spheres):
             spheres[s, GROUP_SPHERE + 1] = w[N + 1]
             spheres[s, GROUP_SPHERE + 2] = w[N + 2]
             spheres[s, GROUP_SPHERE + 3] = np.inf
+            for k in range(3):
+                spheres[s, AXIS_BOX + k] = np.inf
     group_spheres(shape_i, spheres)
 
 
@@ -307,6 +318,20 @@ def _lower_bound(spheres, i, j):
     return math.sqrt(dx * dx + dy * dy + dz * dz) - ri - rj
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _axis_box_gap(spheres, i, j):
+    """The largest gap of shapes i and j's world-axis boxes along x, y, z (AXIS_BOX columns): a
+    lower bound of their distance (a separating axis), -inf with a half-space; equal to it for
+    two boxes square to the axes, so rounding may put it a few 1e-17 m above the exact
+    distance: callers take it ENCLOSING_SLACK lower. Its centre is the
+    bounding sphere's, so the bound costs nine additions; it is far tighter than the spheres
+    for the long, thin shapes of a link's cover."""
+    g = -np.inf
+    for k in range(3):
+        g = max(g, abs(spheres[i, k] - spheres[j, k]) - spheres[i, AXIS_BOX + k] - spheres[j, AXIS_BOX + k])
+    return g
+
+
 @njit(cache=True, nogil=True)
 def joint_limit_count(q, joint_f):
     """Number of joints outside [lower, upper]."""
@@ -322,7 +347,8 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
     """Distances of the collision-matrix pairs for shapes already placed in `world`.
 
     Returns (distance, pair index): in MODE_VERDICT the first pair below `margin` (or
-    (inf, -1)) and `pair_d` is not written; otherwise the exact minimum. In MODE_MINIMUM
+    (inf, -1)) with its `pair_distance_below`, and `pair_d` is not written; otherwise the exact
+    minimum. In MODE_MINIMUM
     `pair_d[p]` is the exact signed distance of every link pair that could be below the margin
     or the minimum (of a run of shape pairs, its smallest: `minimum_from_bounds`), and a lower
     bound for the pairs skipped; in MODE_ALL it is exact.
@@ -341,7 +367,7 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
             for k in range(p, end):
                 i = pairs[k, 0]
                 j = pairs[k, 1]
-                if _lower_bound(spheres, i, j) >= margin:
+                if _lower_bound(spheres, i, j) >= margin or _axis_box_gap(spheres, i, j) - ENCLOSING_SLACK >= margin:
                     continue
                 ki = shape_i[i, SHAPE_KIND]
                 kj = shape_i[j, SHAPE_KIND]
@@ -351,7 +377,7 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
                 if ki == KIND_CYLINDER or kj == KIND_CYLINDER:
                     if pair_distance(_enclosing(ki), world[i], _enclosing(kj), world[j]) - ENCLOSING_SLACK >= margin:
                         continue  # the enclosing capsule is clear, so is the cylinder
-                d = pair_distance_until(ki, world[i], kj, world[j], margin)
+                d = pair_distance_below(ki, world[i], kj, world[j], margin)
                 if d < margin:
                     return d, k
             p = end
@@ -383,11 +409,11 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
                     lb_min = lb
                     first = k
             p = end
-    return minimum_from_bounds(shape_i, pairs, world, pair_d, first, prune, margin)
+    return minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, prune, margin)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def minimum_from_bounds(shape_i, pairs, world, pair_d, first, prune, margin):
+def minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, prune, margin):
     """The exact minimum distance and its pair (inf, -1 without pairs), from `pair_d` holding a
     lower bound of every pair's distance (with `prune`; without, every pair is computed):
     `first` (or -1) is computed first, then every pair whose bound is below the margin or the
@@ -399,7 +425,9 @@ def minimum_from_bounds(shape_i, pairs, world, pair_d, first, prune, margin):
     smallest exact distance so far is skipped as well (it cannot change the link pair's
     distance): so in a run, only the run's minimum is sure to be exact, and a skipped shape
     pair keeps a bound >= it. In a state clear of the margin that bound is >= the margin and
-    the minimum, as above."""
+    the minimum, as above. Before any exact distance, the pair's world-axis boxes (`spheres`,
+    AXIS_BOX) and, with a box, the box's face axes, or with a cylinder, its capsule, may
+    already put it above what is needed."""
     best = np.inf
     arg = -1
     if first >= 0:
@@ -426,6 +454,10 @@ def minimum_from_bounds(shape_i, pairs, world, pair_d, first, prune, margin):
         kj = shape_i[j, SHAPE_KIND]
         if prune:
             need = min(max(best, margin), run_best)  # exact below this; above it, a bound will do
+            lb = _axis_box_gap(spheres, i, j) - ENCLOSING_SLACK
+            if lb >= need:
+                pair_d[p] = max(lb, pair_d[p])
+                continue
             if ki == KIND_BOX or kj == KIND_BOX:
                 lb = _slab_bound(ki, world[i], kj, world[j]) - ENCLOSING_SLACK
                 if lb >= need:

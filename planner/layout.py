@@ -189,9 +189,12 @@ def hull_row_length(count: int) -> int:
     return max(ROW_LENGTH, HULL_VERTICES + 3 * count)
 
 
-SPHERE_WIDTH = 8  # bounding spheres (S, 8): centre x, y, z, radius (inf: unbounded) of the shape; on the
-#                  first shape of a group, columns 4..7 the same of its whole group (GROUP_SPHERE)
+SPHERE_WIDTH = 11  # bounding spheres (S, 11): centre x, y, z, radius (inf: unbounded) of the shape; on the
+#                   first shape of a group, columns 4..7 the same of its whole group (GROUP_SPHERE);
+#                   columns 8..10 the half extents of the shape's world-axis box about the same centre
+#                   (AXIS_BOX; inf for a half-space)
 GROUP_SPHERE = 4
+AXIS_BOX = 8
 
 # --- check results ---------------------------------------------------------------------------
 

@@ -542,3 +542,57 @@ def test_cylinder_iterations_reach_their_tolerance(other):
             hi, lo, nrm, pa, pb = convex._epa(kc, sc, other, so, n, W, A, B)
             assert -1e-15 <= hi - lo <= 1e-10  # the depth (hi, reported) is within this of the truth
     assert max(iterations) <= 100  # of GJK_MAX_ITERATIONS = 200
+
+
+# ---------------------------------------------------------------------------------------------
+# The fast paths: box pairs through GJK, verdicts without EPA
+
+
+def test_apart_boxes_by_gjk_agree_with_the_closed_form():
+    # Two boxes proven apart by GJK take its distance (and witnesses); the closed form (SAT and
+    # edge groups) stays for touching and overlapping boxes. Both must agree wherever GJK is used.
+    from beatguard import convex, geometry
+
+    rng = np.random.default_rng(515)
+    apart = overlapping = 0
+    out = np.zeros(6)
+    for _ in range(600):
+        _, ra = random_shape(rng, BOX)
+        _, rb = random_shape(rng, BOX)
+        d, proven = convex.box_pair_bound(tuple(ra[:15]), tuple(rb[:15]), math.inf)
+        closed = geometry._box_box(tuple(ra[:15]), tuple(rb[:15]))
+        if proven:
+            apart += 1
+            assert d == pytest.approx(closed, abs=EXACT_TOL)
+            assert pair_distance(BOX, ra, BOX, rb) == pytest.approx(closed, abs=EXACT_TOL)
+            assert closest_points(BOX, ra, BOX, rb, out) == pair_distance(BOX, ra, BOX, rb)
+            assert np.linalg.norm(out[:3] - out[3:]) == pytest.approx(closed, abs=1e-9)
+            assert abs(point_distance(BOX, ra, out[:3])) <= 1e-9 and abs(point_distance(BOX, rb, out[3:])) <= 1e-9
+        else:
+            overlapping += 1
+            assert closed <= 1e-12  # GJK proves every apart pair apart
+            assert pair_distance(BOX, ra, BOX, rb) == pytest.approx(closed, abs=EXACT_TOL)  # (the pair in its order)
+    assert apart > 100 and overlapping > 100
+
+
+@pytest.mark.parametrize(("k1", "k2"), [(k1, k2) for k1, k2 in KIND_PAIRS if CYL in (k1, k2) or HULL in (k1, k2)])
+def test_a_verdict_needs_no_depth_but_keeps_its_answer(k1, k2):
+    # pair_distance_below(margin) is below the margin exactly when the distance is, for every
+    # margin (0 and negative included); it equals the distance unless the cores overlap, where
+    # it is an upper bound (no EPA).
+    from beatguard.geometry import pair_distance_below
+
+    rng = np.random.default_rng(900 + 10 * k1 + k2)
+    shortcut = 0
+    for _ in range(200):
+        ka, ra = random_shape(rng, k1)
+        kb, rb = random_shape(rng, k2)
+        d = pair_distance(ka, ra, kb, rb)
+        for margin in (0.01, 0.0, -0.02, 0.3):
+            below = pair_distance_below(ka, ra, kb, rb, margin)
+            assert (below < margin) == (d < margin), (d, below, margin)
+            if below < margin:
+                assert below >= d - 1e-12  # an upper bound (or the distance itself)
+                shortcut += below > d + 1e-9
+    closed_form = (k1, k2) in {(CYL, SPH), (CYL, HALF), (HULL, HALF)}
+    assert shortcut > 0 or closed_form  # the shortcut is taken (closed forms are exact anyway)

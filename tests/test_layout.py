@@ -64,7 +64,7 @@ def test_row_offsets_fit_the_row_and_do_not_overlap():
     assert layout.hull_row_length(3) == layout.ROW_LENGTH and layout.hull_row_length(4) == layout.HULL_VERTICES + 12
     pairs = [layout.PAIR_A, layout.PAIR_B, layout.PAIR_RUN_END]
     assert sorted(pairs) == list(range(layout.PAIRS_WIDTH))
-    assert layout.GROUP_SPHERE + 4 == layout.SPHERE_WIDTH
+    assert layout.GROUP_SPHERE + 4 == layout.AXIS_BOX and layout.AXIS_BOX + 3 == layout.SPHERE_WIDTH
     joint_i = [layout.JOINT_CHILD, layout.JOINT_TYPE, layout.JOINT_CONVENTION, layout.JOINT_PARENT, layout.JOINT_SOURCE]
     spans = [(layout.JOINT_A, 1), (layout.JOINT_COS_ALPHA, 1), (layout.JOINT_SIN_ALPHA, 1), (layout.JOINT_D, 1),
              (layout.JOINT_THETA, 1), (layout.JOINT_LOWER, 1), (layout.JOINT_UPPER, 1), (layout.JOINT_ROT_COS, 9),
