@@ -614,9 +614,9 @@ def pair_distance(ka: int, ra, kb: int, rb) -> float:
 @njit(cache=True, nogil=True, inline="always")
 def pair_distance_until(ka: int, ra, kb: int, rb, until: float) -> float:
     """`pair_distance`, exact when it is below `until` (m); otherwise a lower bound of it that
-    is at least `until`. The iterative pairs (with a cylinder or a hull) stop as soon as their
-    lower bound reaches `until`: a check that only asks "below the margin?" needs no more; the
-    closed forms are exact either way."""
+    is at least `until`. The iterative pairs (with a cylinder or a hull, and two boxes, which
+    try GJK first) stop as soon as their lower bound reaches `until`: a check that only asks
+    "below the margin?" needs no more; the other closed forms are exact either way."""
     if ka == KIND_HULL or kb == KIND_HULL:
         return hull_pair_distance(ka, ra, kb, rb, until, True)
     return _pair_distance(ka, _load(ra), kb, _load(rb), until, True)

@@ -320,12 +320,12 @@ def _lower_bound(spheres, i, j):
 
 @njit(cache=True, nogil=True, inline="always")
 def _axis_box_gap(spheres, i, j):
-    """The largest gap of shapes i and j's world-axis boxes along x, y, z (AXIS_BOX columns): a
-    lower bound of their distance (a separating axis), -inf with a half-space; equal to it for
-    two boxes square to the axes, so rounding may put it a few 1e-17 m above the exact
-    distance: callers take it ENCLOSING_SLACK lower. Its centre is the
-    bounding sphere's, so the bound costs nine additions; it is far tighter than the spheres
-    for the long, thin shapes of a link's cover."""
+    """The largest gap of shapes i and j's world-axis boxes along x, y, z (AXIS_BOX columns,
+    about the bounding spheres' centres): a lower bound of their distance (a separating axis)
+    for nine additions, far tighter than the spheres for the long, thin shapes of a link's
+    cover; -inf with a half-space. It equals the distance of two boxes square to the axes, so
+    rounding may put it a few 1e-17 m above the exact value: callers take it ENCLOSING_SLACK
+    lower."""
     g = -np.inf
     for k in range(3):
         g = max(g, abs(spheres[i, k] - spheres[j, k]) - spheres[i, AXIS_BOX + k] - spheres[j, AXIS_BOX + k])
