@@ -525,7 +525,6 @@ def _insert(vw, va, vb, fv, fn, fd, adj, alive, visible, mark, edges, first, sta
             nfaces += 1
         _face(vw, fv, fn, fd, f, edges[e, 0], edges[e, 1], nverts)
         alive[f] = True
-        mark[f] = 0
         _link(adj, f, 0, edges[e, 2], edges[e, 3])
         first[edges[e, 0], 0] = f
     for e in range(nedges):  # face (i, j, w) meets the new face that starts at j along (j, w)
@@ -750,6 +749,24 @@ def _epa(ka, sa, kb, sb, n, W, A, B):
 # Any two cores
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _apart(status, lb):
+    """Has GJK proven the cores apart (a positive lower bound, the origin not enclosed)?"""
+    return lb > 0.0 and status != _GJK_OVERLAP
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _witnesses(n, A, B, lam):
+    """The closest points of the cores, on a and on b: GJK's barycentric combination of its
+    simplex's support points."""
+    pa = (0.0, 0.0, 0.0)
+    pb = (0.0, 0.0, 0.0)
+    for t in range(n):
+        pa = _axpy(lam[t], A[t], pa)
+        pb = _axpy(lam[t], B[t], pb)
+    return pa, pb
+
+
 @njit(cache=True, nogil=True)
 def _convex_distance(ka, sa, kb, sb, until, depth):
     """Signed distance of two prepared shapes (GJK, then EPA when the cores overlap); when it
@@ -758,7 +775,7 @@ def _convex_distance(ka, sa, kb, sb, until, depth):
     the distance, at once when it is below `until`: the pair is proven below it, without EPA."""
     r = _radius(ka, sa) + _radius(kb, sb)
     status, lb, n, W, A, B, lam, it = _gjk(ka, sa, kb, sb, until + r)
-    if lb > 0.0 and status != _GJK_OVERLAP:
+    if _apart(status, lb):
         return lb - r
     if not depth and status == _GJK_OVERLAP and -r < until:
         return -r
@@ -775,7 +792,7 @@ def box_pair_bound(ra, rb, until):
     exact for penetrations. GJK is ~4x faster than the closed form's separated branch on the
     box pairs of real robots (and stops at `until` after one or two supports when far)."""
     status, lb, n, W, A, B, lam, it = _gjk(KIND_BOX, ra, KIND_BOX, rb, until)
-    return lb, lb > 0.0 and status != _GJK_OVERLAP
+    return lb, _apart(status, lb)
 
 
 @njit(cache=True, nogil=True)
@@ -783,13 +800,9 @@ def box_pair_points(ra, rb, out):
     """`box_pair_bound` (to the tolerance) with witness points (out[0:3] on a, out[3:6] on b)
     when proven apart: the same distance, bit for bit."""
     status, lb, n, W, A, B, lam, it = _gjk(KIND_BOX, ra, KIND_BOX, rb, math.inf)
-    if not (lb > 0.0 and status != _GJK_OVERLAP):
+    if not _apart(status, lb):
         return lb, False
-    pa = (0.0, 0.0, 0.0)
-    pb = (0.0, 0.0, 0.0)
-    for t in range(n):
-        pa = _axpy(lam[t], A[t], pa)
-        pb = _axpy(lam[t], B[t], pb)
+    pa, pb = _witnesses(n, A, B, lam)
     _put(out, 0, pa)
     _put(out, 3, pb)
     return lb, True
@@ -801,12 +814,8 @@ def _convex_points(ka, sa, kb, sb, out):
     ra = _radius(ka, sa)
     rb = _radius(kb, sb)
     status, lb, n, W, A, B, lam, it = _gjk(ka, sa, kb, sb, math.inf)
-    if lb > 0.0 and status != _GJK_OVERLAP:
-        pa = (0.0, 0.0, 0.0)
-        pb = (0.0, 0.0, 0.0)
-        for t in range(n):
-            pa = _axpy(lam[t], A[t], pa)
-            pb = _axpy(lam[t], B[t], pb)
+    if _apart(status, lb):
+        pa, pb = _witnesses(n, A, B, lam)
         u, ok = _unit(_sub(pa, pb))
         _put(out, 0, _axpy(-ra, u, pa))
         _put(out, 3, _axpy(rb, u, pb))

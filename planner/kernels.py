@@ -367,16 +367,12 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
             for k in range(p, end):
                 i = pairs[k, 0]
                 j = pairs[k, 1]
-                if _lower_bound(spheres, i, j) >= margin or _axis_box_gap(spheres, i, j) - ENCLOSING_SLACK >= margin:
+                if _lower_bound(spheres, i, j) >= margin:
                     continue
                 ki = shape_i[i, SHAPE_KIND]
                 kj = shape_i[j, SHAPE_KIND]
-                if ki == KIND_BOX or kj == KIND_BOX:
-                    if _slab_bound(ki, world[i], kj, world[j]) - ENCLOSING_SLACK >= margin:
-                        continue  # a face axis of a box separates them by the margin
-                if ki == KIND_CYLINDER or kj == KIND_CYLINDER:
-                    if pair_distance(_enclosing(ki), world[i], _enclosing(kj), world[j]) - ENCLOSING_SLACK >= margin:
-                        continue  # the enclosing capsule is clear, so is the cylinder
+                if _cheap_bound(ki, kj, i, j, world, spheres, margin) >= margin:
+                    continue
                 d = pair_distance_below(ki, world[i], kj, world[j], margin)
                 if d < margin:
                     return d, k
@@ -454,20 +450,10 @@ def minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, prune, ma
         kj = shape_i[j, SHAPE_KIND]
         if prune:
             need = min(max(best, margin), run_best)  # exact below this; above it, a bound will do
-            lb = _axis_box_gap(spheres, i, j) - ENCLOSING_SLACK
+            lb = _cheap_bound(ki, kj, i, j, world, spheres, need)
             if lb >= need:
                 pair_d[p] = max(lb, pair_d[p])
                 continue
-            if ki == KIND_BOX or kj == KIND_BOX:
-                lb = _slab_bound(ki, world[i], kj, world[j]) - ENCLOSING_SLACK
-                if lb >= need:
-                    pair_d[p] = max(lb, pair_d[p])
-                    continue
-            if ki == KIND_CYLINDER or kj == KIND_CYLINDER:
-                lb = pair_distance(_enclosing(ki), world[i], _enclosing(kj), world[j]) - ENCLOSING_SLACK
-                if lb >= need:
-                    pair_d[p] = max(lb, pair_d[p])
-                    continue
             # exact below `need`, else a lower bound above it
             d = pair_distance_until(ki, world[i], kj, world[j], need)
         else:
@@ -549,6 +535,26 @@ def _enclosing(kind):
     cylinder lies in the capsule of its axis and radius, so their distance is a lower bound of
     the cylinder's (signed distances only shrink when a solid grows), at a closed form's cost."""
     return KIND_CAPSULE if kind == KIND_CYLINDER else kind
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _cheap_bound(ki, kj, i, j, world, spheres, need):
+    """The first of the cheap lower bounds of pair (i, j)'s distance that reaches `need` (m),
+    or -inf: the world-axis boxes, then with a box its face axes, then with a cylinder its
+    enclosing capsule (each trusted ENCLOSING_SLACK lower). The pair sweep takes it before any
+    exact distance, in a verdict (`need` the margin) as in a minimum."""
+    lb = _axis_box_gap(spheres, i, j) - ENCLOSING_SLACK
+    if lb >= need:
+        return lb
+    if ki == KIND_BOX or kj == KIND_BOX:
+        lb = _slab_bound(ki, world[i], kj, world[j]) - ENCLOSING_SLACK
+        if lb >= need:
+            return lb  # a face axis of a box separates them
+    if ki == KIND_CYLINDER or kj == KIND_CYLINDER:
+        lb = pair_distance(_enclosing(ki), world[i], _enclosing(kj), world[j]) - ENCLOSING_SLACK
+        if lb >= need:
+            return lb  # the enclosing capsule is clear, so is the cylinder
+    return -np.inf
 
 
 @njit(cache=True, nogil=True)
