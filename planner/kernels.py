@@ -350,7 +350,7 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
     (inf, -1)) with its `pair_distance_below`, and `pair_d` is not written; otherwise the exact
     minimum. In MODE_MINIMUM
     `pair_d[p]` is the exact signed distance of every link pair that could be below the margin
-    or the minimum (of a run of shape pairs, its smallest: `minimum_from_bounds`), and a lower
+    or the minimum (of a run of shape pairs, its smallest: `_minimum_by_runs`), and a lower
     bound for the pairs skipped; in MODE_ALL it is exact.
     """
     n_pairs = pairs.shape[0]
@@ -378,34 +378,9 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
                     return d, k
             p = end
         return np.inf, -1
-    first = -1
-    prune = mode == MODE_MINIMUM
-    if prune:
-        # Start from the pair with the smallest lower bound: usually the closest, so the
-        # running minimum prunes most of the others. A run of pairs between two groups whose
-        # spheres are apart by the margin gets the groups' bound (a lower bound of each).
-        lb_min = np.inf
-        p = 0
-        while p < n_pairs:
-            end = pairs[p, PAIR_RUN_END]
-            if end > p + 1:
-                lb = _group_lower_bound(spheres, shape_i[pairs[p, 0], SHAPE_GROUP], shape_i[pairs[p, 1], SHAPE_GROUP])
-                if lb >= margin:
-                    for k in range(p, end):
-                        pair_d[k] = lb
-                    if lb < lb_min:
-                        lb_min = lb
-                        first = p
-                    p = end
-                    continue
-            for k in range(p, end):
-                lb = _lower_bound(spheres, pairs[k, 0], pairs[k, 1])
-                pair_d[k] = lb
-                if -np.inf < lb < lb_min:
-                    lb_min = lb
-                    first = k
-            p = end
-    return minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, prune, margin)
+    if mode == MODE_MINIMUM:
+        return _minimum_by_runs(shape_i, pairs, world, spheres, pair_d, margin)
+    return minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, -1, False, margin)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -427,10 +402,7 @@ def minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, prune, ma
     best = np.inf
     arg = -1
     if first >= 0:
-        i = pairs[first, 0]
-        j = pairs[first, 1]
-        best = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
-        pair_d[first] = best
+        best = _exact(shape_i, pairs, world, pair_d, first)
         arg = first
     run_end = 0
     run_best = np.inf
@@ -441,29 +413,128 @@ def minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, prune, ma
         if p == first:
             continue
         if prune:
-            lb = pair_d[p]
-            if lb >= run_best or (lb >= best and lb >= margin):
-                continue  # pair_d[p] keeps the lower bound
-        i = pairs[p, 0]
-        j = pairs[p, 1]
-        ki = shape_i[i, SHAPE_KIND]
-        kj = shape_i[j, SHAPE_KIND]
-        if prune:
-            need = min(max(best, margin), run_best)  # exact below this; above it, a bound will do
-            lb = _cheap_bound(ki, kj, i, j, world, spheres, need)
-            if lb >= need:
-                pair_d[p] = max(lb, pair_d[p])
-                continue
-            # exact below `need`, else a lower bound above it
-            d = pair_distance_until(ki, world[i], kj, world[j], need)
+            run_best, best, arg = _settle(shape_i, pairs, world, spheres, pair_d, p, pair_d[p], run_best, best, arg,
+                                          margin)  # fmt: skip
+            continue
+        run_best, best, arg = _record(pair_d, p, _exact(shape_i, pairs, world, pair_d, p), run_best, best, arg)
+    return best, arg
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _exact(shape_i, pairs, world, pair_d, p):
+    """Pair p's exact signed distance (m), also into `pair_d[p]`."""
+    i = pairs[p, 0]
+    j = pairs[p, 1]
+    d = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
+    pair_d[p] = d
+    return d
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _record(pair_d, p, d, run_best, best, arg):
+    """Pair p's distance `d` (m) into `pair_d`, its run's smallest and the minimum: the new
+    (run_best, best, arg)."""
+    pair_d[p] = d
+    if d < best:
+        return min(run_best, d), d, p
+    return min(run_best, d), best, arg
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _settle(shape_i, pairs, world, spheres, pair_d, p, lb, run_best, best, arg, margin):
+    """One pair of a pruned sweep, `lb` (m) a lower bound of its distance: nothing when `lb`
+    cannot lower its run's smallest distance `run_best` nor the minimum `best` below the
+    margin; else a cheap bound (`_cheap_bound`) or the exact distance below what is needed,
+    into `pair_d[p]`. Returns the new (run_best, best, arg)."""
+    if lb >= run_best or (lb >= best and lb >= margin):
+        return run_best, best, arg  # pair_d[p] keeps a lower bound
+    i = pairs[p, 0]
+    j = pairs[p, 1]
+    ki = shape_i[i, SHAPE_KIND]
+    kj = shape_i[j, SHAPE_KIND]
+    need = min(max(best, margin), run_best)  # exact below this; above it, a bound will do
+    cheap = _cheap_bound(ki, kj, i, j, world, spheres, need)
+    if cheap >= need:
+        pair_d[p] = max(cheap, lb)
+        return run_best, best, arg
+    d = pair_distance_until(ki, world[i], kj, world[j], need)  # exact below `need`, else a bound above it
+    return _record(pair_d, p, d, run_best, best, arg)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _run_bound(shape_i, pairs, spheres, p, end):
+    """A lower bound of every distance of the run of pairs p..end-1 (m): its groups' spheres
+    for a run of several pairs, its shapes' spheres for one."""
+    if end > p + 1:
+        return _group_lower_bound(spheres, shape_i[pairs[p, 0], SHAPE_GROUP], shape_i[pairs[p, 1], SHAPE_GROUP])
+    return _lower_bound(spheres, pairs[p, 0], pairs[p, 1])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _minimum_by_runs(shape_i, pairs, world, spheres, pair_d, margin):
+    """MODE_MINIMUM's sweep, run by run (`PAIR_RUN_END`): the same results and `pair_d` contract
+    as `minimum_from_bounds` with `prune` (the same exact minimum), at one bound per
+    run for the runs that cannot matter.
+
+    First every run's bound (`_run_bound`, kept in `pair_d` at the run's first pair); in the run
+    of the smallest, the pair of the smallest shape-sphere bound is computed exactly: usually
+    the closest, so the running minimum prunes most of the others. Then run by run: a run whose
+    bound is >= the margin and the minimum so far is skipped whole (each of its pairs keeps the
+    run's bound); in the others each pair gets the larger of the run's and its own spheres'
+    bound and is settled (`_settle`)."""
+    n_pairs = pairs.shape[0]
+    first = -1
+    lb_min = np.inf
+    p = 0
+    while p < n_pairs:
+        end = pairs[p, PAIR_RUN_END]
+        lb = _run_bound(shape_i, pairs, spheres, p, end)
+        pair_d[p] = lb
+        if -np.inf < lb < lb_min:
+            lb_min = lb
+            first = p
+        p = end
+    best = np.inf
+    arg = -1
+    first_end = -1
+    if first >= 0:
+        first_end = pairs[first, PAIR_RUN_END]
+        if first_end > first + 1:
+            run_lb = pair_d[first]
+            low = np.inf
+            for k in range(first, first_end):
+                lb = max(run_lb, _lower_bound(spheres, pairs[k, 0], pairs[k, 1]))
+                pair_d[k] = lb
+                if lb < low:
+                    low = lb
+                    arg = k
+            first = arg
+        best = _exact(shape_i, pairs, world, pair_d, first)
+        arg = first
+    p = 0
+    while p < n_pairs:
+        end = pairs[p, PAIR_RUN_END]
+        run_lb = pair_d[p]
+        own = False  # whether each pair still needs its own spheres' bound
+        if end == first_end:
+            run_best = pair_d[first]  # refined above
         else:
-            d = pair_distance(ki, world[i], kj, world[j])
-        pair_d[p] = d
-        if d < run_best:
-            run_best = d
-        if d < best:
-            best = d
-            arg = p
+            run_best = np.inf
+            if run_lb >= best and run_lb >= margin:
+                for k in range(p + 1, end):
+                    pair_d[k] = run_lb
+                p = end
+                continue
+            own = end > p + 1
+        for k in range(p, end):
+            if k == first:
+                continue
+            lb = pair_d[k]
+            if own:
+                lb = max(run_lb, _lower_bound(spheres, pairs[k, 0], pairs[k, 1]))
+                pair_d[k] = lb
+            run_best, best, arg = _settle(shape_i, pairs, world, spheres, pair_d, k, lb, run_best, best, arg, margin)
+        p = end
     return best, arg
 
 
@@ -587,7 +658,7 @@ def report_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, s
     d, p, n_limit = check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d,
                                  mode, margin)  # fmt: skip
     n = 0
-    k = 0
+    k = 0 if not d >= margin else pairs.shape[0]  # a state clear of the margin has no pair below it
     while k < pairs.shape[0]:
         end = pairs[k, PAIR_RUN_END]
         low = k  # a run's closest shape pair stands for its link pair (the only sure-exact one)

@@ -306,6 +306,44 @@ def test_group_spheres_prune_without_changing_a_verdict_or_a_minimum():
         assert gap <= spheres[g, GROUP_SPHERE + 3] + 1e-12 or np.isinf(spheres[g, GROUP_SPHERE + 3])
 
 
+def test_the_minimum_sweep_leaves_every_pair_a_lower_bound_and_every_run_that_matters_exact():
+    """MODE_MINIMUM, run by run: every pair's distance left in `pair_d` is a lower bound of its
+    exact one (the motion certificate builds on them; to the iterative distances' 1e-11 m); a
+    run (link pair) whose exact smallest is below the margin or is the state's minimum keeps
+    that smallest exactly; a pair not computed keeps a bound that could not change the verdict:
+    >= the margin and the minimum, or >= its run's smallest."""
+    from beatguard import kernels
+    from beatguard.layout import MODE_ALL, MODE_MINIMUM, PAIR_RUN_END
+
+    cell = load_cell(DATA / "shapes_cell.toml")
+    a = cell.arrays
+    rng = np.random.default_rng(17)
+    states = rng.uniform(cell.lower, cell.upper, size=(600, cell.n_joints))
+    n, p = states.shape[0], a.pairs.shape[0]
+    out = {}
+    for mode in (MODE_ALL, MODE_MINIMUM):
+        st, d, pr, pair_d = np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, p))
+        kernels.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, mode,
+                                   cell.margin, st, d, pr, pair_d)  # fmt: skip
+        out[mode] = d, pair_d
+    (d_all, exact), (d_min, pruned) = out[MODE_ALL], out[MODE_MINIMUM]
+    np.testing.assert_array_equal(d_min, d_all)
+    assert (pruned <= exact + 1e-11).all()  # cylinders' iterative distances agree to GJK's tolerance
+    starts = np.flatnonzero(np.r_[True, a.pairs[1:, PAIR_RUN_END] != a.pairs[:-1, PAIR_RUN_END]])
+    skipped_whole = 0
+    for s in starts:
+        e = a.pairs[s, PAIR_RUN_END]
+        run_exact, run_pruned = exact[:, s:e].min(axis=1), pruned[:, s:e].min(axis=1)
+        matters = (run_exact < cell.margin) | (run_exact == d_all)
+        np.testing.assert_array_equal(run_pruned[matters], run_exact[matters])
+        bound = pruned[:, s:e] != exact[:, s:e]
+        fine = ((pruned[:, s:e] >= cell.margin) & (pruned[:, s:e] >= d_all[:, None])) | (pruned[:, s:e] >= run_exact[:, None])
+        assert fine[bound].all()
+        if e > s + 1:
+            skipped_whole += int(((pruned[:, s:e] == pruned[:, s : s + 1]).all(axis=1) & ~matters).sum())
+    assert skipped_whole > 0  # runs of several pairs were skipped on their groups' bound alone
+
+
 def test_a_link_pair_reports_its_closest_shapes_exactly_although_other_shape_pairs_are_skipped():
     """In a run of shape pairs (two links of several shapes), a shape pair that cannot come below
     the run's closest so far is skipped: every colliding link pair is still reported once, at
