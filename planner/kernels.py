@@ -743,19 +743,22 @@ def _step(qa, qb):
 
 
 @njit(cache=True, nogil=True)
-def _uncertified(pair_sweep, sweep_max, qa, qb, da, db, margin):
-    """First pair whose clearance along the straight segment qa -> qb is not proven >= margin, or -1.
+def _uncertified(pair_sweep, sweep_max, qa, qb, da, db, margin, extra):
+    """First pair whose clearance along the piece qa -> qb is not proven >= margin, or -1.
 
-    Along the segment the distance of pair p changes by at most s_p u from either end at
-    parameter u (s_p = sum_j pair_sweep[p, j] |qb_j - qa_j|, `CellArrays.pair_sweep`), so it
-    is at least max(da - s_p u, db - s_p (1 - u)) >= (da + db - s_p) / 2. `sweep_max` is the
-    largest entry of `pair_sweep`: s_p <= sweep_max * sum_j |qb_j - qa_j|, which proves most
-    pairs without their own sum.
+    Along the straight segment the distance of pair p changes by at most s_p u from either end
+    at parameter u (s_p = sum_j pair_sweep[p, j] |qb_j - qa_j|, `CellArrays.pair_sweep`), so it
+    is at least max(da - s_p u, db - s_p (1 - u)) >= (da + db - s_p) / 2. A curved piece stays
+    within delta_j of that chord in each joint (`curves.py`: A_j h^2 / 8), which costs at most
+    sum_j pair_sweep[p, j] delta_j more: `extra[j]` = 2 delta_j (0 for a straight piece) is
+    added to |qb_j - qa_j|. `sweep_max` is the largest entry of `pair_sweep`:
+    s_p <= sweep_max * sum_j (|qb_j - qa_j| + extra_j), which proves most pairs without their
+    own sum.
     """
     n = qa.shape[0]
     step = 0.0
     for j in range(n):
-        step += abs(qb[j] - qa[j])
+        step += abs(qb[j] - qa[j]) + extra[j]
     coarse = sweep_max * step
     for p in range(pair_sweep.shape[0]):
         if not min(da[p], db[p]) >= margin:  # `not >=`: a NaN is never proven
@@ -766,7 +769,7 @@ def _uncertified(pair_sweep, sweep_max, qa, qb, da, db, margin):
         for j in range(n):
             r = pair_sweep[p, j]
             if r != 0.0:
-                sweep += r * abs(qb[j] - qa[j])
+                sweep += r * (abs(qb[j] - qa[j]) + extra[j])
         if not 0.5 * (da[p] + db[p] - sweep) >= margin:
             return p
     return -1
@@ -781,6 +784,34 @@ def _largest(a):
     return m
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _largest_1d(a):
+    m = 0.0
+    for i in range(a.shape[0]):
+        m = max(m, a[i])
+    return m
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _deviation(curvature, c, h, extra):
+    """extra[j] = 2 delta_j, delta_j = A_j h^2 / 8 the deviation of polynomial piece c from its
+    chord over a part of length h (units of the piece's parameter); 0 for a straight piece."""
+    if c < 0:
+        for j in range(extra.shape[0]):
+            extra[j] = 0.0
+        return
+    for j in range(extra.shape[0]):
+        extra[j] = curvature[c, j] * (h * h / 4.0)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _evaluate(coeffs, k, u, out):
+    """`curves.evaluate`: the positions of polynomial piece k at parameter u (Horner)."""
+    for j in range(coeffs.shape[1]):
+        c = coeffs[k, j]
+        out[j] = c[0] + u * (c[1] + u * (c[2] + u * (c[3] + u * (c[4] + u * c[5]))))
+
+
 def certify_scratch(n_joints: int, n_pairs: int, budget: int) -> tuple:
     """Scratch of the certification kernels, with a work budget of `budget` new configurations
     per call: (pool_q (POOL_ROWS, n), pool_d (POOL_ROWS, P), pool_u (POOL_ROWS,),
@@ -792,14 +823,20 @@ def certify_scratch(n_joints: int, n_pairs: int, budget: int) -> tuple:
 
 @njit(cache=True, nogil=True)
 def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
-             pool_q, pool_d, pool_u, stack, budget, stop_unproven):  # fmt: skip
+             pool_q, pool_d, pool_u, stack, budget, stop_unproven, coeffs, curvature, piece, u_lo, u_hi):  # fmt: skip
     """`certify_polyline`; with `stop_unproven`, the first piece unproven down to RESOLUTION ends
-    the search (UNPROVEN) instead of being remembered while the rest is searched."""
+    the search (UNPROVEN) instead of being remembered while the rest is searched.
+
+    Curved motion (`certify_curve`): segment k between knots k and k + 1 is the part
+    u_lo[k]..u_hi[k] of polynomial piece `piece[k]` of `coeffs` (`curves.Curve`), whose
+    curvature bound is `curvature[piece[k]]`; piece -1 is the straight segment. Bisection then
+    evaluates the curve, and every piece's sweep includes its deviation from its chord."""
     n = knots.shape[1]
     n_pairs = pairs.shape[0]
     limit = budget[0]
     checked = 0
     sweep_max = _largest(pair_sweep)
+    extra = np.zeros(n)
     # the first piece left unproven at the resolution: segment, u0, u1, pair, distance
     un_k = -1
     un_u0 = 0.0
@@ -807,7 +844,10 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_swee
     un_p = -1
     un_d = np.inf
     for k in range(knots.shape[0] - 1):
-        p = _uncertified(pair_sweep, sweep_max, knots[k], knots[k + 1], knot_d[k], knot_d[k + 1], margin)
+        c = piece[k] if k < piece.shape[0] else -1
+        span = u_hi[k] - u_lo[k] if c >= 0 else 0.0
+        _deviation(curvature, c, span, extra)
+        p = _uncertified(pair_sweep, sweep_max, knots[k], knots[k + 1], knot_d[k], knot_d[k + 1], margin, extra)
         if p < 0:
             continue
         # Bisect this segment depth-first, left half first. The live configurations form a
@@ -832,7 +872,8 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_swee
         while top >= 2:
             a = stack[top - 1, 0]
             b = stack[top - 2, 0]
-            p = _uncertified(pair_sweep, sweep_max, pool_q[a], pool_q[b], pool_d[a], pool_d[b], margin)
+            _deviation(curvature, c, span * (pool_u[b] - pool_u[a]), extra)
+            p = _uncertified(pair_sweep, sweep_max, pool_q[a], pool_q[b], pool_d[a], pool_d[b], margin, extra)
             if p < 0:  # proven: the next piece starts at b
                 stack[n_free, 1] = a
                 n_free += 1
@@ -842,7 +883,7 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_swee
             # clear, so its left end a is not below the margin (the segment's first knot is
             # checked by the caller): a contact shows at the right end b of a piece at the
             # resolution, the first contact in time.
-            if _step(pool_q[a], pool_q[b]) < RESOLUTION or n_free == 0:
+            if _step(pool_q[a], pool_q[b]) + 0.5 * _largest_1d(extra) < RESOLUTION or n_free == 0:
                 e = -1
                 for q in range(n_pairs):
                     if pool_d[b, q] < margin:
@@ -866,9 +907,12 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_swee
                 return CERTIFY_BUDGET, k, pool_u[a], p, min(pool_d[a, p], pool_d[b, p]), checked, pool_u[b]
             n_free -= 1
             m = stack[n_free, 1]
-            for j in range(n):
-                pool_q[m, j] = 0.5 * (pool_q[a, j] + pool_q[b, j])
             pool_u[m] = 0.5 * (pool_u[a] + pool_u[b])
+            if c >= 0:  # on the curve, not on the chord
+                _evaluate(coeffs, c, u_lo[k] + span * pool_u[m], pool_q[m])
+            else:
+                for j in range(n):
+                    pool_q[m, j] = 0.5 * (pool_q[a, j] + pool_q[b, j])
             forward_kinematics(pool_q[m], joint_i, joint_f, frames)
             world_shapes_kernel(frames, shape_i, shape_f, world, spheres)
             sweep_pairs(shape_i, pairs, world, spheres, pool_d[m], MODE_MINIMUM, margin)
@@ -904,7 +948,22 @@ def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, p
     the budget ran out. CERTIFIED: segment -1, u 0, pair -1, distance inf, u_end 0.
     """
     return _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
-                    pool_q, pool_d, pool_u, stack, budget, False)  # fmt: skip
+                    pool_q, pool_d, pool_u, stack, budget, False, np.zeros((0, knots.shape[1], 6)),
+                    np.zeros((0, knots.shape[1])), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def certify_curve(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
+                  pool_q, pool_d, pool_u, stack, budget, coeffs, curvature, piece, u_lo, u_hi):  # fmt: skip
+    """`certify_polyline` for a curved motion: segment k from knot k to knot k + 1 is the part
+    u_lo[k]..u_hi[k] of polynomial piece piece[k] of `coeffs` (M, n, 6) (`curves.Curve`;
+    -1: the straight segment), `curvature` (M, n) its bounds (`curves.curvature_bounds`). The
+    knots must lie on the curve (knot k at u_lo[k] of its piece, knot k + 1 at u_hi[k]). A
+    piece is proven when both ends clear the margin by more than the sweep of its chord step
+    plus that of its deviation from the chord (A h^2 / 8 per joint); bisection evaluates the
+    curve. The same returns."""
+    return _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
+                    pool_q, pool_d, pool_u, stack, budget, False, coeffs, curvature, piece, u_lo, u_hi)  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
@@ -929,4 +988,5 @@ def segment_clear(qa, qb, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep,
         for j in range(q.shape[0]):
             knots[e, j] = q[j]
     return _certify(knots, ends_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
-                    pool_q, pool_d, pool_u, stack, budget, True)  # fmt: skip
+                    pool_q, pool_d, pool_u, stack, budget, True, np.zeros((0, knots.shape[1], 6)),
+                    np.zeros((0, knots.shape[1])), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))  # fmt: skip

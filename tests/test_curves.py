@@ -130,3 +130,85 @@ def test_accelerations_need_velocities():
     with pytest.raises(BadInput) as err:
         hermite([0.0, 1.0], np.zeros((2, 2)), None, np.zeros((2, 2)))
     assert err.value.field == "qdd"
+
+
+# ---------------------------------------------------------------------------------------------
+# The curved-motion certificate (kernels.certify_curve)
+
+
+def _certify(cell, curve, linear=False):
+    from beatguard import kernels
+    from beatguard.layout import SPHERE_WIDTH, certification
+
+    a = cell.arrays
+    knots = np.ascontiguousarray(curve.knots)
+    m = knots.shape[0] - 1
+    pair_d = np.empty((len(knots), a.pairs.shape[0]))
+    frames = a.fixed_frames.copy()
+    world = np.zeros(a.shape_f.shape)
+    spheres = np.zeros((a.shape_i.shape[0], SPHERE_WIDTH))
+    for i, q in enumerate(knots):
+        kernels.check_kernel(q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres, pair_d[i],
+                             1, cell.margin)  # fmt: skip
+    scratch = kernels.certify_scratch(cell.n_joints, a.pairs.shape[0], 200_000)
+    common = (knots, pair_d, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep, frames, world, spheres,
+              cell.margin, *scratch)  # fmt: skip
+    if linear:
+        return certification(kernels.certify_polyline(*common))
+    piece = np.arange(m, dtype=np.int64)
+    return certification(kernels.certify_curve(*common, curve.coeffs, curvature_bounds(curve.coeffs), piece,
+                                               np.zeros(m), np.ones(m)))  # fmt: skip
+
+
+def _dense_minimum(cell, curve, n=4000):
+    from beatguard import check_batch
+    from beatguard.detector import CheckMode
+
+    q = curve.sample(np.linspace(curve.times[0], curve.times[-1], n))[0]
+    return float(check_batch(cell, q, mode=CheckMode.MINIMUM).distance.min())
+
+
+def test_a_spline_through_an_obstacle_is_a_collision_its_chord_is_not():
+    # Two clear states with a clear straight line between them, and velocities at both ends
+    # that bow the cubic between them into the cell: searched from fixed seeds until the dense
+    # samples of the spline collide. The curve certificate must find the contact; the same
+    # samples read as a polyline are certified clear.
+    from beatguard.layout import CertifyStatus
+
+    cell = load_cell("dual-ur5")
+    rng = np.random.default_rng(17)
+    found = 0
+    for _ in range(400):
+        qa = cell.home + rng.uniform(-0.6, 0.6, cell.n_joints)
+        qb = qa + rng.uniform(-0.3, 0.3, cell.n_joints)
+        line = hermite([0.0, 1.0], [qa, qb])
+        if _certify(cell, line, linear=True).status is not CertifyStatus.CERTIFIED:
+            continue
+        v = rng.normal(size=(2, cell.n_joints)) * 3.0
+        curve = hermite([0.0, 1.0], [qa, qb], v)
+        if _dense_minimum(cell, curve) >= cell.margin:
+            continue
+        proof = _certify(cell, curve)
+        assert proof.status is CertifyStatus.COLLISION, proof
+        found += 1
+        if found == 3:
+            break
+    assert found == 3
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_a_certified_curve_is_clear_at_every_dense_sample(seed):
+    from beatguard.layout import CertifyStatus
+
+    cell = load_cell("dual-ur5")
+    rng = np.random.default_rng(seed)
+    count = int(rng.integers(2, 4))
+    q = cell.home + rng.uniform(-0.5, 0.5, (count, cell.n_joints))
+    qd = rng.normal(size=(count, cell.n_joints)) * rng.uniform(0.0, 2.0)
+    curve = hermite(np.arange(count, dtype=float), q, qd)
+    proof = _certify(cell, curve)
+    if proof.status is CertifyStatus.CERTIFIED:
+        assert _dense_minimum(cell, curve) >= cell.margin
+    elif proof.status is CertifyStatus.COLLISION:
+        assert _dense_minimum(cell, curve) < cell.margin + 1e-9
