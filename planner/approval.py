@@ -38,6 +38,7 @@ import numba
 import numpy as np
 
 from . import batch_kernels, kernels
+from .curves import Curve, curvature_bounds, hermite
 from .errors import BadInput
 from .layout import SPHERE_WIDTH, CertifyStatus, certification
 from .model import Cell, cell_digest
@@ -176,15 +177,18 @@ def _limit_violation(cell: Cell, t, values, limits, kind: ViolationKind) -> Viol
 
 
 def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, beat: float,
-                   corners_t: np.ndarray, corners_q: np.ndarray, violations=()) -> Approval:  # fmt: skip
+                   corners_t: np.ndarray, corners_q: np.ndarray, violations=(), curve: Curve | None = None,
+                   ) -> Approval:  # fmt: skip
     """Approve beat samples (t, q, qd, qdd) whose continuous motion is the polyline through the
-    samples and the `corners` (waypoints or given samples, at times `corners_t`), in time order.
-    `violations` found by the caller count as well: the earliest of all is reported."""
+    samples and the `corners` (waypoints or given samples, at times `corners_t`), in time order,
+    or, with `curve`, that curve (`curves.Curve`; the beat samples on it, its knots as the
+    corners). `violations` found by the caller count as well: the earliest of all is reported."""
     start = time.perf_counter()
     knots_t = np.concatenate([t, corners_t])
     order = np.argsort(knots_t, kind="stable")
     knots_t = knots_t[order]
     knots_q = np.ascontiguousarray(np.concatenate([q, corners_q])[order])
+    where = _curve_parts(curve, knots_t) if curve is not None else None
     joints = cell.joints
     found = []
     lower, upper = cell.lower, cell.upper
@@ -214,9 +218,14 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
     world = np.zeros(a_.shape_f.shape)
     spheres = np.zeros((a_.shape_i.shape[0], SPHERE_WIDTH))
     scratch = kernels.certify_scratch(cell.n_joints, a_.pairs.shape[0], APPROVAL_BUDGET)
-    proof = certification(kernels.certify_polyline(knots_q[:end], pair_d[:end], a_.joint_i, a_.joint_f, a_.shape_i,
-                                                   a_.shape_f, a_.pairs, a_.pair_sweep, frames, world, spheres, cell.margin,
-                                                   *scratch))  # fmt: skip
+    common = (knots_q[:end], pair_d[:end], a_.joint_i, a_.joint_f, a_.shape_i, a_.shape_f, a_.pairs, a_.pair_sweep,
+              frames, world, spheres, cell.margin, *scratch)  # fmt: skip
+    if where is None:
+        proof = certification(kernels.certify_polyline(*common))
+    else:
+        piece, u_lo, u_hi = where
+        proof = certification(kernels.certify_curve(*common, curve.coeffs, curvature_bounds(curve.coeffs), piece,
+                                                    u_lo, u_hi))  # fmt: skip
     checked = len(knots_q) + proof.configurations
     certified = proof.certified and not hit.size
     mine, why = _motion_violation(cell, proof, hit, knots_t, t, distance, pair)
@@ -242,6 +251,16 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
     return Approval(ApprovalStatus.APPROVED, "every beat sample checked and the motion between them certified",
                     beat, t, q, qd, min_distance, min_at, True, approval_id(cell, t, q), None, checked,
                     (time.perf_counter() - start) * 1e3)  # fmt: skip
+
+
+def _curve_parts(curve: Curve, knots_t: np.ndarray):
+    """For consecutive knot times: the polynomial piece each interval lies on and the
+    interval's ends in that piece's parameter (piece (K - 1,) int64, u_lo, u_hi)."""
+    mid = 0.5 * (knots_t[:-1] + knots_t[1:])
+    piece = np.clip(np.searchsorted(curve.times, mid, side="right") - 1, 0, len(curve.times) - 2).astype(np.int64)
+    t0 = curve.times[piece]
+    h = curve.times[piece + 1] - t0
+    return piece, np.ascontiguousarray((knots_t[:-1] - t0) / h), np.ascontiguousarray((knots_t[1:] - t0) / h)
 
 
 def _motion_violation(cell: Cell, proof, hit, knots_t, t, distance, pair) -> tuple[Violation | None, str | None]:
@@ -312,6 +331,26 @@ def approve_request(cell: Cell, request, *, beat: float | None = None, speed_sca
         t_param = 0.0
         approval = approve_trajectory(cell, request.t, request.q, beat=beat)
     return approval, {"parametrize": t_param, "approve": approval.elapsed_ms, "total": (time.perf_counter() - start) * 1e3}
+
+
+def approve_spline(cell: Cell, t, q, qd, qdd=None, *, beat: float | None = None) -> Approval:
+    """Approve a trajectory as a controller executes a spline through its samples: `t` (K,) s
+    strictly increasing, positions `q` (K, n), velocities `qd` (K, n) (cubic Hermite) and
+    optionally accelerations `qdd` (K, n) (quintic). The beat samples are taken on the spline
+    (limits checked there), and the certificate is of the spline itself (`curves.py`: its
+    deviation from each chord bounded by A h^2 / 8), not of straight lines between samples."""
+    beat = validate_beat(beat, cell)
+    q = validate_states(cell, q, field="trajectory.q")
+    qd = validate_states(cell, qd, field="trajectory.qd")
+    if qdd is not None:
+        qdd = validate_states(cell, qdd, field="trajectory.qdd")
+    try:
+        curve = hermite(t, q, qd, qdd)
+    except BadInput as exc:
+        raise BadInput(f"trajectory.{exc}", field=f"trajectory.{exc.field}") from None
+    tb = beat_times(float(curve.times[0]), float(curve.times[-1]), beat)
+    qb, qdb, qddb = curve.sample(tb)
+    return approve_motion(cell, tb, qb, qdb, qddb, beat, curve.times, curve.knots, curve=curve)
 
 
 def approve_trajectory(cell: Cell, t, q, *, beat: float | None = None) -> Approval:

@@ -61,13 +61,12 @@ class Curve:
         h = self.times[k + 1] - self.times[k]
         u = (t - self.times[k]) / h
         c = self.coeffs[k]  # (N, n, 6)
-        powers = u[:, None] ** np.arange(WIDTH)[None, :]  # (N, 6)
-        q = np.einsum("njc,nc->nj", c, powers)
-        d1 = np.arange(1, WIDTH)
-        qd = np.einsum("njc,nc->nj", c[:, :, 1:] * d1, powers[:, :-1]) / h[:, None]
-        d2 = d1[1:] * (d1[1:] - 1)
-        qdd = np.einsum("njc,nc->nj", c[:, :, 2:] * d2, powers[:, :-2]) / (h * h)[:, None]
-        return q, qd, qdd
+        x = u[:, None]
+        # Horner, in the order of `evaluate` (the certificate's): the same positions, bit for bit
+        q = c[..., 0] + x * (c[..., 1] + x * (c[..., 2] + x * (c[..., 3] + x * (c[..., 4] + x * c[..., 5]))))
+        qd = c[..., 1] + x * (2 * c[..., 2] + x * (3 * c[..., 3] + x * (4 * c[..., 4] + x * 5 * c[..., 5])))
+        qdd = 2 * c[..., 2] + x * (6 * c[..., 3] + x * (12 * c[..., 4] + x * 20 * c[..., 5]))
+        return q, qd / h[:, None], qdd / (h * h)[:, None]
 
 
 def _times(t, field: str) -> np.ndarray:
