@@ -110,6 +110,7 @@ class Approval:
     violation: Violation | None
     configurations_checked: int
     elapsed_ms: float
+    interpolation: str = "linear"  # the motion between samples that was certified: linear, cubic, quintic or ruckig
 
     @property
     def approved(self) -> bool:
@@ -189,6 +190,7 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
     knots_t = knots_t[order]
     knots_q = np.ascontiguousarray(np.concatenate([q, corners_q])[order])
     where = _curve_parts(curve, knots_t) if curve is not None else None
+    model = curve.model if curve is not None else "linear"
     joints = cell.joints
     found = []
     lower, upper = cell.lower, cell.upper
@@ -247,10 +249,10 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
         if first is mine and why is not None:
             reason = why
         return Approval(ApprovalStatus.REJECTED, reason, beat, t, q, qd, min_distance, min_at, certified, None, first,
-                        checked, (time.perf_counter() - start) * 1e3)  # fmt: skip
+                        checked, (time.perf_counter() - start) * 1e3, model)  # fmt: skip
     return Approval(ApprovalStatus.APPROVED, "every beat sample checked and the motion between them certified",
                     beat, t, q, qd, min_distance, min_at, True, approval_id(cell, t, q), None, checked,
-                    (time.perf_counter() - start) * 1e3)  # fmt: skip
+                    (time.perf_counter() - start) * 1e3, model)  # fmt: skip
 
 
 def _curve_parts(curve: Curve, knots_t: np.ndarray):

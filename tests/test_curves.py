@@ -240,12 +240,13 @@ def test_approve_spline_rejects_what_the_linear_reading_approves():
             continue
         spline = approve_spline(cell, t, [qa, qb], v)
         assert not spline.approved and spline.violation.kind.value == "collision", spline.reason
+        assert spline.interpolation == "cubic"
         assert 0.0 < spline.violation.t < duration
         # the contact found is a real one of the spline: its state there is below the margin
         from beatguard import check
 
         assert check(cell, curve.sample([spline.violation.t])[0][0]).min_distance < cell.margin + 1e-9
         linear = approve_trajectory(cell, t, [qa, qb])
-        assert linear.approved
+        assert linear.approved and linear.interpolation == "linear"
         return
     pytest.fail("no spline through the cell found from this seed")
