@@ -111,6 +111,7 @@ class Approval:
     configurations_checked: int
     elapsed_ms: float
     interpolation: str = "linear"  # the motion between samples that was certified: linear, cubic, quintic or ruckig
+    qdd: np.ndarray | None = None  # the beat samples' accelerations (rad/s^2, m/s^2), as checked against the limits
 
     @property
     def approved(self) -> bool:
@@ -121,14 +122,21 @@ class Approval:
         return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
 
 
-def approval_id(cell: Cell, t: np.ndarray, q: np.ndarray) -> str:
-    """SHA-256 (hex) over "beatguard-approval-v1", the cell digest, the loads (JSON, rad) and
-    the samples as little-endian float64 bytes (t, then q row-major): a controller gateway
-    recomputes it from what it is about to execute."""
+def approval_id(cell: Cell, t: np.ndarray, q: np.ndarray, curve: Curve | None = None) -> str:
+    """SHA-256 (hex) of the motion approved, so that a controller gateway recomputes it from what
+    it is about to execute. Linear between beat samples: over "beatguard-approval-v1", the
+    cell digest, the loads (JSON, rad) and the samples as little-endian float64 bytes (t, then
+    q row-major). A curve (`curves.Curve`: a spline through a caller's samples, as
+    `curves.hermite` builds it from them): over "beatguard-approval-v2", the same digest and
+    loads, the curve's model (`cubic`, `quintic`, ...), its knot times and its coefficients
+    (M, n, 6) as little-endian float64 bytes."""
     h = hashlib.sha256()
-    h.update(b"beatguard-approval-v1\n")
+    h.update(b"beatguard-approval-v1\n" if curve is None else b"beatguard-approval-v2\n")
     h.update(cell_digest(cell).encode() + b"\n")
     h.update(json.dumps([ld.as_dict("rad") for ld in cell.loads], sort_keys=True).encode() + b"\n")
+    if curve is not None:
+        h.update(curve.model.encode() + b"\n")
+        t, q = curve.times, curve.coeffs
     h.update(np.ascontiguousarray(t, dtype="<f8").tobytes())
     h.update(np.ascontiguousarray(q, dtype="<f8").tobytes())
     return h.hexdigest()
@@ -249,10 +257,10 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
         if first is mine and why is not None:
             reason = why
         return Approval(ApprovalStatus.REJECTED, reason, beat, t, q, qd, min_distance, min_at, certified, None, first,
-                        checked, (time.perf_counter() - start) * 1e3, model)  # fmt: skip
+                        checked, (time.perf_counter() - start) * 1e3, model, qdd)  # fmt: skip
     return Approval(ApprovalStatus.APPROVED, "every beat sample checked and the motion between them certified",
-                    beat, t, q, qd, min_distance, min_at, True, approval_id(cell, t, q), None, checked,
-                    (time.perf_counter() - start) * 1e3, model)  # fmt: skip
+                    beat, t, q, qd, min_distance, min_at, True, approval_id(cell, t, q, curve), None, checked,
+                    (time.perf_counter() - start) * 1e3, model, qdd)  # fmt: skip
 
 
 def _curve_parts(curve: Curve, knots_t: np.ndarray):
@@ -331,7 +339,10 @@ def approve_request(cell: Cell, request, *, beat: float | None = None, speed_sca
         approval = approve_timed_path(cell, timed, beat)
     else:
         t_param = 0.0
-        approval = approve_trajectory(cell, request.t, request.q, beat=beat)
+        if request.interpolation == "linear":
+            approval = approve_trajectory(cell, request.t, request.q, beat=beat)
+        else:
+            approval = approve_spline(cell, request.t, request.q, request.qd, request.qdd, beat=beat)
     return approval, {"parametrize": t_param, "approve": approval.elapsed_ms, "total": (time.perf_counter() - start) * 1e3}
 
 

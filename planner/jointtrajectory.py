@@ -73,7 +73,8 @@ def read_joint_trajectory(cell: Cell, message, fixed: dict | None = None) -> Joi
         raise BadInput("trajectory: expected an object with joint_names and points", field="trajectory")
     unknown = sorted(set(message) - {"joint_names", "points", "header"})
     if unknown:
-        raise BadInput(f"trajectory: unknown key {unknown[0]!r}", field=unknown[0])
+        raise BadInput(f"{unknown[0]}: unknown key (a JointTrajectory has joint_names, points, header)",
+                       field=unknown[0])  # fmt: skip
     names = message.get("joint_names")
     if not isinstance(names, list) or not names:
         raise BadInput("joint_names: expected a non-empty list of joint names", field="joint_names")

@@ -452,6 +452,9 @@ def cmd_demo(args, backend: Backend) -> int:
     return EXIT_INVALID if outcome.any_invalid() else EXIT_VALID  # the paper's poses collide: 1
 
 
+_MOTION = {"cubic": " (as the cubic spline through the samples)", "quintic": " (as the quintic spline through the samples)"}
+
+
 def _print_plan_human(data: dict, cell_id: str) -> None:
     head = data["status"].upper().replace("_", " ")
     who = f" {data['planner']} seed {data['seed']}" if data.get("planner") else ""
@@ -462,7 +465,8 @@ def _print_plan_human(data: dict, cell_id: str) -> None:
         where = f" at t = {at['t']:.3f} s ({at['a']} - {at['b']})" if at else ""
         waypoints = f"{len(data['path'])} waypoints, " if data.get("path") else ""
         print(f"  {waypoints}{traj['duration']:.3f} s, {len(traj['t'])} samples at {traj['beat']} s; "
-              f"min distance {_fmt_m(data['min_distance'])}{where}; certified: {data['certified']}")  # fmt: skip
+              f"min distance {_fmt_m(data['min_distance'])}{where}; certified: {data['certified']}"
+              f"{_MOTION.get(traj.get('interpolation'), '')}")  # fmt: skip
     if data.get("approval_id"):
         print(f"  approval_id {data['approval_id']}")
     if data.get("violation"):
@@ -523,7 +527,8 @@ def _approve_body(args, path: str) -> dict:
         raise BadInput(f'{path}: expected a JSON object with "path" or "trajectory"', field="file")
     body = dict(data)
     body.pop("cell_digest", None)  # a plan's output names the cell it was made on: CELL decides here
-    for key, value in (("beat", args.beat), ("speed_scale", args.speed_scale), ("loads", _loads_arg(args))):
+    for key, value in (("beat", args.beat), ("speed_scale", args.speed_scale), ("loads", _loads_arg(args)),
+                       ("interpolation", args.interpolation)):  # fmt: skip
         if value is not None:
             body[key] = value
     if args.deg:
@@ -1007,6 +1012,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--beat", type=float_arg, help="working-beat interval, s (default: the cell's)")
     p.add_argument("--speed-scale", type=float_arg, default=1.0, help="for a path: scale of the velocity limits, (0, 1]")
+    p.add_argument(
+        "--interpolation",
+        choices=("linear", "cubic", "quintic"),
+        help="for a trajectory: the motion between its samples as the controller runs it (default: the "
+        'file\'s "interpolation", else linear; cubic needs qd / velocities, quintic qdd / accelerations)',
+    )
     p.add_argument("--out", help="also write the JSON result to this file")
     p.add_argument("--report", metavar="DIR", help="write clearance.png, joints.png, worst.png, report.html (viz extra)")
     p.set_defaults(func=cmd_approve)

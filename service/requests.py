@@ -147,13 +147,21 @@ def reject_unknown(data: dict, allowed: tuple[str, ...]) -> None:
         raise BadInput(f"unknown field(s) {', '.join(unknown)}; allowed: {', '.join(allowed)}", field=unknown[0])
 
 
+INTERPOLATIONS = ("linear", "cubic", "quintic")  # a trajectory's motion between its samples, as the controller runs it
+
+
 @dataclass(frozen=True, slots=True)
 class ApproveRequest:
-    """A path (K, n) to time and approve, or a timed trajectory (`t` (K,), `q` (K, n))."""
+    """A path (K, n) to time and approve, or a timed trajectory (`t` (K,) s, `q` (K, n)) with its
+    `interpolation` between samples: `linear`, `cubic` (Hermite, velocities `qd` (K, n)) or
+    `quintic` (also accelerations `qdd`); rad, m, s."""
 
     path: np.ndarray | None
     t: np.ndarray | None
     q: np.ndarray | None
+    qd: np.ndarray | None = None
+    qdd: np.ndarray | None = None
+    interpolation: str = "linear"
 
 
 # A plan's JSON output is accepted back by approve: these keys are ignored.
@@ -162,26 +170,81 @@ PLAN_OUTPUT_KEYS = ("status", "reason", "planner", "seed", "timing_ms", "min_dis
 
 
 def parse_approve(cell: Cell, data, extra_keys: tuple[str, ...] = ()) -> ApproveRequest:
-    """`{"path": [[...], ...]}` or `{"trajectory": {"t": [...], "q": [[...], ...]}}`. Both at once
-    only as a plan's output gives them: the trajectory is what is checked, and the path must be
-    its path (`_same_path`), else BadInput naming `path`."""
+    """`{"path": [[...], ...]}` or `{"trajectory": {"t": [...], "q": [[...], ...]}}` (optionally
+    `"qd"`, `"qdd"` in the request's units per second, per second squared) or a trajectory in
+    the shape of ROS `trajectory_msgs/JointTrajectory` (`{"joint_names", "points"}`, rad, m, s;
+    joints it does not name given in `"fixed"`), with `"interpolation"` `linear` (default),
+    `cubic` (needs velocities) or `quintic` (needs accelerations too). A path and a trajectory
+    both at once only as a plan's output gives them: the trajectory is what is checked, and the
+    path must be its path (`_same_path`), else BadInput naming `path`."""
     data = require_object(data)
-    reject_unknown(data, ("path", "trajectory", "units", "loads", "beat", "speed_scale") + PLAN_OUTPUT_KEYS + extra_keys)
+    reject_unknown(data, ("path", "trajectory", "units", "loads", "beat", "speed_scale", "interpolation", "fixed")
+                   + PLAN_OUTPUT_KEYS + extra_keys)  # fmt: skip
     units = units_scale(data)
+    interpolation = data.get("interpolation", "linear")
+    if interpolation not in INTERPOLATIONS:
+        raise BadInput(f"interpolation: expected one of {', '.join(INTERPOLATIONS)}, got {interpolation!r}",
+                       field="interpolation")  # fmt: skip
     trajectory = data.get("trajectory")
-    if trajectory is not None:
-        trajectory = require_object(trajectory, "trajectory")
-        if "t" not in trajectory or "q" not in trajectory:
-            missing = "t" if "t" not in trajectory else "q"
-            raise BadInput(f"trajectory.{missing}: required field is missing", field=f"trajectory.{missing}")
+    if trajectory is None:
+        if data.get("path") is None:
+            raise BadInput('path: give "path" (waypoints) or "trajectory" ({"t", "q"})', field="path")
+        if interpolation != "linear" or "fixed" in data:
+            key = "interpolation" if interpolation != "linear" else "fixed"
+            raise BadInput(f"{key}: applies to a trajectory; a path is timed by ruckig", field=key)
+        return ApproveRequest(joint_matrix(cell, data["path"], "path", units, min_rows=2), None, None)
+    trajectory = require_object(trajectory, "trajectory")
+    if "joint_names" in trajectory or "points" in trajectory:
+        t, q, qd, qdd = _ros_trajectory(cell, trajectory, data, units)
+    else:
+        if "fixed" in data:
+            raise BadInput("fixed: applies to a trajectory with joint_names (ROS JointTrajectory)", field="fixed")
+        for key in ("t", "q"):
+            if key not in trajectory:
+                raise BadInput(f"trajectory.{key}: required field is missing", field=f"trajectory.{key}")
         t = np.array(_number_list(trajectory["t"], "trajectory.t"))
         q = joint_matrix(cell, trajectory["q"], "trajectory.q", units, min_rows=2)
-        if data.get("path") is not None:
-            _same_path(cell, joint_matrix(cell, data["path"], "path", units, min_rows=2), q, trajectory.get("beat"))
-        return ApproveRequest(None, t, q)
-    if data.get("path") is None:
-        raise BadInput('path: give "path" (waypoints) or "trajectory" ({"t", "q"})', field="path")
-    return ApproveRequest(joint_matrix(cell, data["path"], "path", units, min_rows=2), None, None)
+        qd, qdd = (_rates(cell, trajectory, key, units, len(q)) for key in ("qd", "qdd"))
+    need = {"linear": (), "cubic": ("qd",), "quintic": ("qd", "qdd")}[interpolation]
+    for key, rows in (("qd", qd), ("qdd", qdd)):
+        if key in need and rows is None:
+            what = "velocities" if key == "qd" else "accelerations"
+            raise BadInput(f"trajectory.{key}: interpolation {interpolation!r} needs the samples' {what}",
+                           field=f"trajectory.{key}")  # fmt: skip
+    if data.get("path") is not None:
+        _same_path(cell, joint_matrix(cell, data["path"], "path", units, min_rows=2), q, trajectory.get("beat"))
+    if interpolation == "linear":
+        qd = qdd = None  # a linear motion is its samples (a plan's output carries qd: it is not the model)
+    return ApproveRequest(None, t, q, qd, qdd if interpolation == "quintic" else None, interpolation)
+
+
+def _rates(cell: Cell, trajectory: dict, key: str, units: str, rows: int) -> np.ndarray | None:
+    """`trajectory.qd` or `.qdd` (K, n) in the request's units per s (per s^2), or None."""
+    if trajectory.get(key) is None:
+        return None
+    out = joint_matrix(cell, trajectory[key], f"trajectory.{key}", units, min_rows=2)
+    if len(out) != rows:
+        raise BadInput(f"trajectory.{key}: expected {rows} rows (one per sample of trajectory.q), got {len(out)}",
+                       field=f"trajectory.{key}")  # fmt: skip
+    return out
+
+
+def _ros_trajectory(cell: Cell, trajectory: dict, data: dict, units: str):
+    """A ROS JointTrajectory (rad, m, s: `units` must be rad) into (t, q, qd, qdd)."""
+    from beatguard.jointtrajectory import read_joint_trajectory
+
+    if units != "rad":
+        raise BadInput("units: a ROS JointTrajectory is in rad, m and s; leave units out", field="units")
+    fixed = data.get("fixed")
+    if fixed is not None and not isinstance(fixed, dict):
+        raise BadInput("fixed: expected an object of joint name -> value (rad or m)", field="fixed")
+    try:
+        jt = read_joint_trajectory(cell, trajectory, fixed)
+    except BadInput as exc:
+        if (exc.field or "").startswith("fixed"):
+            raise
+        raise BadInput(f"trajectory.{exc}", field=f"trajectory.{exc.field}") from None
+    return jt.t, jt.q, jt.qd, jt.qdd
 
 
 def _same_path(cell: Cell, path: np.ndarray, q: np.ndarray, beat) -> None:

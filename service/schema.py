@@ -142,6 +142,8 @@ def approval_json(approval, *, planner: str | None = None, seed: int | None = No
             "t": _floats(approval.t),
             "q": _floats(approval.q),
             "qd": _floats(approval.qd),
+            "qdd": None if approval.qdd is None else _floats(approval.qdd),
+            "interpolation": approval.interpolation,
         }
         out["min_distance"] = _num(approval.min_distance)
         out["min_distance_at"] = approval.min_distance_at

@@ -136,3 +136,20 @@ def test_q_file_text_names_each_line_and_elapsed_is_the_batch_mean(capsys, tmp_p
     assert code == 1 and len(lines) == 2 and [d["valid"] for d in lines] == [True, False]
     assert lines[0]["elapsed_us"] == lines[1]["elapsed_us"] > 0  # one batch: its mean, for each state
     assert "**batch mean**" in OUTPUT
+
+
+def test_protocol_worked_spline_example_is_answered_as_documented(capsys, tmp_path):
+    """docs/PROTOCOL.md's ROS JointTrajectory example, sent as it is written: approved, certified
+    as the cubic spline, beat samples in the cell's joint order with the right arm fixed, and
+    the documented trajectory fields."""
+    protocol = (ROOT / "docs" / "PROTOCOL.md").read_text()
+    example = next(block for block in re.findall(r"```json\n(.*?)```", protocol, flags=re.S) if "joint_names" in block)
+    path = tmp_path / "spline.json"
+    path.write_text(example)
+    code, text, _ = run(capsys, "approve", "dual-ur5", path, "--json")
+    data = json.loads(text)
+    assert code == 0 and data["status"] == "approved", data["reason"]
+    assert data["trajectory"]["interpolation"] == "cubic"
+    q = data["trajectory"]["q"]
+    assert [round(v, 12) for v in q[-1][:6]] == [0.4, -0.2, 0.2, 0, 0, 0] and all(row[6:] == [0.0] * 6 for row in q)
+    assert set(data["trajectory"]) == {"beat", "duration", "t", "q", "qd", "qdd", "interpolation"}
