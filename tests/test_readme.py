@@ -48,6 +48,7 @@ RUN = {
     "plan dual-ur5 --deg --start '0,0,0,0,0,0, 0,0,0,0,0,0' --goal '60,-20,40,0,30,0, -60,20,-40,0,-30,0' "
     "--seed 1 --out plan.json": 0,
     "approve dual-ur5 plan.json": 0,
+    "approve dual-ur5 ros.json --interpolation cubic": 0,  # ros.json: docs/PROTOCOL.md's JointTrajectory example
     "render dual-ur5 --pose paper-table3 -o pose.png": 1,
 }
 NOT_RUN = {"plan dual-ur5 ... --report out/", "bench detector", "bench detector --unions", "bench plan", "bench loads",
@@ -70,7 +71,7 @@ def run(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
 
 
 # What each block prints first on its status lines: meanings, not codes (str of the status enums).
-PRINTED_STATUS = [["valid", "collision"], ["approved", "approved", "approved"]]
+PRINTED_STATUS = [["valid", "collision"], ["approved", "approved", "approved", "approved"]]
 STATUS_WORDS = {"valid", "collision", "joint_limit", "approved", "rejected", "no_path"}
 
 
@@ -133,6 +134,9 @@ def test_commands_run_with_their_exit_status(tmp_path):
     sr10c = load_cell("sr10c")
     states = [sr10c.home, sr10c.pose("paper-table3")]  # valid, colliding (rad)
     (tmp_path / "states.txt").write_text("".join(",".join(map(repr, q.tolist())) + "\n" for q in states))
+    protocol = (ROOT / "docs" / "PROTOCOL.md").read_text()
+    (tmp_path / "ros.json").write_text(next(b for b in re.findall(r"```json\n(.*?)```", protocol, flags=re.S)
+                                            if "joint_names" in b))  # fmt: skip
     for argv in (a for a in BEATGUARD if key(a) in RUN):
         proc = run([beatguard, *argv[1:]], tmp_path)
         assert proc.returncode == RUN[key(argv)], f"{key(argv)}: exit {proc.returncode}\n{proc.stderr[-2000:]}"
