@@ -502,6 +502,7 @@ def _minimum_by_runs(shape_i, pairs, world, spheres, pair_d, margin):
         if first_end > first + 1:
             run_lb = pair_d[first]
             low = np.inf
+            arg = first  # the run's first pair unless another's bound is lower
             for k in range(first, first_end):
                 lb = max(run_lb, _lower_bound(spheres, pairs[k, 0], pairs[k, 1]))
                 pair_d[k] = lb
