@@ -245,7 +245,7 @@ def test_cli_plan_out_and_approve_back(tmp_path, capsys):
     ):
         assert key in printed
     assert set(printed["timing_ms"]) == {"plan", "simplify", "parametrize", "approve", "total"}
-    assert set(printed["trajectory"]) == {"beat", "duration", "t", "q", "qd"}
+    assert set(printed["trajectory"]) == {"beat", "duration", "t", "q", "qd", "qdd", "interpolation"}
     code = main(["approve", cell, str(out), "--json"])
     again = json.loads(capsys.readouterr().out)
     assert code == 0 and again["approval_id"] == printed["approval_id"]
