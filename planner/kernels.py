@@ -756,10 +756,11 @@ def _uncertified(pair_sweep, sweep_max, qa, qb, da, db, margin, extra):
     s_p <= sweep_max * sum_j (|qb_j - qa_j| + extra_j), which proves most pairs without their
     own sum.
     """
+    curved = extra.shape[0] > 0  # empty for a straight piece of a polyline
     n = qa.shape[0]
     step = 0.0
     for j in range(n):
-        step += abs(qb[j] - qa[j]) + extra[j]
+        step += abs(qb[j] - qa[j]) + (extra[j] if curved else 0.0)
     coarse = sweep_max * step
     for p in range(pair_sweep.shape[0]):
         if not min(da[p], db[p]) >= margin:  # `not >=`: a NaN is never proven
@@ -770,7 +771,7 @@ def _uncertified(pair_sweep, sweep_max, qa, qb, da, db, margin, extra):
         for j in range(n):
             r = pair_sweep[p, j]
             if r != 0.0:
-                sweep += r * (abs(qb[j] - qa[j]) + extra[j])
+                sweep += r * (abs(qb[j] - qa[j]) + (extra[j] if curved else 0.0))
         if not 0.5 * (da[p] + db[p] - sweep) >= margin:
             return p
     return -1
@@ -791,6 +792,14 @@ def _largest_1d(a):
     for i in range(a.shape[0]):
         m = max(m, a[i])
     return m
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _no_curve(pool_q, pool_u, stack):
+    """`_certify`'s curve arguments for a polyline (coeffs, curvature, piece, u_lo, u_hi), all
+    empty: views of the scratch, so that a motion check allocates nothing."""
+    return (pool_q[:0].reshape((0, pool_q.shape[1], 6)), pool_q[:0], stack[:0].reshape((0,)), pool_u[:0],
+            pool_u[:0])  # fmt: skip
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -837,7 +846,9 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_swee
     limit = budget[0]
     checked = 0
     sweep_max = _largest(pair_sweep)
-    extra = np.zeros(n)
+    extra = u_lo  # a polyline: empty (no deviation), no allocation on the planner's motion checks
+    if coeffs.shape[0] > 0:
+        extra = np.zeros(n)
     # the first piece left unproven at the resolution: segment, u0, u1, pair, distance
     un_k = -1
     un_u0 = 0.0
@@ -949,8 +960,7 @@ def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, p
     the budget ran out. CERTIFIED: segment -1, u 0, pair -1, distance inf, u_end 0.
     """
     return _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
-                    pool_q, pool_d, pool_u, stack, budget, False, np.zeros((0, knots.shape[1], 6)),
-                    np.zeros((0, knots.shape[1])), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))  # fmt: skip
+                    pool_q, pool_d, pool_u, stack, budget, False, *_no_curve(pool_q, pool_u, stack))  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
@@ -989,5 +999,4 @@ def segment_clear(qa, qb, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep,
         for j in range(q.shape[0]):
             knots[e, j] = q[j]
     return _certify(knots, ends_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
-                    pool_q, pool_d, pool_u, stack, budget, True, np.zeros((0, knots.shape[1], 6)),
-                    np.zeros((0, knots.shape[1])), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))  # fmt: skip
+                    pool_q, pool_d, pool_u, stack, budget, True, *_no_curve(pool_q, pool_u, stack))  # fmt: skip
