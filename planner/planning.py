@@ -35,7 +35,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from . import detector
-from .approval import Approval, approve_path, approve_timed_path
+from .approval import Approval, approve_path, approve_spline, approve_timed_path
 from .detector import CheckStatus, check, check_batch, state_status, workspace_for
 from .errors import BadInput
 from .layout import Certification, CertifyStatus, certification
@@ -449,5 +449,7 @@ def warm_up(cell: Cell) -> None:
     so that no request pays for it."""
     check(cell, cell.home)
     check_batch(cell, cell.home[None, :])
-    approve_path(cell, [cell.home, cell.home + 1e-3 * (cell.upper - cell.lower)])
+    near = cell.home + 1e-3 * (cell.upper - cell.lower)
+    approve_path(cell, [cell.home, near])
+    approve_spline(cell, [0.0, 1.0], [cell.home, near], np.zeros((2, cell.n_joints)))  # the curve certificate's kernels
     setup_ompl(cell)
