@@ -44,3 +44,32 @@ def compiled_kernels():
     from beatguard import Workspace, load_cell
 
     Workspace(load_cell("dual-ur5"))
+
+
+def bowed_spline(cell, duration: float = 4.0, tries: int = 400, seed: int = 23):
+    """Two samples `duration` s apart whose straight line is approved, with velocities (within
+    the limits) that bow the cubic spline between them below the margin somewhere (dense
+    samples): (t, q (2, n), qd (2, n), the curve), searched from a fixed seed; None if not found."""
+    import numpy as np
+    from beatguard import check_batch
+    from beatguard.approval import approve_trajectory
+    from beatguard.curves import hermite
+    from beatguard.detector import CheckMode
+
+    vmax = np.array([j.max_velocity for j in cell.joints])
+    amax = np.array([j.max_acceleration for j in cell.joints])
+    rng = np.random.default_rng(seed)
+    t = np.array([0.0, duration])
+    for _ in range(tries):
+        qa = cell.home + rng.uniform(-0.6, 0.6, cell.n_joints)
+        qb = qa + rng.uniform(-0.3, 0.3, cell.n_joints)
+        if not approve_trajectory(cell, t, [qa, qb]).approved:
+            continue
+        v = rng.normal(size=(2, cell.n_joints)) * 0.8
+        curve = hermite(t, [qa, qb], v)
+        q, qd, qdd = curve.sample(np.linspace(0.0, duration, 4000))
+        if (np.abs(qd) > vmax).any() or (np.abs(qdd) > amax).any():
+            continue
+        if check_batch(cell, q, mode=CheckMode.MINIMUM).distance.min() < cell.margin:
+            return t, np.array([qa, qb]), v, curve
+    return None

@@ -218,35 +218,19 @@ def test_approve_spline_rejects_what_the_linear_reading_approves():
     # A slow spline (within the limits) whose samples' polyline is clear but whose curve
     # bows into the cell: approve_spline says collision between samples, approve_trajectory
     # (linear between the same samples) approves.
+    from beatguard import check
     from beatguard.approval import approve_spline, approve_trajectory
+    from conftest import bowed_spline
 
     cell = load_cell("dual-ur5")
-    vmax = np.array([j.max_velocity for j in cell.joints])
-    amax = np.array([j.max_acceleration for j in cell.joints])
-    rng = np.random.default_rng(23)
-    for _ in range(300):
-        qa = cell.home + rng.uniform(-0.6, 0.6, cell.n_joints)
-        qb = qa + rng.uniform(-0.3, 0.3, cell.n_joints)
-        duration = 4.0
-        t = np.array([0.0, duration])
-        if not approve_trajectory(cell, t, [qa, qb]).approved:
-            continue
-        v = rng.normal(size=(2, cell.n_joints)) * 0.8
-        curve = hermite(t, [qa, qb], v)
-        _, qd, qdd = curve.sample(np.linspace(0, duration, 400))
-        if (np.abs(qd) > vmax).any() or (np.abs(qdd) > amax).any():
-            continue
-        if _dense_minimum(cell, curve) >= cell.margin:
-            continue
-        spline = approve_spline(cell, t, [qa, qb], v)
-        assert not spline.approved and spline.violation.kind.value == "collision", spline.reason
-        assert spline.interpolation == "cubic"
-        assert 0.0 < spline.violation.t < duration
-        # the contact found is a real one of the spline: its state there is below the margin
-        from beatguard import check
-
-        assert check(cell, curve.sample([spline.violation.t])[0][0]).min_distance < cell.margin + 1e-9
-        linear = approve_trajectory(cell, t, [qa, qb])
-        assert linear.approved and linear.interpolation == "linear"
-        return
-    pytest.fail("no spline through the cell found from this seed")
+    found = bowed_spline(cell)
+    assert found is not None, "no spline through the cell found from this seed"
+    t, q, v, curve = found
+    spline = approve_spline(cell, t, q, v)
+    assert not spline.approved and spline.violation.kind.value == "collision", spline.reason
+    assert spline.interpolation == "cubic"
+    assert 0.0 < spline.violation.t < t[-1]
+    # the contact found is a real one of the spline: its state there is below the margin
+    assert check(cell, curve.sample([spline.violation.t])[0][0]).min_distance < cell.margin + 1e-9
+    linear = approve_trajectory(cell, t, q)
+    assert linear.approved and linear.interpolation == "linear"

@@ -8,14 +8,12 @@ import json
 
 import numpy as np
 import pytest
-from beatguard import check, load_cell
-from beatguard.approval import approve_trajectory
-from beatguard.curves import hermite
+from beatguard import load_cell
 from beatguard.service.cli import main as cli_main
 from beatguard.service.client import Client, RemoteError
 from beatguard.service.handlers import handle
 from beatguard.service.server import Server, ServiceConfig
-from conftest import wait_until
+from conftest import bowed_spline, wait_until
 
 CELL = "dual-ur5"
 PORT = 7661
@@ -31,24 +29,11 @@ def cell():
 @pytest.fixture(scope="module")
 def bowed(cell):
     """Two samples 4 s apart whose straight line is approved, with velocities (within the
-    limits) that bow the cubic spline between them into the cell: found from a fixed seed."""
-    vmax = np.array([j.max_velocity for j in cell.joints])
-    amax = np.array([j.max_acceleration for j in cell.joints])
-    rng = np.random.default_rng(23)
-    t = np.array([0.0, DURATION])
-    for _ in range(400):
-        qa = cell.home + rng.uniform(-0.6, 0.6, cell.n_joints)
-        qb = qa + rng.uniform(-0.3, 0.3, cell.n_joints)
-        if not approve_trajectory(cell, t, [qa, qb]).approved:
-            continue
-        v = rng.normal(size=(2, cell.n_joints)) * 0.8
-        curve = hermite(t, [qa, qb], v)
-        q, qd, qdd = curve.sample(np.linspace(0.0, DURATION, 800))
-        if (np.abs(qd) > vmax).any() or (np.abs(qdd) > amax).any():
-            continue
-        if min(check(cell, x).min_distance for x in q[::4]) < cell.margin:
-            return {"t": t.tolist(), "q": [qa.tolist(), qb.tolist()], "qd": v.tolist()}
-    pytest.fail("no bowed spline found from this seed")
+    limits) that bow the cubic spline between them into the cell (`conftest.bowed_spline`)."""
+    found = bowed_spline(cell, DURATION)
+    assert found is not None, "no bowed spline found from this seed"
+    t, q, v, _ = found
+    return {"t": t.tolist(), "q": q.tolist(), "qd": v.tolist()}
 
 
 @pytest.fixture(scope="module")
