@@ -1,0 +1,216 @@
+"""Blended timing: a waypoint path timed *through* its interior waypoints, and its approval.
+
+`timing.time_parametrize` stops at every waypoint: each segment is a rest-to-rest motion on
+the straight line between two waypoints. A controller blends instead. Here each segment is a
+multi-DoF ruckig motion (time-synchronized) from one waypoint to the next with a velocity at
+each interior waypoint (`waypoint_velocities`), at rest at both ends of the path. Such a
+segment leaves the straight line, so its approval certifies the curve itself
+(`curves.Curve`, `kernels.certify_curve`): within a phase of constant jerk each joint is a
+cubic, so the segment is exactly a sequence of cubic pieces between the joints' phase ends.
+
+`approve_blended` falls back where a blend cannot be certified: a violation in a segment
+makes the motion stop at that segment's two waypoints (their velocities 0; a segment at rest
+at both ends is the straight-line segment of `time_parametrize`), and it is timed and approved
+again, until it is approved; a path whose every waypoint is a stop is today's timing and
+today's approval (`approval.approve_timed_path`) exactly. So a plan is never rejected only
+because blending was tried.
+
+Units: rad or m, seconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
+
+from .approval import Approval, approve_motion, approve_timed_path, beat_times
+from .curves import WIDTH, Curve
+from .model import Cell
+from .timing import _A, _J, _P, _PHASES, _START, _V, TimedPath
+
+STOP_RESOLUTION = 1e-12  # rad/s, m/s: a waypoint velocity below this is a stop
+
+
+@dataclass(frozen=True, slots=True)
+class BlendedPath:
+    """A waypoint path timed through its waypoints: `waypoints` (K, n), `velocities` (K, n)
+    at each waypoint (rad/s, m/s; zero rows are stops, always the first and the last),
+    `starts` (K,) the time each waypoint is reached (s), and the motion as `curve` (cubic
+    pieces, `curves.Curve`, model 'ruckig')."""
+
+    waypoints: np.ndarray
+    velocities: np.ndarray
+    starts: np.ndarray
+    curve: Curve
+
+    @property
+    def duration(self) -> float:
+        return float(self.starts[-1])
+
+    def sample(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions, velocities, accelerations (len(times), n) at `times` (s)."""
+        return self.curve.sample(times)
+
+
+def waypoint_velocities(cell: Cell, path: np.ndarray, timed: TimedPath, stops: np.ndarray) -> np.ndarray:
+    """A velocity per waypoint (K, n), rad/s or m/s: zero at the `stops` (K,) bool (the first
+    and last always); elsewhere, per joint, zero where the joint reverses, else the smaller of
+    the two adjacent rest-to-rest segments' mean speeds of that joint, signed along the motion
+    (within the joint's velocity limit: a mean speed never exceeds it)."""
+    durations = np.diff(timed.starts)
+    v = np.zeros_like(path)
+    for i in range(1, len(path) - 1):
+        if stops[i] or durations[i - 1] <= 0.0 or durations[i] <= 0.0:
+            continue
+        d_in, d_out = path[i] - path[i - 1], path[i + 1] - path[i]
+        speed = np.minimum(np.abs(d_in) / durations[i - 1], np.abs(d_out) / durations[i])
+        v[i] = np.where(np.sign(d_in) == np.sign(d_out), np.sign(d_out) * speed, 0.0)
+    return v
+
+
+def _line_pieces(timed: TimedPath, seg: int, t0: float) -> tuple[list, list]:
+    """Segment `seg` of a rest-to-rest timing as cubic pieces (ends, rows): the straight line."""
+    table = timed.profiles
+    a = timed.waypoints[seg]
+    delta = timed.waypoints[seg + 1] - a
+    ends, rows = [], []
+    for ph in range(_PHASES):
+        start, end = table[seg, _START + ph], table[seg, ph]
+        h = end - start
+        if not h > 0.0:
+            continue
+        p, v, ac, j = table[seg, _P + ph], table[seg, _V + ph], table[seg, _A + ph], table[seg, _J + ph]
+        s = np.array([p, v * h, ac * h * h / 2, j * h**3 / 6, 0.0, 0.0])
+        row = s[None, :] * delta[:, None]
+        row[:, 0] += a
+        rows.append(row)
+        ends.append(t0 + end)
+    return ends, rows
+
+
+def _ruckig_pieces(traj: Trajectory, n: int, t0: float) -> tuple[list, list] | None:
+    """A multi-DoF ruckig segment as cubic pieces between every joint's phase ends (exact:
+    each joint's jerk is constant between them); None when a joint's profile has a brake or
+    acceleration pre-phase (not expected from states within the limits)."""
+    profiles = traj.profiles[0]
+    cuts = {0.0, float(traj.duration)}
+    sums = []
+    for j in range(n):
+        pr = profiles[j]
+        if pr.brake.duration != 0.0 or pr.accel.duration != 0.0:
+            return None
+        t_sum = np.cumsum(pr.t)
+        sums.append(t_sum)
+        cuts.update(float(x) for x in t_sum if 0.0 < x < traj.duration)
+    cuts = np.array(sorted(cuts))
+    ends, rows = [], []
+    for lo, hi in zip(cuts[:-1], cuts[1:]):
+        h = hi - lo
+        if not h > 0.0:
+            continue
+        row = np.zeros((n, WIDTH))
+        mid = 0.5 * (lo + hi)
+        for j in range(n):
+            pr = profiles[j]
+            ph = min(int(np.searchsorted(sums[j], mid, side="right")), _PHASES - 1)
+            dt = lo - (sums[j][ph - 1] if ph > 0 else 0.0)
+            p0, v0, a0, jk = pr.p[ph], pr.v[ph], pr.a[ph], pr.j[ph]
+            p = p0 + dt * (v0 + dt * (a0 / 2 + dt * jk / 6))
+            v = v0 + dt * (a0 + dt * jk / 2)
+            a = a0 + dt * jk
+            row[j, :4] = (p, v * h, a * h * h / 2, jk * h**3 / 6)
+        rows.append(row)
+        ends.append(t0 + hi)
+    return ends, rows
+
+
+def time_blended(cell: Cell, timed: TimedPath, stops: np.ndarray | None = None) -> tuple[BlendedPath, np.ndarray]:
+    """The path of `timed` (its rest-to-rest timing, `timing.time_parametrize`, same speed
+    scale) timed through its waypoints, stopping at `stops` (K,) bool (default: the ends only).
+    Returns the blended path and the stops actually made (a segment ruckig cannot time with
+    its boundary velocities stops at both its ends)."""
+    path = timed.waypoints
+    k, n = path.shape
+    stops = np.zeros(k, dtype=bool) if stops is None else np.array(stops, dtype=bool)
+    stops[0] = stops[-1] = True
+    f = timed.speed_scale
+    limits = [[j.max_velocity * f for j in cell.joints], [j.max_acceleration * f * f for j in cell.joints],
+              [j.max_jerk * f**3 for j in cell.joints]]  # fmt: skip
+    otg = Ruckig(n)
+    while True:
+        v = waypoint_velocities(cell, path, timed, stops)
+        stops = stops | (np.abs(v) < STOP_RESOLUTION).all(axis=1)
+        times, rows, starts = [0.0], [], [0.0]
+        retry = False
+        for seg in range(k - 1):
+            t0 = starts[-1]
+            if stops[seg] and stops[seg + 1]:
+                if timed.segments[seg] is None:
+                    starts.append(t0)
+                    continue
+                ends, pieces = _line_pieces(timed, seg, t0)
+                starts.append(t0 + float(timed.starts[seg + 1] - timed.starts[seg]))
+            else:
+                inp = InputParameter(n)
+                inp.current_position, inp.target_position = path[seg].tolist(), path[seg + 1].tolist()
+                inp.current_velocity, inp.target_velocity = v[seg].tolist(), v[seg + 1].tolist()
+                inp.current_acceleration = inp.target_acceleration = [0.0] * n
+                inp.max_velocity, inp.max_acceleration, inp.max_jerk = limits
+                inp.synchronization = Synchronization.Time
+                traj = Trajectory(n)
+                try:
+                    ok = otg.calculate(inp, traj) in (Result.Working, Result.Finished)
+                except RuckigError:
+                    ok = False
+                got = _ruckig_pieces(traj, n, t0) if ok else None
+                if got is None:
+                    stops[seg] = stops[seg + 1] = True
+                    retry = True
+                    break
+                ends, pieces = got
+                starts.append(t0 + float(traj.duration))
+            for end, piece in zip(ends, pieces):
+                if end > times[-1]:  # a phase shorter than the rounding of its start time adds nothing
+                    times.append(end)
+                    rows.append(piece)
+        if not retry:
+            break
+    if not rows:
+        c = np.zeros((1, n, WIDTH))
+        c[0, :, 0] = path[0]
+        curve = Curve(times=np.array([0.0, 1e-9]), coeffs=c, model="ruckig")
+    else:
+        curve = Curve(times=np.array(times), coeffs=np.array(rows), model="ruckig")
+    return BlendedPath(waypoints=path, velocities=v, starts=np.array(starts), curve=curve), stops
+
+
+def approve_blended(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval, BlendedPath | TimedPath]:
+    """Time the path of `timed` through its waypoints and approve the motion produced; where
+    the approval finds a violation, stop at the two waypoints of the segment it lies in and try
+    again; when every waypoint is a stop, `approve_timed_path(cell, timed, beat)` (today's).
+    Returns the approval and the motion it approved (a `BlendedPath`, or `timed`)."""
+    k = len(timed.waypoints)
+    stops = np.zeros(k, dtype=bool)
+    for _ in range(k):
+        blended, stops = time_blended(cell, timed, stops)
+        if stops.all():
+            break
+        t = beat_times(0.0, blended.duration, beat)
+        q, qd, qdd = blended.sample(t)
+        curve = blended.curve
+        approval = approve_motion(cell, t, q, qd, qdd, beat, curve.times, curve.knots, curve=curve)
+        if approval.approved:
+            return approval, blended
+        at = approval.violation.t if approval.violation is not None and approval.violation.t is not None else None
+        if at is None:
+            break
+        seg = int(np.clip(np.searchsorted(blended.starts, at, side="right") - 1, 0, k - 2))
+        if stops[seg] and stops[seg + 1]:  # a straight-line segment: blending is not what failed
+            break
+        stops[seg] = stops[seg + 1] = True
+    return approve_timed_path(cell, timed, beat), timed
+
+
+__all__ = ["BlendedPath", "approve_blended", "time_blended", "waypoint_velocities"]
