@@ -26,11 +26,16 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 
 from .approval import Approval, approve_motion, approve_timed_path, beat_times
-from .curves import WIDTH, Curve
+from .curves import WIDTH, Curve, hermite
 from .model import Cell
 from .timing import _A, _J, _P, _PHASES, _START, _V, TimedPath
 
 STOP_RESOLUTION = 1e-12  # rad/s, m/s: a waypoint velocity below this is a stop
+# The blend is timed within this fraction of the velocity, acceleration and jerk limits: the
+# motion approved is the quintic through its beat samples (`approve_blended`), which between
+# samples differs from ruckig's by ~2e-8 rad and overshoots its acceleration by up to ~0.15 %
+# (measured on the dual-UR5 detours): the headroom keeps that quintic within the limits.
+HEADROOM = 0.99
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,8 +141,9 @@ def time_blended(cell: Cell, timed: TimedPath, stops: np.ndarray | None = None) 
     stops = np.zeros(k, dtype=bool) if stops is None else np.array(stops, dtype=bool)
     stops[0] = stops[-1] = True
     f = timed.speed_scale
-    limits = [[j.max_velocity * f for j in cell.joints], [j.max_acceleration * f * f for j in cell.joints],
-              [j.max_jerk * f**3 for j in cell.joints]]  # fmt: skip
+    limits = [[j.max_velocity * f * HEADROOM for j in cell.joints],
+              [j.max_acceleration * f * f * HEADROOM for j in cell.joints],
+              [j.max_jerk * f**3 * HEADROOM for j in cell.joints]]  # fmt: skip
     otg = Ruckig(n)
     while True:
         v = waypoint_velocities(cell, path, timed, stops)
@@ -190,7 +196,13 @@ def approve_blended(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval
     """Time the path of `timed` through its waypoints and approve the motion produced; where
     the approval finds a violation, stop at the two waypoints of the segment it lies in and try
     again; when every waypoint is a stop, `approve_timed_path(cell, timed, beat)` (today's).
-    Returns the approval and the motion it approved (a `BlendedPath`, or `timed`)."""
+
+    The motion approved is the one a controller runs from the beat samples: the quintic
+    Hermite spline through them (positions, velocities, accelerations; `curves.hermite`),
+    certified as that spline (`approve_motion` with the curve), with interpolation 'quintic'
+    and an approval id over that spline, so that `approve` of the samples with
+    `interpolation` quintic gives back the same id. Returns the approval and the motion timed
+    (a `BlendedPath`, or `timed`)."""
     k = len(timed.waypoints)
     stops = np.zeros(k, dtype=bool)
     for _ in range(k):
@@ -199,8 +211,10 @@ def approve_blended(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval
             break
         t = beat_times(0.0, blended.duration, beat)
         q, qd, qdd = blended.sample(t)
-        curve = blended.curve
-        approval = approve_motion(cell, t, q, qd, qdd, beat, curve.times, curve.knots, curve=curve)
+        qd[[0, -1]] = 0.0  # at rest at both ends (ruckig's ends, to rounding)
+        qdd[[0, -1]] = 0.0
+        spline = hermite(t, q, qd, qdd)
+        approval = approve_motion(cell, t, q, qd, qdd, beat, spline.times, spline.knots, curve=spline)
         if approval.approved:
             return approval, blended
         at = approval.violation.t if approval.violation is not None and approval.violation.t is not None else None

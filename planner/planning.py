@@ -36,6 +36,7 @@ from ompl import util as ou
 
 from . import detector
 from .approval import Approval, approve_path, approve_spline, approve_timed_path
+from .blending import approve_blended
 from .detector import CheckStatus, check, check_batch, state_status, workspace_for
 from .errors import BadInput
 from .layout import Certification, CertifyStatus, certification
@@ -318,6 +319,7 @@ class PlanResult:
     timed: TimedPath | None = None
     motions: int = 0  # motions the planner asked the certified validator about
     motions_unproven: int = 0  # of those, refused with no contact found (budget or resolution reached)
+    motion: object = None  # the motion timed: a blending.BlendedPath, or `timed` (stop_at_waypoints); .sample(times)
 
 
 def simplify_path(simplifier, path) -> None:
@@ -342,8 +344,15 @@ def _endpoint_problem(verdict, which: str) -> dict | None:
 
 def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit: float = 1.0, simplify: bool = True,
          seed: int | None = None, beat: float | None = None, speed_scale: float = 1.0,
-         padding: float = PLANNING_PADDING, deadline: Deadline | None = None) -> PlanResult:  # fmt: skip
+         padding: float = PLANNING_PADDING, deadline: Deadline | None = None,
+         stop_at_waypoints: bool = False) -> PlanResult:  # fmt: skip
     """Plan from `start` to `goal` (rad / m), time the path with ruckig, approve it at the beat.
+
+    The path is timed through its interior waypoints (`blending.approve_blended`: the motion
+    approved is the quintic spline through the beat samples, stopping at a waypoint wherever
+    a blend cannot be certified); with `stop_at_waypoints`, rest-to-rest at every waypoint on
+    the straight lines between them (`timing.time_parametrize`). `PlanResult.motion` is the
+    motion timed (`.sample(times)`), `.timed` always the rest-to-rest timing.
 
     The planner keeps `padding` (m) beyond the cell's margin; the approval checks the margin.
     With a `deadline`, the search gets `time_limit` s or until `deadline.solve_by`, whichever
@@ -432,7 +441,10 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
     if deadline is not None:
         deadline.check("the approval")
     t0 = time.perf_counter()
-    approval = approve_timed_path(cell, timed, beat)
+    if stop_at_waypoints:
+        approval, motion = approve_timed_path(cell, timed, beat), timed
+    else:
+        approval, motion = approve_blended(cell, timed, beat)
     if deadline is not None:  # an answer complete only after the deadline is not given
         deadline.check("the answer")
     timing["approve"] = (time.perf_counter() - t0) * 1e3
@@ -441,7 +453,7 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
     status_ = PlanStatus.APPROVED if approval.approved else PlanStatus.REJECTED
     return PlanResult(status_, approval.reason, name, seed, path, approval, timing, checks,
                       approval.violation.as_dict() if approval.violation else None, timed, wired.motion.motions,
-                      wired.motion.unproven)  # fmt: skip
+                      wired.motion.unproven, motion)  # fmt: skip
 
 
 def warm_up(cell: Cell) -> None:

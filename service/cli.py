@@ -518,6 +518,8 @@ def cmd_plan(args, backend: Backend) -> int:
     body = {**_base_request(args), "start": _state_or_pose(args.start, "--start"),
             "goal": _state_or_pose(args.goal, "--goal"), "planner": args.planner, "time_limit": args.time_limit,
             "beat": args.beat, "speed_scale": args.speed_scale, "seed": args.seed}  # fmt: skip
+    if args.stop_at_waypoints:
+        body["stop_at_waypoints"] = True
     return _emit(args, backend.request(args.cell, "plan", body), backend.cell_id(args.cell))
 
 
@@ -531,6 +533,8 @@ def _approve_body(args, path: str) -> dict:
                        ("interpolation", args.interpolation)):  # fmt: skip
         if value is not None:
             body[key] = value
+    if args.interpolation is not None and isinstance(body.get("trajectory"), dict):
+        body["trajectory"] = {**body["trajectory"], "interpolation": args.interpolation}  # the flag wins over the file
     if args.deg:
         body["units"] = "deg"
     return body
@@ -998,6 +1002,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float_arg, default=1.0, help="planning time limit, s (default 1)")
     p.add_argument("--beat", type=float_arg, help="working-beat interval, s (default: the cell's)")
     p.add_argument("--speed-scale", type=float_arg, default=1.0, help="scale of the velocity limits, (0, 1]")
+    p.add_argument(
+        "--stop-at-waypoints",
+        action="store_true",
+        help="rest at every waypoint on straight lines (default: timed through them, certified as timed)",
+    )
     p.add_argument("--seed", type=int_arg, help="random seed (reported; same seed, same path)")
     p.add_argument("--out", help="also write the JSON result to this file (approve accepts it back)")
     p.add_argument("--report", metavar="DIR", help="write clearance.png, joints.png, worst.png, report.html (viz extra)")

@@ -71,7 +71,8 @@ def do_plan(cell: Cell, data: dict, deadline=None) -> tuple[dict, list[dict]]:
     from beatguard.planning import DEFAULT_PLANNER, plan
 
     reject_unknown(data, ("start", "goal", "units", "planner", "time_limit", "beat", "speed_scale", "seed", "loads",
-                          "request_id"))  # fmt: skip
+                          "stop_at_waypoints", "request_id"))  # fmt: skip
+    stop = _flag(data, "stop_at_waypoints")
     units = units_scale(data)
     cell = cell_for_request(cell, data, units)
     for key in ("start", "goal"):
@@ -88,6 +89,7 @@ def do_plan(cell: Cell, data: dict, deadline=None) -> tuple[dict, list[dict]]:
         beat=data.get("beat"),
         speed_scale=optional_number(data, "speed_scale", 1.0),
         deadline=deadline,
+        stop_at_waypoints=stop,
     )
     reply = plan_json(result)
     return reply, _approval_alarms("plan", reply)

@@ -181,7 +181,12 @@ def parse_approve(cell: Cell, data, extra_keys: tuple[str, ...] = ()) -> Approve
     reject_unknown(data, ("path", "trajectory", "units", "loads", "beat", "speed_scale", "interpolation", "fixed")
                    + PLAN_OUTPUT_KEYS + extra_keys)  # fmt: skip
     units = units_scale(data)
-    interpolation = data.get("interpolation", "linear")
+    interpolation = data.get("interpolation")
+    given = data.get("trajectory").get("interpolation") if isinstance(data.get("trajectory"), dict) else None
+    if interpolation is not None and given is not None and interpolation != given:
+        raise BadInput(f"interpolation: {interpolation!r}, but the trajectory says {given!r} (a plan's reply names the "
+                       "motion it approved): give one", field="interpolation")  # fmt: skip
+    interpolation = interpolation or given or "linear"
     if interpolation not in INTERPOLATIONS:
         raise BadInput(f"interpolation: expected one of {', '.join(INTERPOLATIONS)}, got {interpolation!r}",
                        field="interpolation")  # fmt: skip
@@ -195,7 +200,8 @@ def parse_approve(cell: Cell, data, extra_keys: tuple[str, ...] = ()) -> Approve
         return ApproveRequest(joint_matrix(cell, data["path"], "path", units, min_rows=2), None, None)
     trajectory = require_object(trajectory, "trajectory")
     if "joint_names" in trajectory or "points" in trajectory:
-        t, q, qd, qdd = _ros_trajectory(cell, trajectory, data, units)
+        message = {k: v for k, v in trajectory.items() if k != "interpolation"}  # ours, not the message's
+        t, q, qd, qdd = _ros_trajectory(cell, message, data, units)
     else:
         if "fixed" in data:
             raise BadInput("fixed: applies to a trajectory with joint_names (ROS JointTrajectory)", field="fixed")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from beatguard import check_batch, load_cell
 from beatguard.approval import approve_timed_path
-from beatguard.blending import approve_blended, time_blended
+from beatguard.blending import HEADROOM, approve_blended, time_blended
 from beatguard.detector import CheckMode
 from beatguard.planning import plan
 
@@ -82,9 +82,9 @@ def test_a_blended_segment_is_ruckigs_motion(cell, plans):
         inp.current_position, inp.target_position = timed.waypoints[seg].tolist(), timed.waypoints[seg + 1].tolist()
         inp.current_velocity = blended.velocities[seg].tolist()
         inp.target_velocity = blended.velocities[seg + 1].tolist()
-        inp.max_velocity = [j.max_velocity for j in cell.joints]
-        inp.max_acceleration = [j.max_acceleration for j in cell.joints]
-        inp.max_jerk = [j.max_jerk for j in cell.joints]
+        inp.max_velocity = [j.max_velocity * HEADROOM for j in cell.joints]
+        inp.max_acceleration = [j.max_acceleration * HEADROOM for j in cell.joints]
+        inp.max_jerk = [j.max_jerk * HEADROOM for j in cell.joints]
         inp.synchronization = Synchronization.Time
         traj = Trajectory(n)
         Ruckig(n).calculate(inp, traj)
