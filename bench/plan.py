@@ -36,9 +36,15 @@ same figures for the untuned suite under `"untuned"` (with `"failures"`):
 - `plan_ms`, `parametrize_ms`, `approve_ms`, `total_ms`: `{"median", "p95"}` over the approved
   problems (`plan_ms` includes simplification),
 - `checks_per_plan`: median configurations checked by the planner (states and motion subdivisions),
-- `duration_s`: median trajectory duration (rest-to-rest at every waypoint, what is approved),
-- `duration_blended_s`, `blended_vs_stop_ratio`: the same paths timed through the waypoints
-  with non-zero velocity (leaves the checked lines; not approved), for comparison,
+- `duration_s`: median approved trajectory duration (timed through the waypoints, `plan`'s
+  default), `duration_stop_s` the same paths rest-to-rest at every waypoint
+  (`--stop-at-waypoints`), and `blended_vs_stop_ratio` the median of their ratio,
+- `detour_vs_lower_bound`: on the detour problems, the medians of the approved and of the
+  stopping duration over the physical lower bound (the slowest joint's own jerk-limited
+  rest-to-rest time from start to goal: no trajectory on any path is faster),
+- `approve_stop_ms`: the approval of the rest-to-rest timing of the same path, and
+  `total_vs_stop_ratio` the median of (plan + simplify + parametrize + approve) over the same
+  with that approval instead (the time blending costs),
 - `strict_correct_rate`: fraction of approved trajectories still collision-free when the
   ruckig trajectory is re-sampled at a 10x finer beat (must be 1.0),
 - `detour_fraction`: fraction of problems whose straight line collides.
@@ -80,6 +86,7 @@ import numpy as np
 from beatguard import BadInput, JointType, check, check_batch, load_cell
 from beatguard import robots as robot_files
 from beatguard.approval import ViolationKind, approve_path, approve_timed_path, beat_times
+from beatguard.curves import hermite
 from beatguard.planning import PLANNER_RANGE, PlanStatus, plan
 from beatguard.progress import Progress
 from beatguard.timing import time_parametrize
@@ -156,40 +163,24 @@ def untuned_suite(cell, cell_id: str, per_cell: int = UNTUNED_PER_CELL, seed: in
     return [untuned_problem(cell, cell_id, seed, k, spread) for k in range(per_cell)]
 
 
-def blended_duration(cell, path: np.ndarray, timed) -> float:
-    """Duration (s) of the same waypoints timed *through* the interior waypoints with non-zero
-    velocity (multi-DoF ruckig per segment, time-synchronized): the faster variant that leaves
-    the straight lines the planner checked. For comparison only; beatguard does not approve it.
+def lower_bound_s(cell, start, goal) -> float:
+    """The physical lower bound of a motion from `start` to `goal` at rest (s): the largest over
+    the joints of the joint's own time-optimal jerk-limited rest-to-rest motion (1-DoF ruckig)."""
+    from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-    Waypoint velocity, per joint: zero where the joint reverses, else the smaller of the
-    adjacent rest-to-rest segments' mean joint speeds, signed along the motion."""
-    from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
-
-    n = cell.n_joints
-    durations = np.diff(timed.starts)
-    v = np.zeros_like(path)
-    for i in range(1, len(path) - 1):
-        d_in, d_out = path[i] - path[i - 1], path[i + 1] - path[i]
-        if durations[i - 1] <= 0 or durations[i] <= 0:
-            continue
-        speed = np.minimum(np.abs(d_in) / durations[i - 1], np.abs(d_out) / durations[i])
-        v[i] = np.where(np.sign(d_in) == np.sign(d_out), np.sign(d_out) * speed, 0.0)
-    otg = Ruckig(n)
-    total = 0.0
-    for i in range(len(path) - 1):
-        inp = InputParameter(n)
-        inp.current_position, inp.target_position = path[i].tolist(), path[i + 1].tolist()
-        inp.current_velocity, inp.target_velocity = v[i].tolist(), v[i + 1].tolist()
-        inp.current_acceleration = inp.target_acceleration = [0.0] * n
-        inp.max_velocity = [j.max_velocity for j in cell.joints]
-        inp.max_acceleration = [j.max_acceleration for j in cell.joints]
-        inp.max_jerk = [j.max_jerk for j in cell.joints]
-        inp.synchronization = Synchronization.Time
-        traj = Trajectory(n)
+    otg = Ruckig(1)
+    worst = 0.0
+    for j, (a, b) in enumerate(zip(np.asarray(start, dtype=float), np.asarray(goal, dtype=float))):
+        joint = cell.joints[j]
+        inp = InputParameter(1)
+        inp.current_position, inp.target_position = [float(a)], [float(b)]
+        inp.max_velocity, inp.max_acceleration = [joint.max_velocity], [joint.max_acceleration]
+        inp.max_jerk = [joint.max_jerk]
+        traj = Trajectory(1)
         if otg.calculate(inp, traj) not in (Result.Working, Result.Finished):
             return float("nan")
-        total += traj.duration
-    return total
+        worst = max(worst, float(traj.duration))
+    return worst
 
 
 def _stats(values) -> dict:
@@ -200,8 +191,15 @@ def _stats(values) -> dict:
 
 
 def _strict_ok(cell, result) -> bool:
-    fine = beat_times(0.0, result.timed.duration, result.approval.beat / 10.0)
-    return bool(check_batch(cell, result.timed.sample(fine)[0]).valid.all())
+    """The approved motion (the quintic through the beat samples for a blended plan, the
+    rest-to-rest timing otherwise) re-sampled at a tenth of the beat: every state valid."""
+    approval = result.approval
+    fine = beat_times(0.0, approval.duration, approval.beat / 10.0)
+    if approval.interpolation == "quintic":
+        q = hermite(approval.t, approval.q, approval.qd, approval.qdd).sample(fine)[0]
+    else:
+        q = result.timed.sample(fine)[0]
+    return bool(check_batch(cell, q).valid.all())
 
 
 def _ompl_status(result) -> str:
@@ -229,7 +227,7 @@ def plan_run(cell, problem: dict, index: int, time_limit: float) -> dict:
            "plan_s": timing["plan"] / 1e3 if "plan" in timing else None,
            "total_s": timing["total"] / 1e3, "simplify_s": None, "parametrize_s": None, "approve_s": None,
            "length": None, "segments": None, "approval_checks": None, "certified": None, "budget_exhausted": None,
-           "strict": None, "duration_s": None, "blended_s": None}  # fmt: skip
+           "strict": None, "duration_s": None, "stop_s": None, "lower_bound_s": None, "approve_stop_s": None}  # fmt: skip
     if result.path is not None:
         run.update(simplify_s=timing["simplify"] / 1e3, parametrize_s=timing["parametrize"] / 1e3,
                    approve_s=timing["approve"] / 1e3, segments=len(result.path) - 1,
@@ -238,7 +236,11 @@ def plan_run(cell, problem: dict, index: int, time_limit: float) -> dict:
                    budget_exhausted=approval.violation is not None and approval.violation.kind == ViolationKind.UNCERTIFIED,
                    duration_s=approval.duration, strict=False)  # fmt: skip
     if run["approved"]:
-        run.update(strict=_strict_ok(cell, result), blended_s=blended_duration(cell, result.path, result.timed))
+        t0 = time.perf_counter()
+        stopped = approve_timed_path(cell, result.timed, approval.beat)  # what --stop-at-waypoints approves
+        run.update(strict=_strict_ok(cell, result), stop_s=stopped.duration if stopped.approved else None,
+                   approve_stop_s=time.perf_counter() - t0,
+                   lower_bound_s=lower_bound_s(cell, problem["start"], problem["goal"]))  # fmt: skip
     return run
 
 
@@ -250,7 +252,15 @@ def summarize(problems: list[dict], runs: list[dict]) -> dict:
         return _stats([1e3 * (r[key] if key != "plan_s" else r["plan_s"] + r["simplify_s"]) for r in ok])
 
     duration = np.array([r["duration_s"] for r in ok])
-    blended = np.array([r["blended_s"] for r in ok])
+    stop = np.array([np.nan if r["stop_s"] is None else r["stop_s"] for r in ok])
+    detours = [r for r in ok if r["detour"]]
+    lower = np.array([r["lower_bound_s"] for r in detours])
+
+    def median(x):
+        x = np.asarray(x, dtype=np.float64)
+        return round(float(np.nanmedian(x)), 3) if x.size and not np.isnan(x).all() else None
+
+    stop_totals = [r["total_s"] - r["approve_s"] + r["approve_stop_s"] for r in ok]
     return {
         "problems": len(problems),
         "detour_fraction": round(sum(p["detour"] for p in problems) / len(problems), 3) if problems else None,
@@ -263,8 +273,14 @@ def summarize(problems: list[dict], runs: list[dict]) -> dict:
         "motions_per_plan": int(np.median([r["motions"] for r in runs])) if runs else None,
         "motions_unproven": sum(r["motions_unproven"] for r in runs),  # refused with no contact found, all plans
         "duration_s": round(float(np.median(duration)), 3) if ok else None,
-        "duration_blended_s": round(float(np.nanmedian(blended)), 3) if ok else None,
-        "blended_vs_stop_ratio": round(float(np.nanmedian(blended / duration)), 3) if ok else None,
+        "duration_stop_s": median(stop),
+        "blended_vs_stop_ratio": median(duration / stop) if ok else None,
+        "detour_vs_lower_bound": {"detours": len(detours),
+                                  "approved": median(np.array([r["duration_s"] for r in detours]) / lower) if detours else None,
+                                  "stop": median(np.array([np.nan if r["stop_s"] is None else r["stop_s"] for r in detours]) / lower)
+                                  if detours else None},  # fmt: skip
+        "approve_stop_ms": ms("approve_stop_s"),
+        "total_vs_stop_ratio": median(np.array([r["total_s"] for r in ok]) / np.array(stop_totals)) if ok else None,
         "strict_correct_rate": round(sum(r["strict"] for r in ok) / len(ok), 3) if ok else None,
     }
 
@@ -382,7 +398,8 @@ def _human_line(label: str, c: dict) -> str:
             f" total median {c['total_ms']['median']} ms, p95 {c['total_ms']['p95']} ms; plan+simplify "
             f"{c['plan_ms']['median']} ms, parametrize {c['parametrize_ms']['median']} ms, approve "
             f"{c['approve_ms']['median']} ms; {c['checks_per_plan']} checks; {c['duration_s']} s "
-            f"(blended {c['duration_blended_s']} s); strict {c['strict_correct_rate']}")  # fmt: skip
+            f"(stopping {c['duration_stop_s']} s; detours over the lower bound {c['detour_vs_lower_bound']['approved']}, "
+            f"stopping {c['detour_vs_lower_bound']['stop']}); strict {c['strict_correct_rate']}")  # fmt: skip
 
 
 def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = False, cell_id: str | None = None,
