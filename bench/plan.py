@@ -260,6 +260,8 @@ def summarize(problems: list[dict], runs: list[dict]) -> dict:
         x = np.asarray(x, dtype=np.float64)
         return round(float(np.nanmedian(x)), 3) if x.size and not np.isnan(x).all() else None
 
+    detour_approved = np.array([r["duration_s"] for r in detours])
+    detour_stop = np.array([np.nan if r["stop_s"] is None else r["stop_s"] for r in detours])
     stop_totals = [r["total_s"] - r["approve_s"] + r["approve_stop_s"] for r in ok]
     return {
         "problems": len(problems),
@@ -275,10 +277,11 @@ def summarize(problems: list[dict], runs: list[dict]) -> dict:
         "duration_s": round(float(np.median(duration)), 3) if ok else None,
         "duration_stop_s": median(stop),
         "blended_vs_stop_ratio": median(duration / stop) if ok else None,
-        "detour_vs_lower_bound": {"detours": len(detours),
-                                  "approved": median(np.array([r["duration_s"] for r in detours]) / lower) if detours else None,
-                                  "stop": median(np.array([np.nan if r["stop_s"] is None else r["stop_s"] for r in detours]) / lower)
-                                  if detours else None},  # fmt: skip
+        "detour_vs_lower_bound": {
+            "detours": len(detours),
+            "approved": median(detour_approved / lower) if detours else None,
+            "stop": median(detour_stop / lower) if detours else None,
+        },
         "approve_stop_ms": ms("approve_stop_s"),
         "total_vs_stop_ratio": median(np.array([r["total_s"] for r in ok]) / np.array(stop_totals)) if ok else None,
         "strict_correct_rate": round(sum(r["strict"] for r in ok) / len(ok), 3) if ok else None,
