@@ -163,6 +163,9 @@ def untuned_suite(cell, cell_id: str, per_cell: int = UNTUNED_PER_CELL, seed: in
     return [untuned_problem(cell, cell_id, seed, k, spread) for k in range(per_cell)]
 
 
+DETOUR_CELLS = ("dual-ur5", "zu3-g10", "sr10c")  # `--detours`: the cells of the blending figures
+
+
 def lower_bound_s(cell, start, goal) -> float:
     """The physical lower bound of a motion from `start` to `goal` at rest (s): the largest over
     the joints of the joint's own time-optimal jerk-limited rest-to-rest motion (1-DoF ruckig)."""
@@ -181,6 +184,46 @@ def lower_bound_s(cell, start, goal) -> float:
             return float("nan")
         worst = max(worst, float(traj.duration))
     return worst
+
+
+def detour_table(cell_ids, detours: int, seed: int, spread: float, time_limit: float, progress=None) -> dict:
+    """Per cell, the untuned suite (`untuned_problem`, this seed and spread) in index order until
+    `detours` problems whose straight line collides, every one of them planned with the planner
+    seed index + 1 (no problem left out for how it plans): the medians over the approved ones of
+    the approved duration (timed through the waypoints) and of the rest-to-rest duration of the
+    same path (`approve_timed_path`, what --stop-at-waypoints approves) over the lower bound
+    (`lower_bound_s`), and of plan + approval time over the same with the rest-to-rest approval."""
+    out = {}
+    for cid in cell_ids:
+        cell = load_cell(cid)
+        rows, k = [], 0
+        while len(rows) < detours and k < UNTUNED_MAX_DRAWS:
+            problem = untuned_problem(cell, cid, seed, k, spread)
+            k += 1
+            if not problem["detour"]:
+                continue
+            result = plan(cell, problem["start"], problem["goal"], time_limit=time_limit, seed=problem["index"] + 1)
+            row = {"index": problem["index"], "status": str(result.status)}
+            if result.status == PlanStatus.APPROVED:
+                t0 = time.perf_counter()
+                stopped = approve_timed_path(cell, result.timed, result.approval.beat)
+                approve_stop_ms = (time.perf_counter() - t0) * 1e3
+                tm = result.timing_ms
+                row.update(duration_s=result.approval.duration, stop_s=stopped.duration if stopped.approved else None,
+                           lower_bound_s=lower_bound_s(cell, problem["start"], problem["goal"]),
+                           interpolation=result.approval.interpolation,
+                           time_ratio=tm["total"] / (tm["total"] - tm["approve"] + approve_stop_ms))  # fmt: skip
+            rows.append(row)
+        ok = [r for r in rows if "duration_s" in r]
+        med = lambda xs: round(float(np.median(xs)), 3) if xs else None  # noqa: E731
+        out[cid] = {"problems_drawn": k, "detours": len(rows), "approved": len(ok),
+                    "blended": sum(r["interpolation"] == "quintic" for r in ok),
+                    "approved_vs_lower_bound": med([r["duration_s"] / r["lower_bound_s"] for r in ok]),
+                    "stop_vs_lower_bound": med([r["stop_s"] / r["lower_bound_s"] for r in ok if r["stop_s"]]),
+                    "time_vs_stop": med([r["time_ratio"] for r in ok]), "runs": rows}  # fmt: skip
+        if progress:
+            progress(cid, out[cid])
+    return out
 
 
 def _stats(values) -> dict:
@@ -407,9 +450,12 @@ def _human_line(label: str, c: dict) -> str:
 
 def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = False, cell_id: str | None = None,
          untuned: int = UNTUNED_PER_CELL, untuned_seed: int = UNTUNED_SEED, untuned_spread: float = UNTUNED_SPREAD_RAD,
-         ompl_log: str | None = None, retry_time_limit: float = RETRY_TIME_LIMIT) -> int:  # fmt: skip
+         ompl_log: str | None = None, retry_time_limit: float = RETRY_TIME_LIMIT, detours: int = 0) -> int:  # fmt: skip
     """`cell_id`: only this cell (default every cell of the suite); `untuned`: problems per cell
-    of the untuned suite (0: none); `ompl_log`: write OMPL benchmark logs next to this path."""
+    of the untuned suite (0: none); `ompl_log`: write OMPL benchmark logs next to this path;
+    `detours` > 0: only `detour_table` with that many detours per cell."""
+    if detours < 0:
+        raise BadInput(f"--detours: expected a count of at least 0, got {detours}", field="detours")
     if untuned < 0:
         raise BadInput(f"--untuned: expected a count of at least 0, got {untuned}", field="untuned")
     if untuned_seed < 0:
@@ -421,6 +467,18 @@ def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = Fal
         raise BadInput(f"--retry-time-limit: expected seconds, at least 0, got {retry_time_limit}", field="retry-time-limit")
     if ompl_log is not None and not Path(ompl_log).parent.is_dir():
         raise BadInput(f"--ompl-log: no directory {str(Path(ompl_log).parent)!r} to write into", field="ompl-log")
+    if detours:
+        cells = [cell_id] if cell_id is not None else DETOUR_CELLS
+        show = None if json_out else (lambda cid, c: print(
+            f"{cid}: {c['detours']} detours of {c['problems_drawn']} problems, {c['approved']} approved "
+            f"({c['blended']} blended); duration over the lower bound, median: {c['approved_vs_lower_bound']} "
+            f"(stopping at every waypoint {c['stop_vs_lower_bound']}); plan + approval time over stopping's "
+            f"{c['time_vs_stop']}"))  # fmt: skip
+        table = detour_table(cells, detours, untuned_seed, untuned_spread, time_limit, show)
+        if json_out:
+            print(json.dumps({"detours": detours, "seed": untuned_seed, "spread_rad": untuned_spread,
+                              "time_limit_s": time_limit, "cells": table}))  # fmt: skip
+        return 0
     if regenerate or not SUITE.exists():
         suite = generate(progress=(lambda *_: None) if json_out else print)
         SUITE.write_text(json.dumps(suite, indent=1) + "\n")

@@ -3,7 +3,8 @@
 `timing.time_parametrize` stops at every waypoint: each segment is a rest-to-rest motion on
 the straight line between two waypoints. A controller blends instead. Here each segment is a
 multi-DoF ruckig motion (time-synchronized) from one waypoint to the next with a velocity at
-each interior waypoint (`waypoint_velocities`), at rest at both ends of the path. Such a
+each interior waypoint (`waypoint_velocities`, each waypoint's scaled for the fastest blend:
+`fastest_velocities`), at rest at both ends of the path. Such a
 segment leaves the straight line, so its approval certifies the curve itself
 (`curves.Curve`, `kernels.certify_curve`): within a phase of constant jerk each joint is a
 cubic, so the segment is exactly a sequence of cubic pieces between the joints' phase ends.
@@ -75,6 +76,59 @@ def waypoint_velocities(cell: Cell, path: np.ndarray, timed: TimedPath, stops: n
     return v
 
 
+# Scales of a waypoint's heuristic velocity (`waypoint_velocities`) tried by `fastest_velocities`.
+VELOCITY_SCALES = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
+
+
+def _segment_time(otg: Ruckig, inp: InputParameter, traj: Trajectory, a, b, va, vb) -> float:
+    """Duration (s) of the time-synchronized ruckig motion a -> b (lists) with boundary
+    velocities va, vb (lists) and zero accelerations, the limits already in `inp`; inf when
+    ruckig cannot time it."""
+    inp.current_position, inp.target_position = a, b
+    inp.current_velocity, inp.target_velocity = va, vb
+    try:
+        if otg.calculate(inp, traj) not in (Result.Working, Result.Finished):
+            return float("inf")
+    except RuckigError:
+        return float("inf")
+    return float(traj.duration)
+
+
+def fastest_velocities(otg: Ruckig, path: np.ndarray, v: np.ndarray, stops: np.ndarray, limits) -> np.ndarray:
+    """The waypoint velocities (K, n) that make the blend fastest among the heuristic ones
+    (`v`, from `waypoint_velocities`) scaled by VELOCITY_SCALES per waypoint, each joint within
+    its velocity limit (`limits[0]`): coordinate descent, each interior waypoint that is not a
+    stop taking the scale that minimizes the duration of its two segments with its neighbours'
+    velocities fixed, two passes (one when nothing changed). Durations only; the motion is
+    certified afterwards."""
+    n = path.shape[1]
+    cap = np.asarray(limits[0], dtype=np.float64)
+    inp = InputParameter(n)
+    inp.current_acceleration = inp.target_acceleration = [0.0] * n
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = limits
+    inp.synchronization = Synchronization.Time
+    traj = Trajectory(n)
+    points = [row.tolist() for row in path]
+    best_v = [row.tolist() for row in v]
+    for _ in range(2):
+        changed = False
+        for i in range(1, len(path) - 1):
+            if stops[i] or not v[i].any():
+                continue
+            best_t, best = float("inf"), best_v[i]
+            for scale in VELOCITY_SCALES:
+                cand = np.clip(v[i] * scale, -cap, cap).tolist()
+                t = (_segment_time(otg, inp, traj, points[i - 1], points[i], best_v[i - 1], cand)
+                     + _segment_time(otg, inp, traj, points[i], points[i + 1], cand, best_v[i + 1]))  # fmt: skip
+                if t < best_t:
+                    best_t, best = t, cand
+            changed |= best != best_v[i]
+            best_v[i] = best
+        if not changed:
+            break
+    return np.array(best_v, dtype=np.float64).reshape(v.shape)
+
+
 def _line_pieces(timed: TimedPath, seg: int, t0: float) -> tuple[list, list]:
     """Segment `seg` of a rest-to-rest timing as cubic pieces (ends, rows): the straight line."""
     table = timed.profiles
@@ -110,25 +164,25 @@ def _ruckig_pieces(traj: Trajectory, n: int, t0: float) -> tuple[list, list] | N
         sums.append(t_sum)
         cuts.update(float(x) for x in t_sum if 0.0 < x < traj.duration)
     cuts = np.array(sorted(cuts))
-    ends, rows = [], []
-    for lo, hi in zip(cuts[:-1], cuts[1:]):
-        h = hi - lo
-        if not h > 0.0:
-            continue
-        row = np.zeros((n, WIDTH))
-        mid = 0.5 * (lo + hi)
-        for j in range(n):
-            pr = profiles[j]
-            ph = min(int(np.searchsorted(sums[j], mid, side="right")), _PHASES - 1)
-            dt = lo - (sums[j][ph - 1] if ph > 0 else 0.0)
-            p0, v0, a0, jk = pr.p[ph], pr.v[ph], pr.a[ph], pr.j[ph]
-            p = p0 + dt * (v0 + dt * (a0 / 2 + dt * jk / 6))
-            v = v0 + dt * (a0 + dt * jk / 2)
-            a = a0 + dt * jk
-            row[j, :4] = (p, v * h, a * h * h / 2, jk * h**3 / 6)
-        rows.append(row)
-        ends.append(t0 + hi)
-    return ends, rows
+    lo, hi = cuts[:-1], cuts[1:]
+    keep = hi - lo > 0.0
+    lo, hi = lo[keep], hi[keep]
+    h = hi - lo
+    mid = 0.5 * (lo + hi)
+    rows = np.zeros((len(lo), n, WIDTH))
+    for j in range(n):  # every piece of joint j at once: its phase, and its state at the piece's start
+        pr = profiles[j]
+        ph = np.minimum(np.searchsorted(sums[j], mid, side="right"), _PHASES - 1)
+        dt = lo - np.concatenate([[0.0], sums[j]])[ph]
+        p0, v0, a0, jk = np.asarray(pr.p)[ph], np.asarray(pr.v)[ph], np.asarray(pr.a)[ph], np.asarray(pr.j)[ph]
+        p = p0 + dt * (v0 + dt * (a0 / 2 + dt * jk / 6))
+        v = v0 + dt * (a0 + dt * jk / 2)
+        a = a0 + dt * jk
+        rows[:, j, 0] = p
+        rows[:, j, 1] = v * h
+        rows[:, j, 2] = a * h * h / 2
+        rows[:, j, 3] = jk * h**3 / 6
+    return list(t0 + hi), list(rows)
 
 
 def time_blended(cell: Cell, timed: TimedPath, stops: np.ndarray | None = None) -> tuple[BlendedPath, np.ndarray]:
@@ -148,6 +202,7 @@ def time_blended(cell: Cell, timed: TimedPath, stops: np.ndarray | None = None) 
     while True:
         v = waypoint_velocities(cell, path, timed, stops)
         stops = stops | (np.abs(v) < STOP_RESOLUTION).all(axis=1)
+        v = fastest_velocities(otg, path, v, stops, limits)
         times, rows, starts = [0.0], [], [0.0]
         retry = False
         for seg in range(k - 1):
@@ -227,4 +282,4 @@ def approve_blended(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval
     return approve_timed_path(cell, timed, beat), timed
 
 
-__all__ = ["BlendedPath", "approve_blended", "time_blended", "waypoint_velocities"]
+__all__ = ["BlendedPath", "approve_blended", "fastest_velocities", "time_blended", "waypoint_velocities"]

@@ -37,6 +37,7 @@ from ompl import util as ou
 from . import detector
 from .approval import Approval, approve_path, approve_spline, approve_timed_path
 from .blending import approve_blended
+from .curves import hermite
 from .detector import CheckStatus, check, check_batch, state_status, workspace_for
 from .errors import BadInput
 from .layout import Certification, CertifyStatus, certification
@@ -319,7 +320,10 @@ class PlanResult:
     timed: TimedPath | None = None
     motions: int = 0  # motions the planner asked the certified validator about
     motions_unproven: int = 0  # of those, refused with no contact found (budget or resolution reached)
-    motion: object = None  # the motion timed: a blending.BlendedPath, or `timed` (stop_at_waypoints); .sample(times)
+    # The motion approved, `.sample(times)` -> positions, velocities, accelerations (rad, /s, /s^2):
+    # the quintic spline through the approval's beat samples (a `curves.Curve`, what the approval id
+    # covers) for a plan timed through its waypoints, `timed` for a rest-to-rest one.
+    motion: object = None
 
 
 def simplify_path(simplifier, path) -> None:
@@ -352,7 +356,8 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
     approved is the quintic spline through the beat samples, stopping at a waypoint wherever
     a blend cannot be certified); with `stop_at_waypoints`, rest-to-rest at every waypoint on
     the straight lines between them (`timing.time_parametrize`). `PlanResult.motion` is the
-    motion timed (`.sample(times)`), `.timed` always the rest-to-rest timing.
+    motion approved (`.sample(times)`: the quintic through the beat samples, or `timed`),
+    `.timed` always the rest-to-rest timing.
 
     The planner keeps `padding` (m) beyond the cell's margin; the approval checks the margin.
     With a `deadline`, the search gets `time_limit` s or until `deadline.solve_by`, whichever
@@ -445,6 +450,8 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
         approval, motion = approve_timed_path(cell, timed, beat), timed
     else:
         approval, motion = approve_blended(cell, timed, beat)
+        if approval.interpolation == "quintic":  # what was certified, and what its id covers
+            motion = hermite(approval.t, approval.q, approval.qd, approval.qdd)
     if deadline is not None:  # an answer complete only after the deadline is not given
         deadline.check("the answer")
     timing["approve"] = (time.perf_counter() - t0) * 1e3

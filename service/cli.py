@@ -919,7 +919,7 @@ def cmd_bench(args, backend: Backend) -> int:
         return bench_main(json_out=args.json, time_limit=args.time_limit, regenerate=args.regenerate, cell_id=args.cell,
                           untuned=args.untuned, untuned_seed=args.untuned_seed,
                           untuned_spread=args.untuned_spread, ompl_log=args.ompl_log,
-                          retry_time_limit=args.retry_time_limit)  # fmt: skip
+                          retry_time_limit=args.retry_time_limit, detours=args.detours)  # fmt: skip
     if args.what == "bound":
         from beatguard.bench.bound import main as bench_main
 
@@ -1132,6 +1132,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retry-time-limit", type=float_arg, default=10.0,
                    help="plan: each untuned failure is planned again with this limit, s (0: not; default 10)")  # fmt: skip
     p.add_argument("--ompl-log", metavar="FILE", help="plan: also write OMPL benchmark logs, FILE.<cell>.<suite>")
+    p.add_argument("--detours", type=int_arg, default=0,
+                   help="plan: only the blending table: the untuned problems until N detours per cell (0: off)")  # fmt: skip
     p.add_argument("--rounds", type=int_arg, default=10, help="startup: rounds of the three commands")
     p.add_argument("--served", action="store_true", help="loads: also through a `beatguard serve` on loopback (--port)")
     p.add_argument("--requests", type=int_arg, default=100_000, help="loads: requests with new loads for the memory figure")

@@ -11,6 +11,7 @@ import pytest
 from beatguard import check_batch, load_cell
 from beatguard.approval import approve_timed_path
 from beatguard.blending import HEADROOM, approve_blended, time_blended
+from beatguard.curves import hermite
 from beatguard.detector import CheckMode
 from beatguard.planning import plan
 
@@ -53,7 +54,29 @@ def test_blended_plans_are_approved_and_clear_at_every_audit_sample(cell, plans)
             assert np.abs(at - motion.waypoints).max() < 1e-9  # it passes through every waypoint
         # the approval's own samples are the motion's, at the beat
         assert np.array_equal(approval.q, motion.sample(approval.t)[0])
+        # and the motion approved, the quintic through them, is clear and within the limits between them
+        assert approval.interpolation == "quintic"
+        q, qd, qdd = hermite(approval.t, approval.q, approval.qd, approval.qdd).sample(t)
+        assert check_batch(cell, q, mode=CheckMode.MINIMUM).distance.min() >= cell.margin
+        assert (np.abs(qd) <= vmax * (1 + 1e-9)).all() and (np.abs(qdd) <= amax * (1 + 1e-9)).all()
     assert faster >= 2  # blending gains time on most detours
+
+
+def test_the_waypoint_velocities_chosen_are_within_the_limits_and_never_slower(cell, plans, monkeypatch):
+    """`fastest_velocities` keeps every joint within its velocity limit, and the blend it times
+    is never longer than the heuristic velocities' (its scale 1 is among those tried)."""
+    from beatguard import blending
+
+    vmax = np.array([j.max_velocity for j in cell.joints]) * HEADROOM
+    for result in plans:
+        chosen, stops = time_blended(cell, result.timed)
+        assert (np.abs(chosen.velocities) <= vmax * (1 + 1e-12)).all()
+        with monkeypatch.context() as m:
+            m.setattr(blending, "fastest_velocities", lambda otg, path, v, stops, limits: v)
+            heuristic, stops_h = time_blended(cell, result.timed)
+        assert (stops == stops_h).all()
+        assert chosen.duration <= heuristic.duration + 1e-9
+        assert not np.array_equal(chosen.velocities, heuristic.velocities)  # the search moved some waypoint
 
 
 def test_stopping_at_every_waypoint_is_todays_timing(cell, plans):
@@ -94,3 +117,66 @@ def test_a_blended_segment_is_ruckigs_motion(cell, plans):
             p, v, a = traj.at_time(local)
             q, qd, qdd = (x[0] for x in blended.sample([t0 + local]))
             assert np.abs(q - p).max() < 1e-9 and np.abs(qd - v).max() < 1e-8 and np.abs(qdd - a).max() < 1e-6
+
+
+START = "0,0,0,0,0,0, 0,0,0,0,0,0"
+GOAL = "60,-20,40,0,30,0, -60,20,-40,0,-30,0"
+
+
+def _cli_json(capsys, *argv):
+    from beatguard.service.cli import main
+
+    code = main(list(argv))
+    return code, json.loads(capsys.readouterr().out)
+
+
+def test_a_plan_is_blended_by_default_and_its_reply_reapproves_to_the_same_id(tmp_path, capsys):
+    """`plan` times through the waypoints (`quintic` in the reply); `approve` of its --out file
+    certifies that same spline and gives back the same approval id; read as linear, the same
+    samples are another motion with another id; --stop-at-waypoints is today's linear timing."""
+    out = tmp_path / "plan.json"
+    code, reply = _cli_json(capsys, "plan", CELL, "--deg", "--start", START, "--goal", GOAL, "--seed", "1", "--json",
+                            "--out", str(out))  # fmt: skip
+    assert code == 0 and reply["status"] == "approved" and reply["trajectory"]["interpolation"] == "quintic"
+    code, again = _cli_json(capsys, "approve", CELL, str(out), "--json")
+    assert code == 0 and again["trajectory"]["interpolation"] == "quintic"
+    assert again["approval_id"] == reply["approval_id"]
+    code, linear = _cli_json(capsys, "approve", CELL, str(out), "--json", "--interpolation", "linear")
+    assert linear["trajectory"]["interpolation"] == "linear" and linear["approval_id"] != reply["approval_id"]
+    code, stopped = _cli_json(capsys, "plan", CELL, "--deg", "--start", START, "--goal", GOAL, "--seed", "1", "--json",
+                              "--stop-at-waypoints")  # fmt: skip
+    assert code == 0 and stopped["trajectory"]["interpolation"] == "linear"
+    assert stopped["path"] == reply["path"]  # the same path, timed two ways
+    assert stopped["trajectory"]["duration"] >= reply["trajectory"]["duration"]
+
+
+def test_a_plans_motion_is_the_spline_its_approval_certified(cell, plans):
+    """`PlanResult.motion` evaluates the approved motion: at the approval's own samples it gives
+    their positions, velocities and accelerations; with stop_at_waypoints it is `timed`."""
+    for result in plans:
+        a = result.approval
+        assert a.interpolation == "quintic"
+        q, qd, qdd = result.motion.sample(a.t)
+        np.testing.assert_allclose(q, a.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(qd, a.qd, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(qdd, a.qdd, rtol=0, atol=1e-6)
+    p = [p for p in json.loads((resources.files("beatguard.bench") / "problems.json").read_text())["cells"][CELL]
+         if p["detour"]][0]  # fmt: skip
+    stopped = plan(cell, np.array(p["start"]), np.array(p["goal"]), seed=1, time_limit=2.0, stop_at_waypoints=True)
+    assert stopped.motion is stopped.timed and stopped.approval.interpolation == "linear"
+
+
+def test_stop_at_waypoints_must_be_a_boolean_in_a_request(cell):
+    from beatguard import BadInput
+    from beatguard.service.handlers import do_plan
+
+    body = {"start": [float(x) for x in START.split(",")], "goal": [float(x) for x in GOAL.split(",")], "units": "deg",
+            "seed": 1}  # fmt: skip
+    for bad in ("yes", 1, None):
+        with pytest.raises(BadInput) as err:
+            do_plan(cell, {**body, "stop_at_waypoints": bad})
+        assert err.value.field == "stop_at_waypoints"
+    reply, _ = do_plan(cell, {**body, "stop_at_waypoints": True})
+    assert reply["status"] == "approved" and reply["trajectory"]["interpolation"] == "linear"
+    reply, _ = do_plan(cell, {**body, "stop_at_waypoints": False})
+    assert reply["status"] == "approved" and reply["trajectory"]["interpolation"] == "quintic"
