@@ -55,7 +55,7 @@ def test_interrupted_is_130(tmp_path):
             assert proc.poll() is None and time.monotonic() < end, proc.communicate()
             time.sleep(0.02)
         proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=120.0)  # loading the kernels on a loaded 2-core machine can defer the signal
+        out, _ = proc.communicate(timeout=600.0)  # loading (or compiling) kernels on a loaded 2-core machine defers the signal
         assert proc.returncode == 130 and out == b""
     finally:
         os.close(writer)

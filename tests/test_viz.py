@@ -295,8 +295,10 @@ def joints_figure(figures):
 def test_joint_axes_scaled_to_the_motion(tmp_path, figures, capsys):
     """On +-2 pi axes a UR5 motion of 1 rad was a flat line near zero; the axes now span the motion,
     with a small pad, and limits far from it are not drawn."""
+    # rest-to-rest: its 2.6 rad/s peak lies near the velocity limit (the premise below)
     code = main(["plan", "dual-ur5", "--deg", "--start", "0,0,0,0,0,0, 0,0,0,0,0,0", "--goal",
-                 "60,-20,40,0,30,0, -60,20,-40,0,-30,0", "--seed", "1", "--report", str(tmp_path / "r")])  # fmt: skip
+                 "60,-20,40,0,30,0, -60,20,-40,0,-30,0", "--seed", "1", "--stop-at-waypoints",
+                 "--report", str(tmp_path / "r")])  # fmt: skip
     assert code == 0
     fig = joints_figure(figures)
     for ax in fig.axes:
