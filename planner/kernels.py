@@ -33,7 +33,12 @@ from .layout import (
     CHECK_VALID,
     DH_STANDARD,
     FORM_URDF,
+    GROUP_BOX_CENTER,
+    GROUP_BOX_HALF,
+    GROUP_PLACED,
     GROUP_SPHERE,
+    GROUP_SPHERE_CENTER,
+    GROUP_SPHERE_RADIUS,
     HULL_CENTER,
     HULL_COUNT,
     HULL_RADIUS,
@@ -64,8 +69,11 @@ from .layout import (
     KIND_HALFSPACE,
     KIND_HULL,
     KIND_SPHERE,
+    MODE_ALL,
     MODE_MINIMUM,
     MODE_VERDICT,
+    PAIR_GROUP_A,
+    PAIR_GROUP_B,
     PAIR_RUN_END,
     PLANE_NORMAL,
     PLANE_POINT,
@@ -167,116 +175,172 @@ def _vector(f, x, y, z, out, k):
 
 
 @njit(cache=True, nogil=True)
-def world_shapes_kernel(frames, shape_i, shape_f, world, spheres):
-    """Place every shape in the world (rows of `world`) and compute its bounding sphere."""
-    for s in range(shape_i.shape[0]):
-        kind = shape_i[s, SHAPE_KIND]
-        loc = shape_f[s]
-        w = world[s]
-        fa = frames[shape_i[s, SHAPE_FRAME]]
-        if kind == KIND_CAPSULE or kind == KIND_SPHERE or kind == KIND_CYLINDER:  # a cylinder lies in its capsule
-            A, B, R = ROUND_A, ROUND_B, ROUND_RADIUS
-            _point(fa, loc[A], loc[A + 1], loc[A + 2], w, A)
-            _point(frames[shape_i[s, SHAPE_FRAME_B]], loc[B], loc[B + 1], loc[B + 2], w, B)
-            w[R] = loc[R]
-            dx = w[B] - w[A]
-            dy = w[B + 1] - w[A + 1]
-            dz = w[B + 2] - w[A + 2]
-            spheres[s, 0] = 0.5 * (w[A] + w[B])
-            spheres[s, 1] = 0.5 * (w[A + 1] + w[B + 1])
-            spheres[s, 2] = 0.5 * (w[A + 2] + w[B + 2])
-            spheres[s, 3] = 0.5 * math.sqrt(dx * dx + dy * dy + dz * dz) + loc[R]
-            spheres[s, AXIS_BOX] = 0.5 * abs(dx) + loc[R]
-            spheres[s, AXIS_BOX + 1] = 0.5 * abs(dy) + loc[R]
-            spheres[s, AXIS_BOX + 2] = 0.5 * abs(dz) + loc[R]
-        elif kind == KIND_BOX:
-            C, H = BOX_CENTER, BOX_HALF_EXTENTS
-            _point(fa, loc[C], loc[C + 1], loc[C + 2], w, C)
-            _vector(fa, loc[BOX_AXIS_X], loc[BOX_AXIS_X + 1], loc[BOX_AXIS_X + 2], w, BOX_AXIS_X)
-            _vector(fa, loc[BOX_AXIS_Y], loc[BOX_AXIS_Y + 1], loc[BOX_AXIS_Y + 2], w, BOX_AXIS_Y)
-            _vector(fa, loc[BOX_AXIS_Z], loc[BOX_AXIS_Z + 1], loc[BOX_AXIS_Z + 2], w, BOX_AXIS_Z)
-            w[H] = loc[H]
-            w[H + 1] = loc[H + 1]
-            w[H + 2] = loc[H + 2]
-            spheres[s, 0] = w[C]
-            spheres[s, 1] = w[C + 1]
-            spheres[s, 2] = w[C + 2]
-            spheres[s, 3] = math.sqrt(loc[H] * loc[H] + loc[H + 1] * loc[H + 1] + loc[H + 2] * loc[H + 2])
-            for k in range(3):
-                spheres[s, AXIS_BOX + k] = (loc[H] * abs(w[BOX_AXIS_X + k]) + loc[H + 1] * abs(w[BOX_AXIS_Y + k])
-                                            + loc[H + 2] * abs(w[BOX_AXIS_Z + k]))  # fmt: skip
-        elif kind == KIND_HULL:
-            n = int(loc[HULL_COUNT])
-            w[HULL_COUNT] = loc[HULL_COUNT]
-            _point(fa, loc[HULL_CENTER], loc[HULL_CENTER + 1], loc[HULL_CENTER + 2], w, HULL_CENTER)
-            w[HULL_RADIUS] = loc[HULL_RADIUS]
-            for v in range(n):
-                k = HULL_VERTICES + 3 * v
-                _point(fa, loc[k], loc[k + 1], loc[k + 2], w, k)
-            spheres[s, 0] = w[HULL_CENTER]
-            spheres[s, 1] = w[HULL_CENTER + 1]
-            spheres[s, 2] = w[HULL_CENTER + 2]
-            spheres[s, 3] = loc[HULL_RADIUS]
-            for k in range(3):
-                spheres[s, AXIS_BOX + k] = loc[HULL_RADIUS]
-        else:  # half-space: no finite bound
-            P, N = PLANE_POINT, PLANE_NORMAL
-            _point(fa, loc[P], loc[P + 1], loc[P + 2], w, P)
-            _vector(fa, loc[N], loc[N + 1], loc[N + 2], w, N)
-            spheres[s, 0] = w[P]  # a half-space: its point, radius inf, and its normal where a group's sphere goes
-            spheres[s, 1] = w[P + 1]
-            spheres[s, 2] = w[P + 2]
-            spheres[s, 3] = np.inf
-            spheres[s, GROUP_SPHERE] = w[N]
-            spheres[s, GROUP_SPHERE + 1] = w[N + 1]
-            spheres[s, GROUP_SPHERE + 2] = w[N + 2]
-            spheres[s, GROUP_SPHERE + 3] = np.inf
-            for k in range(3):
-                spheres[s, AXIS_BOX + k] = np.inf
-    group_spheres(shape_i, spheres)
+def _place(frames, shape_i, shape_f, world, spheres, s):
+    """Place shape s in the world (its row of `world`) and compute its bounding sphere and world-axis box."""
+    kind = shape_i[s, SHAPE_KIND]
+    loc = shape_f[s]
+    w = world[s]
+    fa = frames[shape_i[s, SHAPE_FRAME]]
+    if kind == KIND_CAPSULE or kind == KIND_SPHERE or kind == KIND_CYLINDER:  # a cylinder lies in its capsule
+        A, B, R = ROUND_A, ROUND_B, ROUND_RADIUS
+        _point(fa, loc[A], loc[A + 1], loc[A + 2], w, A)
+        _point(frames[shape_i[s, SHAPE_FRAME_B]], loc[B], loc[B + 1], loc[B + 2], w, B)
+        w[R] = loc[R]
+        dx = w[B] - w[A]
+        dy = w[B + 1] - w[A + 1]
+        dz = w[B + 2] - w[A + 2]
+        spheres[s, 0] = 0.5 * (w[A] + w[B])
+        spheres[s, 1] = 0.5 * (w[A + 1] + w[B + 1])
+        spheres[s, 2] = 0.5 * (w[A + 2] + w[B + 2])
+        spheres[s, 3] = 0.5 * math.sqrt(dx * dx + dy * dy + dz * dz) + loc[R]
+        spheres[s, AXIS_BOX] = 0.5 * abs(dx) + loc[R]
+        spheres[s, AXIS_BOX + 1] = 0.5 * abs(dy) + loc[R]
+        spheres[s, AXIS_BOX + 2] = 0.5 * abs(dz) + loc[R]
+    elif kind == KIND_BOX:
+        C, H = BOX_CENTER, BOX_HALF_EXTENTS
+        _point(fa, loc[C], loc[C + 1], loc[C + 2], w, C)
+        _vector(fa, loc[BOX_AXIS_X], loc[BOX_AXIS_X + 1], loc[BOX_AXIS_X + 2], w, BOX_AXIS_X)
+        _vector(fa, loc[BOX_AXIS_Y], loc[BOX_AXIS_Y + 1], loc[BOX_AXIS_Y + 2], w, BOX_AXIS_Y)
+        _vector(fa, loc[BOX_AXIS_Z], loc[BOX_AXIS_Z + 1], loc[BOX_AXIS_Z + 2], w, BOX_AXIS_Z)
+        w[H] = loc[H]
+        w[H + 1] = loc[H + 1]
+        w[H + 2] = loc[H + 2]
+        spheres[s, 0] = w[C]
+        spheres[s, 1] = w[C + 1]
+        spheres[s, 2] = w[C + 2]
+        spheres[s, 3] = math.sqrt(loc[H] * loc[H] + loc[H + 1] * loc[H + 1] + loc[H + 2] * loc[H + 2])
+        for k in range(3):
+            spheres[s, AXIS_BOX + k] = (loc[H] * abs(w[BOX_AXIS_X + k]) + loc[H + 1] * abs(w[BOX_AXIS_Y + k])
+                                        + loc[H + 2] * abs(w[BOX_AXIS_Z + k]))  # fmt: skip
+    elif kind == KIND_HULL:
+        n = int(loc[HULL_COUNT])
+        w[HULL_COUNT] = loc[HULL_COUNT]
+        _point(fa, loc[HULL_CENTER], loc[HULL_CENTER + 1], loc[HULL_CENTER + 2], w, HULL_CENTER)
+        w[HULL_RADIUS] = loc[HULL_RADIUS]
+        for v in range(n):
+            k = HULL_VERTICES + 3 * v
+            _point(fa, loc[k], loc[k + 1], loc[k + 2], w, k)
+        spheres[s, 0] = w[HULL_CENTER]
+        spheres[s, 1] = w[HULL_CENTER + 1]
+        spheres[s, 2] = w[HULL_CENTER + 2]
+        spheres[s, 3] = loc[HULL_RADIUS]
+        for k in range(3):
+            spheres[s, AXIS_BOX + k] = loc[HULL_RADIUS]
+    else:  # half-space: no finite bound
+        P, N = PLANE_POINT, PLANE_NORMAL
+        _point(fa, loc[P], loc[P + 1], loc[P + 2], w, P)
+        _vector(fa, loc[N], loc[N + 1], loc[N + 2], w, N)
+        spheres[s, 0] = w[P]  # a half-space: its point, radius inf, and its normal where a group's sphere goes
+        spheres[s, 1] = w[P + 1]
+        spheres[s, 2] = w[P + 2]
+        spheres[s, 3] = np.inf
+        spheres[s, GROUP_SPHERE] = w[N]
+        spheres[s, GROUP_SPHERE + 1] = w[N + 1]
+        spheres[s, GROUP_SPHERE + 2] = w[N + 2]
+        spheres[s, GROUP_SPHERE + 3] = np.inf
+        for k in range(3):
+            spheres[s, AXIS_BOX + k] = np.inf
 
 
 @njit(cache=True, nogil=True)
-def group_spheres(shape_i, spheres):
-    """For each group (the consecutive shapes of one link, load or obstacle: SHAPE_GROUP), a
-    sphere holding its shapes' spheres, on its first shape's row (GROUP_SPHERE columns):
-    centre the mean of theirs, radius the largest distance to it plus their radius; a group of
-    one shape gets that shape's sphere, but a half-space (always a group of its own, radius
-    inf) keeps its normal there (`world_shapes_kernel`)."""
+def world_shapes_kernel(frames, shape_i, shape_f, world, spheres):
+    """Place every shape in the world (rows of `world`), compute its bounding sphere and its
+    group's (`group_spheres`)."""
+    for s in range(shape_i.shape[0]):
+        _place(frames, shape_i, shape_f, world, spheres, s)
+    group_spheres(frames, shape_i, shape_f, spheres)
+
+
+@njit(cache=True, nogil=True)
+def place_groups(frames, shape_i, shape_f, world, spheres):
+    """What a pruned sweep needs of a state before any pair: every group's sphere (GROUP_SPHERE).
+    A group with a compiled sphere (GROUP_LOCAL) gets it placed by its frame and its shapes are
+    left unplaced (GROUP_PLACED 0: `_ensure_placed` places them when a pair of theirs is looked
+    at); the shapes of the others are placed now, as by `world_shapes_kernel`."""
     n = shape_i.shape[0]
-    G = GROUP_SPHERE
+    radius = shape_f.shape[1] + GROUP_SPHERE_RADIUS
     s = 0
     while s < n:
         e = s + 1
         while e < n and shape_i[e, SHAPE_GROUP] == s:
             e += 1
-        if e == s + 1:
-            if spheres[s, 3] != np.inf:
-                for k in range(4):
-                    spheres[s, G + k] = spheres[s, k]
-        else:
-            cx = 0.0
-            cy = 0.0
-            cz = 0.0
+        compiled = shape_f[s, radius] >= 0.0
+        if not compiled:
             for t in range(s, e):
-                cx += spheres[t, 0]
-                cy += spheres[t, 1]
-                cz += spheres[t, 2]
-            m = 1.0 / (e - s)
-            cx *= m
-            cy *= m
-            cz *= m
-            r = 0.0
-            for t in range(s, e):
-                dx = spheres[t, 0] - cx
-                dy = spheres[t, 1] - cy
-                dz = spheres[t, 2] - cz
-                r = max(r, math.sqrt(dx * dx + dy * dy + dz * dz) + spheres[t, 3])
-            spheres[s, G] = cx
-            spheres[s, G + 1] = cy
-            spheres[s, G + 2] = cz
-            spheres[s, G + 3] = r
+                _place(frames, shape_i, shape_f, world, spheres, t)
+        _group_sphere(shape_i, shape_f, frames, spheres, s, e)
+        if compiled:
+            spheres[s, GROUP_PLACED] = 0.0
         s = e
+
+
+@njit(cache=True, nogil=True)
+def _ensure_placed(frames, shape_i, shape_f, world, spheres, g):
+    """Place the shapes of group g (its first shape) if `place_groups` left them unplaced."""
+    if spheres[g, GROUP_PLACED] == 0.0:
+        n = shape_i.shape[0]
+        t = g
+        while t < n and shape_i[t, SHAPE_GROUP] == g:
+            _place(frames, shape_i, shape_f, world, spheres, t)
+            t += 1
+        spheres[g, GROUP_PLACED] = 1.0
+
+
+@njit(cache=True, nogil=True)
+def group_spheres(frames, shape_i, shape_f, spheres):
+    """Every group's sphere (`_group_sphere`), its shapes all placed (GROUP_PLACED 1)."""
+    n = shape_i.shape[0]
+    s = 0
+    while s < n:
+        e = s + 1
+        while e < n and shape_i[e, SHAPE_GROUP] == s:
+            e += 1
+        _group_sphere(shape_i, shape_f, frames, spheres, s, e)
+        s = e
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _group_sphere(shape_i, shape_f, frames, spheres, s, e):
+    """For the group of shapes s..e-1 (the consecutive shapes of one link, load or obstacle:
+    SHAPE_GROUP), placed, a sphere holding its shapes, on its first shape's row (GROUP_SPHERE
+    columns): the compiled one (GROUP_LOCAL, in the first shape's frame) placed by that frame
+    where there is one; else, for several shapes, centre the mean of their spheres', radius the
+    largest distance to it plus their radius; a group of one shape gets that shape's sphere, but
+    a half-space (always a group of its own, radius inf) keeps its normal there (`_place`)."""
+    G = GROUP_SPHERE
+    w = shape_f.shape[1]
+    spheres[s, GROUP_PLACED] = 1.0
+    loc = shape_f[s]
+    if loc[w + GROUP_SPHERE_RADIUS] >= 0.0:
+        c = w + GROUP_SPHERE_CENTER
+        _point(frames[shape_i[s, SHAPE_FRAME]], loc[c], loc[c + 1], loc[c + 2], spheres[s], G)
+        spheres[s, G + 3] = loc[w + GROUP_SPHERE_RADIUS]
+    elif e == s + 1:
+        if spheres[s, 3] != np.inf:
+            for k in range(4):
+                spheres[s, G + k] = spheres[s, k]
+    else:
+        cx = 0.0
+        cy = 0.0
+        cz = 0.0
+        for t in range(s, e):
+            cx += spheres[t, 0]
+            cy += spheres[t, 1]
+            cz += spheres[t, 2]
+        m = 1.0 / (e - s)
+        cx *= m
+        cy *= m
+        cz *= m
+        r = 0.0
+        for t in range(s, e):
+            dx = spheres[t, 0] - cx
+            dy = spheres[t, 1] - cy
+            dz = spheres[t, 2] - cz
+            r = max(r, math.sqrt(dx * dx + dy * dy + dz * dz) + spheres[t, 3])
+        spheres[s, G] = cx
+        spheres[s, G + 1] = cy
+        spheres[s, G + 2] = cz
+        spheres[s, G + 3] = r
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -302,6 +366,62 @@ def _group_lower_bound(spheres, i, j):
     dy = spheres[i, G + 1] - spheres[j, G + 1]
     dz = spheres[i, G + 2] - spheres[j, G + 2]
     return math.sqrt(dx * dx + dy * dy + dz * dz) - ri - rj
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _box_centre(f, loc, w):
+    """World centre of the compiled group box of row `loc` (in frame f; m)."""
+    c = w + GROUP_BOX_CENTER
+    return (f[0, 0] * loc[c] + f[0, 1] * loc[c + 1] + f[0, 2] * loc[c + 2] + f[0, 3],
+            f[1, 0] * loc[c] + f[1, 1] * loc[c + 1] + f[1, 2] * loc[c + 2] + f[1, 3],
+            f[2, 0] * loc[c] + f[2, 1] * loc[c + 1] + f[2, 2] * loc[c + 2] + f[2, 3])  # fmt: skip
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _box_half(f, loc, w, ux, uy, uz):
+    """Half width of the compiled group box of row `loc` (axes frame f's) projected on the unit axis u (m)."""
+    h = w + GROUP_BOX_HALF
+    return (loc[h] * abs(f[0, 0] * ux + f[1, 0] * uy + f[2, 0] * uz)
+            + loc[h + 1] * abs(f[0, 1] * ux + f[1, 1] * uy + f[2, 1] * uz)
+            + loc[h + 2] * abs(f[0, 2] * ux + f[1, 2] * uy + f[2, 2] * uz))  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _group_box_gap(frames, shape_i, shape_f, world, ga, gb):
+    """A lower bound of every distance between groups ga and gb (first shapes; m), from their
+    compiled boxes (GROUP_LOCAL): the largest gap of their projections on the six face axes of
+    the two boxes (a separating axis), or against a half-space the box's height above it; -inf
+    when a group has no box (or two half-spaces). Trusted ENCLOSING_SLACK lower."""
+    w = shape_f.shape[1]
+    ra = shape_f[ga, w + GROUP_SPHERE_RADIUS]
+    rb = shape_f[gb, w + GROUP_SPHERE_RADIUS]
+    if ra < 0.0 or rb < 0.0:
+        if ra < 0.0 and rb < 0.0:
+            return -np.inf
+        h, g = (ga, gb) if ra < 0.0 else (gb, ga)
+        if shape_i[h, SHAPE_KIND] != KIND_HALFSPACE:
+            return -np.inf
+        P, N = PLANE_POINT, PLANE_NORMAL
+        nx, ny, nz = world[h, N], world[h, N + 1], world[h, N + 2]
+        f = frames[shape_i[g, SHAPE_FRAME]]
+        cx, cy, cz = _box_centre(f, shape_f[g], w)
+        height = (cx - world[h, P]) * nx + (cy - world[h, P + 1]) * ny + (cz - world[h, P + 2]) * nz
+        return height - _box_half(f, shape_f[g], w, nx, ny, nz) - ENCLOSING_SLACK
+    fa = frames[shape_i[ga, SHAPE_FRAME]]
+    fb = frames[shape_i[gb, SHAPE_FRAME]]
+    la = shape_f[ga]
+    lb = shape_f[gb]
+    ax, ay, az = _box_centre(fa, la, w)
+    bx, by, bz = _box_centre(fb, lb, w)
+    dx, dy, dz = ax - bx, ay - by, az - bz
+    best = -np.inf
+    for k in range(6):
+        f = fa if k < 3 else fb
+        m = k % 3
+        ux, uy, uz = f[0, m], f[1, m], f[2, m]
+        gap = abs(dx * ux + dy * uy + dz * uz) - _box_half(fa, la, w, ux, uy, uz) - _box_half(fb, lb, w, ux, uy, uz)
+        best = max(best, gap)
+    return best - ENCLOSING_SLACK
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -343,8 +463,10 @@ def joint_limit_count(q, joint_f):
 
 
 @njit(cache=True, nogil=True)
-def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
-    """Distances of the collision-matrix pairs for shapes already placed in `world`.
+def sweep_pairs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, mode, margin):
+    """Distances of the collision-matrix pairs, the group spheres computed (`place_groups` or
+    `world_shapes_kernel`; in MODE_ALL every shape placed): the shapes of a group left unplaced
+    are placed (`_ensure_placed`) the first time a pair of theirs gets past its run's bound.
 
     Returns (distance, pair index): in MODE_VERDICT the first pair below `margin` (or
     (inf, -1)) with its `pair_distance_below`, and `pair_d` is not written; otherwise the exact
@@ -358,12 +480,16 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
         p = 0
         while p < n_pairs:
             end = pairs[p, PAIR_RUN_END]
-            if end > p + 1:  # the pairs of two links of several shapes: their groups' spheres first
-                gi = shape_i[pairs[p, 0], SHAPE_GROUP]
-                gj = shape_i[pairs[p, 1], SHAPE_GROUP]
-                if _group_lower_bound(spheres, gi, gj) >= margin:
-                    p = end
-                    continue
+            ga = pairs[p, PAIR_GROUP_A]
+            gb = pairs[p, PAIR_GROUP_B]
+            if _group_lower_bound(spheres, ga, gb) >= margin:  # the run's groups' spheres first,
+                p = end
+                continue
+            if _group_box_gap(frames, shape_i, shape_f, world, ga, gb) >= margin:  # then their boxes
+                p = end
+                continue
+            _ensure_placed(frames, shape_i, shape_f, world, spheres, ga)
+            _ensure_placed(frames, shape_i, shape_f, world, spheres, gb)
             for k in range(p, end):
                 i = pairs[k, 0]
                 j = pairs[k, 1]
@@ -379,7 +505,7 @@ def sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin):
             p = end
         return np.inf, -1
     if mode == MODE_MINIMUM:
-        return _minimum_by_runs(shape_i, pairs, world, spheres, pair_d, margin)
+        return _minimum_by_runs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, margin)
     return minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, -1, False, margin)
 
 
@@ -462,33 +588,26 @@ def _settle(shape_i, pairs, world, spheres, pair_d, p, lb, run_best, best, arg, 
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _run_bound(shape_i, pairs, spheres, p, end):
-    """A lower bound of every distance of the run of pairs p..end-1 (m): its groups' spheres
-    for a run of several pairs, its shapes' spheres for one."""
-    if end > p + 1:
-        return _group_lower_bound(spheres, shape_i[pairs[p, 0], SHAPE_GROUP], shape_i[pairs[p, 1], SHAPE_GROUP])
-    return _lower_bound(spheres, pairs[p, 0], pairs[p, 1])
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _minimum_by_runs(shape_i, pairs, world, spheres, pair_d, margin):
+def _minimum_by_runs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, margin):
     """MODE_MINIMUM's sweep, run by run (`PAIR_RUN_END`): the same results and `pair_d` contract
     as `minimum_from_bounds` with `prune` (the same exact minimum), at one bound per
     run for the runs that cannot matter.
 
-    First every run's bound (`_run_bound`, kept in `pair_d` at the run's first pair); in the run
-    of the smallest, the pair of the smallest shape-sphere bound is computed exactly: usually
-    the closest, so the running minimum prunes most of the others. Then run by run: a run whose
-    bound is >= the margin and the minimum so far is skipped whole (each of its pairs keeps the
-    run's bound); in the others each pair gets the larger of the run's and its own spheres'
-    bound and is settled (`_settle`)."""
+    First every run's bound (its groups' spheres, kept in `pair_d` at the run's first pair; a
+    group of one shape has that shape's sphere); in the run of the smallest, the pair of the
+    smallest shape-sphere bound is computed exactly: usually the closest, so the running minimum
+    prunes most of the others. Then run by run: a run whose bound is >= the margin and the
+    minimum so far is skipped whole (each of its pairs keeps the run's bound, its shapes need not
+    be placed), and so is one whose groups' boxes (`_group_box_gap`) raise its bound that far;
+    in the others each pair gets the larger of the run's and its own spheres' bound and is
+    settled (`_settle`)."""
     n_pairs = pairs.shape[0]
     first = -1
     lb_min = np.inf
     p = 0
     while p < n_pairs:
         end = pairs[p, PAIR_RUN_END]
-        lb = _run_bound(shape_i, pairs, spheres, p, end)
+        lb = _group_lower_bound(spheres, pairs[p, PAIR_GROUP_A], pairs[p, PAIR_GROUP_B])
         pair_d[p] = lb
         if -np.inf < lb < lb_min:
             lb_min = lb
@@ -499,6 +618,8 @@ def _minimum_by_runs(shape_i, pairs, world, spheres, pair_d, margin):
     first_end = -1
     if first >= 0:
         first_end = pairs[first, PAIR_RUN_END]
+        _ensure_placed(frames, shape_i, shape_f, world, spheres, pairs[first, PAIR_GROUP_A])
+        _ensure_placed(frames, shape_i, shape_f, world, spheres, pairs[first, PAIR_GROUP_B])
         if first_end > first + 1:
             run_lb = pair_d[first]
             low = np.inf
@@ -521,12 +642,21 @@ def _minimum_by_runs(shape_i, pairs, world, spheres, pair_d, margin):
             run_best = pair_d[first]  # refined above
         else:
             run_best = np.inf
+            ga = pairs[p, PAIR_GROUP_A]
+            gb = pairs[p, PAIR_GROUP_B]
+            if not (run_lb >= best and run_lb >= margin):  # the groups' boxes before their shapes
+                box = _group_box_gap(frames, shape_i, shape_f, world, ga, gb)
+                if box > run_lb:
+                    run_lb = box
+                    pair_d[p] = box
             if run_lb >= best and run_lb >= margin:
                 for k in range(p + 1, end):
                     pair_d[k] = run_lb
                 p = end
                 continue
             own = end > p + 1
+            _ensure_placed(frames, shape_i, shape_f, world, spheres, ga)
+            _ensure_placed(frames, shape_i, shape_f, world, spheres, gb)
         for k in range(p, end):
             if k == first:
                 continue
@@ -639,8 +769,11 @@ def check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, sp
     if mode == MODE_VERDICT and n_limit > 0:
         return np.nan, -1, n_limit
     forward_kinematics(q, joint_i, joint_f, frames)
-    world_shapes_kernel(frames, shape_i, shape_f, world, spheres)
-    d, p = sweep_pairs(shape_i, pairs, world, spheres, pair_d, mode, margin)
+    if mode == MODE_ALL:
+        world_shapes_kernel(frames, shape_i, shape_f, world, spheres)
+    else:  # the shapes of the groups no pair gets close to are never placed
+        place_groups(frames, shape_i, shape_f, world, spheres)
+    d, p = sweep_pairs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, mode, margin)
     return d, p, n_limit
 
 
@@ -927,7 +1060,7 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_swee
                     pool_q[m, j] = 0.5 * (pool_q[a, j] + pool_q[b, j])
             forward_kinematics(pool_q[m], joint_i, joint_f, frames)
             world_shapes_kernel(frames, shape_i, shape_f, world, spheres)
-            sweep_pairs(shape_i, pairs, world, spheres, pool_d[m], MODE_MINIMUM, margin)
+            sweep_pairs(frames, shape_i, shape_f, pairs, world, spheres, pool_d[m], MODE_MINIMUM, margin)
             checked += 1
             stack[top - 1, 0] = m  # the chain ... b, m, a: the left half (a, m) comes next
             stack[top, 0] = a

@@ -32,7 +32,8 @@ Tables of a compiled cell (n joints, F frames, S shapes, P pairs):
     shape_f (S, W) float64                the shape's geometry in its frame(s): a shape row
                                           (W = ROW_LENGTH, or hull_row_length of the largest hull)
     pairs (P, PAIRS_WIDTH) int64          PAIR_A, PAIR_B the shape indices of the collision matrix,
-                                          PAIR_RUN_END the end of the run of pairs of two groups
+                                          PAIR_RUN_END the end of the run of pairs of two groups,
+                                          PAIR_GROUP_A, PAIR_GROUP_B their shapes' groups
     reach (S, n) float64                  motion bound of shape s per unit motion of coordinate j
     pair_sweep (P, n) float64             distance-change bound of pair p per unit of coordinate j
 
@@ -157,10 +158,21 @@ SHAPE_I_WIDTH = 4
 PAIR_A = 0  # pairs (P, PAIRS_WIDTH) int64: the two shape indices of a pair
 PAIR_B = 1
 PAIR_RUN_END = 2  # one past the last pair of the run of pairs between the same two links (groups)
-PAIRS_WIDTH = 3
+PAIR_GROUP_A = 3  # the groups (SHAPE_GROUP) of PAIR_A and PAIR_B: a run's group spheres in one row
+PAIR_GROUP_B = 4
+PAIRS_WIDTH = 5
 
-ROW_LENGTH = 16  # floats per shape row (local and world) of a cell without hulls; with hulls,
+ROW_LENGTH = 26  # floats per shape row (local and world) of a cell without hulls; with hulls,
 #                  `hull_row_length` of its largest hull (the tables take their width from shape_f)
+GROUP_LOCAL = 10  # the last GROUP_LOCAL floats of every local shape row (shape_f[s, -10:]): on a group's
+#                   first shape, a sphere and a box holding every shape of its group, in that shape's
+#                   frame (compiled once, `model.put_group_spheres`); the sphere's radius -1 for a
+#                   group of shapes on several frames or a half-space (its sphere is then computed per
+#                   state from its shapes' spheres, and it has no box). Offsets from the row's end:
+GROUP_BOX_CENTER = -10  # :+3 the box's centre; its axes are the frame's
+GROUP_BOX_HALF = -7  # :+3 its half extents
+GROUP_SPHERE_CENTER = -4  # :+3 the sphere's centre
+GROUP_SPHERE_RADIUS = -1  # its radius (-1: none compiled)
 
 ROUND_A = 0  # capsule and sphere
 ROUND_B = 3
@@ -185,16 +197,18 @@ HULL_MAX_VERTICES = 64  # the most vertices a hull row holds
 
 
 def hull_row_length(count: int) -> int:
-    """Floats in the row of a hull of `count` vertices (at least ROW_LENGTH)."""
-    return max(ROW_LENGTH, HULL_VERTICES + 3 * count)
+    """Floats in the row of a hull of `count` vertices (at least ROW_LENGTH), GROUP_LOCAL included."""
+    return max(ROW_LENGTH, HULL_VERTICES + 3 * count + GROUP_LOCAL)
 
 
-SPHERE_WIDTH = 11  # bounding spheres (S, 11): centre x, y, z, radius (inf: unbounded) of the shape; on the
+SPHERE_WIDTH = 12  # bounding spheres (S, 12): centre x, y, z, radius (inf: unbounded) of the shape; on the
 #                   first shape of a group, columns 4..7 the same of its whole group (GROUP_SPHERE);
 #                   columns 8..10 the half extents of the shape's world-axis box about the same centre
-#                   (AXIS_BOX; inf for a half-space)
+#                   (AXIS_BOX; inf for a half-space); on a group's first shape, column 11 1.0 once
+#                   its shapes are placed in this state, 0.0 before (GROUP_PLACED: `kernels.place_groups`)
 GROUP_SPHERE = 4
 AXIS_BOX = 8
+GROUP_PLACED = 11
 
 # --- check results ---------------------------------------------------------------------------
 

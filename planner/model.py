@@ -525,6 +525,7 @@ def compile_cell(cell: Cell) -> Cell:
     static = pair_array[~moving]
     groups = group_firsts(names)
     shape_i[:, layout.SHAPE_GROUP] = groups
+    put_group_spheres(shape_i, shape_f)
     pair_array = matrix_order(pair_array[moving], groups)
     sweep = pair_sweep_table(cell, offsets, shape_i, pair_array, reach)
     counts = {}
@@ -548,9 +549,9 @@ def compile_cell(cell: Cell) -> Cell:
         shape_names=tuple(names),
         shape_kinds=tuple(s[1].kind for s in specs),
         shape_roles=tuple(s[2] for s in specs),
-        pair_names=tuple((names[i], names[j]) for i, j, _ in pair_array.tolist()),
+        pair_names=tuple((names[i], names[j]) for i, j, *_ in pair_array.tolist()),
         shape_parts=parts,
-        pair_parts=tuple((parts[i], parts[j]) for i, j, _ in pair_array.tolist()),
+        pair_parts=tuple((parts[i], parts[j]) for i, j, *_ in pair_array.tolist()),
         static_pairs=_by_name(names, static, static_d),
         arrays=arrays,
         frame_offsets=tuple(offsets),
@@ -581,6 +582,8 @@ def matrix_order(pairs: np.ndarray, groups: np.ndarray) -> np.ndarray:
     out = np.zeros((len(pairs), layout.PAIRS_WIDTH), dtype=np.int64)
     out[:, layout.PAIR_A] = pairs[:, 0]
     out[:, layout.PAIR_B] = pairs[:, 1]
+    out[:, layout.PAIR_GROUP_A] = ga
+    out[:, layout.PAIR_GROUP_B] = gb
     p = 0
     while p < len(pairs):
         e = p + 1
@@ -654,12 +657,14 @@ def frozen(a: np.ndarray, dtype) -> np.ndarray:
     return a
 
 
-def shape_rows(specs: list[ShapeSpec]) -> tuple[np.ndarray, np.ndarray]:
-    """The `CellArrays.shape_i` and `shape_f` rows of shapes (frames already global)."""
+def shape_rows(specs: list[ShapeSpec], width: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The `CellArrays.shape_i` and `shape_f` rows of shapes (frames already global), at least
+    `width` floats wide; no group sphere yet (`put_group_spheres`)."""
     shape_i = np.zeros((len(specs), layout.SHAPE_I_WIDTH), dtype=np.int64)
     width = max([layout.hull_row_length(len(spec.points)) for spec in specs if spec.kind == ShapeKind.HULL],
-                default=layout.ROW_LENGTH)  # fmt: skip
+                default=max(width, layout.ROW_LENGTH))  # fmt: skip
     shape_f = np.zeros((len(specs), width))
+    shape_f[:, layout.GROUP_SPHERE_RADIUS] = -1.0  # GROUP_LOCAL: no compiled group sphere
     for s, spec in enumerate(specs):
         shape_i[s, layout.SHAPE_KIND] = spec.kind
         shape_i[s, layout.SHAPE_FRAME] = spec.frame
@@ -667,6 +672,99 @@ def shape_rows(specs: list[ShapeSpec]) -> tuple[np.ndarray, np.ndarray]:
         shape_i[s, layout.SHAPE_FRAME_B] = spec.frame_b if two_ends else spec.frame
         _put_shape_row(shape_f[s], spec)
     return shape_i, shape_f
+
+
+# m: a compiled group sphere's radius and box's half extents are taken this much larger than
+# computed, for the rounding of placing them and their shapes by different products of one frame
+GROUP_SPHERE_SLACK = 1e-9
+
+
+def put_group_spheres(shape_i: np.ndarray, shape_f: np.ndarray, rows: range | None = None) -> None:
+    """Compile the group spheres and boxes (`layout.GROUP_LOCAL`) into `shape_f`: for each group
+    whose shapes ride on one frame (a link's cover, a load, an obstacle), a sphere and a box (square
+    to that frame) holding all of them in that frame, written on its first shape's row; radius -1
+    (a sphere computed per state, no box) for the others (a half-space, a capsule between two
+    frames).
+
+    The sphere holds its shapes exactly: it holds a capsule's or cylinder's two end balls, a
+    sphere, a box's eight corners and a hull's vertices, so (being convex) their hulls, which hold
+    the shapes. Its centre is the best of the points' bounding-box middle and a Badoiu-Clarkson
+    iteration towards the farthest point; its radius is then measured from that centre, so the
+    sphere is sound whatever the centre. It is tighter than the per-state sphere, which holds the
+    shapes' own (looser) bounding spheres. The box is the balls' bounding box in the frame. With
+    `rows`, only the groups that start there."""
+    groups = shape_i[:, layout.SHAPE_GROUP]
+    n = len(groups)
+    s = 0 if rows is None else rows.start
+    stop = n if rows is None else rows.stop
+    while s < stop:
+        e = s + 1
+        while e < n and groups[e] == s:
+            e += 1
+        shape_f[s, layout.GROUP_SPHERE_RADIUS] = -1.0
+        frames = set(shape_i[s:e, layout.SHAPE_FRAME].tolist()) | set(shape_i[s:e, layout.SHAPE_FRAME_B].tolist())
+        if len(frames) == 1:
+            points, radii = _shape_points(shape_i[s:e, layout.SHAPE_KIND], shape_f[s:e])
+            if points is not None:
+                centre, radius = enclosing_sphere(points, radii, 64 if e - s > 1 else 0)
+                lo, hi = (points - radii[:, None]).min(axis=0), (points + radii[:, None]).max(axis=0)
+                w = shape_f.shape[1]
+                shape_f[s, w + layout.GROUP_BOX_CENTER : w + layout.GROUP_BOX_CENTER + 3] = 0.5 * (lo + hi)
+                shape_f[s, w + layout.GROUP_BOX_HALF : w + layout.GROUP_BOX_HALF + 3] = 0.5 * (hi - lo) + GROUP_SPHERE_SLACK
+                shape_f[s, w + layout.GROUP_SPHERE_CENTER : w + layout.GROUP_SPHERE_CENTER + 3] = centre
+                shape_f[s, w + layout.GROUP_SPHERE_RADIUS] = radius + GROUP_SPHERE_SLACK
+        s = e
+
+
+def _shape_points(kinds, rows) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Points and radii (m) whose balls' hull holds every shape of `rows` (local rows), or
+    (None, None) with a half-space among them."""
+    points, radii = [], []
+    for kind, row in zip(kinds.tolist(), rows):
+        if kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE, ShapeKind.CYLINDER):
+            points += [row[layout.ROUND_A : layout.ROUND_A + 3], row[layout.ROUND_B : layout.ROUND_B + 3]]
+            radii += [row[layout.ROUND_RADIUS]] * 2
+        elif kind == ShapeKind.BOX:
+            c = row[layout.BOX_CENTER : layout.BOX_CENTER + 3]
+            axes = (
+                row[layout.BOX_AXIS_X : layout.BOX_AXIS_X + 9].reshape(3, 3)
+                * row[layout.BOX_HALF_EXTENTS : layout.BOX_HALF_EXTENTS + 3, None]
+            )
+            for sx in (-1.0, 1.0):
+                for sy in (-1.0, 1.0):
+                    for sz in (-1.0, 1.0):
+                        points.append(c + sx * axes[0] + sy * axes[1] + sz * axes[2])
+                        radii.append(0.0)
+        elif kind == ShapeKind.HULL:
+            count = int(row[layout.HULL_COUNT])
+            v = row[layout.HULL_VERTICES : layout.HULL_VERTICES + 3 * count].reshape(-1, 3)
+            points += list(v)
+            radii += [0.0] * count
+        else:
+            return None, None
+    return np.array(points, dtype=np.float64), np.array(radii, dtype=np.float64)
+
+
+def enclosing_sphere(points: np.ndarray, radii: np.ndarray, iterations: int = 64) -> tuple[np.ndarray, float]:
+    """A small sphere holding the balls (points (N, 3), radii (N,), m): (centre, radius), the
+    radius max |p - c| + r measured from the centre found (so always sound). The centre starts at
+    the middle of the balls' bounding box and moves `iterations` times a shrinking step towards the
+    farthest ball (Badoiu-Clarkson); the best centre seen is kept (64 steps come within about
+    0.5 mm of the smallest sphere on the link covers measured)."""
+    lo, hi = (points - radii[:, None]).min(axis=0), (points + radii[:, None]).max(axis=0)
+    c = 0.5 * (lo + hi)
+    best, best_r = c, math.inf
+    for k in range(1, iterations + 2):
+        to = points - c
+        dist = np.sqrt((to * to).sum(axis=1))
+        reach = dist + radii
+        far = int(np.argmax(reach))
+        if reach[far] < best_r:
+            best, best_r = c, float(reach[far])
+        if k > iterations or dist[far] == 0.0:
+            break
+        c = c + to[far] * ((1.0 + radii[far] / dist[far]) / (k + 1))  # to the farthest ball's outer point
+    return best, best_r
 
 
 def hull_sphere(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -1005,7 +1103,7 @@ def _attach(cell: Cell, sk: _Skeleton, loads: tuple[Load, ...]) -> Cell:
     a = bare.arrays
     specs = [load_spec(cell, sk.by_name, load, sk.flange[load.robot][0]) for load in loads]
     matrix = _load_matrix(sk, tuple((load.robot, load.name, load.kind) for load in loads))
-    load_i, load_f = shape_rows([s[1] for s in specs])
+    load_i, load_f = shape_rows([s[1] for s in specs], a.shape_f.shape[1])  # loads are never hulls
     load_reach = np.empty((k, cell.n_joints))
     for m, (_, spec, _, owner, _) in enumerate(specs):
         cols, weight, length, prismatic, distinct = sk.flange[owner][1]
@@ -1023,6 +1121,8 @@ def _attach(cell: Cell, sk: _Skeleton, loads: tuple[Load, ...]) -> Cell:
 
     shape_i = np.concatenate([a.shape_i[:n_links], load_i, a.shape_i[n_links:]])
     shape_i[:, layout.SHAPE_GROUP] = matrix.groups
+    shape_f = np.concatenate([a.shape_f[:n_links], load_f, a.shape_f[n_links:]])
+    put_group_spheres(shape_i, shape_f, range(n_links, n_links + k))  # each load is a group
     shape_i = frozen(shape_i, np.int64)
     reach = insert(a.reach, load_reach, np.float64)
     arrays = CellArrays(
@@ -1030,7 +1130,7 @@ def _attach(cell: Cell, sk: _Skeleton, loads: tuple[Load, ...]) -> Cell:
         joint_f=a.joint_f,
         fixed_frames=a.fixed_frames,
         shape_i=shape_i,
-        shape_f=insert(a.shape_f, load_f, np.float64),
+        shape_f=frozen(shape_f, np.float64),
         pairs=matrix.pairs,
         reach=reach,
         pair_sweep=frozen((reach[matrix.pairs[:, 0]] + reach[matrix.pairs[:, 1]]) * matrix.sweep_mask, np.float64),
@@ -1101,9 +1201,9 @@ def _load_matrix(sk: _Skeleton, pattern: tuple[tuple[str, str, ShapeKind], ...])
         shape_kinds=bare.shape_kinds[:n_links] + tuple(kind for _, _, kind in pattern) + bare.shape_kinds[n_links:],
         shape_roles=bare.shape_roles[:n_links] + (Role.LOAD,) * k + bare.shape_roles[n_links:],
         pairs=pairs,
-        pair_names=tuple((shape_names[i], shape_names[j]) for i, j, _ in pairs.tolist()),
+        pair_names=tuple((shape_names[i], shape_names[j]) for i, j, *_ in pairs.tolist()),
         shape_parts=shape_parts,
-        pair_parts=tuple((shape_parts[i], shape_parts[j]) for i, j, _ in pairs.tolist()),
+        pair_parts=tuple((shape_parts[i], shape_parts[j]) for i, j, *_ in pairs.tolist()),
     )
     with _skeleton_lock:
         if len(sk.matrices) >= _LOAD_MATRICES_PER_CELL:

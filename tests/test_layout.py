@@ -60,11 +60,16 @@ def test_row_offsets_fit_the_row_and_do_not_overlap():
         used = [i for start, width in spans for i in range(start, start + width)]
         assert len(used) == len(set(used)), name
         width = layout.hull_row_length(layout.HULL_MAX_VERTICES) if name == "hull" else layout.ROW_LENGTH
-        assert max(used) < width, name
-    assert layout.hull_row_length(3) == layout.ROW_LENGTH and layout.hull_row_length(4) == layout.HULL_VERTICES + 12
-    pairs = [layout.PAIR_A, layout.PAIR_B, layout.PAIR_RUN_END]
+        assert max(used) < width - layout.GROUP_LOCAL, name  # the group's sphere and box end every row
+    group = [(layout.GROUP_BOX_CENTER, 3), (layout.GROUP_BOX_HALF, 3), (layout.GROUP_SPHERE_CENTER, 3),
+             (layout.GROUP_SPHERE_RADIUS, 1)]  # fmt: skip
+    assert sorted(i for start, width in group for i in range(start, start + width)) == list(range(-layout.GROUP_LOCAL, 0))
+    assert layout.hull_row_length(3) == layout.ROW_LENGTH
+    assert layout.hull_row_length(4) == layout.HULL_VERTICES + 12 + layout.GROUP_LOCAL
+    pairs = [layout.PAIR_A, layout.PAIR_B, layout.PAIR_RUN_END, layout.PAIR_GROUP_A, layout.PAIR_GROUP_B]
     assert sorted(pairs) == list(range(layout.PAIRS_WIDTH))
-    assert layout.GROUP_SPHERE + 4 == layout.AXIS_BOX and layout.AXIS_BOX + 3 == layout.SPHERE_WIDTH
+    assert layout.GROUP_SPHERE + 4 == layout.AXIS_BOX and layout.AXIS_BOX + 3 == layout.GROUP_PLACED
+    assert layout.GROUP_PLACED + 1 == layout.SPHERE_WIDTH
     joint_i = [layout.JOINT_CHILD, layout.JOINT_TYPE, layout.JOINT_CONVENTION, layout.JOINT_PARENT, layout.JOINT_SOURCE]
     spans = [(layout.JOINT_A, 1), (layout.JOINT_COS_ALPHA, 1), (layout.JOINT_SIN_ALPHA, 1), (layout.JOINT_D, 1),
              (layout.JOINT_THETA, 1), (layout.JOINT_LOWER, 1), (layout.JOINT_UPPER, 1), (layout.JOINT_ROT_COS, 9),

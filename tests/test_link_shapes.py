@@ -281,7 +281,15 @@ def test_group_spheres_prune_without_changing_a_verdict_or_a_minimum():
     """Pairs between two links of several shapes are skipped by their groups' spheres first: the
     verdicts and minima are those of computing every pair exactly."""
     from beatguard import CheckMode, kernels
-    from beatguard.layout import GROUP_SPHERE, PAIR_RUN_END, SHAPE_GROUP, SPHERE_WIDTH
+    from beatguard.layout import (
+        GROUP_BOX_CENTER,
+        GROUP_BOX_HALF,
+        GROUP_SPHERE,
+        GROUP_SPHERE_RADIUS,
+        PAIR_RUN_END,
+        SHAPE_GROUP,
+        SPHERE_WIDTH,
+    )
 
     cell = load_cell(DATA / "shapes_cell.toml")
     a = cell.arrays
@@ -295,15 +303,30 @@ def test_group_spheres_prune_without_changing_a_verdict_or_a_minimum():
     np.testing.assert_array_equal(verdict.status == CheckStatus.VALID, exact >= cell.margin)
     np.testing.assert_array_equal(minimum.distance, exact)
     assert 0.1 < (exact >= cell.margin).mean() < 0.95  # both verdicts occur
-    # every group sphere holds the spheres of its shapes
+    # every group sphere holds its shapes (the balls whose hull holds each: capsule ends, box
+    # corners), compiled or computed per state, and so does every compiled group box
+    from beatguard.model import _shape_points
+
     frames = a.fixed_frames.copy()
     world = np.zeros(a.shape_f.shape)
     spheres = np.zeros((len(a.shape_i), SPHERE_WIDTH))
-    kernels.forward_kinematics(states[0], a.joint_i, a.joint_f, frames)
-    kernels.world_shapes_kernel(frames, a.shape_i, a.shape_f, world, spheres)
-    for s, g in enumerate(a.shape_i[:, SHAPE_GROUP]):
-        gap = np.linalg.norm(spheres[s, :3] - spheres[g, GROUP_SPHERE : GROUP_SPHERE + 3]) + spheres[s, 3]
-        assert gap <= spheres[g, GROUP_SPHERE + 3] + 1e-12 or np.isinf(spheres[g, GROUP_SPHERE + 3])
+    compiled = 0
+    for q in states[:50]:
+        kernels.forward_kinematics(q, a.joint_i, a.joint_f, frames)
+        kernels.world_shapes_kernel(frames, a.shape_i, a.shape_f, world, spheres)
+        for s, g in enumerate(a.shape_i[:, SHAPE_GROUP]):
+            if np.isinf(spheres[g, GROUP_SPHERE + 3]):
+                continue
+            points, radii = _shape_points(a.shape_i[s : s + 1, 0], world[s : s + 1])
+            reach = np.linalg.norm(points - spheres[g, GROUP_SPHERE : GROUP_SPHERE + 3], axis=1) + radii
+            assert reach.max() <= spheres[g, GROUP_SPHERE + 3] + 1e-12
+            if a.shape_f[g, GROUP_SPHERE_RADIUS] >= 0:  # and its compiled box, square to its frame
+                compiled += 1
+                f = frames[a.shape_i[g, 1]]
+                box_c = f[:, :3] @ a.shape_f[g, GROUP_BOX_CENTER:][:3] + f[:, 3]
+                local = np.abs((points - box_c) @ f[:, :3]) + radii[:, None]
+                assert (local <= a.shape_f[g, GROUP_BOX_HALF:][:3] + 1e-12).all()
+    assert compiled > 0
 
 
 def test_the_minimum_sweep_leaves_every_pair_a_lower_bound_and_every_run_that_matters_exact():
