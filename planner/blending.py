@@ -26,10 +26,12 @@ from dataclasses import dataclass
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 
+from . import detector
 from .approval import Approval, approve_motion, approve_timed_path, beat_times
 from .curves import WIDTH, Curve, hermite
+from .layout import certification
 from .model import Cell
-from .timing import _A, _J, _P, _PHASES, _START, _V, TimedPath
+from .timing import _A, _J, _P, _PHASES, _START, _V, TimedPath, time_parametrize
 
 STOP_RESOLUTION = 1e-12  # rad/s, m/s: a waypoint velocity below this is a stop
 # The blend is timed within this fraction of the velocity, acceleration and jerk limits: the
@@ -282,4 +284,43 @@ def approve_blended(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval
     return approve_timed_path(cell, timed, beat), timed
 
 
-__all__ = ["BlendedPath", "approve_blended", "fastest_velocities", "time_blended", "waypoint_velocities"]
+# Configurations one chord of `drop_waypoints` may bisect into (the planner's motion budget).
+CHORD_BUDGET = 512
+
+
+def drop_waypoints(cell: Cell, path: np.ndarray, budget: int = CHORD_BUDGET) -> np.ndarray:
+    """`path` (K, n) without the interior waypoints it can do without: in order, a waypoint is
+    dropped when the straight motion from the last waypoint kept to the next one is certified
+    clear at the cell's own margin (`detector.segment_certificate`, at most `budget`
+    configurations; unproven keeps the waypoint). The planner's simplifier shortcuts at its
+    padded margin, so a plan often keeps waypoints whose neighbours see each other at the
+    cell's margin: each corner dropped is a slow-down the blend no longer makes."""
+    kept = [path[0]]
+    for i in range(1, len(path) - 1):
+        chord = certification(detector.segment_certificate(cell, kept[-1], path[i + 1], budget))
+        if not chord.certified:
+            kept.append(path[i])
+    kept.append(path[-1])
+    return np.array(kept)
+
+
+def shortcut_for_time(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval, BlendedPath | TimedPath, TimedPath]:
+    """`approve_blended` of the faster of two paths: `timed`'s, and the same path with the
+    waypoints `drop_waypoints` finds needless (timed rest-to-rest at the same speed scale).
+    The shorter path is taken when its approved motion is no slower than `timed`'s blend
+    before approval (which approval can only keep or slow down by stopping); else `timed`'s
+    path is approved as without the shortcut. Returns (approval, motion, the rest-to-rest
+    timing of the path approved)."""
+    if len(timed.waypoints) > 2:
+        reduced = drop_waypoints(cell, timed.waypoints)
+        if len(reduced) < len(timed.waypoints):
+            shorter = time_parametrize(cell, reduced, timed.speed_scale)
+            approval, motion = approve_blended(cell, shorter, beat)
+            if approval.approved and approval.duration <= time_blended(cell, timed)[0].duration:
+                return approval, motion, shorter
+    approval, motion = approve_blended(cell, timed, beat)
+    return approval, motion, timed
+
+
+__all__ = ["BlendedPath", "approve_blended", "drop_waypoints", "fastest_velocities", "shortcut_for_time", "time_blended",
+           "waypoint_velocities"]  # fmt: skip

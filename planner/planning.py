@@ -36,7 +36,7 @@ from ompl import util as ou
 
 from . import detector
 from .approval import Approval, approve_path, approve_spline, approve_timed_path
-from .blending import approve_blended
+from .blending import shortcut_for_time
 from .curves import hermite
 from .detector import CheckStatus, check, check_batch, state_status, workspace_for
 from .errors import BadInput
@@ -354,10 +354,13 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
 
     The path is timed through its interior waypoints (`blending.approve_blended`: the motion
     approved is the quintic spline through the beat samples, stopping at a waypoint wherever
-    a blend cannot be certified); with `stop_at_waypoints`, rest-to-rest at every waypoint on
-    the straight lines between them (`timing.time_parametrize`). `PlanResult.motion` is the
-    motion approved (`.sample(times)`: the quintic through the beat samples, or `timed`),
-    `.timed` always the rest-to-rest timing.
+    a blend cannot be certified), after the waypoints whose neighbours' straight motion is
+    certified at the cell's margin are dropped where that makes the approved motion faster
+    (`blending.shortcut_for_time`); with `stop_at_waypoints`, rest-to-rest at every waypoint
+    of the simplified path on the straight lines between them (`timing.time_parametrize`).
+    `PlanResult.path` is the path timed, `.motion` the motion approved (`.sample(times)`: the
+    quintic through the beat samples, or `timed`), `.timed` always the rest-to-rest timing of
+    that path.
 
     The planner keeps `padding` (m) beyond the cell's margin; the approval checks the margin.
     With a `deadline`, the search gets `time_limit` s or until `deadline.solve_by`, whichever
@@ -449,7 +452,8 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
     if stop_at_waypoints:
         approval, motion = approve_timed_path(cell, timed, beat), timed
     else:
-        approval, motion = approve_blended(cell, timed, beat)
+        approval, motion, timed = shortcut_for_time(cell, timed, beat)
+        path = timed.waypoints
         if approval.interpolation == "quintic":  # what was certified, and what its id covers
             motion = hermite(approval.t, approval.q, approval.qd, approval.qdd)
     if deadline is not None:  # an answer complete only after the deadline is not given

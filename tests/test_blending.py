@@ -119,8 +119,10 @@ def test_a_blended_segment_is_ruckigs_motion(cell, plans):
             assert np.abs(q - p).max() < 1e-9 and np.abs(qd - v).max() < 1e-8 and np.abs(qdd - a).max() < 1e-6
 
 
-START = "0,0,0,0,0,0, 0,0,0,0,0,0"
-GOAL = "60,-20,40,0,30,0, -60,20,-40,0,-30,0"
+def _detour() -> dict:
+    """The bench suite's first problem of the cell whose straight line collides (rad)."""
+    problems = json.loads((resources.files("beatguard.bench") / "problems.json").read_text())["cells"][CELL]
+    return next(p for p in problems if p["detour"])
 
 
 def _cli_json(capsys, *argv):
@@ -134,8 +136,10 @@ def test_a_plan_is_blended_by_default_and_its_reply_reapproves_to_the_same_id(tm
     """`plan` times through the waypoints (`quintic` in the reply); `approve` of its --out file
     certifies that same spline and gives back the same approval id; read as linear, the same
     samples are another motion with another id; --stop-at-waypoints is today's linear timing."""
+    detour = _detour()  # its straight line collides: a blend has waypoints
+    start, goal = (",".join(repr(x) for x in detour[k]) for k in ("start", "goal"))
     out = tmp_path / "plan.json"
-    code, reply = _cli_json(capsys, "plan", CELL, "--deg", "--start", START, "--goal", GOAL, "--seed", "1", "--json",
+    code, reply = _cli_json(capsys, "plan", CELL, "--start", start, "--goal", goal, "--seed", "1", "--json",
                             "--out", str(out))  # fmt: skip
     assert code == 0 and reply["status"] == "approved" and reply["trajectory"]["interpolation"] == "quintic"
     code, again = _cli_json(capsys, "approve", CELL, str(out), "--json")
@@ -143,10 +147,11 @@ def test_a_plan_is_blended_by_default_and_its_reply_reapproves_to_the_same_id(tm
     assert again["approval_id"] == reply["approval_id"]
     code, linear = _cli_json(capsys, "approve", CELL, str(out), "--json", "--interpolation", "linear")
     assert linear["trajectory"]["interpolation"] == "linear" and linear["approval_id"] != reply["approval_id"]
-    code, stopped = _cli_json(capsys, "plan", CELL, "--deg", "--start", START, "--goal", GOAL, "--seed", "1", "--json",
+    code, stopped = _cli_json(capsys, "plan", CELL, "--start", start, "--goal", goal, "--seed", "1", "--json",
                               "--stop-at-waypoints")  # fmt: skip
     assert code == 0 and stopped["trajectory"]["interpolation"] == "linear"
-    assert stopped["path"] == reply["path"]  # the same path, timed two ways
+    # the same search; the blended plan may drop waypoints its margin does not need
+    assert all(q in stopped["path"] for q in reply["path"]) and len(reply["path"]) <= len(stopped["path"])
     assert stopped["trajectory"]["duration"] >= reply["trajectory"]["duration"]
 
 
@@ -170,8 +175,8 @@ def test_stop_at_waypoints_must_be_a_boolean_in_a_request(cell):
     from beatguard import BadInput
     from beatguard.service.handlers import do_plan
 
-    body = {"start": [float(x) for x in START.split(",")], "goal": [float(x) for x in GOAL.split(",")], "units": "deg",
-            "seed": 1}  # fmt: skip
+    detour = _detour()
+    body = {"start": detour["start"], "goal": detour["goal"], "seed": 1}
     for bad in ("yes", 1, None):
         with pytest.raises(BadInput) as err:
             do_plan(cell, {**body, "stop_at_waypoints": bad})
@@ -180,3 +185,36 @@ def test_stop_at_waypoints_must_be_a_boolean_in_a_request(cell):
     assert reply["status"] == "approved" and reply["trajectory"]["interpolation"] == "linear"
     reply, _ = do_plan(cell, {**body, "stop_at_waypoints": False})
     assert reply["status"] == "approved" and reply["trajectory"]["interpolation"] == "quintic"
+
+
+def test_waypoints_whose_neighbours_see_each_other_are_dropped_and_the_motion_is_faster(cell, plans):
+    """`drop_waypoints` keeps a subsequence of the path whose every chord is certified at the
+    cell's margin, the ends and the detour kept (each straight start-goal line collides);
+    `shortcut_for_time` of a path with a needless corner added is approved without it, and
+    faster than the blend through it."""
+    from beatguard.blending import drop_waypoints, shortcut_for_time
+    from beatguard.detector import segment_certificate
+    from beatguard.layout import certification
+    from beatguard.timing import time_parametrize
+
+    def certified(a, b):
+        return certification(segment_certificate(cell, a, b, 512)).certified
+
+    rng = np.random.default_rng(5)
+    for result in plans:
+        p = result.path
+        corner = 0.5 * (p[0] + p[1]) + rng.choice([-0.03, 0.03], size=cell.n_joints)  # rad off the chord
+        assert check_batch(cell, corner[None]).valid.all()
+        path = np.vstack([p[:1], corner, p[1:]])
+        kept = drop_waypoints(cell, path)
+        assert 2 < len(kept) < len(path) and not (np.abs(kept - corner).max(axis=1) == 0).any()
+        rows = [int(np.flatnonzero((path == q).all(axis=1))[0]) for q in kept]
+        assert rows[0] == 0 and rows[-1] == len(path) - 1 and rows == sorted(set(rows))  # a subsequence, ends kept
+        assert all(certified(a, b) for a, b in zip(kept[:-1], kept[1:]))
+        assert not certified(path[0], path[-1])
+        timed = time_parametrize(cell, path)
+        approval, motion, used = shortcut_for_time(cell, timed, cell.beat)
+        through, _ = approve_blended(cell, timed, cell.beat)
+        assert approval.approved and through.approved
+        assert len(used.waypoints) < len(path) and not (np.abs(used.waypoints - corner).max(axis=1) == 0).any()
+        assert approval.duration < through.duration - 1e-3
