@@ -775,7 +775,10 @@ def _convex_distance(ka, sa, kb, sb, until, depth):
     the distance, at once when it is below `until`: the pair is proven below it, without EPA."""
     r = _radius(ka, sa) + _radius(kb, sb)
     status, lb, n, W, A, B, lam, it = _gjk(ka, sa, kb, sb, until + r)
-    if _apart(status, lb):
+    if _apart(status, lb) or lb >= until + r:
+        # GJK's bound is a lower bound of the cores' signed distance, overlapping or not; it
+        # stopped at `until` + r, possibly <= 0, before any simplex enclosing the origin: EPA
+        # would start from a partial simplex. lb - r is then the lower bound asked for.
         return lb - r
     if not depth and status == _GJK_OVERLAP and -r < until:
         return -r

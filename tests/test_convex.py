@@ -575,6 +575,15 @@ def test_apart_boxes_by_gjk_agree_with_the_closed_form():
     assert apart > 100 and overlapping > 100
 
 
+def _random_pairs(seed, k1, k2, count):
+    """`count` random pairs of kinds k1, k2: (ka, ra, kb, rb, their exact distance)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        ka, ra = random_shape(rng, k1)
+        kb, rb = random_shape(rng, k2)
+        yield ka, ra, kb, rb, pair_distance(ka, ra, kb, rb)
+
+
 @pytest.mark.parametrize(("k1", "k2"), [(k1, k2) for k1, k2 in KIND_PAIRS if CYL in (k1, k2) or HULL in (k1, k2)])
 def test_a_verdict_needs_no_depth_but_keeps_its_answer(k1, k2):
     # pair_distance_below(margin) is below the margin exactly when the distance is, for every
@@ -582,12 +591,8 @@ def test_a_verdict_needs_no_depth_but_keeps_its_answer(k1, k2):
     # it is an upper bound (no EPA).
     from beatguard.geometry import pair_distance_below
 
-    rng = np.random.default_rng(900 + 10 * k1 + k2)
     shortcut = 0
-    for _ in range(200):
-        ka, ra = random_shape(rng, k1)
-        kb, rb = random_shape(rng, k2)
-        d = pair_distance(ka, ra, kb, rb)
+    for ka, ra, kb, rb, d in _random_pairs(900 + 10 * k1 + k2, k1, k2, 200):
         for margin in (0.01, 0.0, -0.02, 0.3):
             below = pair_distance_below(ka, ra, kb, rb, margin)
             assert (below < margin) == (d < margin), (d, below, margin)
@@ -596,3 +601,24 @@ def test_a_verdict_needs_no_depth_but_keeps_its_answer(k1, k2):
                 shortcut += below > d + 1e-9
     closed_form = (k1, k2) in {(CYL, SPH), (CYL, HALF), (HULL, HALF)}
     assert shortcut > 0 or closed_form  # the shortcut is taken (closed forms are exact anyway)
+
+
+@pytest.mark.parametrize(("k1", "k2"), [(k1, k2) for k1, k2 in KIND_PAIRS if CYL in (k1, k2) or HULL in (k1, k2)])
+def test_a_distance_until_is_exact_below_it_and_a_lower_bound_above_it(k1, k2):
+    # pair_distance_until(until): the distance when it is below `until`, else a lower bound of
+    # it that is at least `until`, for every `until`, negative ones included (a pruned sweep of
+    # a colliding state asks below its negative minimum: GJK's early stop there must not hand a
+    # partial simplex to EPA, which then claimed a depth of 0)
+    from beatguard.geometry import pair_distance_until
+
+    stopped_below_zero = 0
+    for ka, ra, kb, rb, d in _random_pairs(1300 + 10 * k1 + k2, k1, k2, 200):
+        for until in (d - 0.05, d - 0.005, d + 1e-3, d + 0.05, 0.0, -0.02, 0.3, math.inf):
+            got = pair_distance_until(ka, ra, kb, rb, until)
+            if d < until:
+                assert got == pytest.approx(d, abs=1e-11), (d, got, until)
+            else:
+                assert until <= got <= d + 1e-11, (d, got, until)
+                stopped_below_zero += d < 0 and got < d - 1e-9
+    closed_form = (k1, k2) in {(CYL, SPH), (CYL, HALF), (HULL, HALF)}
+    assert stopped_below_zero > 0 or closed_form  # penetrations stopped early do occur

@@ -351,7 +351,10 @@ def test_the_minimum_sweep_leaves_every_pair_a_lower_bound_and_every_run_that_ma
         out[mode] = d, pair_d
     (d_all, exact), (d_min, pruned) = out[MODE_ALL], out[MODE_MINIMUM]
     np.testing.assert_array_equal(d_min, d_all)
-    assert (pruned <= exact + 1e-11).all()  # cylinders' iterative distances agree to GJK's tolerance
+    wrong = np.argwhere(~(pruned <= exact + 1e-11))  # cylinders' iterative distances agree to GJK's tolerance
+    kinds = a.shape_i[:, 0]
+    assert len(wrong) == 0, [(int(s), int(k), float(pruned[s, k]), float(exact[s, k]), a.pairs[k].tolist(),
+                              int(kinds[a.pairs[k, 0]]), int(kinds[a.pairs[k, 1]])) for s, k in wrong[:8]]  # fmt: skip
     starts = np.flatnonzero(np.r_[True, a.pairs[1:, PAIR_RUN_END] != a.pairs[:-1, PAIR_RUN_END]])
     skipped_whole = 0
     for s in starts:
