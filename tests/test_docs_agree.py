@@ -50,7 +50,7 @@ def test_interrupted_is_130(tmp_path):
         # Wait (bounded) until the process has opened the pipe as the --q-file (an fd beyond 0-2
         # on the same pipe): it is then blocked reading it, with Python's SIGINT handler in place.
         pipe = os.readlink(f"/proc/{proc.pid}/fd/0")
-        end = time.monotonic() + 120.0
+        end = time.monotonic() + 600.0  # a loaded 2-core machine may take minutes to load the kernels first
         while not any(fd not in ("0", "1", "2") and _link(proc.pid, fd) == pipe for fd in _fds(proc.pid)):
             assert proc.poll() is None and time.monotonic() < end, proc.communicate()
             time.sleep(0.02)
