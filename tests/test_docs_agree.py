@@ -43,8 +43,11 @@ def test_every_list_of_exit_statuses_is_the_same():
 def test_interrupted_is_130(tmp_path):
     """Ctrl-C during a command: 130 (the README's table), never a verdict."""
     reader, writer = os.pipe()
+    # Ctrl-C's default action in the command, even when this test runs with SIGINT ignored (a
+    # background job of a non-interactive shell, `nohup ... &`): Python keeps an ignored SIGINT.
     proc = subprocess.Popen([sys.executable, "-m", "beatguard.service.cli", "check", "sr10c", "--q-file", "/dev/stdin"],
-                            stdin=reader, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)  # fmt: skip
+                            stdin=reader, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     os.close(reader)
     try:
         # Wait (bounded) until the process has opened the pipe as the --q-file (an fd beyond 0-2
