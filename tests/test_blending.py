@@ -192,13 +192,13 @@ def test_waypoints_whose_neighbours_see_each_other_are_dropped_and_the_motion_is
     cell's margin, the ends and the detour kept (each straight start-goal line collides);
     `shortcut_for_time` of a path with a needless corner added is approved without it, and
     faster than the blend through it."""
-    from beatguard.blending import drop_waypoints, shortcut_for_time
+    from beatguard.blending import CHORD_BUDGET, drop_waypoints, shortcut_for_time
     from beatguard.detector import segment_certificate
     from beatguard.layout import certification
     from beatguard.timing import time_parametrize
 
     def certified(a, b):
-        return certification(segment_certificate(cell, a, b, 512)).certified
+        return certification(segment_certificate(cell, a, b, CHORD_BUDGET)).certified
 
     rng = np.random.default_rng(5)
     for result in plans:
