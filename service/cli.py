@@ -727,6 +727,74 @@ def cmd_render(args, backend: Backend) -> int:
     return EXIT_VALID if info.valid else EXIT_INVALID  # a joint outside its range is invalid too
 
 
+def cmd_view(args, backend: Backend) -> int:
+    """Serve the cell's 3D page (viz/view.py) until interrupted, or for --seconds."""
+    import time
+
+    try:
+        from beatguard.viz import view
+    except ImportError as exc:
+        raise BadInput(f"the 3D view needs the view extra: pip install 'beatguard[view]' ({exc})", field="view") from None
+    cell = _cell_with_loads(args)
+    if args.q is not None and args.pose is not None:
+        raise BadInput("give at most one of --q or --pose", field="q")
+    if args.pose is not None:
+        q = cell.pose(args.pose)
+    elif args.q is not None:
+        from beatguard.service.requests import joint_vector
+
+        q = joint_vector(cell, parse_state_text(args.q, "--q"), "--q", "deg" if args.deg else "rad")
+    else:
+        q = cell.home
+    if not 1 <= args.port <= 65535:
+        raise BadInput(f"--port: expected 1..65535, got {args.port}", field="port")
+    if args.seconds is not None and not args.seconds > 0:
+        raise BadInput(f"--seconds: expected > 0, got {args.seconds:g}", field="seconds")
+    if args.plan is not None and args.approve is not None:
+        raise BadInput("give at most one of --plan or --approve", field="plan")
+    approval = None
+    motion = args.plan if args.plan is not None else args.approve
+    if motion is not None:
+        from .handlers import approval_of
+
+        args.beat = args.speed_scale = args.interpolation = None
+        body = _approve_body(args, motion)
+        try:
+            cell, _, approval, _ = approval_of(cell, body)
+        except BadInput as exc:
+            raise BadInput(f"{motion}: {exc}", field=exc.field) from None
+        q = approval.q[0]
+    from .sentcell import digest_of
+
+    geometry = ", ".join(f"{r.name}: {r.robot.geometry.value}" for r in cell.robots)
+    try:
+        server, page = view.serve(cell, q, approval=approval, host=args.host, port=args.port, digest=digest_of(cell),
+                                  geometry=geometry)  # fmt: skip
+    except OSError as exc:
+        raise BadInput(f"--host/--port: cannot serve on {args.host}:{args.port}: {exc.strerror or exc}", field="port") from None
+    try:
+        url = f"http://{server.get_host()}:{server.get_port()}/"
+        if server.get_port() != args.port:
+            print(f"beatguard view: port {args.port} is taken, serving on {server.get_port()}", file=sys.stderr)
+        if args.host not in ("127.0.0.1", "localhost", "::1"):
+            print(f"beatguard view: serving on {args.host}: the page is reachable from other machines", file=sys.stderr)
+        shown = page.shown.verdict
+        what = (f"{shown.status.name.lower()}, minimum {shown.min_distance * 1e3:.1f} mm" if approval is None else
+                f"motion {approval.status.value}, {approval.duration:.3f} s")  # fmt: skip
+        print(f"{cell.id}: {url} ({what}); Ctrl-C stops", flush=True)
+        if not args.no_browser:
+            import webbrowser
+
+            with contextlib.suppress(Exception):
+                webbrowser.open(url)
+        end = None if args.seconds is None else time.monotonic() + args.seconds
+        while end is None or time.monotonic() < end:
+            time.sleep(0.2 if end is None else max(0.0, min(0.2, end - time.monotonic())))
+    finally:
+        server.stop()
+    return EXIT_VALID
+
+
 def _importer(module: str):
     """beatguard.importer.<module>; BadInput when the import extra (trimesh, yourdfpy) is missing."""
     import importlib
@@ -1046,6 +1114,18 @@ def build_parser() -> argparse.ArgumentParser:
     covers.add_argument("--available-meshes", action="store_true",
                         help="as --meshes, but mesh files not found are left out (each named on stderr)")  # fmt: skip
     p.set_defaults(func=cmd_render)
+
+    p = cell_command("view", "the cell in 3D in a browser: joint sliders, poses, the verdict redrawn live (view extra)",
+                     remote=False)  # fmt: skip
+    p.add_argument("--q", help="the state shown first: joint values (rad, or deg with --deg)")
+    p.add_argument("--pose", help="the state shown first: a named pose of the cell file (default home)")
+    p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int_arg, default=8080, help="port (default 8080; the next free one if taken)")
+    p.add_argument("--plan", metavar="FILE", help="a plan's --out file: its motion played back, approved here")
+    p.add_argument("--approve", metavar="FILE", help="a path or trajectory file (as `approve` takes): approved and played back")
+    p.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    p.add_argument("--seconds", type=float_arg, help="serve this long, then exit 0 (default: until Ctrl-C)")
+    p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("import", help="make robot files from URDFs and cell-file entries from meshes (import extra)")
     imports = p.add_subparsers(dest="what", required=True)

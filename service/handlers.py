@@ -95,7 +95,8 @@ def do_plan(cell: Cell, data: dict, deadline=None) -> tuple[dict, list[dict]]:
     return reply, _approval_alarms("plan", reply)
 
 
-def do_approve(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
+def approval_of(cell: Cell, data: dict):
+    """An approve request's cell (with its loads), parsed request, `Approval` and timings (ms)."""
     from beatguard.approval import approve_request
 
     data = require_object(data)
@@ -104,6 +105,11 @@ def do_approve(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
     request = parse_approve(cell, data, extra_keys=("request_id",))
     approval, timing = approve_request(cell, request, beat=data.get("beat"),
                                        speed_scale=optional_number(data, "speed_scale", 1.0))  # fmt: skip
+    return cell, request, approval, timing
+
+
+def do_approve(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
+    _, request, approval, timing = approval_of(cell, data)
     reply = approval_json(approval, timing_ms=timing, path=request.path)
     return reply, _approval_alarms("approve", reply)
 
