@@ -181,7 +181,11 @@ class CellView:
         self._nodes = []  # (handle, kind, geometry key) per shape
         self._base = [_base_colour(cell, s) for s in range(len(cell.shape_names))]
         server.scene.set_up_direction("+z")
-        server.scene.configure_environment_map("warehouse", environment_intensity=0.5)
+        # lights, no environment map: an HDRI stalls software WebGL (headless chromium, for minutes)
+        server.scene.configure_environment_map(None)
+        server.scene.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255), ground_color=(120, 120, 120),
+                                          intensity=2.0)  # fmt: skip
+        server.scene.add_light_directional("/lights/sun", intensity=1.5, position=(2.0, -3.0, 5.0))
         self._build_scene(q0)
         self._aim_camera(q0)
         self._free = [s for s, node in enumerate(self._nodes) if node[3].startswith("/shapes/")]
