@@ -651,6 +651,7 @@ def cmd_matrix(args, backend: Backend) -> int:
 def _viz():
     try:
         from beatguard import viz
+        from beatguard.viz import render, report  # noqa: F401  (matplotlib: the viz extra)
     except ImportError as exc:
         raise BadInput(f"pictures need the viz extra: pip install 'beatguard[viz]' ({exc})", field="viz") from None
     return viz

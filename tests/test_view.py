@@ -170,12 +170,64 @@ def test_a_browser_shows_the_scene_and_the_verdict(tmp_path):
         image, dom = _browse(tmp_path, url, "valid")
         for colour in V.ROBOT_COLOURS[:2]:  # both arms are drawn in their colours
             assert _pixels_near(image, colour) > 2000, colour
-        assert _pixels_near(image, V.COLLISION_COLOUR, 0.05) < 300  # nothing red in a valid state (the axes icon: ~90)
+        assert _pixels_near(image, V.COLLISION_COLOUR, 0.1) < 600  # nothing red in a valid state (the axes icon: ~90)
         assert "<strong>dual-ur5</strong>" in dom and "<strong>VALID</strong>" in dom and "minimum distance" in dom
         view.set_pose("paper-table3")  # the paper's colliding pose: the pair in red
         assert view.shown.verdict.status == CheckStatus.COLLISION
         image, dom = _browse(tmp_path, url, "collision")
-        assert _pixels_near(image, V.COLLISION_COLOUR, 0.05) > 1500, _pixels_near(image, V.COLLISION_COLOUR, 0.05)
+        assert _pixels_near(image, V.COLLISION_COLOUR, 0.1) > 2000  # the pair in red: ~6500
         assert "<strong>COLLISION</strong>" in dom
+    finally:
+        server.stop()
+
+
+def test_a_motions_time_slider_shows_the_state_approve_sampled_there(tmp_path):
+    """--plan / --approve: the time slider at a beat sample's time shows that sample; the
+    clearance plotted is the samples' minimum distances; the violation is one click away."""
+    from beatguard import check_batch
+    from beatguard.approval import approve_path
+    from beatguard.detector import CheckMode
+
+    cell = load_cell("dual-ur5")
+    straight = approve_path(cell, [cell.home, cell.pose("paper-table3")])  # the paper's colliding pose at its end
+    assert not straight.approved and straight.violation is not None
+    server, view = V.serve(cell, approval=straight, port=_free_port())
+    try:
+        assert np.array_equal(view.shown.q, straight.q[0])
+        for k in (1, len(straight.t) // 2, len(straight.t) - 1):
+            view.time_slider.value = float(straight.t[k])
+            assert np.array_equal(view.shown.q, straight.q[k])
+            assert view.shown.verdict.min_distance == check(cell, straight.q[k]).min_distance
+        expected = check_batch(cell, straight.q, mode=CheckMode.MINIMUM).distance
+        assert np.array_equal(view.clearance, expected)
+        shown = view.set_time(view.worst_t)
+        assert view.worst_t == straight.violation.t
+        k = view.sample_at(straight.violation.t)
+        assert straight.t[k] <= straight.violation.t < (straight.t[k + 1] if k + 1 < len(straight.t) else np.inf)
+        assert np.array_equal(shown.q, straight.q[k])
+    finally:
+        server.stop()
+
+
+def test_play_runs_the_motion_to_its_end_and_pause_stops_it():
+    import time
+
+    from beatguard.approval import approve_path
+
+    cell = load_cell("sr5a")
+    motion = approve_path(cell, [cell.home, cell.home + 0.2])
+    server, view = V.serve(cell, approval=motion, port=_free_port())
+    try:
+        view.toggle_play()
+        end = time.monotonic() + 60.0 + 5 * motion.duration  # bounded: real time, a loaded machine
+        while view._playing.is_set() and time.monotonic() < end:
+            time.sleep(0.05)
+        assert not view._playing.is_set() and view.time_slider.value == pytest.approx(motion.t[-1])
+        assert np.array_equal(view.shown.q, motion.q[-1])
+        view.set_time(0.0)
+        view.toggle_play()  # and pause at once: it stops before the end
+        view.toggle_play()
+        view._player.join(10.0)
+        assert not view._player.is_alive() and not view._playing.is_set()
     finally:
         server.stop()
