@@ -3,17 +3,20 @@ the page shows is what `check` and `world_shapes` give for the state."""
 
 from __future__ import annotations
 
+import json
 import socket
-import subprocess
 import urllib.request
 
 import numpy as np
 import pytest
-from beatguard import CheckStatus, check, load_cell, world_shapes
+from beatguard import CheckStatus, check, frame_poses, load_cell, world_shapes
+from beatguard.model import Role
+from conftest import DATA, wait_until
 
 viser = pytest.importorskip("viser", reason="the view extra (viser) is part of the test extras: install '.[test]'")
 
 from beatguard.viz import view as V  # noqa: E402
+from cdp import Chromium  # noqa: E402
 
 
 def _free_port() -> int:
@@ -68,7 +71,7 @@ def test_every_shape_is_drawn_where_beatguard_checks_it_and_the_verdict_is_check
                 assert np.abs(got_r[:, 2] - rotation[:, 2]).max() < 1e-5, cell.shape_names[s]
             elif shape.kind != "sphere":
                 assert np.abs(got_r - rotation).max() < 1e-5, cell.shape_names[s]
-        # a colliding pair's shapes are red, the closest pair of a valid state orange
+        # a colliding pair's shapes are red, the closest pair of a valid state magenta
         colours = [tuple(int(c) for c in node[0].color) for node in view._nodes]
         if truth.status == CheckStatus.COLLISION:
             for c in truth.collisions:
@@ -119,36 +122,12 @@ def test_the_page_is_served_on_loopback(page):
 
 
 # ---------------------------------------------------------------------------------------------
-# In a real browser: Debian's chromium, headless, WebGL in software (swiftshader)
+# In a real browser: Debian's chromium, headless, WebGL in software (swiftshader), driven over
+# the DevTools protocol (tests/cdp.py); every wait is bounded in real time.
 
-CHROMIUM_FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
-                  "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--window-size=1000,700", "--virtual-time-budget=12000")  # fmt: skip
-
-
-def _chromium() -> str:
-    import shutil
-
-    found = shutil.which("chromium") or shutil.which("chromium-browser")
-    if found is None:
-        pytest.fail("no chromium on PATH: the page is tested in a real browser (Debian: apt-get install chromium; "
-                    ".ci/run installs it)")  # fmt: skip
-    return found
-
-
-def _browse(tmp_path, url: str, name: str) -> tuple[np.ndarray, str]:
-    """The page at `url` as headless chromium shows it: its screenshot (an RGB(A) array) and
-    its DOM (the GUI's text)."""
-    import matplotlib.image
-
-    profile, shot = tmp_path / f"profile-{name}", tmp_path / f"{name}.png"
-    dom, log = tmp_path / f"{name}.html", tmp_path / f"{name}.log"
-    # into files, not pipes: chromium's helper processes may hold a pipe open after it exits
-    with dom.open("w") as out, log.open("w") as err:
-        subprocess.run([_chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--screenshot={shot}", "--dump-dom",
-                        url], stdout=out, stderr=err, timeout=300)  # fmt: skip
-    assert shot.exists(), log.read_text(errors="replace")[-2000:]
-    return matplotlib.image.imread(shot), dom.read_text(errors="replace")
+PAGE_TIMEOUT = 180.0  # s: the page's text, then the scene drawn (software WebGL on a loaded 2-core machine)
+ENOUGH = 2000  # pixels of a colour: an arm, or the colliding pair, is drawn (an arm covers ~10000 at 1000x700)
+RED_NOISE = 600  # red pixels a valid state may show (the axes icon: ~90)
 
 
 def _pixels_near(image: np.ndarray, colour, tolerance: float = 0.12) -> int:
@@ -162,21 +141,46 @@ def _pixels_near(image: np.ndarray, colour, tolerance: float = 0.12) -> int:
     return int((cos > 1.0 - tolerance * tolerance).sum())
 
 
+def _arms_drawn(image: np.ndarray) -> bool:
+    return all(_pixels_near(image, colour) > ENOUGH for colour in V.ROBOT_COLOURS[:2])
+
+
+def _red(image: np.ndarray) -> int:
+    return _pixels_near(image, V.COLLISION_COLOUR, 0.1)
+
+
+def test_the_pixel_counts_tell_the_colours_apart():
+    """The browser test's colour checks can fail: a picture of the arms' colours has no red, a
+    red one no arm colour."""
+    blue = np.broadcast_to(np.array(V.ROBOT_COLOURS[0], float) / 255.0, (100, 100, 3))
+    red = np.broadcast_to(np.array(V.COLLISION_COLOUR, float) / 255.0, (100, 100, 3))
+    magenta = np.broadcast_to(np.array(V.CLOSEST_COLOUR, float) / 255.0, (100, 100, 3))
+    grey = np.broadcast_to(np.array(V.OBSTACLE_COLOUR, float) / 255.0, (100, 100, 3))
+    assert _red(blue) == 0 and _red(magenta) == 0 and _red(grey) == 0 and _red(0.5 * red) == 10000
+    assert _pixels_near(red, V.ROBOT_COLOURS[0]) == 0 and _pixels_near(0.6 * blue, V.ROBOT_COLOURS[0]) == 10000
+    assert not _arms_drawn(blue) and not _arms_drawn(grey)
+    both = np.concatenate([blue, np.broadcast_to(np.array(V.ROBOT_COLOURS[1], float) / 255.0, (100, 100, 3))])
+    assert _arms_drawn(both)
+
+
 def test_a_browser_shows_the_scene_and_the_verdict(tmp_path):
     cell = load_cell("dual-ur5")
     server, view = V.serve(cell, port=_free_port())
     try:
-        url = f"http://127.0.0.1:{server.get_port()}/"
-        image, dom = _browse(tmp_path, url, "valid")
-        for colour in V.ROBOT_COLOURS[:2]:  # both arms are drawn in their colours
-            assert _pixels_near(image, colour) > 2000, colour
-        assert _pixels_near(image, V.COLLISION_COLOUR, 0.1) < 600  # nothing red in a valid state (the axes icon: ~90)
-        assert "<strong>dual-ur5</strong>" in dom and "<strong>VALID</strong>" in dom and "minimum distance" in dom
-        view.set_pose("paper-table3")  # the paper's colliding pose: the pair in red
-        assert view.shown.verdict.status == CheckStatus.COLLISION
-        image, dom = _browse(tmp_path, url, "collision")
-        assert _pixels_near(image, V.COLLISION_COLOUR, 0.1) > 2000  # the pair in red: ~6500
-        assert "<strong>COLLISION</strong>" in dom
+        with Chromium(tmp_path) as browser:
+            page = browser.open(f"http://127.0.0.1:{server.get_port()}/")
+            legend = [label for label, _ in view.legend]
+            page.wait_for_text(["dual-ur5", "VALID", "minimum distance", *legend], PAGE_TIMEOUT)
+            image = page.wait_for_screenshot(_arms_drawn, PAGE_TIMEOUT)
+            for colour in V.ROBOT_COLOURS[:2]:  # both arms are drawn in their colours
+                assert _pixels_near(image, colour) > ENOUGH, colour
+            assert _red(image) < RED_NOISE  # nothing red in a valid state
+            view.set_pose("paper-table3")  # the paper's colliding pose: the pair in red, on the same page
+            assert view.shown.verdict.status == CheckStatus.COLLISION
+            pair = view.shown.verdict.collisions[0]
+            page.wait_for_text(["COLLISION", pair.a, pair.b], PAGE_TIMEOUT)  # the verdict and its pair, as text
+            image = page.wait_for_screenshot(lambda image: _red(image) > ENOUGH, PAGE_TIMEOUT)
+            assert _red(image) > ENOUGH  # the pair in red: ~6500
     finally:
         server.stop()
 
@@ -205,6 +209,20 @@ def test_a_motions_time_slider_shows_the_state_approve_sampled_there(tmp_path):
         k = view.sample_at(straight.violation.t)
         assert straight.t[k] <= straight.violation.t < (straight.t[k + 1] if k + 1 < len(straight.t) else np.inf)
         assert np.array_equal(shown.q, straight.q[k])
+        # the violation lies between two samples: its button shows the straight line there, at the contact
+        assert straight.violation.sample is None and straight.interpolation == "linear"
+        shown = view.show_worst()
+        u = (straight.violation.t - straight.t[k]) / (straight.t[k + 1] - straight.t[k])
+        assert np.allclose(shown.q, straight.q[k] + u * (straight.q[k + 1] - straight.q[k]), atol=1e-12, rtol=0.0)
+        assert shown.verdict.status == CheckStatus.COLLISION and check(cell, straight.q[k]).status == CheckStatus.VALID
+        pair = {(c.a, c.b): c.distance for c in check(cell, shown.q, explain=True).pairs}
+        assert abs(pair[(straight.violation.a, straight.violation.b)] - straight.violation.distance) < 1e-9
+        assert view.time_slider.value == pytest.approx(straight.t[k])
+        # the plot marks it: one point, on the sample shown at the violation's time
+        t, clearance, margin, mark = (np.asarray(x) for x in view.plot.data)
+        assert np.array_equal(np.flatnonzero(np.isfinite(mark)), [k]) and mark[k] == pytest.approx(clearance[k])
+        assert np.allclose(margin, cell.margin * 1e3) and np.allclose(clearance, expected * 1e3)
+        assert "first violation at t = " in view.plot.title
     finally:
         server.stop()
 
@@ -231,3 +249,281 @@ def test_play_runs_the_motion_to_its_end_and_pause_stops_it():
         assert not view._player.is_alive() and not view._playing.is_set()
     finally:
         server.stop()
+
+
+# ---------------------------------------------------------------------------------------------
+# The legend
+
+
+def test_the_legend_names_every_robot_in_its_colour_and_the_loads_obstacles_and_platform(page):
+    cell, _, view = page
+    labels = [label for label, _ in view.legend]
+    for k, instance in enumerate(cell.robots):  # one entry per robot instance, in the colour its shapes are drawn in
+        label = f"{instance.name} ({instance.robot.name})"
+        assert (label, V.ROBOT_COLOURS[k]) in view.legend
+        shape = next(s for s, name in enumerate(cell.shape_names) if name.startswith(f"{instance.name}/")
+                     and cell.shape_roles[s] == Role.LINK)  # fmt: skip
+        assert view._base[shape] == V.ROBOT_COLOURS[k]
+    roles = list(cell.shape_roles)
+    for role, word, colour in ((Role.LOAD, "loads: ", V.LOAD_COLOUR), (Role.OBSTACLE, "obstacles: ", V.OBSTACLE_COLOUR)):
+        names = {cell.shape_names[s] for s, r in enumerate(roles) if r == role}
+        entry = [(label, c) for label, c in view.legend if label.startswith(word)]
+        if names:
+            ((label, c),) = entry
+            assert c == colour and set(label.removeprefix(word).split(", ")) == names
+        else:
+            assert entry == []
+    assert ("platform" in labels) == (Role.PLATFORM in roles)
+    assert V.COLLISION_COLOUR in [c for _, c in view.legend] and V.CLOSEST_COLOUR in [c for _, c in view.legend]
+    html = view.legend_html.content
+    for label, colour in view.legend:  # on the page, each label after its swatch
+        assert f"background:rgb{colour}" in html and label in html
+    assert html.index(f"rgb{V.ROBOT_COLOURS[0]}") < html.index(labels[0])
+
+
+# ---------------------------------------------------------------------------------------------
+# The recorded meshes (covers)
+
+
+@pytest.fixture
+def covered_cell(tmp_path):
+    """tests/data/planar_cell.toml whose arms' link L2 records four covers: a scaled mesh, a box,
+    a mesh file that does not exist and one that is not a mesh."""
+    trimesh = pytest.importorskip("trimesh", reason="covers' meshes are read with the import extra (trimesh)")
+    trimesh.creation.box(extents=(200.0, 60.0, 40.0)).export(tmp_path / "part.stl")
+    (tmp_path / "bad.stl").write_text("not a mesh\n")
+    marker = 'name = "L2"\nshape = "capsule"\n'
+    text = (DATA / "planar.toml").read_text()
+    assert marker in text
+    covers = ('[{ mesh = "part.stl", scale = [0.001, 0.001, 0.001], xyz = [0.25, 0.0, 0.0] }, '
+              '{ box = [0.4, 0.08, 0.08], xyz = [0.25, 0.0, 0.0] }, { mesh = "gone.stl" }, { mesh = "bad.stl" }]')  # fmt: skip
+    (tmp_path / "planar.toml").write_text(text.replace(marker, marker + f"covers = {covers}\n"))
+    (tmp_path / "cell.toml").write_text((DATA / "planar_cell.toml").read_text())
+    return load_cell(tmp_path / "cell.toml")
+
+
+def test_the_covers_toggle_adds_the_recorded_meshes_on_their_frames_and_removes_them(covered_cell):
+    from beatguard.viz.covers import cover_overlays
+
+    cell = covered_cell
+    server, view = V.serve(cell, port=_free_port())
+    try:
+        nodes = server.scene._handle_from_node_name
+        before = set(nodes)
+        assert not view.covers_box.disabled and not view.covers_box.value and view._cover_nodes == []
+        q = cell.home + 0.3
+        view.set_state(q)
+        view.covers_box.value = True  # as a click does
+        overlays, _ = cover_overlays(cell, skip_missing=True, skip_unreadable=True)
+        assert len(overlays) == 4 and len(view._cover_nodes) == 4  # the mesh and the box of L2, on both arms
+        added = set(nodes) - before
+        assert len(added) == 4 and all(name.startswith("/frames/") for name in added)
+        poses = frame_poses(cell, q)
+        for handle, overlay in zip(view._cover_nodes, overlays, strict=True):
+            f = cell.frame_index(overlay.robot, overlay.frame)
+            assert handle.name.startswith(f"/frames/{f}/")  # rides on its frame
+            frame = view._frame_nodes[f]
+            assert np.abs(np.array(frame.position) - poses[f, :3, 3]).max() < 1e-6
+            assert np.abs(_matrix(frame.wxyz) - poses[f, :3, :3]).max() < 1e-5
+            assert np.allclose(handle.vertices, overlay.vertices, atol=1e-7) and np.array_equal(handle.faces, overlay.faces)
+        # the files left out are named on the page, each once per arm
+        notes = view.covers_text.content
+        assert view.covers_text.visible and notes.count("gone.stl") == 2 and notes.count("bad.stl") == 2
+        assert "covers[2]: mesh file not found" in notes and "covers[3]: not drawn: " in notes  # bad.stl: no vertices read
+        assert all(node[0].opacity == V.COVERED_OPACITY for s, node in enumerate(view._nodes)
+                   if cell.shape_roles[s] != Role.PLATFORM)  # fmt: skip
+        view.set_state(cell.home)  # the meshes move with their frames
+        poses = frame_poses(cell, cell.home)
+        for overlay in overlays:
+            f = cell.frame_index(overlay.robot, overlay.frame)
+            assert np.abs(np.array(view._frame_nodes[f].position) - poses[f, :3, 3]).max() < 1e-6
+        view.covers_box.value = False
+        assert set(nodes) == before and view._cover_nodes == [] and not view.covers_text.visible
+        assert all(node[0].opacity is None for s, node in enumerate(view._nodes) if cell.shape_roles[s] != Role.PLATFORM)
+        view.covers_box.value = True  # and back, read once
+        assert len(set(nodes) - before) == 4
+    finally:
+        server.stop()
+
+
+def test_the_covers_toggle_is_off_for_a_cell_without_covers(page):
+    cell, _, view = page
+    assert not any(instance.robot.covers for instance in cell.robots)
+    assert view.covers_box.disabled and "records covers" in view.covers_box.hint
+
+
+# ---------------------------------------------------------------------------------------------
+# --remote: the verdicts a beatguard service answers (a real service on 127.0.0.1)
+
+REMOTE_PORT = 7571  # the module's in-process service
+REMOTE_CELL = "sr5a"
+
+
+@pytest.fixture(scope="module")
+def service():
+    from beatguard.service.client import Client, RemoteError
+    from beatguard.service.server import Server, ServiceConfig
+
+    endpoint = f"tcp/127.0.0.1:{REMOTE_PORT}"
+    server = Server(ServiceConfig(cells=[REMOTE_CELL], listen=[endpoint], instance_id="view"))
+    try:
+        server.start()
+        with Client(endpoint, timeout=10.0) as client:
+
+            def answers():
+                try:
+                    return client.info(REMOTE_CELL)["cell_digest"]
+                except RemoteError:
+                    return None
+
+            digest = wait_until(answers, 30.0, "the in-process service")
+            yield endpoint, client, digest
+    finally:
+        server.stop()
+
+
+def _remote_view(endpoint: str, cell_arg: str = REMOTE_CELL):
+    """The page `beatguard view CELL --remote ENDPOINT` serves: its verdict source, its digest."""
+    from beatguard.service import cli
+
+    args = cli.build_parser().parse_args(["view", cell_arg, "--remote", endpoint])
+    backend = cli.Backend(args)
+    cell = load_cell(cell_arg)
+    verdict_of, seen = cli._remote_verdicts(args, backend, cell)
+    verdict_of(cell.home)
+    server, view = V.serve(cell, port=_free_port(), verdict_of=verdict_of, digest=seen["cell_digest"],
+                           source=f"the beatguard service at {endpoint}")  # fmt: skip
+    return backend, server, view
+
+
+def test_verdict_from_json_gives_back_the_verdict():
+    from beatguard.service.schema import verdict_from_json, verdict_json
+
+    cell = load_cell("dual-ur5")
+    rng = np.random.default_rng(5)
+    for q in [cell.home, cell.pose("paper-table3"), cell.upper + 0.1, *rng.uniform(cell.lower, cell.upper, (8, 12))]:
+        for explain in (False, True):
+            truth = check(cell, q, explain=explain)
+            got = verdict_from_json(json.loads(json.dumps(verdict_json(cell, truth))))
+            assert repr(got._replace(elapsed_us=0.0)) == repr(truth._replace(elapsed_us=0.0))  # repr: NaN equals NaN
+
+
+def test_remote_view_shows_the_services_verdicts_and_its_digest(service):
+    from beatguard.service.schema import verdict_from_json
+
+    endpoint, client, digest = service
+    backend, server, view = _remote_view(endpoint)
+    cell = view.cell
+    try:
+        assert digest[:16] in view.title.content and f"the beatguard service at {endpoint}" in view.title.content
+        rng = np.random.default_rng(11)
+        statuses = set()
+        for q in [cell.home, cell.pose("paper-table3"), *rng.uniform(cell.lower, cell.upper, (10, cell.n_joints))]:
+            shown = view.set_state(q)
+            answer = verdict_from_json(client.check(REMOTE_CELL, q))
+            truth = check(cell, q)
+            assert shown.error is None and shown.verdict._replace(elapsed_us=0.0) == answer._replace(elapsed_us=0.0)
+            assert shown.verdict.status == truth.status and shown.verdict.min_distance == truth.min_distance
+            assert (shown.verdict.closest.a, shown.verdict.closest.b) == (truth.closest.a, truth.closest.b)
+            statuses.add(truth.status)
+            colours = [tuple(int(c) for c in node[0].color) for node in view._nodes]
+            for c in truth.collisions:
+                assert colours[view._index(c.a, c.a_shape)] == V.COLLISION_COLOUR
+        assert CheckStatus.COLLISION in statuses and CheckStatus.VALID in statuses
+        view.set_joint(0, 12.5)  # a slider asks the service too
+        assert view.shown.verdict.min_distance == check(cell, view.shown.q).min_distance
+    finally:
+        server.stop()
+        backend.close()
+
+
+def test_remote_view_says_no_verdict_when_the_service_is_gone():
+    from beatguard.service.server import Server, ServiceConfig
+
+    endpoint = f"tcp/127.0.0.1:{REMOTE_PORT + 1}"
+    service = Server(ServiceConfig(cells=[REMOTE_CELL], listen=[endpoint], instance_id="view-gone"))
+    service.start()
+    stopped = False
+    try:
+        backend, server, view = wait_until(lambda: _try_remote_view(endpoint), 30.0, "the in-process service")
+        try:
+            view.set_state(view.cell.pose("paper-table3"))
+            assert view.shown.verdict.status == CheckStatus.COLLISION
+            service.stop()
+            stopped = True
+            shown = view.set_state(view.cell.pose("paper-table3"))
+            assert shown.verdict is None and "no beatguard service answered" in shown.error
+            assert view.verdict_text.content.startswith("**NO VERDICT**") and view.witness_line is None
+            assert V.COLLISION_COLOUR not in [tuple(int(c) for c in node[0].color) for node in view._nodes]
+        finally:
+            server.stop()
+            backend.close()
+    finally:
+        if not stopped:
+            service.stop()
+
+
+def _try_remote_view(endpoint: str):
+    from beatguard.service.cli import NoService
+
+    try:
+        return _remote_view(endpoint)
+    except NoService:
+        return None
+
+
+def _run(capsys, *argv) -> tuple[int, str, str]:
+    from beatguard.service.cli import main
+
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_remote_view_with_nothing_listening_is_exit_4_at_once(capsys):
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    code, out, err = _run(capsys, "view", REMOTE_CELL, "--remote", endpoint, "--no-browser", "--seconds", "600")
+    assert code == 4 and out == "" and f"no beatguard service answered at {endpoint}" in err and "Traceback" not in err
+
+
+def test_remote_view_of_a_cell_the_service_does_not_serve_is_exit_4(capsys, service):
+    endpoint, _, _ = service
+    code, out, err = _run(capsys, "view", "dual-ur5", "--remote", endpoint, "--no-browser", "--seconds", "600")
+    assert code == 4 and out == "" and "does not serve the cell 'dual-ur5'" in err
+
+
+def test_remote_view_takes_no_motion(capsys, service, tmp_path):
+    endpoint, _, _ = service
+    plan = tmp_path / "path.json"
+    plan.write_text(json.dumps({"path": [[0.0] * 6, [0.1] * 6]}))
+    code, out, err = _run(capsys, "view", REMOTE_CELL, "--remote", endpoint, "--approve", plan, "--no-browser")
+    assert code == 2 and "--plan/--approve: not with --remote" in err
+
+
+def test_remote_view_from_the_command_line_in_a_browser(service, tmp_path):
+    """`beatguard view sr5a --remote ENDPOINT` (a process of its own) serves the page; chromium
+    shows the service's digest and its verdict."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    endpoint, client, digest = service
+    port = _free_port()
+    out_path = tmp_path / "view.out"
+    with out_path.open("w") as out, (tmp_path / "view.err").open("w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "beatguard.service.cli", "view", REMOTE_CELL, "--remote", endpoint,
+                                 "--no-browser", "--port", str(port), "--seconds", "600"], stdout=out, stderr=err,
+                                start_new_session=True)  # fmt: skip
+    try:
+        url = f"http://127.0.0.1:{port}/"
+        line = wait_until(lambda: url in out_path.read_text() and out_path.read_text(), 180.0, "the view's URL line")
+        assert digest in line and f"verdicts from the beatguard service at {endpoint}" in line
+        expected = client.check(REMOTE_CELL, load_cell(REMOTE_CELL).home)
+        with Chromium(tmp_path / "browser") as browser:
+            page = browser.open(url)
+            text = page.wait_for_text([digest[:16], f"the beatguard service at {endpoint}"], PAGE_TIMEOUT)
+            assert expected["status"].upper() in text
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30.0)
