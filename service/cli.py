@@ -728,17 +728,53 @@ def cmd_render(args, backend: Backend) -> int:
     return EXIT_VALID if info.valid else EXIT_INVALID  # a joint outside its range is invalid too
 
 
+def _remote_verdicts(args, backend: Backend, cell):
+    """--remote: the view's verdict source, `check` requests to the service (`Backend.request`:
+    its errors are the CLI's), each carrying the digest of the cell drawn here (the service
+    answers cell_mismatch for another cell: exit 5), and a dict holding the service's digest."""
+    from .schema import verdict_from_json
+    from .sentcell import digest_of
+
+    base = {**_base_request(args), "cell_digest": digest_of(load_cell(args.cell))}  # the base cell's, as sent by check
+    degrees = base["units"] == "deg"
+    seen = {}
+
+    def verdict_of(q):
+        q = np.where(cell.revolute_mask, np.degrees(q), q) if degrees else np.asarray(q)
+        reply = backend.request(args.cell, "check", {**base, "q": q.tolist()})
+        seen["cell_digest"] = reply["cell_digest"]
+        return verdict_from_json(reply)
+
+    return verdict_of, seen
+
+
 def cmd_view(args, backend: Backend) -> int:
-    """Serve the cell's 3D page (viz/view.py) until interrupted, or for --seconds."""
+    """Serve the cell's 3D page (viz/view.py) until interrupted, or for --seconds; with
+    --remote, the verdicts are the service's (the cell is drawn from CELL here)."""
     import time
 
     try:
         from beatguard.viz import view
     except ImportError as exc:
         raise BadInput(f"the 3D view needs the view extra: pip install 'beatguard[view]' ({exc})", field="view") from None
-    cell = _cell_with_loads(args)
+    if not 1 <= args.port <= 65535:
+        raise BadInput(f"--port: expected 1..65535, got {args.port}", field="port")
+    if args.seconds is not None and not args.seconds > 0:
+        raise BadInput(f"--seconds: expected > 0, got {args.seconds:g}", field="seconds")
+    if args.plan is not None and args.approve is not None:
+        raise BadInput("give at most one of --plan or --approve", field="plan")
     if args.q is not None and args.pose is not None:
         raise BadInput("give at most one of --q or --pose", field="q")
+    remote = backend.client is not None
+    if remote and (args.plan is not None or args.approve is not None):
+        raise BadInput("--plan/--approve: not with --remote (a motion is approved and played back here)", field="remote")
+    try:
+        cell = _cell_with_loads(args)
+    except BadInput as exc:
+        if not remote:
+            raise
+        raise BadInput(f"{exc} (with --remote the cell is drawn here: give a built-in cell id or the cell's file)",
+                       field=exc.field) from None  # fmt: skip
     if args.pose is not None:
         q = cell.pose(args.pose)
     elif args.q is not None:
@@ -747,12 +783,6 @@ def cmd_view(args, backend: Backend) -> int:
         q = joint_vector(cell, parse_state_text(args.q, "--q"), "--q", "deg" if args.deg else "rad")
     else:
         q = cell.home
-    if not 1 <= args.port <= 65535:
-        raise BadInput(f"--port: expected 1..65535, got {args.port}", field="port")
-    if args.seconds is not None and not args.seconds > 0:
-        raise BadInput(f"--seconds: expected > 0, got {args.seconds:g}", field="seconds")
-    if args.plan is not None and args.approve is not None:
-        raise BadInput("give at most one of --plan or --approve", field="plan")
     approval = None
     motion = args.plan if args.plan is not None else args.approve
     if motion is not None:
@@ -767,10 +797,15 @@ def cmd_view(args, backend: Backend) -> int:
         q = approval.q[0]
     from .sentcell import digest_of
 
+    verdict_of, source, digest = None, None, digest_of(cell)
+    if remote:
+        verdict_of, seen = _remote_verdicts(args, backend, cell)
+        first = verdict_of(np.asarray(q, dtype=np.float64))  # no page before the service has answered (exit 3, 4 or 5)
+        digest, source = seen["cell_digest"], f"the beatguard service at {backend.remote}"
     geometry = ", ".join(f"{r.name}: {r.robot.geometry.value}" for r in cell.robots)
     try:
-        server, page = view.serve(cell, q, approval=approval, host=args.host, port=args.port, digest=digest_of(cell),
-                                  geometry=geometry)  # fmt: skip
+        server, page = view.serve(cell, q, approval=approval, host=args.host, port=args.port, digest=digest,
+                                  geometry=geometry, verdict_of=verdict_of, source=source)  # fmt: skip
     except OSError as exc:
         raise BadInput(f"--host/--port: cannot serve on {args.host}:{args.port}: {exc.strerror or exc}", field="port") from None
     try:
@@ -779,9 +814,11 @@ def cmd_view(args, backend: Backend) -> int:
             print(f"beatguard view: port {args.port} is taken, serving on {server.get_port()}", file=sys.stderr)
         if args.host not in ("127.0.0.1", "localhost", "::1"):
             print(f"beatguard view: serving on {args.host}: the page is reachable from other machines", file=sys.stderr)
-        shown = page.shown.verdict
+        shown = page.shown.verdict if not remote else first
         what = (f"{shown.status.name.lower()}, minimum {shown.min_distance * 1e3:.1f} mm" if approval is None else
                 f"motion {approval.status.value}, {approval.duration:.3f} s")  # fmt: skip
+        if remote:
+            what += f"; verdicts from {source}, cell digest {digest}"
         print(f"{cell.id}: {url} ({what}); Ctrl-C stops", flush=True)
         if not args.no_browser:
             import webbrowser
@@ -1116,8 +1153,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="as --meshes, but mesh files not found are left out (each named on stderr)")  # fmt: skip
     p.set_defaults(func=cmd_render)
 
-    p = cell_command("view", "the cell in 3D in a browser: joint sliders, poses, the verdict redrawn live (view extra)",
-                     remote=False)  # fmt: skip
+    p = cell_command("view", "the cell in 3D in a browser: joint sliders, poses, the verdict redrawn live (view extra); "
+                             "with --remote, the verdicts a service answers")  # fmt: skip
     p.add_argument("--q", help="the state shown first: joint values (rad, or deg with --deg)")
     p.add_argument("--pose", help="the state shown first: a named pose of the cell file (default home)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1: this machine only)")
@@ -1265,8 +1302,8 @@ def join_negative_values(argv: list[str], value_options: dict[str, frozenset[str
     return out
 
 
-REMOTE_COMMANDS = (cmd_check, cmd_plan, cmd_approve, cmd_info)
-KERNEL_COMMANDS = (cmd_check, cmd_plan, cmd_approve, cmd_demo, cmd_render, cmd_bench)  # local: they run the kernels
+REMOTE_COMMANDS = (cmd_check, cmd_plan, cmd_approve, cmd_info, cmd_view)
+KERNEL_COMMANDS = (cmd_check, cmd_plan, cmd_approve, cmd_demo, cmd_render, cmd_bench, cmd_view)  # local: they run the kernels
 
 
 def main(argv: list[str] | None = None) -> int:

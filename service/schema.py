@@ -7,7 +7,18 @@ from __future__ import annotations
 
 import math
 
-from beatguard import Cell, JointType, ShapeKind, Verdict, WorldShape, cell_digest
+from beatguard import (
+    Cell,
+    CheckStatus,
+    JointLimitViolation,
+    JointType,
+    PairResult,
+    Relation,
+    ShapeKind,
+    Verdict,
+    WorldShape,
+    cell_digest,
+)
 from beatguard.layout import BOX_HALF_EXTENTS, HULL_COUNT, ROUND_RADIUS
 
 
@@ -40,6 +51,30 @@ def verdict_json(cell: Cell, verdict: Verdict, shapes: list[WorldShape] | None =
     if verdict.pairs is not None:
         out["pairs"] = [_pair(p) for p in verdict.pairs]
     return out
+
+
+def _pair_of(d: dict) -> PairResult:
+    distance = math.nan if d["distance"] is None else float(d["distance"])
+    return PairResult(d["a"], d["b"], distance, Relation[d["relation"].upper()], d.get("a_shape", -1), d.get("b_shape", -1))
+
+
+def verdict_from_json(data: dict) -> Verdict:
+    """The `Verdict` a `verdict_json` object (a check reply's, one state) stands for: its
+    status, pairs and violations (a null distance reads as NaN; `pairs` when it has them)."""
+    minimum = math.nan if data["min_distance"] is None else float(data["min_distance"])
+    violations = tuple(JointLimitViolation(v["joint"], float(v["value"]), float(v["range"][0]), float(v["range"][1]))
+                       for v in data["joint_limit_violations"])  # fmt: skip
+    return Verdict(
+        status=CheckStatus[data["status"].upper()],
+        min_distance=minimum,
+        margin=float(data["margin"]),
+        closest=_pair_of(data["closest"]) if data["closest"] else None,
+        collisions=tuple(_pair_of(p) for p in data["collisions"]),
+        joint_limit_violations=violations,
+        pairs_checked=int(data["pairs_checked"]),
+        elapsed_us=float(data["elapsed_us"]),
+        pairs=tuple(_pair_of(p) for p in data["pairs"]) if "pairs" in data else None,
+    )
 
 
 def shape_description(cell: Cell) -> list[dict]:

@@ -5,11 +5,16 @@ needs no matplotlib and the pictures no viser."""
 
 from __future__ import annotations
 
-_RENDER = ("MeshOverlay", "RenderInfo", "cover_overlays", "render_pose")
+_RENDER = ("RenderInfo", "render_pose")
+_COVERS = ("MeshOverlay", "cover_overlays")
 __all__ = ["MeshOverlay", "RenderInfo", "cover_overlays", "render_pose", "write_report"]
 
 
 def __getattr__(name: str):
+    if name in _COVERS:
+        from . import covers
+
+        return getattr(covers, name)
     if name in _RENDER:
         from . import render
 
