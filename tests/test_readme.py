@@ -36,7 +36,9 @@ BEATGUARD = [argv for argv in SHELL if argv[0] == "beatguard"]
 
 # The `beatguard` commands of the README that run here, in README order (plan writes the plan.json
 # that approve reads), and their exit status. The others need a service (serve, --remote), take
-# long (bench) or are elided (`...`); a new command must be added to one of the two lists.
+# long (bench), serve until Ctrl-C (view: each is run until its page is served, then
+# interrupted) or are elided (`...`); a new command must be added to one of the two lists.
+VIEW = ("view dual-ur5", "view dual-ur5 --plan plan.json")  # after the RUN commands (plan.json)
 RUN = {
     "robots": 0,
     "info dual-ur5 --json": 0,
@@ -54,7 +56,7 @@ RUN = {
 NOT_RUN = {"plan dual-ur5 ... --report out/", "bench detector", "bench detector --unions", "bench plan", "bench loads",
            "bench startup", "bench bound",
            "serve --cell dual-ur5 --listen tcp/127.0.0.1:7447", "check dual-ur5 --pose home --remote",
-           "serve --cell my-cell.toml"}  # fmt: skip
+           "serve --cell my-cell.toml", *VIEW}  # fmt: skip
 # "Your own robot": its block runs as a whole through bash (it sets shell variables), but its
 # `serve` (test_own_robot_block_runs_verbatim).
 OWN_ROBOT = {"import urdf '$UR/urdf/ur5_robot.urdf' --srdf '$UR/srdf/ur5.srdf' --package-dir '$ERD' -o my-ur5.toml": 0,
@@ -108,6 +110,7 @@ def test_api_names_exist(tmp_path):
 def test_every_command_is_run_or_listed():
     assert [key(a) for a in BEATGUARD if key(a) in RUN] == list(RUN)  # all of them, in README order
     assert {key(a) for a in BEATGUARD} == set(RUN) | NOT_RUN | set(OWN_ROBOT)
+    assert [key(a) for a in BEATGUARD if key(a) in VIEW] == list(VIEW)
 
 
 def test_own_robot_block_runs_verbatim(tmp_path):
@@ -143,10 +146,40 @@ def test_commands_run_with_their_exit_status(tmp_path):
         assert "Traceback" not in proc.stderr, key(argv)
         if "--json" in argv:
             [json.loads(line) for line in proc.stdout.splitlines()]
+    for argv in (a for a in BEATGUARD if key(a) in VIEW):
+        _serves_until_interrupted([beatguard, *argv[1:]], tmp_path)
     info = json.loads(run([beatguard, "info", "dual-ur5", "--json"], tmp_path).stdout)
     assert info["cell"] == "dual-ur5" and len(info["joints"]) == 12
     assert json.loads((tmp_path / "plan.json").read_text())["status"] == "approved"
     assert (tmp_path / "pose.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def _serves_until_interrupted(argv: list[str], cwd: Path) -> None:
+    """A `view` command as written: it prints its page's URL, serves the page, and exits 130 on
+    Ctrl-C (SIGINT). Its browser is `true` (BROWSER), so that nothing is opened."""
+    import signal
+    import time
+    import urllib.request
+
+    out_path, err_path = cwd / "view.out", cwd / "view.err"
+    env = {**os.environ, "BROWSER": "true"}
+    with out_path.open("w") as out, err_path.open("w") as err:
+        proc = subprocess.Popen(argv, cwd=cwd, stdout=out, stderr=err, env=env,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
+    try:
+        end = time.monotonic() + TIMEOUT
+        while not (url := re.search(r"http://127\.0\.0\.1:\d+/", out_path.read_text())):
+            assert proc.poll() is None and time.monotonic() < end, f"{key(argv)}: {err_path.read_text()[-2000:]}"
+            time.sleep(0.1)
+        with urllib.request.urlopen(url.group(0), timeout=30) as reply:
+            assert reply.status == 200 and b"<html" in reply.read().lower()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=60) == 130, err_path.read_text()[-2000:]
+        assert "Traceback" not in err_path.read_text(), key(argv)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
 
 
 def test_ci_runs_the_readme_test_command():
