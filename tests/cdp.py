@@ -144,12 +144,13 @@ class Chromium:
     group) on `close()`."""
 
     def __init__(self, directory: Path, width: int = 1000, height: int = 700) -> None:
+        executable = chromium_path()  # fails the test, saying why, before anything is started
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         self.out_path, self.err_path = directory / "chromium.out", directory / "chromium.err"
         self._out, self._err = self.out_path.open("wb"), self.err_path.open("wb")
         self.pages: list[Page] = []
-        argv = [chromium_path(), *FLAGS, f"--window-size={width},{height}", f"--user-data-dir={directory / 'profile'}",
+        argv = [executable, *FLAGS, f"--window-size={width},{height}", f"--user-data-dir={directory / 'profile'}",
                 "about:blank"]  # fmt: skip
         self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err,
                                      start_new_session=True)  # fmt: skip
