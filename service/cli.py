@@ -804,8 +804,9 @@ def cmd_view(args, backend: Backend) -> int:
         digest, source = seen["cell_digest"], f"the beatguard service at {backend.remote}"
     geometry = ", ".join(f"{r.name}: {r.robot.geometry.value}" for r in cell.robots)
     try:
-        server, page = view.serve(cell, q, approval=approval, host=args.host, port=args.port, digest=digest,
-                                  geometry=geometry, verdict_of=verdict_of, source=source)  # fmt: skip
+        with contextlib.redirect_stdout(sys.stderr):  # viser's banner: stdout is this command's one line
+            server, page = view.serve(cell, q, approval=approval, host=args.host, port=args.port, digest=digest,
+                                      geometry=geometry, verdict_of=verdict_of, source=source)  # fmt: skip
     except OSError as exc:
         raise BadInput(f"--host/--port: cannot serve on {args.host}:{args.port}: {exc.strerror or exc}", field="port") from None
     try:
@@ -819,7 +820,13 @@ def cmd_view(args, backend: Backend) -> int:
                 f"motion {approval.status.value}, {approval.duration:.3f} s")  # fmt: skip
         if remote:
             what += f"; verdicts from {source}, cell digest {digest}"
-        print(f"{cell.id}: {url} ({what}); Ctrl-C stops", flush=True)
+        if args.json:  # one object: where the page is and what it shows first
+            line = {"cell": cell.id, "url": url, "cell_digest": digest, "remote": backend.remote, "status": shown.status.label,
+                    "min_distance": shown.min_distance if math.isfinite(shown.min_distance) else None,
+                    "motion": None if approval is None else approval.status.value}  # fmt: skip
+            print(json.dumps(line), flush=True)
+        else:
+            print(f"{cell.id}: {url} ({what}); Ctrl-C stops", flush=True)
         if not args.no_browser:
             import webbrowser
 
@@ -829,7 +836,8 @@ def cmd_view(args, backend: Backend) -> int:
         while end is None or time.monotonic() < end:
             time.sleep(0.2 if end is None else max(0.0, min(0.2, end - time.monotonic())))
     finally:
-        server.stop()
+        with contextlib.redirect_stdout(sys.stderr):
+            server.stop()
     return EXIT_VALID
 
 

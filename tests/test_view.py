@@ -527,3 +527,15 @@ def test_remote_view_from_the_command_line_in_a_browser(service, tmp_path):
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30.0)
+
+
+def test_view_json_names_the_page_and_what_it_shows_first(capsys):
+    code, out, err = _run(capsys, "view", "dual-ur5", "--pose", "paper-table3", "--json", "--no-browser", "--port",
+                          _free_port(), "--seconds", "0.5")  # fmt: skip
+    line = json.loads(out)  # stdout: that one line (viser's banner goes to stderr)
+    truth = check(load_cell("dual-ur5"), load_cell("dual-ur5").pose("paper-table3"))
+    assert code == 0 and line["cell"] == "dual-ur5" and line["url"].startswith("http://127.0.0.1:")
+    assert line["status"] == "collision" and line["min_distance"] == truth.min_distance and line["remote"] is None
+    from beatguard.service.sentcell import digest_of
+
+    assert line["cell_digest"] == digest_of(load_cell("dual-ur5")) and line["motion"] is None
