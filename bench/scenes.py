@@ -174,12 +174,24 @@ def imported_robot(spec: RobotSpec, share: Path, folder: Path | None = None, max
 
 
 def shrunken_robot(path: Path, factor: float, links: tuple[str, ...] | None = None, out: Path | None = None) -> Path:
-    """A copy of a robot file whose link shapes (capsule, cylinder and sphere radii, box sizes; a
-    link's several `[[links.shapes]]` too) are scaled by `factor` (every link, or those named): a
-    robot that no longer covers its meshes (for tests)."""
+    """A copy of a robot file whose link shapes (capsule, cylinder and sphere radii, box sizes,
+    hulls about their vertices' centroid; a link's several `[[links.shapes]]` too) are scaled by
+    `factor` (every link, or those named): a robot that no longer covers its meshes (for tests)."""
     lines = Path(path).read_text().splitlines()
     in_link, name, result = False, None, []
+    hull: list[list[float]] | None = None  # the vertices of a hull's `points` being read
     for line in lines:
+        if hull is not None:
+            if line.strip() == "]":
+                v = np.array(hull)
+                c = v.mean(axis=0)
+                result += [f"    [{', '.join(repr(float(x)) for x in c + (p - c) * factor)}]," for p in v]
+                hull = None
+            else:
+                hull.append([float(x) for x in line.strip().rstrip(",").strip("[]").split(",")])
+                continue
+        if in_link and (links is None or name in links) and line.strip() == "points = [":
+            hull = []
         if line.startswith("["):
             if line.strip() == "[[links.shapes]]":  # one of several shapes of the link above
                 in_link = in_link and name is not None

@@ -1,4 +1,4 @@
-"""Covering fits of a vertex set: one capsule, box, sphere or cylinder that holds every vertex.
+"""Covering fits of a vertex set: one capsule, box, sphere, cylinder or convex hull that holds every vertex.
 
 `fit_vertices(vertices, kind)` takes an (N, 3) float64 array in metres (a link's collision
 meshes in the link frame, a fixture in the world frame) and returns a `Fit` in the same frame.
@@ -33,6 +33,11 @@ runs on every vertex.
   as its cross-section and their extent along u as its length, so its volume pi r^2 |AB| is a
   function of u. Candidate directions: the principal axes, the long chord, the minimal box's
   axes and 30 directions over a hemisphere; the best is refined by Nelder-Mead over u.
+- **hull** (at most `HULL_VERTICES` vertices): the convex hull itself when it has so few;
+  otherwise `outer_hull` cuts a box of support planes corner by corner with the hull's own
+  facet planes (each plane holds every vertex, so their intersection does). Then it is grown
+  about its vertices' centroid (a homothety, the vertex count kept) until every vertex lies
+  `TOLERANCE` inside each facet plane.
 
 Guarantee
 ---------
@@ -67,6 +72,8 @@ __all__ = ["KINDS", "TOLERANCE", "Fit", "capsule_volume", "cylinder_volume", "fi
 TOLERANCE = 1e-9  # m: outward inflation of every fitted shape (see the module docstring)
 SEARCH_LIMIT = 300  # hull vertices above which `search_cells` thins the search set
 KINDS = ("capsule", "box", "sphere", "cylinder")
+HULL_VERTICES = 24  # the most vertices of a fitted hull (`outer_hull`)
+HULL_GROWTH_LIMIT = 1e-6  # m: a hull that must grow more than this to hold its points is refused (a sliver)
 
 
 @dataclass(frozen=True)
@@ -75,12 +82,14 @@ class Fit:
 
     capsule: axis end points `a`, `b` (3,), `radius`; cylinder: the same, `a`, `b` its cap
     centres. sphere: `center` (3,), `radius`.
+    hull: `points` (V, 3), the vertices of a convex polytope.
     box: `center` (3,), `rpy` (rad, fixed-axis X-Y-Z: R = Rz(yaw) Ry(pitch) Rx(roll), whose
     columns are the box's axes), `size` (3,) full edge lengths. Lengths in m, volumes in m^3.
     `largest_vertex_distance`: capsule/sphere, the largest distance of a vertex from the axis
     segment / centre (<= radius - TOLERANCE); box, the largest max_k(|x_k| - size_k / 2) of a
     vertex in box coordinates, cylinder, the largest radial or axial excess of a vertex
-    (<= -TOLERANCE: inside); for an `exact` primitive, 0 (box, cylinder: its corners lie on it)
+    (<= -TOLERANCE: inside), hull, the largest facet-plane height of a vertex (<= -TOLERANCE:
+    inside); for an `exact` primitive, 0 (box, cylinder: its corners lie on it)
     or the radius (sphere).
     """
 
@@ -96,6 +105,7 @@ class Fit:
     largest_vertex_distance: float
     n_vertices: int
     exact: bool = False  # a primitive kept as itself (beatguard.importer.mesh.exact_fit), not a covering fit
+    points: np.ndarray | None = None  # hull: its vertices (V, 3)
 
     @property
     def volume_ratio(self) -> float:
@@ -118,15 +128,16 @@ def capsule_volume(radius: float, length: float) -> float:
 
 
 def fit_vertices(vertices: np.ndarray, kind: str = "capsule", *, search_cells: int | None = None) -> Fit:
-    """The covering `kind` ("capsule", "box", "sphere" or "cylinder") of `vertices` (N, 3), m.
+    """The covering `kind` ("capsule", "box", "sphere", "cylinder" or "hull", a convex polytope
+    of at most `HULL_VERTICES` vertices: `outer_hull`) of `vertices` (N, 3), m.
 
     `search_cells`: when the hull has more vertices than `SEARCH_LIMIT`, search the shape's
     placement on one hull vertex per cell of a grid of this many cells along the longest extent
     (fast for large smooth meshes); the final size still covers every vertex (module docstring).
     Raises ValueError for an unknown kind, an empty set, a wrong shape or a non-finite vertex.
     """
-    if kind not in KINDS:
-        raise ValueError(f"unknown shape kind {kind!r}; expected one of {', '.join(KINDS)}")
+    if kind not in KINDS and kind != "hull":
+        raise ValueError(f"unknown shape kind {kind!r}; expected one of {', '.join(KINDS)}, hull")
     points = np.asarray(vertices, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f"expected vertices of shape (N, 3), got {points.shape}")
@@ -136,6 +147,8 @@ def fit_vertices(vertices: np.ndarray, kind: str = "capsule", *, search_cells: i
         bad = int(np.flatnonzero(~np.all(np.isfinite(points), axis=1))[0])
         raise ValueError(f"vertex {bad} is not finite: {points[bad].tolist()}")
     hull, hull_volume = _hull(points)
+    if kind == "hull":
+        return _hull_fit(points, hull, hull_volume)
     if search_cells is not None and len(hull) > SEARCH_LIMIT:
         hull = _thinned(hull, search_cells)
     if kind == "sphere":
@@ -175,6 +188,72 @@ def _hull(points: np.ndarray) -> tuple[np.ndarray, float]:
     except QhullError:  # flat or collinear: no 3D hull, no volume
         return unique, 0.0
     return unique[hull.vertices], float(hull.volume)
+
+
+def outer_hull(points: np.ndarray, max_vertices: int) -> np.ndarray:
+    """The vertices (K, 3), K <= `max_vertices`, of a convex polytope that holds every point of
+    `points` (N, 3, a full-dimensional set), m: the convex hull itself when it has few enough
+    vertices; otherwise the intersection of support planes of the hull, each holding every
+    point: the six axis-aligned ones, then, one at a time, the hull facet plane that the
+    polytope's farthest-out corner (the largest facet-plane height over the hull's facets)
+    violates most, cutting that corner off, while the corner count stays within the limit.
+    ValueError for a flat or degenerate set."""
+    from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+    try:
+        hull = ConvexHull(points)
+    except (QhullError, ValueError) as exc:
+        raise ValueError("the points span no volume (flat, on a line or too few)") from exc
+    vertices = points[hull.vertices]
+    if len(vertices) <= max_vertices:
+        return vertices
+    facets = hull.equations  # n.x + d <= 0 inside, unit n
+    inside = vertices.mean(axis=0)
+    normals = [np.array(v, dtype=np.float64) for v in np.vstack([np.eye(3), -np.eye(3)])]
+
+    def corners(ns):
+        n = np.array(ns)
+        offsets = (vertices @ n.T).max(axis=0)  # support planes: every point on their inner side
+        c = HalfspaceIntersection(np.column_stack([n, -offsets]), inside).intersections
+        return c[ConvexHull(c).vertices]
+
+    best = corners(normals)
+    for _ in range(4 * max_vertices):
+        height = best @ facets[:, :3].T + facets[:, 3]  # (corners, facets)
+        worst = int(np.argmax(height.max(axis=1)))
+        if height[worst].max() <= 1e-12:
+            break
+        trial = corners([*normals, facets[int(np.argmax(height[worst])), :3]])
+        if len(trial) > max_vertices:
+            break
+        normals.append(facets[int(np.argmax(height[worst])), :3])
+        best = trial
+    return best
+
+
+def _hull_fit(points: np.ndarray, hull: np.ndarray, hull_volume: float) -> Fit:
+    """A convex polytope of at most HULL_VERTICES vertices holding every point (`outer_hull`),
+    grown about its vertices' centroid until every point lies TOLERANCE inside each facet."""
+    from scipy.spatial import ConvexHull
+
+    if hull_volume <= 0.0:
+        raise ValueError("the points span no volume: a hull needs a solid")
+    corners = outer_hull(hull, HULL_VERTICES)
+    centre = corners.mean(axis=0)
+    planes = ConvexHull(corners).equations
+    depth = -(planes[:, :3] @ centre + planes[:, 3])  # the centre's distance inside each facet, > 0
+    height = float((points @ planes[:, :3].T + planes[:, 3]).max())
+    grow = (max(height, 0.0) + 2.0 * TOLERANCE) / float(depth.min())  # a homothety moves facet f by grow x depth_f
+    if grow * float(np.linalg.norm(corners - centre, axis=1).max()) > HULL_GROWTH_LIMIT:
+        raise ValueError("the points are too thin for a hull (growing it to hold them would move a vertex "
+                         f"more than {HULL_GROWTH_LIMIT:g} m)")  # fmt: skip
+    corners = centre + (corners - centre) * (1.0 + grow)
+    outer = ConvexHull(corners)
+    worst = float((points @ outer.equations[:, :3].T + outer.equations[:, 3]).max())
+    if worst > -TOLERANCE:
+        raise ValueError(f"the fitted hull misses a vertex by {worst:.3g} m")
+    return Fit(kind="hull", a=None, b=None, radius=None, center=None, rpy=None, size=None, volume=float(outer.volume),
+               hull_volume=hull_volume, largest_vertex_distance=worst, n_vertices=len(points), points=corners)  # fmt: skip
 
 
 def _hull_normals(hull_points: np.ndarray) -> np.ndarray:

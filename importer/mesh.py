@@ -227,11 +227,13 @@ def _toml_vector(values) -> str:
 def link_entry(name: str, fit: Fit, frame: str | int, *, angle_unit: str = "rad") -> str:
     """The `[[links]]` entry of a robot file (docs/ROBOT_FORMAT.md) for a shape fitted in the
     frame `frame` (a URDF link name, or a DH frame index): capsule or cylinder `from`/`to` (a
-    cylinder's cap centres) in that frame,
+    cylinder's cap centres) in that frame, hull `frame` + `points`,
     box or sphere `frame` + `xyz` (+ `rpy` in `angle_unit`, `size`). Lengths in m, full precision."""
     frame_text = _toml_string(frame) if isinstance(frame, str) else str(int(frame))
     lines = ["[[links]]", f"name = {_toml_string(name)}", f'shape = "{fit.kind}"']
-    if fit.kind in ("capsule", "cylinder"):
+    if fit.kind == "hull":
+        lines += [f"frame = {frame_text}", "points = [", *[f"    {_toml_vector(p)}," for p in fit.points], "]"]
+    elif fit.kind in ("capsule", "cylinder"):
         lines += [f"radius = {fit.radius!r}", f"from = {{ frame = {frame_text}, xyz = {_toml_vector(fit.a)} }}",
                   f"to = {{ frame = {frame_text}, xyz = {_toml_vector(fit.b)} }}"]  # fmt: skip
     else:
@@ -282,40 +284,20 @@ def hull_points(vertices: np.ndarray, max_vertices: int) -> tuple[np.ndarray, fl
     """The vertices (K, 3), K <= `max_vertices`, of a convex polytope that holds every point of
     `vertices` (N, 3), and its volume and the convex hull's (m^3).
 
-    The convex hull itself when it has few enough vertices; otherwise simplified outward: the
-    polytope is the intersection of support planes of the hull (each `n . x <= max_v n . v`, so
-    each holds every vertex, and so does their intersection): the six axis-aligned ones and the
-    hull's own face planes, largest faces first, as many as keep the vertex count within the
-    limit. Every input vertex is then checked inside in float64 (ValueError otherwise)."""
-    from scipy.spatial import ConvexHull, HalfspaceIntersection
+    The convex hull itself when it has few enough vertices; otherwise simplified outward
+    (`fit.outer_hull`): the intersection of support planes of the hull (each `n . x <= max_v n . v`,
+    so each holds every vertex, and so does their intersection), the six axis-aligned ones,
+    then the hull's own facet planes, each cutting off the corner that sticks out furthest, as
+    long as the vertex count keeps within the limit. Every input vertex is then checked inside
+    in float64 (ValueError otherwise)."""
+    from scipy.spatial import ConvexHull
+
+    from .fit import outer_hull
 
     if not 4 <= max_vertices <= HULL_MAX_VERTICES:
         raise ValueError(f"--max-vertices: expected 4..{HULL_MAX_VERTICES}, got {max_vertices}")
     hull = ConvexHull(vertices)
-    points = vertices[hull.vertices]
-    if len(points) > max_vertices:
-        normals, areas = {}, {}
-        for eq, simplex in zip(hull.equations, hull.simplices):
-            key = tuple(np.round(eq[:3], 9))
-            tri = vertices[simplex]
-            areas[key] = areas.get(key, 0.0) + 0.5 * np.linalg.norm(np.cross(tri[1] - tri[0], tri[2] - tri[0]))
-            normals[key] = eq[:3]
-        faces = [normals[k] for k in sorted(areas, key=areas.get, reverse=True)]
-        axes = [np.array(v, dtype=float) for v in np.vstack([np.eye(3), -np.eye(3)])]
-        inside = points.mean(axis=0)
-        best = None
-        lo, hi = 0, len(faces)
-        while lo <= hi:  # the most face planes whose intersection keeps within the limit
-            m = (lo + hi) // 2
-            n = np.array(axes + faces[:m])
-            offsets = (vertices @ n.T).max(axis=0)  # support planes: every vertex on their inner side
-            corners = HalfspaceIntersection(np.column_stack([n, -offsets]), inside).intersections
-            corners = corners[ConvexHull(corners).vertices]
-            if len(corners) <= max_vertices:
-                best, lo = corners, m + 1
-            else:
-                hi = m - 1
-        points = best
+    points = outer_hull(vertices, max_vertices)
     outer = ConvexHull(points)
     worst = float((vertices @ outer.equations[:, :3].T + outer.equations[:, 3]).max())
     if worst > 1e-9:

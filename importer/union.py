@@ -1,6 +1,7 @@
-"""A link's collision geometry covered by a union of at most K primitives (capsule, box, sphere,
-cylinder), chosen to keep the union's volume and its reach beyond the link small ("Choosing the
-cuts"), with every point of the geometry inside.
+"""A link's collision geometry covered by a union of at most K convex shapes (capsule, box, sphere,
+cylinder, or a convex hull of at most `fit.HULL_VERTICES` vertices), chosen to keep the union's
+volume and its reach beyond the link small ("Choosing the cuts"), with every point of the
+geometry inside.
 
 `fit_union(elements, max_shapes)` takes a link's collision elements (`beatguard.importer.mesh`'s
 `Element`: meshes and primitives, placed in the link frame) and returns a `UnionFit`;
@@ -63,6 +64,10 @@ of the link's hull volume. Greedy runs start from each of the `FIRST_CUTS` best 
 per normal); the run with the smallest estimated total is kept. Each final piece is then fitted
 by `fit_vertices` with the kinds whose quick cost is within `NEAR_BEST` of the best, and the one
 of the smallest cost kept (excess measured on `fit_points`).
+A hull follows a rounded housing that a box or cylinder would stick out of, but its pair
+distances cost 5-15 times a primitive's (GJK/EPA against closed forms), so a hull's cost is
+counted `HULL_COST` (1.5) times: a piece gets a hull only where every primitive costs half as
+much again.
 With K = 1 the link gets exactly today's one-shape fit (`mesh.fit_link`). The cuts are our own
 code rather than trimesh's `slice_plane`, whose side test has a 1e-8 m dead band and whose
 caps are triangulated polygons: here the side of every vertex is exact in float64, and the
@@ -89,7 +94,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .fit import KINDS, TOLERANCE, Fit, _thinned, fit_vertices, rotation_from_rpy
+from .fit import HULL_GROWTH_LIMIT, KINDS, TOLERANCE, Fit, _thinned, fit_vertices, rotation_from_rpy
 
 __all__ = ["DEFAULT_MAX_SHAPES", "MIN_GAIN", "SURFACE_SAMPLES", "UnionFit", "Verification", "fit_and_verify", "fit_links",
            "fit_union", "signed_distance", "union_table", "union_volume_estimate", "verify"]  # fmt: skip
@@ -105,6 +110,8 @@ SEARCH_CELLS = 48  # a large piece's shapes are searched on one hull vertex per 
 CIRCLE_STEPS = 10  # farthest-point steps of the quick circle estimate
 FIRST_CUTS = 3
 EXCESS_WEIGHTS = (0.0, 1.0)  # the fits tried per link (`_Target.weight`); the one of the smaller link cost is kept
+UNION_KINDS = (*KINDS, "hull")  # the kinds a union may use (`fit_union`'s default)
+HULL_COST = 1.5  # a hull's cost counts this much more than a primitive's: its distances cost 5-15x a primitive's
 
 
 @dataclass(frozen=True)
@@ -373,14 +380,26 @@ _RIM = np.linspace(0.0, 2.0 * math.pi, 180, endpoint=False)
 def _quick(points: np.ndarray, directions: np.ndarray, kinds, target: _Target) -> tuple[dict[str, tuple[float, float]], float]:
     """A quick covering fit of `points` per kind, over the candidate directions: (how far it
     reaches beyond the link's hull, m, `excess`; its volume, m^3), the direction with the
-    smallest excess kept (the smaller volume on a tie); and the area of the points' hull, m^2."""
+    smallest excess kept (the smaller volume on a tie); and the area of the points' hull, m^2.
+    A hull is estimated as the points' own convex hull (no excess), its cost times HULL_COST
+    (`_estimate`), and only for a set with volume."""
     from scipy.spatial import ConvexHull, QhullError
 
     hull = _hull_points(points)
     if len(hull) == 0:
         return {k: (0.0, 0.0) for k in kinds}, 0.0
+    own_volume = 0.0  # the points' hull's, when a hull fit could hold them (not a sliver: `fit._hull_fit`)
     try:
-        area = float(ConvexHull(hull).area) if len(hull) >= 4 else 0.0
+        if len(hull) >= 4:
+            qhull = ConvexHull(hull)
+            area = float(qhull.area)
+            centre = hull.mean(axis=0)
+            depth = float(np.min(-(qhull.equations[:, :3] @ centre + qhull.equations[:, 3])))
+            reach = float(np.linalg.norm(hull - centre, axis=1).max())
+            if depth > 0.0 and 2.0 * TOLERANCE / depth * reach <= HULL_GROWTH_LIMIT:
+                own_volume = float(qhull.volume)
+        else:
+            area = 0.0
     except QhullError:
         area = 0.0
     frames = _frames(directions)
@@ -443,12 +462,16 @@ def _quick(points: np.ndarray, directions: np.ndarray, kinds, target: _Target) -
                 r3, best_c = float(d[far]), c3.copy()
             c3 = c3 + (hull[far] - c3) * (0.6 / (i + 2.0))
         out["sphere"] = (float(excess((best_c + r3 * _QUICK_BALL)[None], target)[0]), 4.0 / 3.0 * math.pi * r3**3)
+    if "hull" in kinds and own_volume > 0.0:
+        out["hull"] = (0.0, own_volume)
     return out, area
 
 
 def fit_points(fit: Fit) -> np.ndarray:
-    """Extreme points of a fitted shape (P, 3), in its frame: a box's corners, a cylinder's rims
-    (180 points each), 400 points of a sphere or of each of a capsule's end balls."""
+    """Extreme points of a fitted shape (P, 3), in its frame: a box's corners, a hull's vertices,
+    a cylinder's rims (180 points each), 400 points of a sphere or of each of a capsule's end balls."""
+    if fit.kind == "hull":
+        return np.asarray(fit.points)
     if fit.kind == "box":
         signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
         return fit.center + (signs * (0.5 * np.asarray(fit.size))) @ rotation_from_rpy(fit.rpy).T
@@ -501,9 +524,14 @@ class _Node:
 
 def _estimate(quick: tuple[dict[str, tuple[float, float]], float], target: _Target) -> float:
     """A piece's cost, m^3, of its best quick fit: how far the fit reaches beyond the link's hull
-    x the piece's hull area (the volume of a shell that thick over the piece) + its volume."""
+    x the piece's hull area (the volume of a shell that thick over the piece) + its volume; a
+    hull's times HULL_COST."""
     fits, area = quick
-    return min(target.weight * e * area + v for e, v in fits.values())
+    return min(_kind_cost(k, target.weight * e * area + v) for k, (e, v) in fits.items())
+
+
+def _kind_cost(kind: str, cost: float) -> float:
+    return HULL_COST * cost if kind == "hull" else cost
 
 
 def _node(piece: _Piece, kinds, target: _Target) -> _Node:
@@ -598,7 +626,8 @@ def _link_hull_volume(elements) -> float:
 
 def fit_union(elements, max_shapes: int = DEFAULT_MAX_SHAPES, kinds=None) -> UnionFit:
     """A union of at most `max_shapes` shapes covering the link's `elements` (module docstring).
-    `kinds`: the shape kinds allowed (default all four). max_shapes = 1: `mesh.fit_link`'s fit."""
+    `kinds`: the shape kinds allowed (default `UNION_KINDS`: the four primitives and hulls).
+    max_shapes = 1: `mesh.fit_link`'s fit (`kinds[0]`, default a capsule)."""
     from .mesh import exact_fit, fit_link
 
     if max_shapes < 1:
@@ -607,15 +636,15 @@ def fit_union(elements, max_shapes: int = DEFAULT_MAX_SHAPES, kinds=None) -> Uni
         raise ValueError("a link without collision elements has no shape")
     if kinds is not None:
         kinds = tuple(kinds)
-        unknown = [k for k in kinds if k not in KINDS]
+        unknown = [k for k in kinds if k not in UNION_KINDS]
         if unknown:
-            raise ValueError(f"unknown shape kind {unknown[0]!r}; expected one of {', '.join(KINDS)}")
+            raise ValueError(f"unknown shape kind {unknown[0]!r}; expected one of {', '.join(UNION_KINDS)}")
     hull_volume = _link_hull_volume(elements)
     if max_shapes == 1:
         fit = fit_link(elements, None if kinds is None else kinds[0])
         closed = all(e.kind != "mesh" or _element_part(e).solid is not None for e in elements)
         return UnionFit((fit,), fit.hull_volume if fit.exact else hull_volume, solid=closed, kept=(0,) if fit.exact else ())
-    allowed = kinds or KINDS
+    allowed = kinds or UNION_KINDS
     primitives = [e for e in elements if e.kind in ("box", "sphere", "cylinder") and e.kind in allowed]
     meshes = [e for e in elements if not any(e is p for p in primitives)]
     exact: list[Fit] = []
@@ -703,11 +732,24 @@ def _fit_piece(piece: _Piece, kinds, target: _Target) -> Fit:
     (`excess`, on `fit_points`) x the piece's hull area + its volume, as `_estimate` weighs the
     quick fits. Kinds are fitted in full when their quick cost is within NEAR_BEST of the best."""
     quick, area = _quick(piece.vertices, _directions(piece.vertices), kinds, target)
-    cost = {k: target.weight * e * area + v for k, (e, v) in quick.items()}
+    cost = {k: _kind_cost(k, target.weight * e * area + v) for k, (e, v) in quick.items()}
     best = min(cost.values())
-    near = [k for k in kinds if cost[k] <= NEAR_BEST * best]
-    fits = [fit_vertices(piece.vertices, k, search_cells=SEARCH_CELLS) for k in near]
-    return min(fits, key=lambda f: target.weight * float(excess(fit_points(f)[None], target)[0]) * area + f.volume)
+    near = [k for k in kinds if k in cost and cost[k] <= NEAR_BEST * best]
+    fits = [fit for k in near if (fit := _try_fit(piece.vertices, k)) is not None]
+    if not fits:  # only a hull was near the best and it cannot be had (a sliver): the best primitive
+        fits = [fit_vertices(piece.vertices, min((k for k in cost if k != "hull"), key=cost.get), search_cells=SEARCH_CELLS)]
+    return min(fits, key=lambda f: _kind_cost(f.kind, target.weight * float(excess(fit_points(f)[None], target)[0]) * area
+                                              + f.volume))  # fmt: skip
+
+
+def _try_fit(points: np.ndarray, kind: str) -> Fit | None:
+    """`fit_vertices` of one kind; None for a hull that cannot be had (too thin: ValueError)."""
+    if kind != "hull":
+        return fit_vertices(points, kind, search_cells=SEARCH_CELLS)
+    try:
+        return fit_vertices(points, kind)
+    except ValueError:
+        return None
 
 
 def link_cost(fits, target: _Target) -> float:
@@ -727,6 +769,11 @@ def signed_distance(shape: Fit, points: np.ndarray) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
     p = np.asarray(points, dtype=np.float64)
+    if shape.kind == "hull":  # the largest facet-plane height: exact inside (<= 0), a lower bound outside
+        from scipy.spatial import ConvexHull
+
+        planes = ConvexHull(np.asarray(shape.points, dtype=np.float64)).equations
+        return np.max(p @ planes[:, :3].T + planes[:, 3], axis=1)
     if shape.kind == "sphere":
         return np.sqrt(np.sum((p - np.asarray(shape.center)) ** 2, axis=1)) - shape.radius
     if shape.kind == "box":
@@ -834,7 +881,10 @@ def union_volume_estimate(union: UnionFit, samples: int = 200_000, seed: int = 0
     (fixed seed) in the shapes' joint bounding box."""
     lows, highs = [], []
     for s in union.shapes:
-        if s.kind == "box":
+        if s.kind == "hull":
+            lows.append(np.min(s.points, axis=0))
+            highs.append(np.max(s.points, axis=0))
+        elif s.kind == "box":
             corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * (0.5 * s.size)
             corners = corners @ rotation_from_rpy(s.rpy).T + s.center
             lows.append(corners.min(axis=0))
@@ -915,6 +965,8 @@ def _shape_text(shape: Fit) -> str:
         return f"box {' x '.join(f'{v:.4f}' for v in shape.size)}{exact}"
     if shape.kind == "sphere":
         return f"sphere r {shape.radius:.4f}{exact}"
+    if shape.kind == "hull":
+        return f"hull {len(shape.points)} vertices"
     return f"{shape.kind} r {shape.radius:.4f} length {shape.length:.4f}{exact}"
 
 

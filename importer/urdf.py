@@ -10,7 +10,8 @@
   continuous joint gets no range (the robot file's default: one turn each way).
 - Shapes: up to `max_shapes` per link with collision geometry, fitted by
   `beatguard.importer.union.fit_union` (the link's meshes cut into pieces, each covered by the
-  smallest capsule, box, sphere or cylinder; URDF primitives kept exactly) and verified
+  cheapest capsule, box, sphere, cylinder or convex hull of at most 24 vertices; URDF primitives
+  kept exactly) and verified
   independently (every vertex, dense surface samples and edge midpoints inside a shape; a
   failure is a BadInput naming the link). `max_shapes` = 1 is the one-shape fit of
   `beatguard.importer.mesh.fit_link` (a covering capsule; a lone box or sphere kept exactly).
@@ -753,7 +754,8 @@ def _fit_comment(fits, max_shapes: int) -> list[str]:
     return [
         f"# Links: up to {max_shapes} covering shape{'s' if max_shapes > 1 else ''} per link with collision geometry (the"
         " link's meshes cut",
-        "# into pieces, each held by one capsule, box, sphere or cylinder; URDF primitives kept exactly). Checked",
+        "# into pieces, each held by one capsule, box, sphere, cylinder or convex hull; URDF primitives kept exactly).",
+        "# Checked",
         "# independently in float64: every vertex, surface samples and every edge midpoint inside a shape.",
         "# sum/hull: the shapes' total volume over the link's convex hull (an upper bound of the union's);",
         "# union/hull (MC): a Monte-Carlo estimate (fixed seed). Lengths m:",

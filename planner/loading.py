@@ -192,10 +192,11 @@ def _pose(table: _Table, scale: float) -> Pose:
 
 
 _JOINT_KEYS = ("name", "type", "a", "alpha", "d", "theta", "range", "max_velocity", "max_acceleration", "max_jerk", "home")
-_SHAPE_KEYS = ("shape", "radius", "from", "to", "frame", "xyz", "rpy", "size")
+_SHAPE_KEYS = ("shape", "radius", "from", "to", "frame", "xyz", "rpy", "size", "points")
 _LINK_KEYS = ("name", *_SHAPE_KEYS, "shapes", "covers")
 _LINK_SHAPE_KEYS = {"capsule": ("radius", "from", "to"), "cylinder": ("radius", "from", "to"),
-                    "sphere": ("frame", "xyz", "radius"), "box": ("frame", "xyz", "rpy", "size")}  # fmt: skip
+                    "sphere": ("frame", "xyz", "radius"), "box": ("frame", "xyz", "rpy", "size"),
+                    "hull": ("frame", "xyz", "rpy", "points")}  # fmt: skip
 _COVER_KEYS = ("mesh", "scale", "box", "cylinder", "sphere", "frame", "xyz", "rpy", "sha256")
 _COVER_KINDS = ("mesh", "box", "cylinder", "sphere")
 
@@ -276,7 +277,8 @@ def _link(t: _Table, scale: float, frames: _Frames) -> tuple[ShapeSpec, ...]:
 
 def _link_shape(t: _Table, name: str, part: int, scale: float, frames: _Frames) -> ShapeSpec:
     """One shape of link `name` (its `part`-th): capsule or cylinder (`from`, `to`, `radius`),
-    sphere (`frame`, `xyz`, `radius`) or box (`frame`, `xyz`, `rpy`, `size`)."""
+    sphere (`frame`, `xyz`, `radius`), box (`frame`, `xyz`, `rpy`, `size`) or convex hull
+    (`frame`, its vertices `points`, placed by `xyz`, `rpy` in that frame)."""
     shape = t.string("shape", choices=tuple(_LINK_SHAPE_KEYS))
     for key in _SHAPE_KEYS[1:]:
         if key in t.data and key not in _LINK_SHAPE_KEYS[shape]:
@@ -299,6 +301,12 @@ def _link_shape(t: _Table, name: str, part: int, scale: float, frames: _Frames) 
         return ShapeSpec(name=name, kind=kind, frame=frame, xyz=_moved(fold, t.vector("xyz", 3, (0.0, 0.0, 0.0))),
                          frame_b=frame, radius=t.number("radius", positive=True), part=part)  # fmt: skip
     pose = _pose(t, scale)
+    if kind == ShapeKind.HULL:
+        points = np.asarray(_hull_points(t, pose))
+        if fold is not None:
+            points = points @ fold[:3, :3].T + fold[:3, 3]
+        return ShapeSpec(name=name, kind=kind, frame=frame, frame_b=frame, points=tuple(map(tuple, points.tolist())),
+                         part=part)  # fmt: skip
     rotation = pose.rotation
     if fold is not None:
         rotation = tuple((fold[:3, :3] @ np.asarray(pose.rotation).reshape(3, 3)).ravel().tolist())
@@ -648,7 +656,8 @@ def _obstacle(t: _Table, scale: float) -> ShapeSpec:
 
 
 def _hull_points(t: _Table, pose: Pose) -> tuple[tuple[float, float, float], ...]:
-    """A hull obstacle's vertices in the world: `points` ([x, y, z] each, m) placed by the pose."""
+    """A hull's vertices in the frame its pose is given in (the world for an obstacle, the
+    link's frame for a link shape): `points` ([x, y, z] each, m) placed by the pose."""
     raw = t.get("points")
     if not isinstance(raw, list) or not 4 <= len(raw) <= HULL_MAX_VERTICES:
         raise t.error("points", f"expected 4..{HULL_MAX_VERTICES} points [x, y, z], got "

@@ -938,7 +938,8 @@ def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:
     A point p fixed in frame f is at most `_Tree.length` + |p| from the axis of a revolute
     joint that moves f (triangle inequality: |p| is its distance from f's origin), so it moves
     at most that far per radian; the whole shape at most that plus its own extent around p
-    (capsule or sphere radius, box half-diagonal); a capsule's other points lie between its two
+    (capsule or sphere radius, box half-diagonal; a hull: p the centre of a sphere holding its
+    vertices, the extent its radius); a capsule's other points lie between its two
     ends, and distance to an axis is convex, so the larger of the two ends' bounds covers them.
     A prismatic joint moves every point it rides on by exactly 1 per metre. A coordinate drives
     its joint and its mimic joints: the shape moves by at most the sum of their bounds, each
@@ -954,9 +955,10 @@ def _reach_table(cell: Cell, specs: list, offsets: list[int]) -> np.ndarray:
         if owner is None:
             continue  # obstacles and the platform never move
         first, off, robot, tree = starts[owner]
-        if spec.kind == ShapeKind.HULL:
-            raise ModelError(f"shape {spec.name!r}: a hull is an obstacle shape, it cannot move", field="shape")
-        if spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE, ShapeKind.CYLINDER):
+        if spec.kind == ShapeKind.HULL:  # every vertex, so the hull, within `radius` of the centre
+            centre, extent = hull_sphere(np.asarray(spec.points, dtype=np.float64).reshape(-1, 3))
+            points = [(spec.frame - off, tuple(centre.tolist()))]
+        elif spec.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE, ShapeKind.CYLINDER):
             # every point of a cylinder, as of a capsule, lies within `radius` of its axis segment
             extent = spec.radius
             points = [(spec.frame - off, spec.xyz), (spec.frame_b - off, spec.xyz_b)]

@@ -103,6 +103,61 @@ def test_shapes_entries_name_their_field(tmp_path):
         load_robot(_cell(tmp_path, _planar_with('[[links]]\nname = "L2"\nshapes = []\n')).parent / "arm.toml")
 
 
+BOX_L2 = """
+[[links]]
+name = "L2"
+shape = "box"
+frame = 1
+xyz = [0.25, 0.0, 0.0]
+rpy = [0.0, 0.0, 10.0]
+size = [0.5, 0.1, 0.08]
+"""
+
+
+def _hull_of_box_l2() -> str:
+    """L2 as the hull of BOX_L2's eight corners (the same solid), points given in frame 1 about xyz."""
+    corners = [[sx * 0.25, sy * 0.05, sz * 0.04] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    return ('\n[[links]]\nname = "L2"\nshape = "hull"\nframe = 1\nxyz = [0.25, 0.0, 0.0]\nrpy = [0.0, 0.0, 10.0]\n'
+            f"points = {corners}\n")  # fmt: skip
+
+
+def test_a_hull_link_shape_rides_on_its_frame_and_measures_as_the_box_it_spans(tmp_path):
+    """A link shape may be a convex hull (points in its frame, placed by xyz/rpy): the hull of a
+    box's corners is that box, so at random states every pair's distance is the box's."""
+    wall = '[[obstacles]]\nname = "wall"\nshape = "box"\nxyz = [1.1, 0.0, 0.3]\nsize = [0.1, 1.0, 1.0]\n'
+    post = '[[obstacles]]\nname = "post"\nshape = "cylinder"\nfrom = [0.3, 0.6, 0.0]\nto = [0.3, 0.6, 0.6]\nradius = 0.05\n'
+    (tmp_path / "box").mkdir()
+    boxed = load_cell(_cell(tmp_path / "box", _planar_with(BOX_L2), wall + post))
+    hulled = load_cell(_cell(tmp_path, _planar_with(_hull_of_box_l2()), wall + post))
+    assert dict(zip(hulled.shape_names, hulled.shape_kinds))["a/L2"].label == "hull"
+    rng = np.random.default_rng(7)
+    states = np.vstack([np.zeros(3), rng.uniform(-2.5, 2.5, size=(200, 3))])
+    for q in states:
+        a = {(p.a, p.b): p.distance for p in check(boxed, q, explain=True).pairs}
+        b = {(p.a, p.b): p.distance for p in check(hulled, q, explain=True).pairs}
+        assert a.keys() == b.keys()
+        for key in a:
+            assert b[key] == pytest.approx(a[key], abs=1e-9), (q, key)
+    hull = next(s for s in world_shapes(hulled, np.radians([90.0, 0.0, 0.0])) if s.name == "a/L2")
+    # joint 1 at 90 deg: frame 1 at (0, 0.5, 0.3), turned 90 deg about z; the hull's xyz (0.25, 0, 0)
+    # in it, and its corner (+0.25, +0.05, +0.04) turned 10 deg more
+    c, s_ = np.cos(np.radians(100.0)), np.sin(np.radians(100.0))
+    expect = np.array([0.0, 0.5, 0.3]) + np.array([0.0, 0.25, 0.0]) + [0.25 * c - 0.05 * s_, 0.25 * s_ + 0.05 * c, 0.04]
+    assert min(np.linalg.norm(np.array(hull.points) - expect, axis=1)) < 1e-12
+    wall_at_home = next(p for p in check(hulled, np.zeros(3), explain=True).pairs if p.b == "obstacle/wall")
+    assert wall_at_home.relation.label == "hull" and wall_at_home.distance > 0.0
+
+
+def test_a_flat_hull_link_shape_names_its_field(tmp_path):
+    flat = _hull_of_box_l2().replace("points = [", "points = [[0.0, 0.0, 0.5], ").split("points =")[0]
+    flat += "points = [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0.1, 0.1, 0]]\n"
+    with pytest.raises(ModelError) as info:
+        load_robot(_cell(tmp_path, _planar_with(flat)).parent / "arm.toml")
+    assert info.value.field == "links[1].points" and "one plane" in str(info.value)
+    with pytest.raises(ModelError, match=r"links\[1\]\.size.*hull takes"):
+        load_robot(_cell(tmp_path, _planar_with(_hull_of_box_l2() + "size = [1, 1, 1]\n")).parent / "arm.toml")
+
+
 # --- static pairs ---------------------------------------------------------------------------
 
 BOLTED = DATA / "ur5_urdf.toml"  # the UR5 of example-robot-data as `beatguard import urdf` wrote it

@@ -153,3 +153,15 @@ def test_the_imported_ur5_is_tight_against_the_table():
     m = report["robots"]["ur5"]["margins"]["0.01"]
     assert m["soundness_violations"] == 0, m["unsound_examples"]
     assert m["truly_clear"] >= 30 and m["tightness"] >= 0.9, m
+
+
+def test_the_imported_panda_is_tight_against_itself_and_the_scene():
+    """The Panda's rounded housings (link5 most) under boxes lost one truly clear state in
+    thirteen on this run (92.6 %), most to its own links and the cans; convex hulls where they
+    are much tighter than any primitive (`importer.union.HULL_COST`) keep 95.7 %, and no state
+    called valid is in contact in truth."""
+    report = scenes.measure(("panda",), scenes=2, states=40, plans=0, seed=3, families=("table", "shelf"),
+                            agreement_states=0)  # fmt: skip
+    m = report["robots"]["panda"]["margins"]["0.01"]
+    assert m["soundness_violations"] == 0, m["unsound_examples"]
+    assert m["truly_clear"] >= 60 and m["tightness"] >= 0.945, m

@@ -58,6 +58,11 @@ def rotation(rpy) -> np.ndarray:
 def outside(shape: dict, points: np.ndarray) -> np.ndarray:
     """How far each point lies outside a shape given as a robot file's table (> 0: outside)."""
     kind = shape["shape"]
+    if kind == "hull":  # the largest height over the facet planes of the points' hull: <= 0 inside
+        from scipy.spatial import ConvexHull
+
+        planes = ConvexHull(np.asarray(shape["points"], dtype=np.float64)).equations
+        return np.max(points @ planes[:, :3].T + planes[:, 3], axis=1)
     if kind == "sphere":
         return np.linalg.norm(points - shape["xyz"], axis=1) - shape["radius"]
     if kind == "box":
@@ -149,7 +154,8 @@ def test_the_file_has_the_multi_shape_form_and_loads(imported, name):
             assert [s["shape"] for s in entry["shapes"]] == [s.kind for s in u.shapes]
         for s, fit in zip(link_shapes(entry), u.shapes, strict=True):
             keys = {"capsule": {"radius", "from", "to"}, "cylinder": {"radius", "from", "to"},
-                    "sphere": {"frame", "xyz", "radius"}, "box": {"frame", "xyz", "rpy", "size"}}[fit.kind]  # fmt: skip
+                    "sphere": {"frame", "xyz", "radius"}, "box": {"frame", "xyz", "rpy", "size"},
+                    "hull": {"frame", "points"}}[fit.kind]  # fmt: skip
             assert set(s) - {"name", "covers", "shape"} == keys
         for cover in entry["covers"]:
             if "mesh" in cover:

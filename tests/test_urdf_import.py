@@ -182,6 +182,11 @@ def _gap(shape, points: np.ndarray) -> np.ndarray:
         return np.maximum(radial, (np.abs(u - 0.5) - 0.5) * np.linalg.norm(b - a))
     if shape.kind == "sphere":
         return np.linalg.norm(points - np.asarray(shape.center), axis=1) - shape.radius
+    if shape.kind == "hull":  # the largest height over the facet planes of the placed vertices' hull
+        from scipy.spatial import ConvexHull
+
+        planes = ConvexHull(np.asarray(shape.points)).equations
+        return np.max(points @ planes[:, :3].T + planes[:, 3], axis=1)
     inside = (points - np.asarray(shape.center)) @ np.asarray(shape.axes).T  # box: the excess over the half extents
     return (np.abs(inside) - np.asarray(shape.half_extents)).max(axis=1)
 
