@@ -309,16 +309,22 @@ def shortcut_for_time(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approv
     waypoints `drop_waypoints` finds needless (timed rest-to-rest at the same speed scale).
     The shorter path is taken when its approved motion is no slower than `timed`'s blend
     before approval (which approval can only keep or slow down by stopping); else `timed`'s
-    path is approved as without the shortcut. Returns (approval, motion, the rest-to-rest
-    timing of the path approved)."""
+    path is approved as without the shortcut, and when that is rejected the shorter path's
+    approval stands (an approved motion is never given up for a rejection). Returns (approval,
+    motion, the rest-to-rest timing of the path approved)."""
+    fallback = None
     if len(timed.waypoints) > 2:
         reduced = drop_waypoints(cell, timed.waypoints)
         if len(reduced) < len(timed.waypoints):
             shorter = time_parametrize(cell, reduced, timed.speed_scale)
             approval, motion = approve_blended(cell, shorter, beat)
-            if approval.approved and approval.duration <= time_blended(cell, timed)[0].duration:
-                return approval, motion, shorter
+            if approval.approved:
+                if approval.duration <= time_blended(cell, timed)[0].duration:
+                    return approval, motion, shorter
+                fallback = (approval, motion, shorter)
     approval, motion = approve_blended(cell, timed, beat)
+    if not approval.approved and fallback is not None:
+        return fallback
     return approval, motion, timed
 
 

@@ -218,3 +218,34 @@ def test_waypoints_whose_neighbours_see_each_other_are_dropped_and_the_motion_is
         assert approval.approved and through.approved
         assert len(used.waypoints) < len(path) and not (np.abs(used.waypoints - corner).max(axis=1) == 0).any()
         assert approval.duration < through.duration - 1e-3
+
+
+def test_a_shortcut_approved_but_slower_stands_when_the_path_through_its_corners_is_rejected(cell, plans, monkeypatch):
+    """`shortcut_for_time` never gives up an approved motion for a rejection: a path through a
+    colliding corner, whose shortcut is approved, returns the shortcut's approval even when the
+    blend through the corner is (made to look) faster."""
+    from types import SimpleNamespace
+
+    from beatguard import blending
+    from beatguard.timing import time_parametrize
+
+    p = plans[0].path
+    rng = np.random.default_rng(9)
+    corner = None
+    for _ in range(400):  # bounded: a state off the first segment that collides
+        q = 0.5 * (p[0] + p[1]) + rng.uniform(-1.5, 1.5, size=cell.n_joints)
+        q = np.clip(q, cell.lower, cell.upper)
+        if not check_batch(cell, q[None]).valid[0]:
+            corner = q
+            break
+    assert corner is not None
+    timed = time_parametrize(cell, np.vstack([p[:1], corner, p[1:]]))
+    assert not approve_blended(cell, timed, cell.beat)[0].approved
+    real = blending.time_blended
+
+    def blend_looks_instant(c, t, stops=None):  # the comparison's call (no stops) says 0 s: any shortcut is "slower"
+        return (SimpleNamespace(duration=0.0), None) if stops is None and t is timed else real(c, t, stops)
+
+    monkeypatch.setattr(blending, "time_blended", blend_looks_instant)
+    approval, _, used = blending.shortcut_for_time(cell, timed, cell.beat)
+    assert approval.approved and not (np.abs(used.waypoints - corner).max(axis=1) == 0).any()
