@@ -32,6 +32,7 @@ from beatguard.progress import Progress
 from beatguard.service.schema import matrix_json
 
 from . import outcome
+from .codes import ErrorCode
 from .defaults import DEFAULT_LISTEN
 from .handlers import MAX_EXPLAIN_STATES
 from .jsontext import parse_json
@@ -91,10 +92,10 @@ class Backend:
             try:
                 self.client = Client(self.remote, zenoh_config_file=config_file)
             except RemoteError as exc:
-                if exc.code == "bad_config":
+                if exc.code == ErrorCode.BAD_CONFIG:
                     flag = "--zenoh-config" if exc.field == "zenoh_config" else "--remote"
                     raise BadInput(f"{flag}: {exc.message}", field=flag.lstrip("-")) from None
-                if exc.code == "unreachable":
+                if exc.code == ErrorCode.UNREACHABLE:
                     raise NoService(exc.message) from None
                 raise ServiceFailure(str(exc)) from None
 
@@ -143,17 +144,17 @@ class Backend:
         try:
             return self.client.request(cell_id, op, {**body, **self.caller_cell(cell_arg)})
         except self._remote_error as exc:
-            if exc.code in ("bad_request", "too_large"):
+            if exc.code in (ErrorCode.BAD_REQUEST, ErrorCode.TOO_LARGE):
                 raise BadInput(exc.message, field=exc.field) from None
-            if exc.code == "unknown_cell":
+            if exc.code == ErrorCode.UNKNOWN_CELL:
                 raise NoService(f"the beatguard service at {self.remote} does not serve the cell {cell_id!r}: "
                                 f"{exc.message}") from None  # fmt: skip
-            if exc.code == "cell_mismatch":
+            if exc.code == ErrorCode.CELL_MISMATCH:
                 raise CellMismatch(f"the beatguard service at {self.remote} serves another cell {cell_id!r} than "
                                    f"{cell_arg}: its digest is {exc.digests.get('cell_digest')}, the file's "
                                    f"{exc.digests.get('caller_cell_digest')}; nothing was checked (--send-cell has "
                                    "the file's cell checked)") from None  # fmt: skip
-            if exc.code == "no_reply":
+            if exc.code == ErrorCode.NO_REPLY:
                 raise NoService(f"no beatguard service answered at {self.remote} for {cell_id}/{op}: nothing there "
                                 f"serves the cell {cell_id!r}, access was denied, or the service stopped") from None  # fmt: skip
             raise ServiceFailure(str(exc)) from None

@@ -28,6 +28,7 @@ import time
 
 import zenoh
 
+from .codes import ErrorCode, error_code
 from .server import DEFAULT_LISTEN, zenoh_config
 
 JSON = "application/json"
@@ -35,9 +36,11 @@ REDISCOVER_S = 1.0  # s: the balancing client refreshes its list of live instanc
 
 
 class RemoteError(Exception):
-    """The service answered with an error, or nobody answered: `code` is `"unreachable"` (nothing
-    accepts connections at the endpoint) or `"no_reply"` (nothing there answers the key);
-    `"bad_config"` for an endpoint or zenoh config file that cannot be used."""
+    """The service answered with an error, or nobody answered. `code` is an `ErrorCode`
+    (`beatguard.service.codes`; the text itself for a code this client does not know): the
+    service's, or the client's own: `UNREACHABLE` (nothing accepts connections at the endpoint),
+    `NO_REPLY` (nothing there answers the key), `BAD_CONFIG` (an endpoint or zenoh config file
+    that cannot be used), `CONFLICTING_REPLIES`, `TRANSPORT`."""
 
     def __init__(self, code: str, message: str, field: str | None = None, retry_after_s: float | None = None) -> None:
         super().__init__(f"{code}: {message}")
@@ -72,12 +75,12 @@ def _agree(replies, cell: str, op: str) -> None:
     verdicts = []
     for r in replies:
         if r.ok is None:
-            raise RemoteError("conflicting_replies", f"{cell}/{op}: {len(replies)} replies, one of them an error")
+            raise RemoteError(ErrorCode.CONFLICTING_REPLIES, f"{cell}/{op}: {len(replies)} replies, one of them an error")
         data = json.loads(r.ok.payload.to_bytes())
         verdicts.append(json.dumps([data.get(k) if k != "results" else [x.get("valid") for x in data.get(k) or []]
                                     for k in _VERDICT_KEYS]))  # fmt: skip
     if len(set(verdicts)) > 1:
-        raise RemoteError("conflicting_replies", f"{cell}/{op}: {len(replies)} replies that disagree; nothing is "
+        raise RemoteError(ErrorCode.CONFLICTING_REPLIES, f"{cell}/{op}: {len(replies)} replies that disagree; nothing is "
                                                  "taken as a verdict (is something else answering on this key?)")  # fmt: skip
 
 
@@ -92,19 +95,19 @@ class Client:
         try:
             config = zenoh_config(mode, [], [], zenoh_config_file)
         except zenoh.ZError as exc:
-            raise RemoteError("bad_config", f"{zenoh_config_file}: not a usable zenoh configuration ({zenoh_message(exc)})",
-                              "zenoh_config") from None  # fmt: skip
+            problem = f"{zenoh_config_file}: not a usable zenoh configuration ({zenoh_message(exc)})"
+            raise RemoteError(ErrorCode.BAD_CONFIG, problem, "zenoh_config") from None
         for endpoint in endpoints:
             problem = endpoint_problem(endpoint)
             if problem:
-                raise RemoteError("bad_config", problem, "endpoint")
+                raise RemoteError(ErrorCode.BAD_CONFIG, problem, "endpoint")
         if endpoints:
             config.insert_json5("connect/endpoints", json.dumps(endpoints))
         try:
             self.session = zenoh.open(config)
         except zenoh.ZError:
             refused = f", or it refused the TLS or credentials of {zenoh_config_file}" if zenoh_config_file else ""
-            raise RemoteError("unreachable", f"no beatguard service answered at {where}: nothing accepts connections "
+            raise RemoteError(ErrorCode.UNREACHABLE, f"no beatguard service answered at {where}: nothing accepts connections "
                                              f"there{refused} (is `beatguard serve` running and listening there?)"
                               ) from None  # fmt: skip
         self.timeout = timeout
@@ -133,7 +136,7 @@ class Client:
     def _key(self, cell: str, op: str) -> str:
         if not isinstance(cell, str) or any(c in cell for c in "*$?#") or "" in cell.split("/"):
             # A wildcard would make the key address other cells too.
-            raise RemoteError("bad_request", f"cell: {cell!r} is not a valid cell id (docs/ROBOT_FORMAT.md)", "cell")
+            raise RemoteError(ErrorCode.BAD_REQUEST, f"cell: {cell!r} is not a valid cell id (docs/ROBOT_FORMAT.md)", "cell")
         if not self.balance:
             return f"beatguard/{cell}/{op}"
         with self._lock:
@@ -143,7 +146,7 @@ class Client:
                 self._instances = self.instances()
                 self._discovered = time.monotonic()
                 if not self._instances:
-                    raise RemoteError("no_reply", "no live beatguard instance found")
+                    raise RemoteError(ErrorCode.NO_REPLY, "no live beatguard instance found")
             self._next = (self._next + 1) % len(self._instances)
             return f"beatguard/instance/{self._instances[self._next]}/{cell}/{op}"
 
@@ -156,7 +159,7 @@ class Client:
                                         consolidation=zenoh.ConsolidationMode.NONE))  # fmt: skip
         if not replies:
             self._discovered = -math.inf  # balancing: look for the live instances again
-            raise RemoteError("no_reply", f"no reply for {cell}/{op}: no beatguard serves it, access was denied, "
+            raise RemoteError(ErrorCode.NO_REPLY, f"no reply for {cell}/{op}: no beatguard serves it, access was denied, "
                                           "or the server stopped")  # fmt: skip
         reply = replies[0]
         if len(replies) > 1:
@@ -166,13 +169,13 @@ class Client:
         raw = reply.err.payload.to_bytes()
         try:
             err = json.loads(raw)
-            error = RemoteError(err.get("error", "internal"), err.get("message", ""), err.get("field"),
+            error = RemoteError(error_code(err.get("error", ErrorCode.INTERNAL)), err.get("message", ""), err.get("field"),
                                 err.get("retry_after_s"))  # fmt: skip
             error.digests = {k: err[k] for k in ("cell_digest", "caller_cell_digest") if k in err}
             raise error
         except (json.JSONDecodeError, AttributeError):
             text = raw.decode(errors="replace")
-            code = "timeout" if "timeout" in text.lower() else "transport"
+            code = ErrorCode.TIMEOUT if "timeout" in text.lower() else ErrorCode.TRANSPORT
             raise RemoteError(code, text) from None
 
     def check(self, cell: str, q=None, *, states=None, units: str = "rad", loads=None, explain: bool = False,

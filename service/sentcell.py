@@ -32,6 +32,8 @@ from pathlib import Path
 
 from beatguard import BadInput, Cell, cell_digest, load_cell
 
+from .codes import ErrorCode
+
 SENT_CELLS = 16  # compiled sent cells kept (an offline tool works on a few at a time)
 SENT_CELL_BYTES = 64 * 1024 * 1024  # bytes of the kept ones: definition text + compiled tables
 DIGEST_FIELD = "cell_digest"
@@ -97,7 +99,7 @@ def compare_digest(cell: Cell, request: dict) -> tuple[str, dict]:
     if theirs is None:
         return digest, request
     if theirs != digest:
-        raise CellRefused("cell_mismatch", f"the cell {cell.id!r} here has the digest {digest}; the request's "
+        raise CellRefused(ErrorCode.CELL_MISMATCH, f"the cell {cell.id!r} here has the digest {digest}; the request's "
                                            f"cell_digest is {theirs}: a different cell under the same id, so nothing "
                                            "was checked (send the cell itself as cell_definition, or serve the "
                                            "caller's cell)", DIGEST_FIELD, digest, theirs)  # fmt: skip
@@ -246,7 +248,7 @@ def cell_for(cell_id: str, served: Cell | None, request, known: tuple[str, ...] 
     neither. The request's `cell_digest` is compared later, by `handlers.handle`."""
     if not isinstance(request, dict) or DEFINITION_FIELD not in request:
         if served is None:
-            raise CellRefused("unknown_cell", f"unknown cell {cell_id!r}; cells: {', '.join(known)} (or send the cell "
+            raise CellRefused(ErrorCode.UNKNOWN_CELL, f"unknown cell {cell_id!r}; cells: {', '.join(known)} (or send the cell "
                                               "itself as cell_definition)", "cell")  # fmt: skip
         return served, request
     cell, digest = sent.get(cell_id, request[DEFINITION_FIELD])

@@ -48,6 +48,7 @@ from beatguard import BadInput, Cell, load_cell
 from beatguard.kernel_cache import announce_compile
 from beatguard.validation import MAX_TIME_LIMIT
 
+from .codes import ErrorCode
 from .defaults import DEFAULT_LISTEN
 from .handlers import OPS, handle
 from .jsontext import parse_json
@@ -196,9 +197,9 @@ class Server:
                 return
             self._queue.put_nowait(query)
         except queue.Full:
-            _reply_error(query, "busy", "the service is at capacity; retry later")
+            _reply_error(query, ErrorCode.BUSY, "the service is at capacity; retry later")
         except Exception as exc:
-            _reply_error(query, "internal", f"{type(exc).__name__}: {exc}")
+            _reply_error(query, ErrorCode.INTERNAL, f"{type(exc).__name__}: {exc}")
 
     def _admit_plan(self, query: zenoh.Query) -> None:
         """On zenoh's thread: a planning slot for the plan, or `busy` at once (never a wait)."""
@@ -213,9 +214,9 @@ class Server:
             elif full:
                 retry = max(RETRY_MIN_S, min(self._plan_ends.values()) - arrival)
         if stopping:
-            _reply_error(query, "unavailable", "the service is shutting down")
+            _reply_error(query, ErrorCode.UNAVAILABLE, "the service is shutting down")
         elif full:
-            _reply_error(query, "busy", f"{self.config.plan_workers} plans are running, as many as this instance runs "
+            _reply_error(query, ErrorCode.BUSY, f"{self.config.plan_workers} plans are running, as many as this instance runs "
                                         f"at once; retry in {retry:.2f} s", retry_after_s=round(retry, 3))  # fmt: skip
         else:
             self._plan_queue.put((query, ticket))
@@ -257,7 +258,7 @@ class Server:
         except Exception as exc:
             self._release(ticket)  # before the reply, as for every reply
             log.exception("internal error")
-            _reply_error(query, "internal", f"{type(exc).__name__}: {exc}")
+            _reply_error(query, ErrorCode.INTERNAL, f"{type(exc).__name__}: {exc}")
         finally:
             self._release(ticket)
             query.drop()
@@ -282,30 +283,30 @@ class Server:
         if parts[1] == "instance":
             parts = [parts[0]] + parts[3:]
         if len(parts) != 3:
-            raise _Refusal("bad_request", f"key {key!r}: expected beatguard/<cell>/<op>", "key")
+            raise _Refusal(ErrorCode.BAD_REQUEST, f"key {key!r}: expected beatguard/<cell>/<op>", "key")
         _, cell_id, op = parts
         if op == "alarm":
-            raise _Refusal("bad_request", f"{key}: alarms are publications; subscribe to them", "key")
+            raise _Refusal(ErrorCode.BAD_REQUEST, f"{key}: alarms are publications; subscribe to them", "key")
         if op not in OPS:
-            raise _Refusal("bad_request", f"unknown operation {op!r}; operations: {', '.join(OPS)}", "key")
+            raise _Refusal(ErrorCode.BAD_REQUEST, f"unknown operation {op!r}; operations: {', '.join(OPS)}", "key")
         payload = query.payload
         raw = payload.to_bytes() if payload is not None else b""
         if len(raw) > MAX_PAYLOAD:
-            raise _Refusal("too_large", f"request of {len(raw)} bytes; the limit is {MAX_PAYLOAD}", "payload")
+            raise _Refusal(ErrorCode.TOO_LARGE, f"request of {len(raw)} bytes; the limit is {MAX_PAYLOAD}", "payload")
         try:  # the CLI's strict reader (jsontext): duplicate keys, NaN, nesting too deep refused naming the field
             request = parse_json(raw, "payload") if raw.strip() else {}
         except BadInput as exc:
-            raise _Refusal("bad_request", str(exc)[:500], exc.field) from None
+            raise _Refusal(ErrorCode.BAD_REQUEST, str(exc)[:500], exc.field) from None
         request_id = request.get("request_id") if isinstance(request, dict) else None
         if request_id is not None and (not isinstance(request_id, str) or len(request_id) > 200):
-            raise _Refusal("bad_request", "request_id: expected a string of at most 200 characters", "request_id")
+            raise _Refusal(ErrorCode.BAD_REQUEST, "request_id: expected a string of at most 200 characters", "request_id")
         request_id = request_id or os.urandom(16).hex()
         try:
             # the served cell, or the one the request sent (sentcell); unknown_cell without either
             cell, request = cell_for(cell_id, self.cells.get(cell_id), request, tuple(self.cells))
             reply, alarms = self._plan(cell, request, ticket) if op == "plan" else handle(cell, op, request)
         except BadInput as exc:
-            raise _Refusal("bad_request", str(exc), exc.field) from None
+            raise _Refusal(ErrorCode.BAD_REQUEST, str(exc), exc.field) from None
         except CellRefused as exc:  # unknown_cell, cell_mismatch (naming both digests)
             raise _Refusal(exc.code, str(exc), exc.field, **exc.extra) from None
         if cell is not self.cells.get(cell_id):
@@ -327,8 +328,8 @@ class Server:
             return handle(cell, "plan", request, deadline=deadline)
         except PlanStopped as exc:
             if exc.cancelled:
-                raise _Refusal("unavailable", "the service is shutting down: the plan was stopped") from None
-            raise _Refusal("timeout", f"the plan did not finish within its time limit of {limit:g} s + {grace:g} s "
+                raise _Refusal(ErrorCode.UNAVAILABLE, "the service is shutting down: the plan was stopped") from None
+            raise _Refusal(ErrorCode.TIMEOUT, f"the plan did not finish within its time limit of {limit:g} s + {grace:g} s "
                                       f"from its arrival, and was stopped ({exc})") from None  # fmt: skip
 
     def _alarm(self, cell_id: str, request_id: str, alarm: dict) -> None:
@@ -362,7 +363,7 @@ class Server:
                 query = item[0] if isinstance(item, tuple) else item
                 if isinstance(item, tuple):
                     self._release(item[1])
-                _reply_error(query, "unavailable", "the service is shutting down")
+                _reply_error(query, ErrorCode.UNAVAILABLE, "the service is shutting down")
                 query.drop()
         for pub in self._publishers.values():
             try:

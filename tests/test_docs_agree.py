@@ -156,3 +156,19 @@ def test_protocol_worked_spline_example_is_answered_as_documented(capsys, tmp_pa
     q = data["trajectory"]["q"]
     assert [round(v, 12) for v in q[-1][:6]] == [0.4, -0.2, 0.2, 0, 0, 0] and all(row[6:] == [0.0] * 6 for row in q)
     assert set(data["trajectory"]) == {"beat", "duration", "t", "q", "qd", "qdd", "interpolation"}
+
+
+def test_the_protocol_s_error_codes_are_the_service_s():
+    """docs/PROTOCOL.md's "Error codes" are exactly the codes the service sends (`ErrorCode`),
+    and every code the server, client and command line name is a member of that one enum."""
+    from beatguard.service.codes import SERVICE_CODES, ErrorCode
+
+    protocol = (ROOT / "docs" / "PROTOCOL.md").read_text()
+    paragraph = protocol[protocol.index("Error codes:") : protocol.index("None of them is ever a verdict")]
+    assert set(re.findall(r"`([a-z_]+)`", paragraph)) - {"field", "cell_digest", "caller_cell_digest",
+                                                          "retry_after_s"} == set(SERVICE_CODES)  # fmt: skip
+    sources = "".join((ROOT / "service" / f).read_text() for f in ("server.py", "client.py", "cli.py", "sentcell.py"))
+    named = set(re.findall(r"ErrorCode\.([A-Z_]+)", sources))
+    assert named <= set(ErrorCode.__members__) and len(named) >= 12
+    literal = re.findall(r'(?:_Refusal|CellRefused|RemoteError|_reply_error\(query,)\(?\s*"([a-z_]+)"', sources)
+    assert literal == [], literal  # no code as a bare string
