@@ -144,7 +144,7 @@ def test_a_hull_link_shape_rides_on_its_frame_and_measures_as_the_box_it_spans(t
     c, s_ = np.cos(np.radians(100.0)), np.sin(np.radians(100.0))
     expect = np.array([0.0, 0.5, 0.3]) + np.array([0.0, 0.25, 0.0]) + [0.25 * c - 0.05 * s_, 0.25 * s_ + 0.05 * c, 0.04]
     assert min(np.linalg.norm(np.array(hull.points) - expect, axis=1)) < 1e-12
-    wall_at_home = next(p for p in check(hulled, np.zeros(3), explain=True).pairs if p.b == "obstacle/wall")
+    wall_at_home = next(p for p in check(hulled, np.zeros(3), explain=True).pairs if (p.a, p.b) == ("a/L2", "obstacle/wall"))
     assert wall_at_home.relation.label == "hull" and wall_at_home.distance > 0.0
 
 
