@@ -296,3 +296,23 @@ def test_plan_takes_pose_names_for_start_and_goal(capsys, tmp_path):
     assert same[0] == same[1] and same[0]["path"][0] == poses["home"] and same[0]["path"][-1] == poses["ready"]
     code, out, err = run(capsys, "plan", str(cell), "--start", "home", "--goal", "nowhere")
     assert code == 2 and out == "" and "goal: cell 'posed' has no pose 'nowhere'; poses: home, ready" in err
+
+
+def test_the_parser_records_every_option_that_takes_one_value():
+    """`build_parser().value_options` (what `join_negative_values` joins a negative value to) is
+    recorded as the arguments are added, groups included: the same sets as argparse's own
+    list of each subcommand's actions (read here only as the oracle), and a negative value
+    after each such option is taken as its value."""
+    from beatguard.service.cli import build_parser, join_negative_values
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if a.choices and "check" in a.choices).choices
+    for name, sub in commands.items():
+        expect = {s for a in sub._actions if a.option_strings and a.nargs is None for s in a.option_strings}
+        assert parser.value_options[name] == expect, name
+    assert {"--q", "--q-file", "--pose", "--loads", "--zenoh-config"} <= parser.value_options["check"]
+    assert not {"--json", "--deg", "--remote", "--explain"} & parser.value_options["check"]
+    assert {"--views", "--mesh", "--mesh-scale"} <= parser.value_options["render"]
+    argv = join_negative_values(["check", "dual-ur5", "--q", "-0.5,-1,0,0,0,0,0,0,0,0,0,0"], parser.value_options)
+    assert argv == ["check", "dual-ur5", "--q=-0.5,-1,0,0,0,0,0,0,0,0,0,0"]
+    assert parser.parse_args(argv).q == "-0.5,-1,0,0,0,0,0,0,0,0,0,0"

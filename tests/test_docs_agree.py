@@ -167,7 +167,9 @@ def test_the_protocol_s_error_codes_are_the_service_s():
     paragraph = protocol[protocol.index("Error codes:") : protocol.index("None of them is ever a verdict")]
     assert set(re.findall(r"`([a-z_]+)`", paragraph)) - {"field", "cell_digest", "caller_cell_digest",
                                                           "retry_after_s"} == set(SERVICE_CODES)  # fmt: skip
-    sources = "".join((ROOT / "service" / f).read_text() for f in ("server.py", "client.py", "cli.py", "sentcell.py"))
+    service = ROOT / "service"
+    files = [service / f for f in ("server.py", "client.py", "sentcell.py")] + sorted((service / "cli").glob("*.py"))
+    sources = "".join(f.read_text() for f in files)
     named = set(re.findall(r"ErrorCode\.([A-Z_]+)", sources))
     assert named <= set(ErrorCode.__members__) and len(named) >= 12
     literal = re.findall(r'(?:_Refusal|CellRefused|RemoteError|_reply_error\(query,)\(?\s*"([a-z_]+)"', sources)

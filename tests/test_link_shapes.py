@@ -236,14 +236,14 @@ def test_every_built_in_robot_states_its_geometry(capsys):
     assert main(["info", "sr10c", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["robots"][0]["geometry"] == "paper"
     assert listed["ur5"] == "covering" and load_robot("ur5").geometry == Geometry.COVERING
-    from beatguard.service import cli
+    from beatguard.service.cli import common as cli_common
 
-    cli._told.discard(load_cell("sr10c").file)  # told once per process: other tests may have run it
+    cli_common._told.discard(load_cell("sr10c").file)  # told once per process: other tests may have run it
     assert main(["check", "sr10c", "--pose", "home"]) in (0, 1)
     assert main(["check", "sr10c", "--pose", "home"]) in (0, 1)
     err = capsys.readouterr().err
     assert err.count("paper geometry") == 1  # twice checked, told once
-    cli._told.discard(load_cell("dual-ur5").file)
+    cli_common._told.discard(load_cell("dual-ur5").file)
     assert main(["check", "dual-ur5", "--pose", "home"]) == 0
     assert "paper geometry" not in capsys.readouterr().err  # the built-in UR5 covers the real arm
 

@@ -385,11 +385,12 @@ def service():
 def _remote_view(endpoint: str, cell_arg: str = REMOTE_CELL):
     """The page `beatguard view CELL --remote ENDPOINT` serves: its verdict source, its digest."""
     from beatguard.service import cli
+    from beatguard.service.cli import view as cli_view
 
     args = cli.build_parser().parse_args(["view", cell_arg, "--remote", endpoint])
     backend = cli.Backend(args)
     cell = load_cell(cell_arg)
-    verdict_of, seen = cli._remote_verdicts(args, backend, cell)
+    verdict_of, seen = cli_view._remote_verdicts(args, backend, cell)
     verdict_of(cell.home)
     server, view = V.serve(cell, port=_free_port(), verdict_of=verdict_of, digest=seen["cell_digest"],
                            source=f"the beatguard service at {endpoint}")  # fmt: skip
@@ -464,7 +465,7 @@ def test_remote_view_says_no_verdict_when_the_service_is_gone():
 
 
 def _try_remote_view(endpoint: str):
-    from beatguard.service.cli import NoService
+    from beatguard.service.cli.common import NoService
 
     try:
         return _remote_view(endpoint)

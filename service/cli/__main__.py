@@ -1,0 +1,5 @@
+"""`python -m beatguard.service.cli`: the `beatguard` command."""
+
+from . import run
+
+run()
