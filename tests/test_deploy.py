@@ -22,7 +22,8 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from beatguard.service.cli import build_parser, cmd_router, cmd_serve
+from beatguard.service.cli import build_parser
+from beatguard.service.cli.serve import cmd_router, cmd_serve
 from beatguard.service.client import Client, RemoteError
 
 ROOT = Path(__file__).resolve().parents[1]

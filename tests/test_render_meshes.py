@@ -295,7 +295,7 @@ def test_robots_without_covers_render_as_before(capsys, tmp_path):
 def test_render_mesh_takes_a_named_frame_behind_a_fixed_joint(capsys, tmp_path, ur5):
     from beatguard import viz
     from beatguard.importer.mesh import load_mesh
-    from beatguard.service.cli import _mesh_overlays
+    from beatguard.service.cli.render import _mesh_overlays
 
     cell = load_cell(_cell(tmp_path, {"a": ur5}))
     stl = next(c.mesh for name, (c,) in cell.robots[0].robot.covers if name == "wrist_3_link")
