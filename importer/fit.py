@@ -223,12 +223,23 @@ def outer_hull(points: np.ndarray, max_vertices: int) -> np.ndarray:
         worst = int(np.argmax(height.max(axis=1)))
         if height[worst].max() <= 1e-12:
             break
-        trial = corners([*normals, facets[int(np.argmax(height[worst])), :3]])
+        cut = facets[int(np.argmax(height[worst])), :3]
+        trial = corners([*normals, cut])
         if len(trial) > max_vertices:
             break
-        normals.append(facets[int(np.argmax(height[worst])), :3])
+        normals.append(cut)
         best = trial
     return best
+
+
+def hull_growth(vertices: np.ndarray, planes: np.ndarray, offset: float) -> float:
+    """The factor g of the homothety about the vertices' centroid that moves every facet plane
+    of their hull (`planes`: n.x + d <= 0 inside, unit n) out by at least `offset` m: facet f
+    moves by g x the centroid's depth below it, so g = offset / the smallest depth (inf when
+    the centroid is on a facet: no volume)."""
+    centre = vertices.mean(axis=0)
+    depth = float(np.min(-(planes[:, :3] @ centre + planes[:, 3])))
+    return offset / depth if depth > 0.0 else math.inf
 
 
 def _hull_fit(points: np.ndarray, hull: np.ndarray, hull_volume: float) -> Fit:
@@ -241,9 +252,8 @@ def _hull_fit(points: np.ndarray, hull: np.ndarray, hull_volume: float) -> Fit:
     corners = outer_hull(hull, HULL_VERTICES)
     centre = corners.mean(axis=0)
     planes = ConvexHull(corners).equations
-    depth = -(planes[:, :3] @ centre + planes[:, 3])  # the centre's distance inside each facet, > 0
     height = float((points @ planes[:, :3].T + planes[:, 3]).max())
-    grow = (max(height, 0.0) + 2.0 * TOLERANCE) / float(depth.min())  # a homothety moves facet f by grow x depth_f
+    grow = hull_growth(corners, planes, max(height, 0.0) + 2.0 * TOLERANCE)
     if grow * float(np.linalg.norm(corners - centre, axis=1).max()) > HULL_GROWTH_LIMIT:
         raise ValueError("the points are too thin for a hull (growing it to hold them would move a vertex "
                          f"more than {HULL_GROWTH_LIMIT:g} m)")  # fmt: skip

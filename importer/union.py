@@ -94,7 +94,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .fit import HULL_GROWTH_LIMIT, KINDS, TOLERANCE, Fit, _thinned, fit_vertices, rotation_from_rpy
+from .fit import HULL_GROWTH_LIMIT, KINDS, TOLERANCE, Fit, _thinned, fit_vertices, hull_growth, rotation_from_rpy
 
 __all__ = ["DEFAULT_MAX_SHAPES", "MIN_GAIN", "SURFACE_SAMPLES", "UnionFit", "Verification", "fit_and_verify", "fit_links",
            "fit_union", "signed_distance", "union_table", "union_volume_estimate", "verify"]  # fmt: skip
@@ -393,10 +393,8 @@ def _quick(points: np.ndarray, directions: np.ndarray, kinds, target: _Target) -
         if len(hull) >= 4:
             qhull = ConvexHull(hull)
             area = float(qhull.area)
-            centre = hull.mean(axis=0)
-            depth = float(np.min(-(qhull.equations[:, :3] @ centre + qhull.equations[:, 3])))
-            reach = float(np.linalg.norm(hull - centre, axis=1).max())
-            if depth > 0.0 and 2.0 * TOLERANCE / depth * reach <= HULL_GROWTH_LIMIT:
+            reach = float(np.linalg.norm(hull - hull.mean(axis=0), axis=1).max())
+            if hull_growth(hull, qhull.equations, 2.0 * TOLERANCE) * reach <= HULL_GROWTH_LIMIT:
                 own_volume = float(qhull.volume)
         else:
             area = 0.0
