@@ -31,7 +31,7 @@ from .approval import Approval, approve_motion, approve_timed_path, beat_times
 from .curves import WIDTH, Curve, hermite
 from .layout import certification
 from .model import Cell
-from .timing import _A, _J, _P, _PHASES, _START, _V, TimedPath, time_parametrize
+from .timing import _A, _J, _P, _PHASES, _START, _V, TimedPath, profiles_readable, time_parametrize
 
 STOP_RESOLUTION = 1e-12  # rad/s, m/s: a waypoint velocity below this is a stop
 # The blend is timed within this fraction of the velocity, acceleration and jerk limits: the
@@ -154,7 +154,10 @@ def _line_pieces(timed: TimedPath, seg: int, t0: float) -> tuple[list, list]:
 def _ruckig_pieces(traj: Trajectory, n: int, t0: float) -> tuple[list, list] | None:
     """A multi-DoF ruckig segment as cubic pieces between every joint's phase ends (exact:
     each joint's jerk is constant between them); None when a joint's profile has a brake or
-    acceleration pre-phase (not expected from states within the limits)."""
+    acceleration pre-phase (not expected from states within the limits), and when ruckig's
+    profiles are not readable (`timing.profiles_readable`)."""
+    if not profiles_readable():
+        return None
     profiles = traj.profiles[0]
     cuts = {0.0, float(traj.duration)}
     sums = []
@@ -262,7 +265,7 @@ def approve_blended(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval
     (a `BlendedPath`, or `timed`)."""
     k = len(timed.waypoints)
     stops = np.zeros(k, dtype=bool)
-    for _ in range(k):
+    for _ in range(k if timed.profiles is not None else 0):  # no phase table: `timing.profiles_readable`
         blended, stops = time_blended(cell, timed, stops)
         if stops.all():
             break
@@ -311,7 +314,7 @@ def shortcut_for_time(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approv
     before approval (which approval can only keep or slow down by stopping); else `timed`'s
     path is approved as without the shortcut. Returns (approval, motion, the rest-to-rest
     timing of the path approved)."""
-    if len(timed.waypoints) > 2:
+    if len(timed.waypoints) > 2 and timed.profiles is not None:
         reduced = drop_waypoints(cell, timed.waypoints)
         if len(reduced) < len(timed.waypoints):
             shorter = time_parametrize(cell, reduced, timed.speed_scale)

@@ -131,6 +131,8 @@ def from_timed_path(timed) -> Curve:
 
     times, rows = [0.0], []
     table = timed.profiles
+    if table is None:  # ruckig's profiles were not readable (`timing.profiles_readable`)
+        raise ValueError("from_timed_path: the timed path has no phase table (ruckig's profiles are not readable)")
     for seg in range(len(timed.segments)):
         a = timed.waypoints[seg]
         delta = timed.waypoints[seg + 1] - a

@@ -14,6 +14,12 @@ directory (see `cache_directory`). Only functions defined in this package's own 
 everybody else's code where it always does. Importing this module installs the locator
 (`register()`); the package's `__init__` imports it before any kernel module.
 
+A cache locator is numba's private API (`caching._CacheLocator`, `CacheImpl._locator_classes`),
+and so is a dispatcher's index path: each is checked once against numba's public
+`Dispatcher.stats.cache_path` (`register`, `_index_path`), with a fallback through public
+settings (NUMBA_CACHE_DIR set to the keyed directory for this process; numba's `.nbi` index
+files looked for by name).
+
 `announce_compile()` tells a user once, on stderr, that the kernels are being compiled.
 """
 
@@ -122,7 +128,7 @@ def cache_directory() -> Path:
     return path
 
 
-class KernelCacheLocator(caching._CacheLocator):
+class KernelCacheLocator(getattr(caching, "_CacheLocator", object)):
     """numba cache locator for functions defined in this package's folder: the
     `cache_directory()`, with the kernel-source key as the freshness stamp."""
 
@@ -147,11 +153,43 @@ class KernelCacheLocator(caching._CacheLocator):
         return cls(py_func, py_file, cache_directory())
 
 
-def register() -> None:
-    """Put `KernelCacheLocator` first in numba's locator list (once)."""
-    locators = caching.CacheImpl._locator_classes
-    if KernelCacheLocator not in locators:
-        locators.insert(0, KernelCacheLocator)
+def _probe_function(x):  # a function of this folder that is never compiled: `_locator_serves`
+    return x + 1
+
+
+def _locator_serves() -> bool:
+    """Whether numba places this folder's functions where `KernelCacheLocator` says: checked on
+    `_probe_function` through the public `Dispatcher.stats.cache_path` (nothing is compiled)."""
+    from numba import njit
+
+    try:
+        return Path(njit(cache=True)(_probe_function).stats.cache_path) == cache_directory()
+    except Exception:  # numba's locator API changed under the locator: the fallback
+        return False
+
+
+keyed_by_locator = False  # True once `register` found the locator serving; False: the fallback
+
+
+def register() -> bool:
+    """Put `KernelCacheLocator` first in numba's locator list (once) when numba takes it (the
+    probe `_locator_serves`); otherwise remove it again and set numba's public cache directory
+    setting (NUMBA_CACHE_DIR, `numba.config.CACHE_DIR`), for this process, to the keyed
+    `cache_directory()`: the kernels of other sources are then never loaded either (another key,
+    another directory), but every other numba function of this process is cached there too.
+    Returns True for the locator, False for the fallback."""
+    global keyed_by_locator
+    locators = getattr(getattr(caching, "CacheImpl", None), "_locator_classes", None)
+    if isinstance(locators, list):
+        if KernelCacheLocator not in locators:
+            locators.insert(0, KernelCacheLocator)
+        if _locator_serves():
+            keyed_by_locator = True
+            return True
+        locators.remove(KernelCacheLocator)
+    config.CACHE_DIR = str(cache_directory())
+    keyed_by_locator = False
+    return False
 
 
 def _kernel_dispatchers() -> list:
@@ -170,14 +208,34 @@ def _kernel_dispatchers() -> list:
     return out
 
 
+def _index_path(dispatcher) -> str | None:
+    """numba's private path of the dispatcher's cache index, when it is a `.nbi` file in the
+    dispatcher's public `stats.cache_path` (the check); None otherwise."""
+    cache = getattr(dispatcher, "_cache", None)
+    index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+    try:
+        folder = Path(dispatcher.stats.cache_path)
+    except AttributeError:
+        return None
+    if not isinstance(index, str) or not index.endswith(".nbi") or Path(index).parent != folder:
+        return None
+    return index
+
+
+def index_exists(dispatcher) -> bool:
+    """Whether the dispatcher has a cache index: at `_index_path`, or (the fallback) a numba index
+    file (`*.nbi`) named after the function and its line in its `stats.cache_path`."""
+    index = _index_path(dispatcher)
+    if index is not None:
+        return os.path.exists(index)
+    func = dispatcher.py_func
+    pattern = f"*{func.__qualname__}-{func.__code__.co_firstlineno}.py*.nbi"
+    return any(Path(dispatcher.stats.cache_path).glob(pattern))
+
+
 def kernels_cached() -> bool:
     """True when every kernel Python calls has a cache index for the current sources."""
-    for dispatcher in _kernel_dispatchers():
-        cache = getattr(dispatcher, "_cache", None)
-        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
-        if index is None or not os.path.exists(index):
-            return False
-    return True
+    return all(index_exists(dispatcher) for dispatcher in _kernel_dispatchers())
 
 
 _announced = False

@@ -173,18 +173,38 @@ def segment_entry(qa, qb, m, s, p, budget, margin):
                          s.spheres, margin, p.pool_q, p.pool_d, p.pool_u, p.stack, p.budget)  # fmt: skip
 
 
+def entry_point(kernel, example: tuple):
+    """numba's compiled entry point of `kernel` for the types of `example` (a private attribute of
+    the dispatcher's overload: `overloads[signature].entry_point`), or None where numba has none."""
+    try:
+        return kernel.overloads[tuple(typeof(x) for x in example)].entry_point
+    except (AttributeError, KeyError, TypeError):
+        return None
+
+
+def _same(a, b) -> bool:
+    """Two kernel returns alike, value for value (NaN equal to NaN)."""
+    a, b = (a if isinstance(a, tuple) else (a,)), (b if isinstance(b, tuple) else (b,))
+    return len(a) == len(b) and all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
+
+
 class Direct:
     """A kernel's compiled entry point for the types of `example` (loaded or compiled now).
 
-    Calling it skips the dispatcher: the caller must pass arguments of exactly those types."""
+    Calling it skips the dispatcher: the caller must pass arguments of exactly those types.
+    The entry point is numba's private API, so it is checked once, here, on the example: it is
+    `call` only when it gives what the dispatcher (the public call) gives; otherwise `call` is
+    the dispatcher itself (the same results, with its type resolution on every call) and
+    `direct` is False."""
 
-    __slots__ = ("call",)
+    __slots__ = ("call", "direct")
 
     def __init__(self, kernel, *example) -> None:
-        kernel(*example)
-        signature = tuple(typeof(x) for x in example)
-        self.call = kernel.overloads[signature].entry_point
+        expected = kernel(*example)
+        entry = entry_point(kernel, example)
+        self.direct = entry is not None and _same(entry(*example), expected)
+        self.call = entry if self.direct else kernel
 
 
-__all__ = ["Direct", "PackedModel", "PackedPools", "PackedScratch", "pack_model", "pack_pools", "pack_scratch",
+__all__ = ["Direct", "PackedModel", "PackedPools", "PackedScratch", "entry_point", "pack_model", "pack_pools", "pack_scratch",
            "report_entry", "segment_entry", "status_entry"]  # fmt: skip

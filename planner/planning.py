@@ -91,20 +91,22 @@ class StateReader:
 
     def __init__(self, space, n: int) -> None:
         self.n = n
-        self._serialize = None
         self._local = threading.local()
-        if space.getSerializationLength() != 8 * n:
-            return
+        self._serialize = space.serialize if self._serialize_copies(space) else None
+
+    def _serialize_copies(self, space) -> bool:
+        """The probe: whether `space.serialize` into a capsule copies a probe state's n values."""
+        if space.getSerializationLength() != 8 * self.n:
+            return False
         probe = space.allocState()  # owned by the bindings (freed with the Python object)
         try:
-            for i in range(n):
+            for i in range(self.n):
                 probe[i] = 0.5 + i
             out, capsule = self._buffer()
             space.serialize(capsule, probe)
-            if np.array_equal(out, 0.5 + np.arange(n)):
-                self._serialize = space.serialize
+            return bool(np.array_equal(out, 0.5 + np.arange(self.n)))
         except TypeError:  # bindings that take no capsule for `void *`: read value by value
-            pass
+            return False
 
     def _buffer(self) -> tuple[np.ndarray, object]:
         out = np.zeros(self.n)

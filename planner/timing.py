@@ -9,12 +9,20 @@ ruckig needs a cloud service for intermediate waypoints, so segments are timed o
 A speed scale f in (0, 1] multiplies velocity, acceleration and jerk limits by f, f^2, f^3:
 the same path, uniformly slower (duration / f).
 
+The vectorized sampling reads ruckig's profiles (`Trajectory.profiles`), which are not ruckig's
+public API: `profiles_readable()` checks them once, at first use, against the public
+`Trajectory.at_time` on a probe segment; where they do not agree, a timed path keeps no phase
+table (`profiles` None), `sample` asks `at_time` sample by sample (the same numbers, slower), and
+motions are not blended through waypoints (`blending`: rest-to-rest at every waypoint, as
+`--stop-at-waypoints`).
+
 Units: rad or m, seconds.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
@@ -32,14 +40,15 @@ class TimedPath:
 
     `waypoints` (K, n); `starts` (K,) the time each waypoint is reached (s); `segments` the
     ruckig 1-DoF trajectories of the path parameter (None for a zero-length segment);
-    `profiles` their phase tables (`_profile_table`), from which `sample` evaluates them.
+    `profiles` their phase tables (`_profile_table`), from which `sample` evaluates them (None
+    where ruckig's profiles are not readable: `profiles_readable`).
     """
 
     waypoints: np.ndarray
     starts: np.ndarray
     segments: tuple
     speed_scale: float
-    profiles: np.ndarray
+    profiles: np.ndarray | None
 
     @property
     def duration(self) -> float:
@@ -53,9 +62,12 @@ class TimedPath:
         p + dt (v + dt (a / 2 + dt j / 6)), v + dt (a + dt j / 2), a + dt j in that order; from
         the segment's duration on, the state at the last phase's end with jerk 0), done for all
         samples at once: the same numbers, bit for bit (tests/test_timing.py compares them). A
-        zero-length segment stays at its waypoint (s = 0). Then every joint at once."""
+        zero-length segment stays at its waypoint (s = 0). Then every joint at once. Without a
+        phase table, `at_time` of each sample (`_sample_by_ruckig`)."""
         times = np.clip(np.asarray(times, dtype=np.float64), 0.0, self.duration)
         seg = np.clip(np.searchsorted(self.starts, times, side="right") - 1, 0, len(self.segments) - 1)
+        if self.profiles is None:
+            return self._sample_by_ruckig(times, seg)
         local = times - self.starts[seg]
         table = self.profiles
         # ruckig: the phase is upper_bound over t_sum; at or after the duration (the end of the
@@ -74,6 +86,17 @@ class TimedPath:
         qd = sd[:, None] * delta
         qdd = sdd[:, None] * delta
         return q, qd, qdd
+
+    def _sample_by_ruckig(self, times: np.ndarray, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`sample` through ruckig's public `Trajectory.at_time`, one sample at a time."""
+        s, sd, sdd = np.zeros(len(times)), np.zeros(len(times)), np.zeros(len(times))
+        for k, (i, t) in enumerate(zip(seg, times)):
+            traj = self.segments[i]
+            if traj is not None:
+                (s[k],), (sd[k],), (sdd[k],) = traj.at_time(t - self.starts[i])
+        a = self.waypoints[seg]
+        delta = self.waypoints[seg + 1] - a
+        return a + s[:, None] * delta, sd[:, None] * delta, sdd[:, None] * delta
 
 
 # Columns of a profile table row, by phase k = 0..7: t_sum (7 phase end times, s), then for
@@ -103,6 +126,31 @@ def _profile_table(segments: tuple) -> np.ndarray:
         table[i, _A : _A + 8] = profile.a
         table[i, _J : _J + _PHASES] = profile.j
     return table
+
+
+@lru_cache(maxsize=1)
+def profiles_readable() -> bool:
+    """Whether ruckig's profiles (phase durations `t`, phase start states `p`, `v`, `a`, jerks `j`,
+    the `brake` and `accel` pre-phases) read as this module reads them: checked once, on a probe
+    rest-to-rest segment, by sampling its phase table as `TimedPath.sample` does and comparing
+    with the public `Trajectory.at_time`, bit for bit, at random times and every phase end."""
+    try:
+        inp = InputParameter(1)
+        inp.current_position, inp.target_position = [0.0], [1.0]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [0.9], [1.7], [6.1]
+        traj = Trajectory(1)
+        if Ruckig(1).calculate(inp, traj) not in (Result.Working, Result.Finished):
+            return False
+        table = _profile_table((traj,))
+    except (AttributeError, IndexError, TypeError, ValueError):
+        return False
+    probe = TimedPath(waypoints=np.array([[0.0], [1.0]]), starts=np.array([0.0, traj.duration]), segments=(traj,),
+                      speed_scale=1.0, profiles=table)  # fmt: skip
+    times = np.concatenate([np.linspace(-0.1, traj.duration + 0.1, 101), table[0, :_PHASES]])
+    seg = np.zeros(len(times), dtype=np.int64)
+    fast = probe.sample(times)
+    public = probe._sample_by_ruckig(np.clip(times, 0.0, probe.duration), seg)
+    return all(np.array_equal(f, p) for f, p in zip(fast, public))
 
 
 def time_parametrize(cell: Cell, path: np.ndarray, speed_scale: float = 1.0) -> TimedPath:
@@ -144,4 +192,4 @@ def time_parametrize(cell: Cell, path: np.ndarray, speed_scale: float = 1.0) -> 
         starts.append(starts[-1] + traj.duration)
     segments = tuple(segments)
     return TimedPath(waypoints=path, starts=np.array(starts), segments=segments, speed_scale=speed_scale,
-                     profiles=_profile_table(segments))  # fmt: skip
+                     profiles=_profile_table(segments) if profiles_readable() else None)  # fmt: skip

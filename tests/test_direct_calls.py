@@ -124,3 +124,51 @@ def test_motion_sweep_is_the_minimum_sweep_with_sound_bounds(cell):
         assert np.array_equal(pair_d[below], exact[below])
         bound = pair_d != exact
         assert (pair_d[bound] >= cell.margin).all() and (pair_d[bound] >= distance[:, None].repeat(p, 1)[bound]).all()
+
+
+# --------------------------------------------------------------------------- fallbacks of private APIs
+# Each private use of a dependency is checked once against a probe; these run the fallback paths
+# (the probe made to fail) and compare them with the fast paths.
+
+
+def test_ompl_state_reader_without_serialize_reads_value_by_value_alike(cell, monkeypatch):
+    setup = setup_ompl(cell)
+    fast = StateReader(setup.space, cell.n_joints)
+    monkeypatch.setattr(StateReader, "_serialize_copies", lambda self, space: False)
+    slow = StateReader(setup.space, cell.n_joints)
+    assert fast._serialize is not None and slow._serialize is None
+    state = setup.space.allocState()
+    rng = np.random.default_rng(8)
+    for q in rng.uniform(-6, 6, (200, cell.n_joints)):
+        for i in range(cell.n_joints):
+            state[i] = q[i]
+        assert np.array_equal(slow.read(state, 1), q) and np.array_equal(slow.read(state, 0), fast.read(state, 0))
+
+
+def _strided(q: np.ndarray) -> np.ndarray:
+    """`q` in the layout the direct calls were made for (a strided float64 vector)."""
+    return np.repeat(q, 2)[::2]
+
+
+def test_direct_calls_without_an_entry_point_are_the_dispatchers_alike(cell, states, monkeypatch):
+    from beatguard import packed
+    from beatguard.layout import MODE_MINIMUM
+
+    ws = workspace_for(cell)
+    m, s, p, margin = ws.packed_model, ws.packed_scratch, ws.packed_pools, float(cell.margin)
+    home = _strided(cell.home)
+    examples = {packed.status_entry: (home, m, s, margin), packed.report_entry: (home, m, s, MODE_MINIMUM, margin),
+                packed.segment_entry: (home, home, m, s, p, 1, margin)}  # fmt: skip
+    fast = {kernel: packed.Direct(kernel, *example) for kernel, example in examples.items()}
+    assert all(d.direct for d in fast.values())  # the fast path is the one in use here
+    monkeypatch.setattr(packed, "entry_point", lambda kernel, example: None)  # numba without entry points
+    slow = {kernel: packed.Direct(kernel, *example) for kernel, example in examples.items()}
+    assert all(not d.direct and d.call is kernel for kernel, d in slow.items())
+    # an entry point that answers otherwise than the dispatcher on the probe is refused
+    monkeypatch.setattr(packed, "entry_point", lambda kernel, example: lambda *args: (0.0, 0))
+    assert not packed.Direct(packed.status_entry, *examples[packed.status_entry]).direct
+    for qa, qb in zip(states[:150], states[150:300]):
+        qa, qb = _strided(qa), _strided(qb)
+        for kernel, args in ((packed.status_entry, (qa, m, s, margin)), (packed.report_entry, (qa, m, s, MODE_MINIMUM, margin)),
+                             (packed.segment_entry, (qa, qb, m, s, p, 64, margin))):  # fmt: skip
+            assert packed._same(fast[kernel].call(*args), slow[kernel].call(*args)), kernel

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from beatguard import load_cell
+from beatguard import load_cell, timing
 from beatguard.timing import time_parametrize
 
 
@@ -40,3 +40,63 @@ def test_sampling_equals_ruckig_at_time_bit_for_bit(seed):
     end_q, end_qd, _ = timed.sample(np.array([timed.duration]))
     # at rest on the last waypoint (a + 1.0 * (b - a) rounds: not bit-equal to b)
     assert np.abs(end_q[0] - path[-1]).max() < 1e-15 and np.abs(end_qd).max() < 1e-12
+
+
+def _path(cell, seed: int = 3) -> np.ndarray:
+    path = cell.home + np.random.default_rng(seed).uniform(-1.0, 1.0, size=(6, cell.n_joints))
+    path[3] = path[2]  # a zero-length segment
+    return path
+
+
+def test_the_profile_probe_refuses_a_table_that_is_not_ruckigs(monkeypatch):
+    assert timing.profiles_readable()
+    wrong = timing._profile_table
+
+    def shifted(segments):
+        table = wrong(segments)
+        table[:, timing._J] += 1e-9  # the first phase's jerk off by a little
+        return table
+
+    monkeypatch.setattr(timing, "_profile_table", shifted)
+    timing.profiles_readable.cache_clear()
+    try:
+        assert not timing.profiles_readable()
+    finally:
+        timing.profiles_readable.cache_clear()
+        monkeypatch.undo()
+    assert timing.profiles_readable()
+
+
+def test_without_readable_profiles_sampling_asks_ruckig_and_gives_the_same_numbers(monkeypatch):
+    cell = load_cell("dual-ur5")
+    path = _path(cell)
+    fast = time_parametrize(cell, path, speed_scale=0.7)
+    monkeypatch.setattr(timing, "profiles_readable", lambda: False)
+    slow = time_parametrize(cell, path, speed_scale=0.7)
+    assert fast.profiles is not None and slow.profiles is None
+    assert np.array_equal(slow.starts, fast.starts)
+    times = np.concatenate([np.random.default_rng(4).uniform(-0.5, fast.duration + 0.5, 2000), fast.starts,
+                            (fast.starts[:-1, None] + fast.profiles[:, :7]).ravel()])  # fmt: skip
+    for f, s in zip(fast.sample(times), slow.sample(times)):
+        assert np.array_equal(f, s)
+
+
+def test_without_readable_profiles_motions_are_approved_rest_to_rest_alike(monkeypatch):
+    """No blending through waypoints without the phase tables: the approval of the rest-to-rest
+    timing (as `--stop-at-waypoints`), the same as the fast path's."""
+    from beatguard.approval import approve_timed_path
+    from beatguard.blending import shortcut_for_time
+
+    cell = load_cell("dual-ur5")
+    step = np.array([0.3, -0.2, 0.2, 0.1, 0.2, 0.0] * 2)
+    path = cell.home + np.array([0.0, 0.4, 0.7, 1.0])[:, None] * step
+    path[1, 0] += 0.1  # a corner at an interior waypoint
+    beat = 0.01
+    expected = approve_timed_path(cell, time_parametrize(cell, path), beat)
+    monkeypatch.setattr(timing, "profiles_readable", lambda: False)
+    timed = time_parametrize(cell, path)
+    approval, motion, used = shortcut_for_time(cell, timed, beat)
+    assert motion is timed and used is timed
+    assert (approval.status, approval.duration, approval.approval_id) == (expected.status, expected.duration,
+                                                                          expected.approval_id)  # fmt: skip
+    assert np.array_equal(approval.q, expected.q) and np.array_equal(approval.t, expected.t)
