@@ -99,19 +99,22 @@ def measure(requests: int = 100_000, show_progress: bool = False) -> dict:
     }
 
 
-def measure_served(requests: int, port: int, threads: int = 8) -> dict:
-    """`served_*` figures: a `beatguard serve` child on 127.0.0.1:`port`, always stopped."""
-    from beatguard.bench.service import _endpoint, _info_answers, _serve
+def measure_served(requests: int, port: int | None = None, threads: int = 8) -> dict:
+    """`served_*` figures: a `beatguard serve` child on 127.0.0.1:`port` (one from the operating
+    system when None), always stopped."""
+    from beatguard.bench.service import _info_answers, _serve
     from beatguard.service.client import Client
+    from beatguard.service.harness import free_port, loopback
 
+    port = free_port() if port is None else port
     server = _serve(port, "bench-loads")
     try:
-        server.wait_ready(_endpoint(port), _info_answers)
+        server.wait_ready(loopback(port), _info_answers)
         n = load_cell(CELL).n_joints
         invalid = []
 
         def run(first: int, stop: int) -> None:
-            with Client(_endpoint(port), timeout=20.0) as c:
+            with Client(loopback(port), timeout=20.0) as c:
                 for k in range(first, stop, threads):
                     if c.request(CELL, "check", loads_request(n, k))["valid"] is not True:
                         invalid.append(k)
@@ -149,7 +152,7 @@ def _rss_mb_of(pid: int | str) -> float | None:
     return None
 
 
-def main(json_out: bool = False, requests: int = 100_000, served: bool = False, port: int = 7570) -> int:
+def main(json_out: bool = False, requests: int = 100_000, served: bool = False, port: int | None = None) -> int:
     figures = measure(requests, show_progress=not json_out)
     if served:
         figures.update(measure_served(requests, port))

@@ -1,7 +1,8 @@
 """`beatguard bench service`: the zenoh service on loopback, against a raw zenoh echo.
 
 Everything runs on this machine: the benchmark spawns `python -m beatguard.service.cli serve` processes
-(dual-ur5 only, loopback ports from `--port`, default 7570, multicast scouting off), talks to
+(dual-ur5 only, loopback ports from the operating system, or `--port` and the two after it;
+multicast scouting off), talks to
 them with `beatguard.service.client.Client` sessions in client mode, and stops them at the end.
 
 Figures (JSON keys):
@@ -50,14 +51,13 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
 import sys
-import tempfile
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
+from beatguard.service.harness import ChildProcess, ServerProcess, answers_info, free_ports, loopback
 
 CELL = "dual-ur5"
 HOST = "tcp/127.0.0.1"
@@ -80,71 +80,21 @@ PLAN_LOAD_IDLE_CORES = 0.05  # share of one core below which the server counts a
 PLAN_LOAD_IDLE_DEADLINE = 20.0  # s after the last answer: stop looking
 
 
-def _endpoint(port: int) -> str:
-    return f"{HOST}:{port}"
-
-
-class _Process:
-    """A child process (server or echo) that is always stopped: SIGTERM, then SIGKILL."""
-
-    def __init__(self, argv: list[str], name: str) -> None:
-        self.name = name
-        self.log = tempfile.TemporaryFile("w+")
-        self.proc = subprocess.Popen(argv, stdout=self.log, stderr=subprocess.STDOUT)
-
-    def output(self) -> str:
-        self.log.flush()
-        self.log.seek(0)
-        return self.log.read()[-2000:]
-
-    def wait_ready(self, endpoint: str, probe) -> None:
-        from beatguard.service.client import Client, RemoteError
-
-        end = time.monotonic() + READY_DEADLINE
-        while time.monotonic() < end:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"{self.name} exited with {self.proc.returncode}: {self.output()}")
-            try:
-                with Client(endpoint, timeout=2.0) as c:
-                    if probe(c):
-                        return
-            except RemoteError:
-                pass
-            time.sleep(0.05)
-        raise RuntimeError(f"{self.name} not ready on {endpoint} after {READY_DEADLINE} s")
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(10.0)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10.0)
-        self.log.close()
-
-    def cpu_s(self) -> float:
-        """CPU time (user + system, s) the process has used so far."""
-        fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _serve(port: int, instance: str, connect: int | None = None, plan_workers: int | None = None) -> _Process:
+def _serve(port: int, instance: str, connect: int | None = None, plan_workers: int | None = None) -> ServerProcess:
     """`beatguard serve` for the cell; with `plan_workers`, the same server with that many
     planning threads (not a `serve` option: started through `python -m beatguard.bench.service serve`)."""
     if plan_workers is None:
-        argv = [sys.executable, "-m", "beatguard.service.cli", "serve", "--cell", CELL, "--listen", _endpoint(port),
-                "--instance", instance] + (["--connect", _endpoint(connect)] if connect is not None else [])  # fmt: skip
-    else:
-        argv = [sys.executable, "-m", "beatguard.bench.service", "serve", str(port), instance, str(plan_workers),
-                str(connect or 0)]  # fmt: skip
-    return _Process(argv, f"server {instance}")
+        extra = ("--connect", loopback(connect)) if connect is not None else ()
+        return ServerProcess(port, cell=CELL, instance=instance, extra=extra)
+    argv = [sys.executable, "-m", "beatguard.bench.service", "serve", str(port), instance, str(plan_workers),
+            str(connect or 0)]  # fmt: skip
+    return ServerProcess(port, cell=CELL, instance=instance, argv=argv)
 
 
 def serve_main(port: int, instance: str, plan_workers: int, connect: int) -> int:
     from beatguard.service.server import ServiceConfig, serve
 
-    config = ServiceConfig(cells=[CELL], listen=[_endpoint(port)], connect=[_endpoint(connect)] if connect else [],
+    config = ServiceConfig(cells=[CELL], listen=[loopback(port)], connect=[loopback(connect)] if connect else [],
                            plan_workers=plan_workers, instance_id=instance)  # fmt: skip
     code = serve(config)
     sys.stdout.flush()
@@ -152,12 +102,7 @@ def serve_main(port: int, instance: str, plan_workers: int, connect: int) -> int
 
 
 def _info_answers(c) -> bool:
-    from beatguard.service.client import RemoteError
-
-    try:
-        return c.info(CELL)["cell"] == CELL
-    except RemoteError:
-        return False
+    return answers_info(c, CELL)
 
 
 # ------------------------------------------------------------------ the raw zenoh echo peer
@@ -179,7 +124,7 @@ def echo_main(port: int) -> int:
             payload = query.payload
             query.reply(query.key_expr, payload.to_bytes() if payload is not None else b"", encoding="application/json")
 
-    with zenoh.open(zenoh_config("peer", [_endpoint(port)], [])) as session:
+    with zenoh.open(zenoh_config("peer", [loopback(port)], [])) as session:
         queryable = session.declare_queryable(ECHO_KEY, on_query)
         while not stop.wait(0.5):
             pass
@@ -275,7 +220,7 @@ def _plan_work() -> list[dict]:
             for k, p in enumerate(problems)]  # fmt: skip
 
 
-def _plan_rate(endpoint: str, instances: int, work: list[dict], servers: list[_Process]) -> tuple[float, float, float, list]:
+def _plan_rate(endpoint: str, instances: int, work: list[dict], servers: list[ChildProcess]) -> tuple[float, float, float, list]:
     from beatguard.service.client import Client, RemoteError
 
     statuses: list[str] = []
@@ -310,7 +255,8 @@ def _plan_rate(endpoint: str, instances: int, work: list[dict], servers: list[_P
     return rate, approved, cores, errors
 
 
-def _plan_scaling(port: int, plan_workers: int | None, procs: list[_Process], work: list[dict], first=None) -> dict:
+def _plan_scaling(port: int, port_b: int, plan_workers: int | None, procs: list[ChildProcess], work: list[dict],
+                  first=None) -> dict:  # fmt: skip
     """Plans per second with one instance, then two (the second joins the first as a peer)."""
     from beatguard.service.client import Client
 
@@ -318,16 +264,16 @@ def _plan_scaling(port: int, plan_workers: int | None, procs: list[_Process], wo
     if a is None:
         a = _serve(port, f"bench-a{plan_workers}", plan_workers=plan_workers)
         procs.append(a)
-        a.wait_ready(_endpoint(port), _info_answers)
-    rate1, approved1, cores1, errors = _plan_rate(_endpoint(port), 1, work, [a])
-    b = _serve(port + 2, f"bench-b{plan_workers or ''}", connect=port, plan_workers=plan_workers)
+        a.wait_ready(loopback(port), _info_answers)
+    rate1, approved1, cores1, errors = _plan_rate(loopback(port), 1, work, [a])
+    b = _serve(port_b, f"bench-b{plan_workers or ''}", connect=port, plan_workers=plan_workers)
     procs.append(b)
-    b.wait_ready(_endpoint(port + 2), _info_answers)
-    with Client(_endpoint(port), timeout=10.0) as c:
+    b.wait_ready(loopback(port_b), _info_answers)
+    with Client(loopback(port), timeout=10.0) as c:
         end = time.monotonic() + 10.0
         while len(c.instances()) < 2 and time.monotonic() < end:
             time.sleep(0.02)
-    rate2, approved2, cores2, errs = _plan_rate(_endpoint(port), 2, work, [a, b])
+    rate2, approved2, cores2, errs = _plan_rate(loopback(port), 2, work, [a, b])
     for p in (b, a):
         p.stop()
         if p in procs:
@@ -340,7 +286,7 @@ def _percentile_ms(samples: list[float], q: float) -> float | None:
     return round(float(np.percentile(samples, q)) * 1e3, 2) if samples else None
 
 
-def plan_load(endpoint: str, server: _Process, states: list[list[float]]) -> dict:
+def plan_load(endpoint: str, server: ChildProcess, states: list[list[float]]) -> dict:
     """The plan load of the module docstring against the server at `endpoint` (`server`: its
     process, for the CPU figures). Returns the `plan_load_*` figures and `errors`."""
     from concurrent.futures import ThreadPoolExecutor
@@ -460,14 +406,15 @@ def _plan_load_line(r: dict) -> str:
             f"{r['plan_load_idle_after_s']} s after the last answer")  # fmt: skip
 
 
-def run_plan_load(port: int = 7570, progress=print, plan_workers: int | None = None) -> dict:
+def run_plan_load(port: int | None = None, progress=print, plan_workers: int | None = None) -> dict:
     """Only the plan load, against a `beatguard serve` of its own (with `plan_workers`: that P)."""
     states, _ = _states()
     report: dict = {"cell": CELL, "cpus": os.cpu_count(), "load_average_before": round(os.getloadavg()[0], 2)}
+    port = free_ports(1)[0] if port is None else port
     server = _serve(port, "bench-load", plan_workers=plan_workers)
     try:
-        server.wait_ready(_endpoint(port), _info_answers)
-        report.update(plan_load(_endpoint(port), server, states))
+        server.wait_ready(loopback(port), _info_answers)
+        report.update(plan_load(loopback(port), server, states))
     finally:
         server.stop()
     report["plan_workers"] = plan_workers or "default"
@@ -475,24 +422,25 @@ def run_plan_load(port: int = 7570, progress=print, plan_workers: int | None = N
     return report
 
 
-def run(port: int = 7570, progress=print) -> dict:
+def run(port: int | None = None, progress=print) -> dict:
     from beatguard.service.client import Client
 
     states, valid_fraction = _states()
     report: dict = {"cell": CELL, "cpus": os.cpu_count(), "load_average_before": round(os.getloadavg()[0], 2),
                     "valid_fraction_of_states": round(valid_fraction, 3)}  # fmt: skip
     errors: list = []
-    procs: list[_Process] = []
+    procs: list[ChildProcess] = []
+    port, echo_port, port_b = free_ports(3) if port is None else (port, port + 1, port + 2)
     try:
         # --- the raw zenoh floor: an echo peer in its own process
-        echo = _Process([sys.executable, "-m", "beatguard.bench.service", "echo", str(port + 1)], "echo")
+        echo = ChildProcess([sys.executable, "-m", "beatguard.bench.service", "echo", str(echo_port)], "echo")
         procs.append(echo)
-        echo.wait_ready(_endpoint(port + 1), lambda c: _echo_probe(c))
+        echo.wait_ready(loopback(echo_port), lambda c: _echo_probe(c))
         body_of = lambda q: {"q": q, "units": "rad", "explain": False}  # noqa: E731 - the body Client.check sends
-        with Client(_endpoint(port + 1), timeout=10.0) as c:
+        with Client(loopback(echo_port), timeout=10.0) as c:
             p50, p99 = _latency(lambda q: _echo_round_trip(c, body_of(q)), states, CHECKS_SEQUENTIAL)
         report["raw_zenoh_p50_ms"], report["raw_zenoh_p99_ms"] = round(p50, 3), round(p99, 3)
-        rate, _, errs = _throughput(lambda: Client(_endpoint(port + 1), timeout=10.0),
+        rate, _, errs = _throughput(lambda: Client(loopback(echo_port), timeout=10.0),
                                     lambda c, q: _echo_round_trip(c, body_of(q)), states, 8, CHECK_SECONDS)  # fmt: skip
         report["raw_zenoh_per_s_8_clients"] = round(rate)
         errors += errs
@@ -503,11 +451,11 @@ def run(port: int = 7570, progress=print) -> dict:
         # --- checks against one server
         a = _serve(port, "bench-a")
         procs.append(a)
-        a.wait_ready(_endpoint(port), _info_answers)
-        with Client(_endpoint(port), timeout=10.0) as c:
+        a.wait_ready(loopback(port), _info_answers)
+        with Client(loopback(port), timeout=10.0) as c:
             p50, p99 = _latency(lambda q: c.check(CELL, q), states, CHECKS_SEQUENTIAL)
         report["check_p50_ms"], report["check_p99_ms"] = round(p50, 3), round(p99, 3)
-        rate, _, errs = _throughput(lambda: Client(_endpoint(port), timeout=10.0), lambda c, q: c.check(CELL, q),
+        rate, _, errs = _throughput(lambda: Client(loopback(port), timeout=10.0), lambda c, q: c.check(CELL, q),
                                     states, 8, CHECK_SECONDS)  # fmt: skip
         report["checks_per_s_8_clients"] = round(rate)
         errors += errs
@@ -516,7 +464,7 @@ def run(port: int = 7570, progress=print) -> dict:
                  f"{report['checks_per_s_8_clients']}/s with 8 clients")  # fmt: skip
 
         # --- checks alongside a burst of plans beyond the instance's capacity
-        load = plan_load(_endpoint(port), a, states)
+        load = plan_load(loopback(port), a, states)
         errors += load.pop("errors")
         report.update(load)
         progress(_plan_load_line(report))
@@ -524,8 +472,8 @@ def run(port: int = 7570, progress=print) -> dict:
         # --- plans: one instance, then two; with the default P planning threads per instance,
         # then with 1 (which shows the scaling over processes on a 2-core machine)
         work = _plan_work()
-        default = _plan_scaling(port, None, procs, work, first=a)
-        single = _plan_scaling(port, 1, procs, work)
+        default = _plan_scaling(port, port_b, None, procs, work, first=a)
+        single = _plan_scaling(port, port_b, 1, procs, work)
         for key, r in (("", default), ("_1_worker", single)):
             report[f"plan_per_s_1_instance{key}"] = round(r["rate1"], 2)
             report[f"plan_per_s_2_instances{key}"] = round(r["rate2"], 2)
@@ -552,7 +500,7 @@ def _echo_probe(c) -> bool:
         return False
 
 
-def main(json_out: bool = False, port: int = 7570, plan_load_only: bool = False) -> int:
+def main(json_out: bool = False, port: int | None = None, plan_load_only: bool = False) -> int:
     progress = (lambda *_: None) if json_out else print
     if plan_load_only:
         report = run_plan_load(port, progress)

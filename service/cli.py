@@ -1049,7 +1049,7 @@ def cmd_bench(args, backend: Backend) -> int:
 
         if args.requests < 1:
             raise BadInput(f"--requests: expected at least 1, got {args.requests}", field="requests")
-        if args.served and not 1024 <= args.port <= 65535:
+        if args.served and args.port is not None and not 1024 <= args.port <= 65535:
             raise BadInput(f"--port: expected a port in [1024, 65535], got {args.port}", field="port")
         return bench_main(json_out=args.json, requests=args.requests, served=args.served, port=args.port)
     if args.what == "scenes":
@@ -1062,7 +1062,7 @@ def cmd_bench(args, backend: Backend) -> int:
     if args.what == "service":
         from beatguard.bench.service import main as bench_main
 
-        if not 1024 <= args.port <= 65533:
+        if args.port is not None and not 1024 <= args.port <= 65533:
             raise BadInput(f"--port: expected a port in [1024, 65533], got {args.port}", field="port")
         return bench_main(json_out=args.json, port=args.port, plan_load_only=args.plan_load)
     raise BadInput(f"unknown benchmark {args.what!r}", field="bench")
@@ -1263,8 +1263,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rounds", type=int_arg, default=10, help="startup: rounds of the three commands")
     p.add_argument("--served", action="store_true", help="loads: also through a `beatguard serve` on loopback (--port)")
     p.add_argument("--requests", type=int_arg, default=100_000, help="loads: requests with new loads for the memory figure")
-    p.add_argument("--port", type=int_arg, default=7570,
-                   help="service: first of 3 loopback ports; loads --served: its server's (default 7570)")  # fmt: skip
+    p.add_argument("--port", type=int_arg, default=None,
+                   help="service: first of 3 loopback ports; loads --served: its server's (default: free ports "
+                        "the operating system hands out)")  # fmt: skip
     p.add_argument("--plan-load", action="store_true",
                    help="service: only the plan load (20 RRTstar plans at once beside 50-state checks every 50 ms)")  # fmt: skip
     scenes = p.add_argument_group("scenes: beatguard's robot model against the real meshes (docs/BENCHMARKS.md)")

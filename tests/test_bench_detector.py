@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from beatguard import check, load_cell
 
+pytestmark = pytest.mark.integration  # runs `beatguard bench detector` in subprocesses
+
 HAVE_PIN = importlib.util.find_spec("pinocchio") is not None and importlib.util.find_spec("coal") is not None
 BENCH = "from beatguard.service.cli import main; sys.exit(main(['bench', 'detector', '--json', '--seconds', '0.01']))"
 

@@ -15,6 +15,8 @@ import pytest
 from beatguard import CheckStatus, check, load_cell, load_robot, world_shapes
 from beatguard.model import Geometry
 
+pytestmark = pytest.mark.integration  # reads the UR5's URDF meshes
+
 pin = pytest.importorskip("pinocchio")
 trimesh = pytest.importorskip("trimesh")
 from test_urdf_import import ERD, SHARE  # noqa: E402  (example-robot-data, the test extra)

@@ -2,7 +2,7 @@
 and the digest every reply names (docs/PROTOCOL.md, "The caller's cell").
 
 A service serves `a.toml`; the caller's `b.toml` has the same `[cell] name` and a wall through
-the arm. Real zenoh sessions on loopback ports 7660-7667, multicast scouting off; every server
+the arm. Real zenoh sessions on loopback ports from the operating system, multicast scouting off; every server
 is stopped in a `finally`, every wait has a deadline.
 """
 
@@ -24,10 +24,10 @@ from beatguard.service.client import Client, RemoteError
 from beatguard.service.handlers import handle
 from beatguard.service.sentcell import SentCells, definition_of, digest_of
 from beatguard.service.server import Server, ServiceConfig, zenoh_config
-from conftest import DATA
+from conftest import DATA, loopback
 
-PORT = 7660
-ENDPOINT = f"tcp/127.0.0.1:{PORT}"
+pytestmark = pytest.mark.integration  # a real zenoh service on loopback
+
 ROBOTS = Path(__file__).resolve().parents[1] / "robots"
 CELL_ID = "shop"
 VOLATILE = {"elapsed_us", "timing_ms", "request_id", "seed"}
@@ -63,8 +63,14 @@ def cells(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="module")
-def server(cells):
-    srv = Server(ServiceConfig(cells=[str(cells["a"])], listen=[ENDPOINT], instance_id="caller-cell", plan_workers=2))
+def endpoint() -> str:
+    """The loopback endpoint of the module's service."""
+    return loopback()
+
+
+@pytest.fixture(scope="module")
+def server(endpoint, cells):
+    srv = Server(ServiceConfig(cells=[str(cells["a"])], listen=[endpoint], instance_id="caller-cell", plan_workers=2))
     try:
         srv.start()
         yield srv
@@ -73,8 +79,8 @@ def server(cells):
 
 
 @pytest.fixture(scope="module")
-def client(server):
-    with Client(ENDPOINT, timeout=20.0) as c:
+def client(endpoint, server):
+    with Client(endpoint, timeout=20.0) as c:
         end = time.monotonic() + 10.0
         while True:
             try:
@@ -110,7 +116,7 @@ def test_the_two_files_differ_locally(capsys, cells):
 
 
 @pytest.mark.parametrize("command", ["check", "plan", "approve"])
-def test_remote_with_another_cell_file_is_cell_mismatch_exit_5(capsys, server, client, cells, tmp_path, command):
+def test_remote_with_another_cell_file_is_cell_mismatch_exit_5(endpoint, capsys, server, client, cells, tmp_path, command):
     """The b.toml scenario: never a verdict, never exit 0; both digests named."""
     a, b = digest_of(load_cell(cells["a"])), digest_of(load_cell(cells["b"]))
     args = {"check": ["--pose", "home"],
@@ -118,46 +124,46 @@ def test_remote_with_another_cell_file_is_cell_mismatch_exit_5(capsys, server, c
             "approve": [tmp_path / "path.json"]}[command]  # fmt: skip
     (tmp_path / "path.json").write_text(json.dumps({"path": [START, GOAL]}))
     for flags in ([], ["--json"]):
-        code, out, err = cli(capsys, command, cells["b"], *args, *flags, "--remote", ENDPOINT)
+        code, out, err = cli(capsys, command, cells["b"], *args, *flags, "--remote", endpoint)
         assert code == 5 and out == "", (out, err)
         assert "cell mismatch" in err and a in err and b in err and "--send-cell" in err
     # the service's own file goes through, and the reply names its digest
-    code, out, _ = cli(capsys, command, cells["a"], *args, "--json", "--remote", ENDPOINT)
+    code, out, _ = cli(capsys, command, cells["a"], *args, "--json", "--remote", endpoint)
     assert code == 0 and json.loads(out)["cell_digest"] == a
 
 
 @pytest.mark.parametrize("command", ["check", "plan", "approve"])
-def test_send_cell_gives_the_local_verdict(capsys, server, client, cells, tmp_path, command):
+def test_send_cell_gives_the_local_verdict(endpoint, capsys, server, client, cells, tmp_path, command):
     b = digest_of(load_cell(cells["b"]))
     args = {"check": ["--pose", "home"],
             "plan": ["--start=" + ",".join(map(str, START)), "--goal=" + ",".join(map(str, GOAL)), "--seed", "3"],
             "approve": [tmp_path / "path.json"]}[command]  # fmt: skip
     (tmp_path / "path.json").write_text(json.dumps({"path": [START, GOAL]}))
     local = cli(capsys, command, cells["b"], *args, "--json")
-    remote = cli(capsys, command, cells["b"], *args, "--json", "--remote", ENDPOINT, "--send-cell")
+    remote = cli(capsys, command, cells["b"], *args, "--json", "--remote", endpoint, "--send-cell")
     assert remote[0] == local[0] == 1  # the wall: a collision, a rejected start, a rejected path
     assert strip(json.loads(remote[1])) == strip(json.loads(local[1]))
     assert json.loads(remote[1])["cell_digest"] == json.loads(local[1])["cell_digest"] == b
     # the text output too
-    assert cli(capsys, command, cells["b"], *args, "--remote", ENDPOINT, "--send-cell")[0] == 1
+    assert cli(capsys, command, cells["b"], *args, "--remote", endpoint, "--send-cell")[0] == 1
 
 
-def test_send_cell_of_the_served_cell_and_of_a_cell_not_served(capsys, server, client, cells):
-    code, out, _ = cli(capsys, "check", cells["a"], "--pose", "home", "--json", "--remote", ENDPOINT, "--send-cell")
+def test_send_cell_of_the_served_cell_and_of_a_cell_not_served(endpoint, capsys, server, client, cells):
+    code, out, _ = cli(capsys, "check", cells["a"], "--pose", "home", "--json", "--remote", endpoint, "--send-cell")
     assert code == 0 and json.loads(out)["cell_digest"] == digest_of(load_cell(cells["a"]))
     # an id the service does not serve: exit 4 without the cell (Part 5: not 2), its verdict with it
-    code, out, err = cli(capsys, "check", cells["other"], "--pose", "home", "--remote", ENDPOINT)
+    code, out, err = cli(capsys, "check", cells["other"], "--pose", "home", "--remote", endpoint)
     assert code == 4 and out == "" and "does not serve the cell 'other'" in err
-    code, out, err = cli(capsys, "check", "other", "--pose", "home", "--remote", ENDPOINT)
+    code, out, err = cli(capsys, "check", "other", "--pose", "home", "--remote", endpoint)
     assert code == 4 and out == "" and "unknown cell 'other'" in err
-    code, out, _ = cli(capsys, "check", cells["other"], "--pose", "home", "--json", "--remote", ENDPOINT, "--send-cell")
+    code, out, _ = cli(capsys, "check", cells["other"], "--pose", "home", "--json", "--remote", endpoint, "--send-cell")
     assert code == 1 and json.loads(out)["cell"] == "other"
 
 
-def test_send_cell_needs_remote_and_a_file(capsys, cells):
+def test_send_cell_needs_remote_and_a_file(endpoint, capsys, cells):
     code, _, err = cli(capsys, "check", cells["b"], "--pose", "home", "--send-cell")
     assert code == 2 and "--send-cell: only with --remote and a cell file" in err
-    code, _, err = cli(capsys, "check", "sr10c", "--pose", "home", "--send-cell", "--remote", ENDPOINT)
+    code, _, err = cli(capsys, "check", "sr10c", "--pose", "home", "--send-cell", "--remote", endpoint)
     assert code == 2 and "--send-cell" in err
 
 
@@ -236,7 +242,7 @@ def test_no_reply_without_a_digest_changes(client, cells):
     assert results["cell_digest"] == reply["cell_digest"] and len(results["results"]) == 2
 
 
-def test_sent_cell_alarms_are_not_the_plants(server, client, cells):
+def test_sent_cell_alarms_are_not_the_plants(endpoint, server, client, cells):
     """A verdict on a sent cell that is not the served one publishes no alarm."""
     seen: list[str] = []
     got = threading.Condition()
@@ -247,7 +253,7 @@ def test_sent_cell_alarms_are_not_the_plants(server, client, cells):
             got.notify_all()
 
     colliding = load_cell(cells["a"]).pose("paper-table3").tolist()
-    with zenoh.open(zenoh_config("client", [], [ENDPOINT])) as session:
+    with zenoh.open(zenoh_config("client", [], [endpoint])) as session:
         subscriber = session.declare_subscriber(f"beatguard/{CELL_ID}/alarm", on_alarm)
         try:
             time.sleep(0.2)  # the subscription reaches the server (zenoh gives no event for it)
@@ -359,17 +365,17 @@ def test_a_local_approve_of_a_plan_made_on_another_cell_rechecks_it(capsys, cell
     assert code == 1 and json.loads(text)["violation"]["b"] == "obstacle/wall"
 
 
-def test_remote_q_file_names_each_line_and_each_state_its_digest(capsys, client, cells, tmp_path):
+def test_remote_q_file_names_each_line_and_each_state_its_digest(endpoint, capsys, client, cells, tmp_path):
     path = tmp_path / "states.txt"
     path.write_text("0,0,0,0,0,0\n# a comment\n0.1,0,0,0,0,0\n")
     local = cli(capsys, "check", cells["a"], "--q-file", path, "--json")
-    remote = cli(capsys, "check", cells["a"], "--q-file", path, "--json", "--remote", ENDPOINT)
+    remote = cli(capsys, "check", cells["a"], "--q-file", path, "--json", "--remote", endpoint)
     assert local[0] == remote[0] == 0
     assert [strip(json.loads(x)) for x in local[1].splitlines()] == [strip(json.loads(x)) for x in remote[1].splitlines()]
     assert {json.loads(x)["cell_digest"] for x in remote[1].splitlines()} == {digest_of(load_cell(cells["a"]))}
-    code, out, _ = cli(capsys, "check", cells["a"], "--q-file", path, "--remote", ENDPOINT)
+    code, out, _ = cli(capsys, "check", cells["a"], "--q-file", path, "--remote", endpoint)
     assert code == 0 and [line.split(": ")[0] for line in out.splitlines()] == [f"{path}:1", f"{path}:3"]
-    code, out, err = cli(capsys, "check", cells["b"], "--q-file", path, "--remote", ENDPOINT)
+    code, out, err = cli(capsys, "check", cells["b"], "--q-file", path, "--remote", endpoint)
     assert code == 5 and out == ""
 
 

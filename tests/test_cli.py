@@ -129,6 +129,7 @@ def test_info_and_matrix_json(capsys):
     assert code == 0 and "pairs checked" in out
 
 
+@pytest.mark.integration
 def test_console_script_no_traceback():
     proc = subprocess.run(
         [sys.executable, "-m", "beatguard.service.cli", "check", CELL, "--q", "1,2"], capture_output=True, text=True, timeout=120
@@ -140,6 +141,7 @@ def test_console_script_no_traceback():
 BENCH = "from beatguard.service.cli import main; sys.exit(main(['bench', 'detector', '--json', '--seconds', '0.05']))"
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("coal_missing", [True, False], ids=["without-coal", "with-coal"])
 def test_bench_detector_without_coal_reports_its_own_figures(tmp_path, coal_missing):
     hide = "sys.modules['coal'] = None; " if coal_missing else ""  # importing coal then fails

@@ -14,7 +14,7 @@ import zenoh
 from beatguard import BadInput, load_cell, robots
 from beatguard.service.cli import main
 from beatguard.service.server import Server, ServiceConfig, zenoh_config
-from conftest import DATA
+from conftest import DATA, loopback
 
 CELL = str(DATA / "planar_cell.toml")
 NEG = "-90,0,0,90,0,0"  # deg; first value negative
@@ -24,13 +24,6 @@ def run(capsys, *argv):
     code = main(list(argv))
     out, err = capsys.readouterr()
     return code, out, err
-
-
-def free_port() -> int:
-    """A loopback port nothing listens on (bound, read and released)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def verdict(out: str) -> dict:
@@ -77,6 +70,7 @@ def test_negative_values_reach_the_validator(capsys, tmp_path, monkeypatch, argv
     assert "expected one argument" not in err
 
 
+@pytest.mark.integration
 def test_negative_values_from_the_shell():
     proc = subprocess.run([sys.executable, "-m", "beatguard.service.cli", "check", CELL, "--deg", "--q", NEG, "--json"],
                           capture_output=True, text=True, timeout=120)  # fmt: skip
@@ -159,6 +153,7 @@ def test_user_errors_are_bad_input(capsys, files, argv, message):
     assert out == ""  # refused before anything was checked or planned
 
 
+@pytest.mark.integration
 def test_listening_on_an_address_in_use_is_bad_input():
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
@@ -182,16 +177,18 @@ def test_render_writes_the_path_given(capsys, files):
 NO_INTERNALS = (".rs", "orchestrator", "Unable to connect", "ZError", "Traceback")
 
 
+@pytest.mark.integration
 def test_remote_with_nothing_listening_is_exit_4(capsys):
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = loopback()
     code, out, err = run(capsys, "check", CELL, "--pose", "home", "--remote", endpoint)
     assert code == 4 and out == ""
     assert f"no beatguard service answered at {endpoint}: nothing accepts connections there" in err
     assert not any(word in err for word in NO_INTERNALS), err
 
 
+@pytest.mark.integration
 def test_remote_with_nothing_listening_from_the_shell():
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = loopback()
     proc = subprocess.run([sys.executable, "-m", "beatguard.service.cli", "info", "sr10c", "--remote", endpoint],
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 4 and proc.stdout == ""
@@ -201,11 +198,12 @@ def test_remote_with_nothing_listening_from_the_shell():
 @pytest.fixture
 def bare_peer():
     """A zenoh peer on a free loopback port, with no beatguard on it."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = loopback()
     with zenoh.open(zenoh_config("peer", [endpoint], [])) as session:
         yield endpoint, session
 
 
+@pytest.mark.integration
 def test_remote_with_no_beatguard_behind_the_endpoint_is_exit_4(capsys, bare_peer):
     endpoint, _ = bare_peer
     code, out, err = run(capsys, "check", "sr10c", "--pose", "home", "--remote", endpoint)
@@ -213,6 +211,7 @@ def test_remote_with_no_beatguard_behind_the_endpoint_is_exit_4(capsys, bare_pee
     assert f"no beatguard service answered at {endpoint} for sr10c/check" in err
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("cell", ["*", "**", "a b", "instance", "$*"])
 def test_remote_cell_must_be_a_cell_id(capsys, bare_peer, cell):
     endpoint, _ = bare_peer
@@ -220,6 +219,7 @@ def test_remote_cell_must_be_a_cell_id(capsys, bare_peer, cell):
     assert code == 2 and out == "" and f"cell: {cell!r} is not a valid cell id" in err
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("cell", ["*", "**", "sr10c/*", "$*", ""])
 def test_client_refuses_wildcard_cells(bare_peer, cell):
     from beatguard.service.client import Client, RemoteError
@@ -235,6 +235,7 @@ def test_client_refuses_wildcard_cells(bare_peer, cell):
     assert refused.value.code == "bad_request" and refused.value.field == "cell" and not asked.is_set()
 
 
+@pytest.mark.integration
 def test_remote_service_answering_with_an_error_is_exit_3(capsys, bare_peer):
     endpoint, session = bare_peer
     asked = threading.Event()
@@ -310,8 +311,9 @@ def test_one_cell_id_in_every_command(capsys, my_ur5):
     assert not any("myur5" in out for out in outs)
 
 
+@pytest.mark.integration
 def test_the_cell_id_is_served_and_reachable_remotely(capsys, my_ur5):
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = loopback()
     server = Server(ServiceConfig(cells=[str(my_ur5)], listen=[endpoint], instance_id="cell-id"))
     try:
         server.start()
@@ -358,10 +360,11 @@ def test_built_in_ids_are_their_file_names():
     assert [load_cell(c).id for c in robots.cell_ids()] == robots.cell_ids()
 
 
+@pytest.mark.integration
 def test_serving_two_cells_with_one_id_is_refused(my_ur5):
     other = my_ur5.parent / "other.toml"
     other.write_text(MY_UR5)
-    argv = ["serve", "--cell", str(my_ur5), "--cell", str(other), "--listen", f"tcp/127.0.0.1:{free_port()}"]
+    argv = ["serve", "--cell", str(my_ur5), "--cell", str(other), "--listen", loopback()]
     # A subprocess with a deadline: a server that accepted both would serve until stopped.
     proc = subprocess.run([sys.executable, "-m", "beatguard.service.cli", *argv], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "two cells with the id 'my-ur5'" in proc.stderr
@@ -491,10 +494,11 @@ def test_toml_files_may_start_with_a_byte_order_mark(capsys, tmp_path):
     assert verdict(out)["min_distance"] == verdict(reference[1])["min_distance"]
 
 
+@pytest.mark.integration
 def test_service_reads_json_as_strictly_as_the_cli():
     """The same inputs through a real service: bad_request naming the field, never internal."""
-    port = free_port()
-    server = Server(ServiceConfig(cells=["sr10c"], listen=[f"tcp/127.0.0.1:{port}"], instance_id="strict"))
+    endpoint = loopback()
+    server = Server(ServiceConfig(cells=["sr10c"], listen=[endpoint], instance_id="strict"))
     server.start()
     q = "[0, 0, 0, 0, 0, 0]"
     cases = [
@@ -511,7 +515,7 @@ def test_service_reads_json_as_strictly_as_the_cli():
         ('{"start": "home", "goal": "nowhere"}', "goal", "has no pose 'nowhere'"),
     ]  # fmt: skip
     try:
-        session = zenoh.open(zenoh_config("peer", [], [f"tcp/127.0.0.1:{port}"], None))
+        session = zenoh.open(zenoh_config("peer", [], [endpoint], None))
         try:
             for payload, field, message in cases:
                 op = "approve" if '"path"' in payload else "plan" if '"start"' in payload else "check"

@@ -6,25 +6,28 @@ import json
 import pytest
 import zenoh
 from beatguard.service.client import Client, RemoteError
+from beatguard.service.harness import loopback
 from beatguard.service.server import Server, ServiceConfig, zenoh_config
 
-PORT = 7620
+pytestmark = pytest.mark.integration  # a real zenoh service on loopback
 
 
 @pytest.fixture()
-def server():
-    srv = Server(ServiceConfig(cells=["sr5a"], listen=[f"tcp/127.0.0.1:{PORT}"], workers=2))
+def endpoint():
+    """A loopback endpoint (its port from the operating system) with the service on it."""
+    endpoint = loopback()
+    srv = Server(ServiceConfig(cells=["sr5a"], listen=[endpoint], workers=2))
     srv.start()
     try:
-        yield srv
+        yield endpoint
     finally:
         srv.stop()
 
 
-def test_an_impostor_with_another_verdict_is_a_failure(server):
-    with Client(f"tcp/127.0.0.1:{PORT}", timeout=5.0) as client:
+def test_an_impostor_with_another_verdict_is_a_failure(endpoint):
+    with Client(endpoint, timeout=5.0) as client:
         assert client.check("sr5a", q=[0.0] * 6)["valid"] is False  # the real service answers: sr5a folded flat collides
-        impostor = zenoh.open(zenoh_config("client", [], [f"tcp/127.0.0.1:{PORT}"]))
+        impostor = zenoh.open(zenoh_config("client", [], [endpoint]))
         try:
             real = client.check("sr5a", q=[0.0] * 6)
 

@@ -1,8 +1,8 @@
 """The deployment files (deploy/, docs/DEPLOY.md), run for real on loopback.
 
 Real zenoh sessions and real `beatguard` processes started from the commands written in the
-systemd units and the compose file (their paths and ports mapped to a temp dir and to the
-ports 7500-7549), multicast scouting off, every wait bounded by a deadline, every process
+systemd units and the compose file (their paths and ports mapped to a temp dir and to ports
+the operating system hands out), multicast scouting off, every wait bounded by a deadline, every process
 stopped in a finally. The secured example generates its certificates at test time.
 """
 
@@ -14,7 +14,6 @@ import re
 import shlex
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -24,12 +23,14 @@ import pytest
 import zenoh
 from beatguard.service.cli import build_parser, cmd_router, cmd_serve
 from beatguard.service.client import Client, RemoteError
+from beatguard.service.harness import ChildProcess, free_port
+
+pytestmark = pytest.mark.integration  # beatguard processes and zenoh sessions as deployed
 
 ROOT = Path(__file__).resolve().parents[1]
 DEPLOY = ROOT / "deploy"
 SECURE = DEPLOY / "secure"
-ROUTER_PORT = 7501  # the router of the plain example, here (deploy/router.json5 says 7447)
-SECURE_PORT = 7543  # deploy/secure/*.json5 as committed
+SECURE_PORT = 7543  # deploy/secure/*.json5 as committed (run here on a port from the operating system)
 START_DEADLINE = 180.0  # s: a first start compiles the kernels (about 15 s; more on a loaded machine)
 HOME12 = [0.0] * 12  # dual-ur5 home: valid
 GOAL12 = [0.3] + [0.0] * 11  # a short free motion from home (plans in well under a second)
@@ -38,60 +39,32 @@ GOAL12 = [0.3] + [0.0] * 11  # a short free motion from home (plans in well unde
 # -- processes --------------------------------------------------------------------------------
 
 
-class Proc:
-    """A `beatguard` subprocess (python -m beatguard.service.cli ARGS) with its output in a file."""
-
-    def __init__(self, name: str, args: list[str], cwd: Path) -> None:
-        self.name, self.args = name, args
-        self.log_path = cwd / f"{name}.log"
-        self._log = open(self.log_path, "wb")
-        self.popen = subprocess.Popen([sys.executable, "-m", "beatguard.service.cli", *args], cwd=cwd,
-                                      stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def output(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")
-
-    def stop(self, timeout: float = 20.0) -> int:
-        """SIGTERM (as systemd and compose stop it), then SIGKILL after `timeout`."""
-        if self.alive():
-            self.popen.send_signal(signal.SIGTERM)
-            try:
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait(10)
-        self._log.close()
-        return self.popen.returncode
-
-
 @pytest.fixture
 def procs():
-    started: list[Proc] = []
+    started: list[ChildProcess] = []
     try:
         yield started
     finally:
         for p in reversed(started):
-            p.stop()
+            p.stop(20.0)  # SIGTERM (as systemd and compose stop it), then SIGKILL
 
 
-def start(started: list[Proc], name: str, args: list[str], cwd: Path) -> Proc:
-    proc = Proc(name, args, cwd)
+def start(started: list[ChildProcess], name: str, args: list[str], cwd: Path) -> ChildProcess:
+    """A `beatguard` subprocess (python -m beatguard.service.cli ARGS), its output in NAME.log."""
+    proc = ChildProcess([sys.executable, "-m", "beatguard.service.cli", *args], name, log=cwd / f"{name}.log", cwd=cwd,
+                        new_session=True)  # fmt: skip
     started.append(proc)
     return proc
 
 
-def wait_for(what: str, predicate, started: list[Proc], deadline: float = START_DEADLINE):
+def wait_for(what: str, predicate, started: list[ChildProcess], deadline: float = START_DEADLINE):
     """Poll `predicate` until it returns a true value; fail at once if a process died."""
     end = time.monotonic() + deadline
     last = None
     while True:
         for p in started:
-            if not p.alive() and p.popen.returncode not in (0, -signal.SIGTERM):
-                pytest.fail(f"{p.name} exited with {p.popen.returncode} while waiting for {what}:\n{p.output()}")
+            if not p.alive() and p.proc.returncode not in (0, -signal.SIGTERM):
+                pytest.fail(f"{p.name} exited with {p.proc.returncode} while waiting for {what}:\n{p.output(None)}")
         try:
             value = predicate()
             if value:
@@ -99,18 +72,9 @@ def wait_for(what: str, predicate, started: list[Proc], deadline: float = START_
         except (RemoteError, zenoh.ZError) as exc:
             last = exc
         if time.monotonic() > end:
-            logs = "\n".join(f"--- {p.name}:\n{p.output()}" for p in started)
+            logs = "\n".join(f"--- {p.name}:\n{p.output(None)}" for p in started)
             pytest.fail(f"no {what} within {deadline:.0f} s (last error: {last})\n{logs}")
         time.sleep(0.05)
-
-
-def require_free(port: int) -> None:
-    with socket.socket() as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError as exc:
-            pytest.fail(f"port {port} is in use (a leftover process?): {exc}")
 
 
 def opens_session(endpoint: str) -> bool:
@@ -188,15 +152,15 @@ def test_router_and_two_instances_as_deployed(tmp_path, procs):
     ROUTER (the instances listen nowhere) gets info for every cell and check verdicts; the
     compose health checks pass on the host; when worker-2 stops, its own health check fails
     while the shared keys keep being answered by the other instance (fail-over)."""
-    require_free(ROUTER_PORT)
-    router_ep = f"tcp/127.0.0.1:{ROUTER_PORT}"
+    router_port = free_port()  # the router of the plain example, here (deploy/router.json5 says 7447)
+    router_ep = f"tcp/127.0.0.1:{router_port}"
     etc = {
         "/etc/beatguard/router.json5": str(copy_with(DEPLOY / "router.json5", tmp_path / "router.json5",
                                                      "tcp/0.0.0.0:7447", router_ep)),
         "/etc/beatguard/service.json5": str(copy_with(DEPLOY / "service.json5", tmp_path / "service.json5",
                                                       "tcp/127.0.0.1:7447", router_ep)),
         "/etc/beatguard/healthcheck.py": str(DEPLOY / "healthcheck.py"),
-        "tcp/router:7447": f"tcp/localhost:{ROUTER_PORT}",  # a host name, as in compose
+        "tcp/router:7447": f"tcp/localhost:{router_port}",  # a host name, as in compose
         "tcp/127.0.0.1:7447": router_ep,
     }  # fmt: skip
     compose = (DEPLOY / "compose.yaml").read_text()
@@ -231,7 +195,7 @@ def test_router_and_two_instances_as_deployed(tmp_path, procs):
         assert run.returncode == (1 if "worker-1" in argv else 0), f"{argv}: {run.stderr}"
 
     # Fail-over: worker-2 goes; the other instance answers the shared keys alone.
-    assert w2.stop() == 0, w2.output()
+    assert w2.stop(20.0) == 0, w2.output(None)
     wait_for("worker-2's token to go", lambda: "worker-2" not in instances(router_ep), procs)
     run = healthcheck(next(a for a in health if "worker-2" in a))
     assert run.returncode == 1 and "no reply" in run.stderr
@@ -261,15 +225,22 @@ def certs(tmp_path):
 
 
 def test_secure_example_tls_mtls_and_access_control(certs, procs, monkeypatch):
-    """deploy/secure/server.json5 as committed (its relative cert paths resolved in the working
-    directory holding certs/): the listed client may check, plan and approve; the unlisted one
+    """deploy/secure/server.json5 and the clients' configs as committed but for the port (one
+    from the operating system; their relative cert paths resolved in the working directory
+    holding certs/): the listed client may check, plan and approve; the unlisted one
     (a valid certificate of the same CA) may check but gets NO reply for plan and approve, also
     on the per-instance keys and with wildcard queries, and cannot pose as the service; a
     client without a certificate, or over plain tcp, cannot connect at all."""
-    require_free(SECURE_PORT)
-    endpoint = f"tls/127.0.0.1:{SECURE_PORT}"
-    listed, unlisted = str(SECURE / "client-line-controller.json5"), str(SECURE / "client-intruder.json5")
-    server = start(procs, "secure-server", ["serve", "--config", str(SECURE / "server.json5"), "--cell", "dual-ur5",
+    port = free_port()
+    endpoint = f"tls/127.0.0.1:{port}"
+    configs = {}
+    for name in ("server.json5", "client-line-controller.json5", "client-intruder.json5"):
+        text = (SECURE / name).read_text()
+        assert f"tls/127.0.0.1:{SECURE_PORT}" in text, name
+        (certs / name).write_text(text.replace(f"127.0.0.1:{SECURE_PORT}", f"127.0.0.1:{port}"))
+        configs[name] = str(certs / name)
+    listed, unlisted = configs["client-line-controller.json5"], configs["client-intruder.json5"]
+    server = start(procs, "secure-server", ["serve", "--config", configs["server.json5"], "--cell", "dual-ur5",
                                             "--workers", "4", "--instance", "secure-1"], certs)  # fmt: skip
     monkeypatch.chdir(certs)  # the clients' configs name certs/... too
     wait_for("the secured instance", lambda: "secure-1" in instances(endpoint, listed), procs)
@@ -321,7 +292,7 @@ def test_secure_example_tls_mtls_and_access_control(certs, procs, monkeypatch):
     (certs / "no-cert.json5").write_text('{ mode: "client", scouting: { multicast: { enabled: false } },'
                                          ' transport: { link: { tls: { root_ca_certificate: "certs/ca.pem",'
                                          ' enable_mtls: true } } } }')  # fmt: skip
-    for config, ep in ((str(certs / "no-cert.json5"), endpoint), (None, f"tcp/127.0.0.1:{SECURE_PORT}")):
+    for config, ep in ((str(certs / "no-cert.json5"), endpoint), (None, f"tcp/127.0.0.1:{port}")):
         with pytest.raises(RemoteError) as refused:
             Client(ep, timeout=5.0, zenoh_config_file=config).close()
         assert refused.value.code == "unreachable"

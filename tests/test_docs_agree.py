@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from beatguard.service import cli
 from beatguard.service.cli import main
 
@@ -40,6 +41,7 @@ def test_every_list_of_exit_statuses_is_the_same():
             cli.EXIT_CELL_MISMATCH, cli.EXIT_INTERRUPTED} == STATUSES - {141}  # fmt: skip
 
 
+@pytest.mark.integration
 def test_interrupted_is_130(tmp_path):
     """Ctrl-C during a command: 130 (the README's table), never a verdict."""
     reader, writer = os.pipe()

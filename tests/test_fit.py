@@ -15,6 +15,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+pytestmark = pytest.mark.integration  # fits covers to URDF robots' meshes
+
 DATA_PLANAR = Path(__file__).parent / "data" / "planar.toml"
 
 pytest.importorskip("scipy", reason="the fits need the import extra (scipy)")

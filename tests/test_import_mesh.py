@@ -13,6 +13,8 @@ from beatguard import load_cell, world_shapes
 from beatguard.service.cli import main
 from conftest import DATA
 
+pytestmark = pytest.mark.integration  # imports meshes
+
 trimesh = pytest.importorskip("trimesh", reason="import mesh needs the import extra: pip install 'beatguard[import]'")
 
 

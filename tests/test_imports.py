@@ -15,6 +15,8 @@ from pathlib import Path
 import beatguard
 import pytest
 
+pytestmark = pytest.mark.integration  # imports in fresh interpreters
+
 CORE = ["beatguard", "beatguard.detector", "beatguard.model", "beatguard.loading", "beatguard.approval",
         "beatguard.planning", "beatguard.timing"]  # fmt: skip
 FRONT_ENDS = ["beatguard.service", "beatguard.bench", "beatguard.viz", "beatguard.importer"]

@@ -70,6 +70,40 @@ def test_beatguard_kernels_are_cached_under_the_key_and_nobody_elses_code_moves(
     assert Path(someone_else.f._cache.cache_path) != directory  # numba's own locators decide for other code
 
 
+def test_without_numbas_locator_api_kernels_are_cached_in_the_keyed_directory_alike(monkeypatch):
+    """The fallback of `register` (the locator probe made to fail): numba's public cache setting
+    points into the same keyed directory, and a kernel compiled there gives the same result and
+    leaves its index where `index_exists` finds it."""
+    from numba import njit
+    from numba.core import caching, config
+
+    directory = kernel_cache.cache_directory()
+    fast = njit(cache=True)(kernel_cache._probe_function)
+    assert kernel_cache.keyed_by_locator and Path(fast.stats.cache_path) == directory
+    monkeypatch.setattr(config, "CACHE_DIR", config.CACHE_DIR)
+    monkeypatch.setattr(caching.CacheImpl, "_locator_classes", list(caching.CacheImpl._locator_classes))
+    monkeypatch.setattr(kernel_cache, "keyed_by_locator", True)
+    monkeypatch.setattr(kernel_cache, "_locator_serves", lambda: False)
+    assert kernel_cache.register() is False and not kernel_cache.keyed_by_locator
+    assert kernel_cache.KernelCacheLocator not in caching.CacheImpl._locator_classes
+    slow = njit(cache=True)(kernel_cache._probe_function)
+    assert Path(slow.stats.cache_path).is_relative_to(directory) and Path(slow.stats.cache_path) != directory
+    assert slow(41) == fast(41) == 42
+    assert kernel_cache.index_exists(slow)
+
+
+def test_index_lookup_without_numbas_index_path_finds_the_same_indexes(monkeypatch):
+    """The fallback of `index_exists` (the index-path probe made to fail): numba's index files
+    looked for by name give the same answer for every kernel (compiled or not yet)."""
+    dispatchers = kernel_cache._kernel_dispatchers()
+    fast = [kernel_cache.index_exists(d) for d in dispatchers]
+    assert any(fast) and all(kernel_cache._index_path(d) for d in dispatchers)
+    cached = kernel_cache.kernels_cached()
+    monkeypatch.setattr(kernel_cache, "_index_path", lambda dispatcher: None)
+    assert [kernel_cache.index_exists(d) for d in dispatchers] == fast
+    assert kernel_cache.kernels_cached() == cached
+
+
 def _run(code: str, env: dict, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], env=env, cwd=cwd, capture_output=True, text=True, timeout=600)
 
@@ -82,6 +116,7 @@ def _environment(cache: Path, pythonpath: Path | None = None) -> dict:
     return env
 
 
+@pytest.mark.integration
 def test_an_unwritable_numba_cache_dir_falls_back_to_a_keyed_directory(tmp_path):
     blocker = tmp_path / "a-file"
     blocker.write_text("not a directory")
@@ -113,6 +148,7 @@ def compiled_cache(tmp_path_factory):
     return cache, first, second
 
 
+@pytest.mark.integration
 def test_first_run_announces_compiling_once_and_a_cached_run_says_nothing(compiled_cache):
     cache, first, second = compiled_cache
     assert first.returncode == 0, first.stderr
@@ -141,6 +177,7 @@ print(int((relations == int(beatguard.Relation.POINT)).sum()))
 """
 
 
+@pytest.mark.integration
 def test_a_changed_kernel_source_is_compiled_again_not_loaded_stale(tmp_path, compiled_cache):
     """End to end, with the cache of a first run: a copy of the package with one constant of
     geometry.py changed (kernels.py inlines geometry.py) shows the changed behaviour at once."""

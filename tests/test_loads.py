@@ -16,11 +16,9 @@ from beatguard import robots as robot_files
 from beatguard.model import compile_cell
 from beatguard.service.client import Client
 from beatguard.service.handlers import handle
+from beatguard.service.harness import ServerProcess
 from beatguard.service.requests import LOADED_CELLS, cell_for_request
 from conftest import DATA
-from test_service import ServerProcess
-
-PORT_LOADS = 7621  # loopback only
 
 
 def random_loads(rng: np.random.Generator, cell, k: int) -> list[dict]:
@@ -143,9 +141,10 @@ def test_memory_is_flat_over_requests_with_new_loads():
     assert growth < 1_000_000, f"{growth / 1e6:.2f} MB retained over 10,000 requests with new loads"
 
 
+@pytest.mark.integration
 def test_served_memory_is_flat_over_requests_with_new_loads(tmp_path):
     """The same through `beatguard serve`: RSS after 4,000 more requests within 5 MB."""
-    proc = ServerProcess(PORT_LOADS, tmp_path, instance="loads")
+    proc = ServerProcess(log_dir=tmp_path, instance="loads")  # a loopback port from the operating system
     try:
         proc.wait_ready()
         cell = load_cell("dual-ur5")

@@ -19,6 +19,8 @@ import beatguard.service
 import beatguard.viz  # noqa: F401  (all five compared with a fresh interpreter's)
 import pytest
 
+pytestmark = pytest.mark.integration  # builds and installs the wheel
+
 ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = {"planner": "beatguard", "service": "beatguard/service", "robots": "beatguard/robots", "bench": "beatguard/bench",
            "viz": "beatguard/viz", "importer": "beatguard/importer"}  # fmt: skip

@@ -1,6 +1,6 @@
 """Plans never delay checks: planning slots, `busy` beyond them, deadlines from the arrival.
 
-Real zenoh sessions on loopback (ports 7581-7583, multicast scouting off), in-process servers
+Real zenoh sessions on loopback (ports from the operating system, multicast scouting off), in-process servers
 with real OMPL; every server is stopped in a `finally`, every wait has a deadline. No latency
 figures are asserted (the machine is shared): the tests assert orderings (a check answered
 while the plans still run, `busy` while they run) and that planning threads end.
@@ -20,23 +20,17 @@ import pytest
 from beatguard import load_cell
 from beatguard.planning import Cancel, Deadline, PlanStatus, PlanStopped, plan
 from beatguard.service.client import Client, RemoteError
+from beatguard.service.harness import answers_info, loopback, wait_until
 from beatguard.service.server import INLINE_PAYLOAD, PLAN_GRACE, Server, ServiceConfig, plan_capacity
-from conftest import wait_until
+
+pytestmark = pytest.mark.integration  # real zenoh services on loopback
 
 CELL = "dual-ur5"
-HOST = "tcp/127.0.0.1"
-PORT_CAPACITY = 7581
-PORT_DEADLINE = 7582
-PORT_SEQUENTIAL = 7583
 
 PROBLEMS = json.loads((resources.files("beatguard.bench") / "problems.json").read_text())["cells"][CELL]
 EASY = PROBLEMS[1]  # solved in ~10 ms
 DETOUR = next(p for p in PROBLEMS if p["detour"])
 LONG = {"start": DETOUR["start"], "goal": DETOUR["goal"], "planner": "RRTstar"}  # RRTstar uses its whole limit
-
-
-def endpoint(port: int) -> str:
-    return f"{HOST}:{port}"
 
 
 def thread_cpu_s(thread: threading.Thread) -> float:
@@ -52,18 +46,15 @@ def started(config: ServiceConfig) -> Server:
 
 
 def answers(c: Client) -> bool:
-    try:
-        return c.info(CELL)["cell"] == CELL
-    except RemoteError:
-        return False
+    return answers_info(c, CELL)
 
 
 class PlanCall:
     """One plan request on its own thread and client session: `outcome` is the reply or the RemoteError."""
 
-    def __init__(self, port: int, body: dict) -> None:
+    def __init__(self, endpoint: str, body: dict) -> None:
         self.outcome: dict | RemoteError | None = None
-        self.client = Client(endpoint(port), timeout=60.0)
+        self.client = Client(endpoint, timeout=60.0)
         self.thread = threading.Thread(target=self._run, args=(body,), daemon=True)
         self.thread.start()
 
@@ -86,13 +77,14 @@ def test_default_capacity_is_half_the_cores():
 
 
 def test_plans_beyond_capacity_are_busy_at_once_and_checks_answer_while_plans_run(cell):
-    srv = started(ServiceConfig(cells=[CELL], listen=[endpoint(PORT_CAPACITY)], workers=2, plan_workers=2,
+    capacity = loopback()
+    srv = started(ServiceConfig(cells=[CELL], listen=[capacity], workers=2, plan_workers=2,
                                 instance_id="capacity"))  # fmt: skip
     calls: list[PlanCall] = []
     try:
-        with Client(endpoint(PORT_CAPACITY), timeout=30.0) as c:
+        with Client(capacity, timeout=30.0) as c:
             wait_until(lambda: answers(c), 10.0, "the server")
-            calls = [PlanCall(PORT_CAPACITY, {**LONG, "time_limit": 4.0, "seed": k + 1}) for k in range(2)]
+            calls = [PlanCall(capacity, {**LONG, "time_limit": 4.0, "seed": k + 1}) for k in range(2)]
             wait_until(lambda: srv.plans_active == 2, 20.0, "both plans to run")
 
             # one plan more: `busy`, with a hint no later than the running plans' deadlines
@@ -118,7 +110,7 @@ def test_plans_beyond_capacity_are_busy_at_once_and_checks_answer_while_plans_ru
             assert call.outcome["status"] in ("approved", "no_path"), call.outcome["status"]
         wait_until(lambda: srv.plans_active == 0 and srv.plans_admitted == 0, 5.0, "the planning threads to be idle")
         # the slots are free again: a plan is admitted and answered
-        with Client(endpoint(PORT_CAPACITY), timeout=30.0) as c:
+        with Client(capacity, timeout=30.0) as c:
             assert c.plan(CELL, EASY["start"], EASY["goal"], seed=1, time_limit=1.0)["status"] == "approved"
     finally:
         for call in calls:
@@ -136,10 +128,11 @@ def _local_valid(cell, states):
 def test_plan_past_its_deadline_is_timeout_and_its_thread_stops():
     # No grace: a plan whose search uses its whole time limit (RRTstar) has no time left for
     # its approval, so its deadline passes before the answer is complete.
-    srv = started(ServiceConfig(cells=[CELL], listen=[endpoint(PORT_DEADLINE)], workers=1, plan_workers=1,
+    deadline_endpoint = loopback()
+    srv = started(ServiceConfig(cells=[CELL], listen=[deadline_endpoint], workers=1, plan_workers=1,
                                 plan_grace=0.0, instance_id="deadline"))  # fmt: skip
     try:
-        with Client(endpoint(PORT_DEADLINE), timeout=30.0) as c:
+        with Client(deadline_endpoint, timeout=30.0) as c:
             wait_until(lambda: answers(c), 10.0, "the server")
             with pytest.raises(RemoteError) as late:
                 c.request(CELL, "plan", {**LONG, "time_limit": 1.0, "seed": 2})
@@ -161,10 +154,11 @@ def test_plan_past_its_deadline_is_timeout_and_its_thread_stops():
 def test_sequential_plans_never_find_their_own_slot_taken():
     """The slot is given back before the reply goes out: a client that sends its next plan
     when the last is answered is never `busy`, even with one slot."""
-    srv = started(ServiceConfig(cells=[CELL], listen=[endpoint(PORT_SEQUENTIAL)], workers=1, plan_workers=1,
+    sequential = loopback()
+    srv = started(ServiceConfig(cells=[CELL], listen=[sequential], workers=1, plan_workers=1,
                                 instance_id="sequential"))  # fmt: skip
     try:
-        with Client(endpoint(PORT_SEQUENTIAL), timeout=30.0) as c:
+        with Client(sequential, timeout=30.0) as c:
             wait_until(lambda: answers(c), 10.0, "the server")
             for seed in range(1, 9):
                 assert c.plan(CELL, EASY["start"], EASY["goal"], seed=seed)["status"] == "approved"

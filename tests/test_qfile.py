@@ -94,6 +94,7 @@ def test_unusual_numbers_and_no_final_newline(capsys, tmp_path):
     assert _strip(lines[0]) == _strip(capsys.readouterr()[0])
 
 
+@pytest.mark.integration
 def test_q_file_from_a_pipe(tmp_path):
     """A file that cannot be read twice is copied by the validating pass."""
     fifo = tmp_path / "states.fifo"
@@ -108,6 +109,7 @@ def test_q_file_from_a_pipe(tmp_path):
     assert len(proc.stdout.splitlines()) == 3000
 
 
+@pytest.mark.integration
 def test_memory_stays_bounded(tmp_path):
     """200,000 states: the whole file is never held (the per-state path needed ~600 MB for this)."""
     rng = np.random.default_rng(5)
@@ -211,6 +213,7 @@ print(proc.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, e
 """
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("size", [20 << 20, 1 << 30])
 def test_one_huge_line_is_refused_in_bounded_memory(size):
     """The defect: a 20 MB line took 1.6 GB before it was refused (a 1 GB line ended the

@@ -16,6 +16,8 @@ from pathlib import Path
 import pytest
 from beatguard import load_cell
 
+pytestmark = pytest.mark.integration  # runs the README's commands
+
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 TIMEOUT = 300  # s: a cold numba cache compiles the kernels first

@@ -17,6 +17,8 @@ from beatguard.service.cli import main
 from beatguard.transforms import rpy_to_rotation
 from conftest import DATA, robot_data_share
 
+pytestmark = pytest.mark.integration  # imports URDF robots' meshes
+
 trimesh = pytest.importorskip("trimesh", reason="covers are written by import urdf: the import extra (yourdfpy, trimesh)")
 pytest.importorskip("yourdfpy", reason="import urdf needs the import extra (yourdfpy, trimesh)")
 pytest.importorskip("matplotlib", reason="pictures need the viz extra")

@@ -12,6 +12,8 @@ pytest.importorskip("trimesh")
 from beatguard import load_robot
 from beatguard.bench import scenes
 
+pytestmark = pytest.mark.integration  # imports URDF robots
+
 
 @pytest.fixture(scope="module")
 def panda():

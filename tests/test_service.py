@@ -1,7 +1,7 @@
 """The zenoh service end to end: real sessions on loopback, real servers (in-process and as
 `python -m beatguard.service.cli serve` subprocesses, started outside the checkout).
 
-Ports 7550-7569 (fixed, loopback only), multicast scouting off. Every server started here is
+Ports from the operating system (`harness.free_port`, loopback only), multicast scouting off. Every server started here is
 stopped in a `finally` (subprocesses: SIGTERM, then SIGKILL); every wait has a deadline.
 """
 
@@ -9,16 +9,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import random
 import signal
-import subprocess
-import sys
 import threading
 import time
 import uuid
 from importlib import resources
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,20 +23,12 @@ from beatguard import load_cell
 from beatguard.service.cli import main as cli_main
 from beatguard.service.client import Client, RemoteError
 from beatguard.service.handlers import handle
+from beatguard.service.harness import ServerProcess, answers_info, free_ports, loopback, wait_until
 from beatguard.service.server import MAX_PAYLOAD, Server, ServiceConfig, zenoh_config
-from conftest import wait_until
+
+pytestmark = pytest.mark.integration  # real zenoh services, in-process and as subprocesses
 
 CELL = "dual-ur5"
-HOST = "tcp/127.0.0.1"
-PORT_MAIN = 7550  # the module's in-process server
-PORT_FUZZ = 7551
-PORT_KILL = 7552
-PORT_SIGNAL = {signal.SIGTERM: 7553, signal.SIGINT: 7554}
-PORT_SIGNAL_PLAN = {signal.SIGTERM: 7558, signal.SIGINT: 7559}
-PORT_LIVE_A, PORT_LIVE_B = 7555, 7556
-PORT_ROUTER = 7557
-PORT_BUSY = 7560
-READY_DEADLINE = 120.0  # s: a cold numba cache compiles the kernels at a process's first start
 VOLATILE = {"elapsed_us", "timing_ms", "request_id"}
 
 PROBLEMS = json.loads((resources.files("beatguard.bench") / "problems.json").read_text())["cells"][CELL]
@@ -49,10 +37,6 @@ DETOUR = next(p for p in PROBLEMS if p["detour"])  # its straight line is reject
 HOME = [0.0] * 12
 # A colliding state (the paper's Table 3 angles; in dual-ur5 the right forearm meets its box).
 TABLE2 = np.radians([90.0, 25.2, 97.2, 87.5, 0.0, 14.4, -57.4, 151.0, 28.0, 0.0, -64.8, 25.0]).tolist()
-
-
-def endpoint(port: int) -> str:
-    return f"{HOST}:{port}"
 
 
 def strip(x):
@@ -73,8 +57,14 @@ def cell():
 
 
 @pytest.fixture(scope="module")
-def server():
-    srv = Server(ServiceConfig(cells=[CELL], listen=[endpoint(PORT_MAIN)], instance_id="main"))
+def main_endpoint() -> str:
+    """The endpoint of the module's in-process server."""
+    return loopback()
+
+
+@pytest.fixture(scope="module")
+def server(main_endpoint):
+    srv = Server(ServiceConfig(cells=[CELL], listen=[main_endpoint], instance_id="main"))
     try:
         srv.start()
         yield srv
@@ -83,17 +73,14 @@ def server():
 
 
 @pytest.fixture(scope="module")
-def client(server):
-    with Client(endpoint(PORT_MAIN), timeout=10.0) as c:
+def client(server, main_endpoint):
+    with Client(main_endpoint, timeout=10.0) as c:
         wait_until(lambda: _answers(c), 10.0, "the in-process server")
         yield c
 
 
 def _answers(c: Client) -> bool:
-    try:
-        return c.info(CELL)["cell"] == CELL
-    except RemoteError:
-        return False
+    return answers_info(c, CELL)
 
 
 def local(cell, op: str, body: dict) -> dict:
@@ -101,71 +88,13 @@ def local(cell, op: str, body: dict) -> dict:
     return json.loads(json.dumps(reply))
 
 
-class ServerProcess:
-    """`python -m beatguard.service.cli serve` on one loopback port; always stopped by `stop()`."""
-
-    def __init__(self, port: int, log_dir: Path, instance: str | None = None, extra: tuple[str, ...] = ()) -> None:
-        self.port = port
-        self.endpoint = endpoint(port)
-        self.instance = instance or f"proc-{port}"
-        self.log = open(log_dir / f"serve-{port}.log", "w+")
-        argv = [sys.executable, "-m", "beatguard.service.cli", "serve", "--listen", self.endpoint, "--cell", CELL,
-                "--instance", self.instance, *extra]  # fmt: skip
-        self.proc = subprocess.Popen(argv, cwd=log_dir, stdout=self.log, stderr=subprocess.STDOUT)
-
-    @property
-    def pid(self) -> int:
-        return self.proc.pid
-
-    def wait_ready(self) -> None:
-        end = time.monotonic() + READY_DEADLINE
-        while time.monotonic() < end:
-            if self.proc.poll() is not None:
-                raise AssertionError(f"server exited with {self.proc.returncode}: {self.output()}")
-            try:
-                with Client(self.endpoint, timeout=2.0) as c:
-                    if _answers(c):
-                        return
-            except RemoteError:
-                pass
-            time.sleep(0.05)
-        raise AssertionError(f"server on {self.endpoint} not ready after {READY_DEADLINE} s: {self.output()}")
-
-    def output(self) -> str:
-        self.log.flush()
-        self.log.seek(0)
-        return self.log.read()[-3000:]
-
-    def rss_kb(self) -> int:
-        for line in Path(f"/proc/{self.pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-        raise AssertionError("no VmRSS")
-
-    def cpu_s(self) -> float:
-        fields = Path(f"/proc/{self.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-    def stop(self) -> None:
-        try:
-            if self.proc.poll() is None:
-                self.proc.send_signal(signal.SIGTERM)
-                try:
-                    self.proc.wait(10.0)
-                except subprocess.TimeoutExpired:
-                    self.proc.kill()
-                    self.proc.wait(10.0)
-        finally:
-            self.log.close()
-
-
 @pytest.fixture
 def spawn(tmp_path):
     """Start server subprocesses; all of them are stopped (kill -9 as the fallback) at teardown."""
     started: list[ServerProcess] = []
 
-    def start(port: int, **kwargs) -> ServerProcess:
-        proc = ServerProcess(port, tmp_path, **kwargs)
+    def start(**kwargs) -> ServerProcess:
+        proc = ServerProcess(log_dir=tmp_path, cell=CELL, **kwargs)
         started.append(proc)
         proc.wait_ready()
         return proc
@@ -272,9 +201,9 @@ def _cli(capsys, argv: list[str]) -> tuple[int, list, str]:
     ["plan", CELL, "--start=" + ",".join(map(str, EASY["start"])), "--goal=" + ",".join(map(str, EASY["goal"])),
      "--seed", "5"],
 ], ids=["valid", "collision-explain", "pose", "deg", "bad-count", "bad-pose", "loads", "info", "plan"])  # fmt: skip
-def test_cli_remote_matches_local(server, capsys, args):
+def test_cli_remote_matches_local(main_endpoint, server, capsys, args):
     local_code, local_out, local_err = _cli(capsys, [*args, "--json"])
-    remote_code, remote_out, remote_err = _cli(capsys, [*args, "--json", "--remote", endpoint(PORT_MAIN)])
+    remote_code, remote_out, remote_err = _cli(capsys, [*args, "--json", "--remote", main_endpoint])
     assert remote_code == local_code
     assert remote_out == local_out
     assert remote_err == local_err
@@ -282,23 +211,24 @@ def test_cli_remote_matches_local(server, capsys, args):
         assert remote_err.startswith("beatguard: error:")
 
 
-def test_cli_remote_q_file(server, capsys, tmp_path):
+def test_cli_remote_q_file(main_endpoint, server, capsys, tmp_path):
     qfile = tmp_path / "states.txt"
     qfile.write_text("# three states\n" + "\n".join(",".join(map(str, s)) for s in STATES[:3]) + "\n")
     local_result = _cli(capsys, ["check", CELL, "--q-file", str(qfile), "--json"])
-    remote_result = _cli(capsys, ["check", CELL, "--q-file", str(qfile), "--json", "--remote", endpoint(PORT_MAIN)])
+    remote_result = _cli(capsys, ["check", CELL, "--q-file", str(qfile), "--json", "--remote", main_endpoint])
     assert remote_result == local_result
     assert local_result[0] == 1 and len(local_result[1]) == 3  # the second state collides
     qfile.write_text("0,0,0,0,0,0,0,0,0,0,0,0\n0,0\n")
     local_result = _cli(capsys, ["check", CELL, "--q-file", str(qfile), "--json"])
-    remote_result = _cli(capsys, ["check", CELL, "--q-file", str(qfile), "--json", "--remote", endpoint(PORT_MAIN)])
+    remote_result = _cli(capsys, ["check", CELL, "--q-file", str(qfile), "--json", "--remote", main_endpoint])
     assert remote_result == local_result and local_result[0] == 2 and f"{qfile}:2" in local_result[2]
 
 
 def test_cli_remote_without_server_is_exit_4(capsys):
-    code = cli_main(["check", CELL, "--q", ",".join(map(str, HOME)), "--json", "--remote", endpoint(7569)])
+    nowhere = loopback()  # nothing listens there
+    code = cli_main(["check", CELL, "--q", ",".join(map(str, HOME)), "--json", "--remote", nowhere])
     out, err = capsys.readouterr()
-    assert code == 4 and out == "" and f"no beatguard service answered at {endpoint(7569)}" in err
+    assert code == 4 and out == "" and f"no beatguard service answered at {nowhere}" in err
 
 
 # --------------------------------------------------------------------------- 2. bad input
@@ -579,7 +509,7 @@ def test_fuzz_leaves_it_serving_with_flat_memory(spawn):
     # (2 cores): 1.7-3.7 MB in 4 runs with this seed (5.4 and 16.8 MB with two other seeds: the
     # growth depends on the requests drawn). A leak of 17 KB per request injected into the
     # server's query callback grew it by 67 MB: the bound is four times the one, a quarter of the other.
-    proc = spawn(PORT_FUZZ, instance="fuzz")
+    proc = spawn(instance="fuzz")
     rng = random.Random(20240607)
     with Client(proc.endpoint, timeout=20.0) as c:
         first = _fuzz_batch(c, rng, FUZZ_WARM_UP)
@@ -600,7 +530,7 @@ def test_fuzz_leaves_it_serving_with_flat_memory(spawn):
 
 
 def test_server_killed_during_plan_gives_no_approval(spawn):
-    proc = spawn(PORT_KILL, instance="victim")
+    proc = spawn(instance="victim")
     outcome: dict = {}
     with Client(proc.endpoint, timeout=60.0) as c:
         body = {"start": DETOUR["start"], "goal": DETOUR["goal"], "planner": "RRTstar", "time_limit": 20, "seed": 3}
@@ -636,7 +566,7 @@ def test_server_killed_during_plan_gives_no_approval(spawn):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_exits_promptly_on_signal(spawn, sig):
-    proc = spawn(PORT_SIGNAL[sig], instance=f"sig-{sig.name}")
+    proc = spawn(instance=f"sig-{sig.name}")
     t0 = time.monotonic()
     proc.proc.send_signal(sig)
     code = proc.proc.wait(10.0)
@@ -647,7 +577,7 @@ def test_exits_promptly_on_signal(spawn, sig):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_exits_promptly_on_signal_during_a_plan(spawn, sig):
-    proc = spawn(PORT_SIGNAL_PLAN[sig], instance=f"sigplan-{sig.name}")
+    proc = spawn(instance=f"sigplan-{sig.name}")
     outcome: dict = {}
     with Client(proc.endpoint, timeout=60.0) as c:
         body = {"start": DETOUR["start"], "goal": DETOUR["goal"], "planner": "RRTstar", "time_limit": 20, "seed": 3}
@@ -677,7 +607,7 @@ def test_exits_promptly_on_signal_during_a_plan(spawn, sig):
 # --------------------------------------------------------------------------- 6. alarms
 
 
-def test_alarms_for_collision_and_rejection(server, client, cell):
+def test_alarms_for_collision_and_rejection(main_endpoint, server, client, cell):
     alarms: dict[str, dict] = {}
     got = threading.Condition()
 
@@ -687,7 +617,7 @@ def test_alarms_for_collision_and_rejection(server, client, cell):
             alarms[message.get("request_id")] = message
             got.notify_all()
 
-    with zenoh.open(zenoh_config("client", [], [endpoint(PORT_MAIN)])) as session:
+    with zenoh.open(zenoh_config("client", [], [main_endpoint])) as session:
         session.declare_subscriber(f"beatguard/{CELL}/alarm", on_alarm)
         # The subscription has reached the server when its publisher has a match.
         wait_until(lambda: server._publishers[CELL].matching_status.matching, 5.0, "the alarm subscription")
@@ -722,10 +652,11 @@ def test_alarms_for_collision_and_rejection(server, client, cell):
 
 
 def test_liveliness_and_balance_over_two_instances():
-    a = Server(ServiceConfig(cells=[CELL], listen=[endpoint(PORT_LIVE_A)], instance_id="live-a"))
-    b = Server(ServiceConfig(cells=[CELL], listen=[endpoint(PORT_LIVE_B)], connect=[endpoint(PORT_LIVE_A)],
+    live_a, live_b = (loopback(port) for port in free_ports(2))
+    a = Server(ServiceConfig(cells=[CELL], listen=[live_a], instance_id="live-a"))
+    b = Server(ServiceConfig(cells=[CELL], listen=[live_b], connect=[live_a],
                              instance_id="live-b"))  # fmt: skip
-    c = Server(ServiceConfig(cells=[CELL], listen=[], connect=[endpoint(PORT_LIVE_A)], instance_id="live-c"))
+    c = Server(ServiceConfig(cells=[CELL], listen=[], connect=[live_a], instance_id="live-c"))
     events: list[tuple[str, str]] = []
     changed = threading.Condition()
 
@@ -741,8 +672,8 @@ def test_liveliness_and_balance_over_two_instances():
 
     try:
         a.start()
-        with Client(endpoint(PORT_LIVE_A), timeout=10.0) as watcher, \
-                Client(endpoint(PORT_LIVE_A), timeout=10.0, balance=True) as balanced:  # fmt: skip
+        with Client(live_a, timeout=10.0) as watcher, \
+                Client(live_a, timeout=10.0, balance=True) as balanced:  # fmt: skip
             watcher.session.liveliness().declare_subscriber("beatguard/instance/*", on_token, history=True)
             wait_event(("live-a", "PUT"))
             b.start()
@@ -785,13 +716,14 @@ def test_liveliness_and_balance_over_two_instances():
 def test_shared_keys_reach_one_instance_through_a_router():
     """Instances joined through a router: a shared-key query runs on one instance (the
     queryables are `complete`), and on the other once that one is gone."""
-    router = zenoh.open(zenoh_config("router", [endpoint(PORT_ROUTER)], []))
-    servers = [Server(ServiceConfig(cells=[CELL], listen=[], connect=[endpoint(PORT_ROUTER)], instance_id=f"r-{k}"))
+    router_endpoint = loopback()
+    router = zenoh.open(zenoh_config("router", [router_endpoint], []))
+    servers = [Server(ServiceConfig(cells=[CELL], listen=[], connect=[router_endpoint], instance_id=f"r-{k}"))
                for k in range(2)]  # fmt: skip
     try:
         for s in servers:
             s.start()
-        with Client(endpoint(PORT_ROUTER), timeout=10.0) as c:
+        with Client(router_endpoint, timeout=10.0) as c:
             wait_until(lambda: len(c.instances()) == 2, 5.0, "both instances")
             for _ in range(20):
                 assert c.check(CELL, HOME)["valid"] is True
@@ -813,17 +745,17 @@ def test_shared_keys_reach_one_instance_through_a_router():
 # --------------------------------------------------------------------------- 8. concurrency
 
 
-def test_eight_threads_get_correct_answers(server, cell):
+def test_eight_threads_get_correct_answers(main_endpoint, server, cell):
     rng = np.random.default_rng(8)
     states = rng.uniform(cell.lower * 0.5, cell.upper * 0.5, size=(8, 40, cell.n_joints)).tolist()
     expected = [[strip(local(cell, "check", {"q": q})) for q in thread_states] for thread_states in states]
     assert any(not e["valid"] for row in expected for e in row) and any(e["valid"] for row in expected for e in row)
     failures: list = []
-    shared = Client(endpoint(PORT_MAIN), timeout=10.0)
+    shared = Client(main_endpoint, timeout=10.0)
     barrier = threading.Barrier(8)
 
     def worker(k: int) -> None:
-        own = Client(endpoint(PORT_MAIN), timeout=10.0) if k % 2 else None
+        own = Client(main_endpoint, timeout=10.0) if k % 2 else None
         try:
             c = own or shared
             barrier.wait(10.0)
@@ -878,13 +810,14 @@ def test_checks_answer_while_a_plan_runs(server, client):
 
 
 def test_full_queue_answers_busy_at_once():
-    srv = Server(ServiceConfig(cells=[CELL], listen=[endpoint(PORT_BUSY)], workers=1, queue_size=1, instance_id="busy"))
+    busy_endpoint = loopback()
+    srv = Server(ServiceConfig(cells=[CELL], listen=[busy_endpoint], workers=1, queue_size=1, instance_id="busy"))
     slow = {"states": [HOME] * 20_000}  # ~0.5 s of work for the single worker
     outcomes: list = []
     lock = threading.Lock()
     try:
         srv.start()
-        with Client(endpoint(PORT_BUSY), timeout=30.0) as c:
+        with Client(busy_endpoint, timeout=30.0) as c:
             wait_until(lambda: _answers(c), 10.0, "the server")
 
             def send() -> None:

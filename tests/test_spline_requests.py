@@ -12,12 +12,13 @@ from beatguard import load_cell
 from beatguard.service.cli import main as cli_main
 from beatguard.service.client import Client, RemoteError
 from beatguard.service.handlers import handle
+from beatguard.service.harness import answers_info, loopback, wait_until
 from beatguard.service.server import Server, ServiceConfig
-from conftest import bowed_spline, wait_until
+from conftest import bowed_spline
+
+pytestmark = pytest.mark.integration  # a real zenoh service on loopback
 
 CELL = "dual-ur5"
-PORT = 7661
-ENDPOINT = f"tcp/127.0.0.1:{PORT}"
 DURATION = 4.0
 
 
@@ -38,21 +39,15 @@ def bowed(cell):
 
 @pytest.fixture(scope="module")
 def client():
-    srv = Server(ServiceConfig(cells=[CELL], listen=[ENDPOINT], instance_id="splines"))
+    endpoint = loopback()
+    srv = Server(ServiceConfig(cells=[CELL], listen=[endpoint], instance_id="splines"))
     srv.start()
     try:
-        with Client(ENDPOINT, timeout=30.0) as c:
-            wait_until(lambda: _answers(c), 10.0, "the in-process server")
+        with Client(endpoint, timeout=30.0) as c:
+            wait_until(lambda: answers_info(c, CELL), 10.0, "the in-process server")
             yield c
     finally:
         srv.stop()
-
-
-def _answers(c: Client) -> bool:
-    try:
-        return c.info(CELL)["cell"] == CELL
-    except RemoteError:
-        return False
 
 
 def _ros(cell, trajectory: dict, order=None) -> dict:

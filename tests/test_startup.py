@@ -7,6 +7,8 @@ import sys
 import pytest
 from beatguard import load_cell
 
+pytestmark = pytest.mark.integration  # starts fresh interpreters
+
 
 def test_local_check_imports_no_service_or_planning_libraries():
     script = (

@@ -17,6 +17,8 @@ import pytest
 from beatguard.service.cli import main
 from conftest import robot_data_share
 
+pytestmark = pytest.mark.integration  # fits covers to URDF robots' meshes
+
 trimesh = pytest.importorskip("trimesh", reason="the union fits need the import extra (trimesh)")
 pytest.importorskip("yourdfpy", reason="import urdf needs the import extra (yourdfpy, trimesh)")
 from beatguard.importer import union  # noqa: E402

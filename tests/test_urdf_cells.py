@@ -2,7 +2,7 @@
 `beatguard import urdf` imports it) and cached by digest; xacro files; two imported UR5 with
 loads that plan and approve, in-process, over zenoh and on the command line.
 
-Ports 7640-7645 (fixed, loopback only), multicast scouting off.
+Ports from the operating system (loopback only), multicast scouting off.
 """
 
 from __future__ import annotations
@@ -23,9 +23,10 @@ pytest.importorskip("yourdfpy", reason="URDF models need the import extra (yourd
 from beatguard.importer import cache  # needs the import extra
 from test_urdf_import import ERD, SHARE  # (example-robot-data, the test extra; fails when missing)
 
+pytestmark = pytest.mark.integration  # imports URDF robots; a real zenoh service
+
 UR5 = ERD / "ur_description/urdf/ur5_robot.urdf"
 UR5_SRDF = ERD / "ur_description/srdf/ur5.srdf"
-PORT_SERVICE = 7640
 CLEAR = [0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0]  # upright, clear of everything
 
 
@@ -292,9 +293,10 @@ def test_two_imported_ur5_with_loads_plan_and_approve():
 
 def test_two_imported_ur5_over_zenoh():
     from beatguard.service.client import Client, RemoteError
+    from beatguard.service.harness import loopback
     from beatguard.service.server import Server, ServiceConfig
 
-    endpoint = f"tcp/127.0.0.1:{PORT_SERVICE}"
+    endpoint = loopback()
     server = Server(ServiceConfig(cells=[str(DUAL)], listen=[endpoint], instance_id="urdf-cells"))
     try:
         server.start()

@@ -15,6 +15,8 @@ from beatguard.layout import MODE_ALL
 from beatguard.service.cli import main
 from conftest import robot_data_share
 
+pytestmark = pytest.mark.integration  # imports URDF robots
+
 pin = pytest.importorskip("pinocchio", reason="the test extra's pin (pinocchio) is the oracle")
 pytest.importorskip("yourdfpy", reason="import urdf needs the import extra (yourdfpy, trimesh)")
 trimesh = pytest.importorskip("trimesh", reason="import urdf needs the import extra (yourdfpy, trimesh)")

@@ -4,14 +4,15 @@ the page shows is what `check` and `world_shapes` give for the state."""
 from __future__ import annotations
 
 import json
-import socket
 import urllib.request
 
 import numpy as np
 import pytest
 from beatguard import CheckStatus, check, frame_poses, load_cell, world_shapes
 from beatguard.model import Role
-from conftest import DATA, wait_until
+from conftest import DATA, free_port, loopback, wait_until
+
+pytestmark = pytest.mark.integration  # a real viser server and headless chromium
 
 viser = pytest.importorskip("viser", reason="the view extra (viser) is part of the test extras: install '.[test]'")
 
@@ -19,16 +20,10 @@ from beatguard.viz import view as V  # noqa: E402
 from cdp import Chromium  # noqa: E402
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module", params=["dual-ur5", "sr5a"])
 def page(request):
     cell = load_cell(request.param)
-    server, view = V.serve(cell, port=_free_port())
+    server, view = V.serve(cell, port=free_port())
     yield cell, server, view
     server.stop()
 
@@ -165,7 +160,7 @@ def test_the_pixel_counts_tell_the_colours_apart():
 
 def test_a_browser_shows_the_scene_and_the_verdict(tmp_path):
     cell = load_cell("dual-ur5")
-    server, view = V.serve(cell, port=_free_port())
+    server, view = V.serve(cell, port=free_port())
     try:
         with Chromium(tmp_path) as browser:
             page = browser.open(f"http://127.0.0.1:{server.get_port()}/")
@@ -195,7 +190,7 @@ def test_a_motions_time_slider_shows_the_state_approve_sampled_there(tmp_path):
     cell = load_cell("dual-ur5")
     straight = approve_path(cell, [cell.home, cell.pose("paper-table3")])  # the paper's colliding pose at its end
     assert not straight.approved and straight.violation is not None
-    server, view = V.serve(cell, approval=straight, port=_free_port())
+    server, view = V.serve(cell, approval=straight, port=free_port())
     try:
         assert np.array_equal(view.shown.q, straight.q[0])
         for k in (1, len(straight.t) // 2, len(straight.t) - 1):
@@ -234,7 +229,7 @@ def test_play_runs_the_motion_to_its_end_and_pause_stops_it():
 
     cell = load_cell("sr5a")
     motion = approve_path(cell, [cell.home, cell.home + 0.2])
-    server, view = V.serve(cell, approval=motion, port=_free_port())
+    server, view = V.serve(cell, approval=motion, port=free_port())
     try:
         view.toggle_play()
         end = time.monotonic() + 60.0 + 5 * motion.duration  # bounded: real time, a loaded machine
@@ -306,7 +301,7 @@ def test_the_covers_toggle_adds_the_recorded_meshes_on_their_frames_and_removes_
     from beatguard.viz.covers import cover_overlays
 
     cell = covered_cell
-    server, view = V.serve(cell, port=_free_port())
+    server, view = V.serve(cell, port=free_port())
     try:
         nodes = server.scene._handle_from_node_name
         before = set(nodes)
@@ -355,7 +350,6 @@ def test_the_covers_toggle_is_off_for_a_cell_without_covers(page):
 # ---------------------------------------------------------------------------------------------
 # --remote: the verdicts a beatguard service answers (a real service on 127.0.0.1)
 
-REMOTE_PORT = 7571  # the module's in-process service
 REMOTE_CELL = "sr5a"
 
 
@@ -364,7 +358,7 @@ def service():
     from beatguard.service.client import Client, RemoteError
     from beatguard.service.server import Server, ServiceConfig
 
-    endpoint = f"tcp/127.0.0.1:{REMOTE_PORT}"
+    endpoint = loopback()  # the module's in-process service
     server = Server(ServiceConfig(cells=[REMOTE_CELL], listen=[endpoint], instance_id="view"))
     try:
         server.start()
@@ -391,7 +385,7 @@ def _remote_view(endpoint: str, cell_arg: str = REMOTE_CELL):
     cell = load_cell(cell_arg)
     verdict_of, seen = cli._remote_verdicts(args, backend, cell)
     verdict_of(cell.home)
-    server, view = V.serve(cell, port=_free_port(), verdict_of=verdict_of, digest=seen["cell_digest"],
+    server, view = V.serve(cell, port=free_port(), verdict_of=verdict_of, digest=seen["cell_digest"],
                            source=f"the beatguard service at {endpoint}")  # fmt: skip
     return backend, server, view
 
@@ -440,7 +434,7 @@ def test_remote_view_shows_the_services_verdicts_and_its_digest(service):
 def test_remote_view_says_no_verdict_when_the_service_is_gone():
     from beatguard.service.server import Server, ServiceConfig
 
-    endpoint = f"tcp/127.0.0.1:{REMOTE_PORT + 1}"
+    endpoint = loopback()
     service = Server(ServiceConfig(cells=[REMOTE_CELL], listen=[endpoint], instance_id="view-gone"))
     service.start()
     stopped = False
@@ -481,7 +475,7 @@ def _run(capsys, *argv) -> tuple[int, str, str]:
 
 
 def test_remote_view_with_nothing_listening_is_exit_4_at_once(capsys):
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = loopback()
     code, out, err = _run(capsys, "view", REMOTE_CELL, "--remote", endpoint, "--no-browser", "--seconds", "600")
     assert code == 4 and out == "" and f"no beatguard service answered at {endpoint}" in err and "Traceback" not in err
 
@@ -509,7 +503,7 @@ def test_remote_view_from_the_command_line_in_a_browser(service, tmp_path):
     import sys
 
     endpoint, client, digest = service
-    port = _free_port()
+    port = free_port()
     out_path = tmp_path / "view.out"
     with out_path.open("w") as out, (tmp_path / "view.err").open("w") as err:
         proc = subprocess.Popen([sys.executable, "-m", "beatguard.service.cli", "view", REMOTE_CELL, "--remote", endpoint,
@@ -531,7 +525,7 @@ def test_remote_view_from_the_command_line_in_a_browser(service, tmp_path):
 
 def test_view_json_names_the_page_and_what_it_shows_first(capsys):
     code, out, err = _run(capsys, "view", "dual-ur5", "--pose", "paper-table3", "--json", "--no-browser", "--port",
-                          _free_port(), "--seconds", "0.5")  # fmt: skip
+                          free_port(), "--seconds", "0.5")  # fmt: skip
     line = json.loads(out)  # stdout: that one line (viser's banner goes to stderr)
     truth = check(load_cell("dual-ur5"), load_cell("dual-ur5").pose("paper-table3"))
     assert code == 0 and line["cell"] == "dual-ur5" and line["url"].startswith("http://127.0.0.1:")
