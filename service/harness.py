@@ -4,6 +4,7 @@
   127.0.0.1:0, read, released), so that runs never collide and can run side by side;
   `loopback(port)` the zenoh endpoint `tcp/127.0.0.1:PORT`.
 - `wait_until(predicate, timeout, what)`: a bounded wait that fails naming what it waited for.
+- `running(config)`: an in-process `Server`, started, and stopped however the block ends.
 - `ChildProcess`: a child process with its output in a file, always stopped by `stop()`
   (SIGTERM, then SIGKILL); `ServerProcess`: `python -m beatguard.service.cli serve` on one
   loopback endpoint, `wait_ready()` until it answers `info` for its cell.
@@ -20,7 +21,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 LOOPBACK = "tcp/127.0.0.1"
@@ -72,6 +74,19 @@ def answers_info(client, cell: str) -> bool:
         return client.info(cell)["cell"] == cell
     except RemoteError:
         return False
+
+
+@contextmanager
+def running(config) -> Iterator:
+    """An in-process `server.Server(config)` (a `ServiceConfig`), started, always stopped."""
+    from .server import Server
+
+    server = Server(config)
+    try:
+        server.start()
+        yield server
+    finally:
+        server.stop()
 
 
 class ChildProcess:
@@ -178,5 +193,4 @@ class ServerProcess(ChildProcess):
 
 
 __all__ = ["LOOPBACK", "READY_DEADLINE", "ChildProcess", "ServerProcess", "answers_info", "free_port", "free_ports",
-           "loopback",
-           "wait_until"]  # fmt: skip
+           "loopback", "running", "wait_until"]  # fmt: skip

@@ -10,6 +10,15 @@ from beatguard.service.harness import free_port, free_ports, loopback, wait_unti
 DATA = Path(__file__).parent / "data"
 
 
+def without(x, keys: set[str]):
+    """A reply (nested dicts and lists) without the fields named `keys`, at every depth."""
+    if isinstance(x, dict):
+        return {k: without(v, keys) for k, v in x.items() if k not in keys}
+    if isinstance(x, list):
+        return [without(v, keys) for v in x]
+    return x
+
+
 def robot_data_share() -> Path:
     """example-robot-data's `share` folder (the test extra: URDFs, SRDFs and meshes of real
     robots); fails, saying so, when it is not installed."""

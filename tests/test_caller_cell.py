@@ -22,9 +22,10 @@ from beatguard.service import sentcell
 from beatguard.service.cli import main as cli_main
 from beatguard.service.client import Client, RemoteError
 from beatguard.service.handlers import handle
+from beatguard.service.harness import loopback, running
 from beatguard.service.sentcell import SentCells, definition_of, digest_of
-from beatguard.service.server import Server, ServiceConfig, zenoh_config
-from conftest import DATA, loopback
+from beatguard.service.server import ServiceConfig, zenoh_config
+from conftest import DATA, without
 
 pytestmark = pytest.mark.integration  # a real zenoh service on loopback
 
@@ -42,11 +43,7 @@ START, GOAL = [0.0] * 6, [0.1, 0.0, 0.0, 0.0, 0.0, 0.0]
 
 
 def strip(x):
-    if isinstance(x, dict):
-        return {k: strip(v) for k, v in x.items() if k not in VOLATILE}
-    if isinstance(x, list):
-        return [strip(v) for v in x]
-    return x
+    return without(x, VOLATILE)
 
 
 @pytest.fixture(scope="module")
@@ -70,12 +67,8 @@ def endpoint() -> str:
 
 @pytest.fixture(scope="module")
 def server(endpoint, cells):
-    srv = Server(ServiceConfig(cells=[str(cells["a"])], listen=[endpoint], instance_id="caller-cell", plan_workers=2))
-    try:
-        srv.start()
+    with running(ServiceConfig(cells=[str(cells["a"])], listen=[endpoint], instance_id="caller-cell", plan_workers=2)) as srv:
         yield srv
-    finally:
-        srv.stop()
 
 
 @pytest.fixture(scope="module")

@@ -222,6 +222,7 @@ def test_plan_text_shows_a_readable_violation(capsys, tmp_path):
     assert out.startswith("planar-pair: REJECTED")
 
 
+@pytest.mark.integration  # bench startup starts fresh interpreters
 def test_bench_loads_and_startup_report_their_figures(capsys):
     code, out, _ = run(capsys, "bench", "loads", "--json", "--requests", "200")
     figures = json.loads(out)

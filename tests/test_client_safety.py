@@ -6,8 +6,8 @@ import json
 import pytest
 import zenoh
 from beatguard.service.client import Client, RemoteError
-from beatguard.service.harness import loopback
-from beatguard.service.server import Server, ServiceConfig, zenoh_config
+from beatguard.service.harness import loopback, running
+from beatguard.service.server import ServiceConfig, zenoh_config
 
 pytestmark = pytest.mark.integration  # a real zenoh service on loopback
 
@@ -16,12 +16,8 @@ pytestmark = pytest.mark.integration  # a real zenoh service on loopback
 def endpoint():
     """A loopback endpoint (its port from the operating system) with the service on it."""
     endpoint = loopback()
-    srv = Server(ServiceConfig(cells=["sr5a"], listen=[endpoint], workers=2))
-    srv.start()
-    try:
+    with running(ServiceConfig(cells=["sr5a"], listen=[endpoint], workers=2)):
         yield endpoint
-    finally:
-        srv.stop()
 
 
 def test_an_impostor_with_another_verdict_is_a_failure(endpoint):

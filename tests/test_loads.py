@@ -118,6 +118,7 @@ def _loads_request(cell, k: int) -> dict:
                        "xyz": [0.0, 0.0, 0.06]}]}  # fmt: skip
 
 
+@pytest.mark.integration  # slow: 10,000 requests under tracemalloc
 def test_memory_is_flat_over_requests_with_new_loads():
     """A retained cell costs ~40 KB: 10,000 requests would keep ~400 MB; the bound is 1 MB (the
     bounded caches are full and traced before the measurement starts)."""

@@ -34,6 +34,7 @@ def _strip(line: str) -> dict:
     return data
 
 
+@pytest.mark.integration  # slow: 1,500 command runs per cell
 @pytest.mark.parametrize("cell_arg", CELLS)
 def test_streamed_lines_are_the_per_state_json(capsys, tmp_path, monkeypatch, cell_arg):
     cell = load_cell(cell_arg)

@@ -23,8 +23,9 @@ from beatguard import load_cell
 from beatguard.service.cli import main as cli_main
 from beatguard.service.client import Client, RemoteError
 from beatguard.service.handlers import handle
-from beatguard.service.harness import ServerProcess, answers_info, free_ports, loopback, wait_until
+from beatguard.service.harness import ServerProcess, answers_info, free_ports, loopback, running, wait_until
 from beatguard.service.server import MAX_PAYLOAD, Server, ServiceConfig, zenoh_config
+from conftest import without
 
 pytestmark = pytest.mark.integration  # real zenoh services, in-process and as subprocesses
 
@@ -41,11 +42,7 @@ TABLE2 = np.radians([90.0, 25.2, 97.2, 87.5, 0.0, 14.4, -57.4, 151.0, 28.0, 0.0,
 
 def strip(x):
     """The reply without timing fields and request_id, at every depth."""
-    if isinstance(x, dict):
-        return {k: strip(v) for k, v in x.items() if k not in VOLATILE}
-    if isinstance(x, list):
-        return [strip(v) for v in x]
-    return x
+    return without(x, VOLATILE)
 
 
 # --------------------------------------------------------------------------- fixtures
@@ -64,12 +61,8 @@ def main_endpoint() -> str:
 
 @pytest.fixture(scope="module")
 def server(main_endpoint):
-    srv = Server(ServiceConfig(cells=[CELL], listen=[main_endpoint], instance_id="main"))
-    try:
-        srv.start()
+    with running(ServiceConfig(cells=[CELL], listen=[main_endpoint], instance_id="main")) as srv:
         yield srv
-    finally:
-        srv.stop()
 
 
 @pytest.fixture(scope="module")

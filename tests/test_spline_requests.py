@@ -12,8 +12,8 @@ from beatguard import load_cell
 from beatguard.service.cli import main as cli_main
 from beatguard.service.client import Client, RemoteError
 from beatguard.service.handlers import handle
-from beatguard.service.harness import answers_info, loopback, wait_until
-from beatguard.service.server import Server, ServiceConfig
+from beatguard.service.harness import answers_info, loopback, running, wait_until
+from beatguard.service.server import ServiceConfig
 from conftest import bowed_spline
 
 pytestmark = pytest.mark.integration  # a real zenoh service on loopback
@@ -40,14 +40,9 @@ def bowed(cell):
 @pytest.fixture(scope="module")
 def client():
     endpoint = loopback()
-    srv = Server(ServiceConfig(cells=[CELL], listen=[endpoint], instance_id="splines"))
-    srv.start()
-    try:
-        with Client(endpoint, timeout=30.0) as c:
-            wait_until(lambda: answers_info(c, CELL), 10.0, "the in-process server")
-            yield c
-    finally:
-        srv.stop()
+    with running(ServiceConfig(cells=[CELL], listen=[endpoint], instance_id="splines")), Client(endpoint, timeout=30.0) as c:
+        wait_until(lambda: answers_info(c, CELL), 10.0, "the in-process server")
+        yield c
 
 
 def _ros(cell, trajectory: dict, order=None) -> dict:
