@@ -1,23 +1,22 @@
 import site
-import time
 from pathlib import Path
 
 import pytest
 
+# The helpers that run real services (ports from the operating system, bounded waits, `serve`
+# subprocesses) are defined once in the package, where `beatguard bench` uses them too.
+from beatguard.service.harness import free_port, free_ports, loopback, wait_until  # noqa: F401  (re-exported)
+
 DATA = Path(__file__).parent / "data"
 
 
-def wait_until(predicate, timeout: float, what: str, interval: float = 0.01):
-    """Poll `predicate` until it returns a true value (returned), at most `timeout` s: a bounded
-    wait that fails naming `what`."""
-    end = time.monotonic() + timeout
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > end:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(interval)
+def without(x, keys: set[str]):
+    """A reply (nested dicts and lists) without the fields named `keys`, at every depth."""
+    if isinstance(x, dict):
+        return {k: without(v, keys) for k, v in x.items() if k not in keys}
+    if isinstance(x, list):
+        return [without(v, keys) for v in x]
+    return x
 
 
 def robot_data_share() -> Path:

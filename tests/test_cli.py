@@ -129,6 +129,7 @@ def test_info_and_matrix_json(capsys):
     assert code == 0 and "pairs checked" in out
 
 
+@pytest.mark.integration
 def test_console_script_no_traceback():
     proc = subprocess.run(
         [sys.executable, "-m", "beatguard.service.cli", "check", CELL, "--q", "1,2"], capture_output=True, text=True, timeout=120
@@ -140,6 +141,7 @@ def test_console_script_no_traceback():
 BENCH = "from beatguard.service.cli import main; sys.exit(main(['bench', 'detector', '--json', '--seconds', '0.05']))"
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("coal_missing", [True, False], ids=["without-coal", "with-coal"])
 def test_bench_detector_without_coal_reports_its_own_figures(tmp_path, coal_missing):
     hide = "sys.modules['coal'] = None; " if coal_missing else ""  # importing coal then fails
@@ -220,6 +222,7 @@ def test_plan_text_shows_a_readable_violation(capsys, tmp_path):
     assert out.startswith("planar-pair: REJECTED")
 
 
+@pytest.mark.integration  # bench startup starts fresh interpreters
 def test_bench_loads_and_startup_report_their_figures(capsys):
     code, out, _ = run(capsys, "bench", "loads", "--json", "--requests", "200")
     figures = json.loads(out)

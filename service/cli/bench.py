@@ -39,7 +39,7 @@ def cmd_bench(args, backend: Backend) -> int:
 
         if args.requests < 1:
             raise BadInput(f"--requests: expected at least 1, got {args.requests}", field="requests")
-        if args.served and not 1024 <= args.port <= 65535:
+        if args.served and args.port is not None and not 1024 <= args.port <= 65535:
             raise BadInput(f"--port: expected a port in [1024, 65535], got {args.port}", field="port")
         return bench_main(json_out=args.json, requests=args.requests, served=args.served, port=args.port)
     if args.what == "scenes":
@@ -52,7 +52,7 @@ def cmd_bench(args, backend: Backend) -> int:
     if args.what == "service":
         from beatguard.bench.service import main as bench_main
 
-        if not 1024 <= args.port <= 65533:
+        if args.port is not None and not 1024 <= args.port <= 65533:
             raise BadInput(f"--port: expected a port in [1024, 65533], got {args.port}", field="port")
         return bench_main(json_out=args.json, port=args.port, plan_load_only=args.plan_load)
     raise BadInput(f"unknown benchmark {args.what!r}", field="bench")

@@ -239,8 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rounds", type=int_arg, default=10, help="startup: rounds of the three commands")
     p.add_argument("--served", action="store_true", help="loads: also through a `beatguard serve` on loopback (--port)")
     p.add_argument("--requests", type=int_arg, default=100_000, help="loads: requests with new loads for the memory figure")
-    p.add_argument("--port", type=int_arg, default=7570,
-                   help="service: first of 3 loopback ports; loads --served: its server's (default 7570)")  # fmt: skip
+    p.add_argument("--port", type=int_arg, default=None,
+                   help="service: first of 3 loopback ports; loads --served: its server's (default: free ports "
+                        "the operating system hands out)")  # fmt: skip
     p.add_argument("--plan-load", action="store_true",
                    help="service: only the plan load (20 RRTstar plans at once beside 50-state checks every 50 ms)")  # fmt: skip
     scenes = p.add_argument_group("scenes: beatguard's robot model against the real meshes (docs/BENCHMARKS.md)")
