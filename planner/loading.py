@@ -35,7 +35,7 @@ from .model import (
     ShapeSpec,
     compile_cell,
 )
-from .transforms import rpy_to_rotation
+from .transforms import quaternion_to_rotation, rpy_to_rotation
 
 _MISSING = object()
 
@@ -187,17 +187,30 @@ def _angle_scale(top: _Table) -> float:
 
 
 def _pose(table: _Table, scale: float) -> Pose:
+    """`xyz` (m) with either `rpy` (fixed-axis roll, pitch, yaw in the angle unit: `scale` to
+    rad) or `quat` ([x, y, z, w], normalised; a zero or non-finite quaternion refused)."""
+    xyz = table.vector("xyz", 3, (0.0, 0.0, 0.0))
+    if "quat" in table.data:
+        if "rpy" in table.data:
+            raise table.error("quat", "give the rotation as `rpy` or as `quat`, not both")
+        quat = table.vector("quat", 4)
+        try:
+            rotation = quaternion_to_rotation(quat)
+        except ValueError:
+            raise table.error("quat", f"a zero quaternion is no rotation: expected [x, y, z, w] of length > 0, got "
+                                      f"{table.get('quat')!r}") from None  # fmt: skip
+        return Pose(xyz=xyz, rotation=tuple(rotation.ravel()))
     rpy = [v * scale for v in table.vector("rpy", 3, (0.0, 0.0, 0.0))]
-    return Pose(xyz=table.vector("xyz", 3, (0.0, 0.0, 0.0)), rotation=tuple(rpy_to_rotation(rpy).ravel()))
+    return Pose(xyz=xyz, rotation=tuple(rpy_to_rotation(rpy).ravel()))
 
 
 _JOINT_KEYS = ("name", "type", "a", "alpha", "d", "theta", "range", "max_velocity", "max_acceleration", "max_jerk", "home")
-_SHAPE_KEYS = ("shape", "radius", "from", "to", "frame", "xyz", "rpy", "size", "points")
+_SHAPE_KEYS = ("shape", "radius", "from", "to", "frame", "xyz", "rpy", "quat", "size", "points")
 _LINK_KEYS = ("name", *_SHAPE_KEYS, "shapes", "covers")
 _LINK_SHAPE_KEYS = {"capsule": ("radius", "from", "to"), "cylinder": ("radius", "from", "to"),
-                    "sphere": ("frame", "xyz", "radius"), "box": ("frame", "xyz", "rpy", "size"),
-                    "hull": ("frame", "xyz", "rpy", "points")}  # fmt: skip
-_COVER_KEYS = ("mesh", "scale", "box", "cylinder", "sphere", "frame", "xyz", "rpy", "sha256")
+                    "sphere": ("frame", "xyz", "radius"), "box": ("frame", "xyz", "rpy", "quat", "size"),
+                    "hull": ("frame", "xyz", "rpy", "quat", "points")}  # fmt: skip
+_COVER_KEYS = ("mesh", "scale", "box", "cylinder", "sphere", "frame", "xyz", "rpy", "quat", "sha256")
 _COVER_KINDS = ("mesh", "box", "cylinder", "sphere")
 
 
@@ -224,10 +237,10 @@ def _joint(t: _Table, scale: float) -> Joint:
                  theta=t.number("theta", 0.0) * scale, **_limits(t, unit))  # fmt: skip
 
 
-_URDF_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy", "axis", "range", "max_velocity", "max_acceleration",
+_URDF_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy", "quat", "axis", "range", "max_velocity", "max_acceleration",
                     "max_jerk", "home", "mimic")  # fmt: skip
-_FIXED_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy")
-_MIMIC_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy", "axis", "mimic")
+_FIXED_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy", "quat")
+_MIMIC_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy", "quat", "axis", "mimic")
 _FULL_TURNS = 2.0 * math.pi  # a continuous joint without a range: one turn each way
 
 
@@ -533,7 +546,7 @@ def _robot_from_toml(robot_id: str, data: dict, path: str) -> Robot:
         raise top.error("links", "a robot needs at least one link shape")
     link_names = [shapes[0].name for shapes in per_link]
     _unique(link_names, top, "links")
-    flange = top.table("flange", ("frame", "xyz", "rpy", "links"))
+    flange = top.table("flange", ("frame", "xyz", "rpy", "quat", "links"))
     flange_links = flange.strings("links", ())
     collision = top.table("collision", ("allow",), {})
     allow = collision.name_pairs("allow")
@@ -579,7 +592,7 @@ def _unique(names: list[str], top: _Table, key: str) -> None:
         seen.add(n)
 
 
-_LOAD_KEYS = ("name", "robot", "shape", "radius", "size", "length", "xyz", "rpy")
+_LOAD_KEYS = ("name", "robot", "shape", "radius", "size", "length", "xyz", "rpy", "quat")
 _LOAD_SHAPE_KEYS = {"box": ("size",), "sphere": ("radius",), "cylinder": ("radius", "length")}
 
 
@@ -626,9 +639,10 @@ def _check_load_names(loads: tuple[Load, ...], field: str, file: str) -> None:
         seen.add(key)
 
 
-_OBSTACLE_KEYS = ("name", "shape", "xyz", "rpy", "size", "radius", "from", "to", "points")
-_OBSTACLE_SHAPE_KEYS = {"box": ("xyz", "rpy", "size"), "sphere": ("xyz", "rpy", "radius"), "capsule": ("from", "to", "radius"),
-                        "cylinder": ("from", "to", "radius"), "hull": ("xyz", "rpy", "points")}  # fmt: skip
+_OBSTACLE_KEYS = ("name", "shape", "xyz", "rpy", "quat", "size", "radius", "from", "to", "points")
+_OBSTACLE_SHAPE_KEYS = {"box": ("xyz", "rpy", "quat", "size"), "sphere": ("xyz", "rpy", "quat", "radius"),
+                        "capsule": ("from", "to", "radius"), "cylinder": ("from", "to", "radius"),
+                        "hull": ("xyz", "rpy", "quat", "points")}  # fmt: skip
 
 
 def _obstacle(t: _Table, scale: float) -> ShapeSpec:
@@ -679,6 +693,13 @@ def load_cell(name_or_path: str | Path) -> Cell:
     path = path.resolve() if path.exists() else path
     mtime = path.stat().st_mtime_ns if path.exists() else 0
     return _load_cell_file(str(path), mtime)
+
+
+def cell_file_data(name_or_path: str | Path) -> tuple[dict, Path]:
+    """The data of a cell file (built-in id or path) as `tomllib` reads it, and the folder its
+    relative file names are taken from."""
+    _, path = _resolve(name_or_path, "cell", robot_files.cell_file)
+    return _read_toml(path), path.absolute().parent
 
 
 def _cell_id(head: _Table, path: str) -> str:
@@ -734,7 +755,7 @@ def _cell_from_toml(data: dict, path: str, sent_robots: dict[str, str] | None = 
     head = top.table("cell", ("name", "description", "margin", "beat"))
     cell_id = _cell_id(head, path)
     instances = []
-    for t in top.tables("robots", ("name", "model", "xyz", "rpy", *_URDF_OPTIONS)):
+    for t in top.tables("robots", ("name", "model", "xyz", "rpy", "quat", *_URDF_OPTIONS)):
         name = t.name("name")
         if name in RESERVED_ROBOT_NAMES:
             raise t.error("name", f"{name!r} is reserved (obstacles' shapes are 'obstacle/<name>', the platform's 'platform')")

@@ -10,7 +10,7 @@ from .bench import cmd_bench
 from .check import cmd_check
 from .common import EXIT_STATUS_HELP, EXPLAIN_CLOSEST
 from .demo import cmd_demo
-from .importing import cmd_import_mesh, cmd_import_urdf
+from .importing import cmd_import_mesh, cmd_import_scene, cmd_import_urdf
 from .info import cmd_info, cmd_matrix, cmd_robots
 from .plan import cmd_approve, cmd_plan
 from .render import cmd_render
@@ -184,6 +184,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--name", help="the robot's display name (default: the URDF's robot name)")
     p.add_argument("-o", "--output", required=True, help="the robot file to write (.toml)")
     p.set_defaults(func=cmd_import_urdf)
+    p = imports.add_parser("scene", help="a cell file of a base cell and a MoveIt planning scene's world objects as obstacles",
+                           epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("scene", help="moveit_msgs/PlanningScene (or PlanningSceneWorld, or a list of CollisionObjects), YAML or JSON")
+    p.add_argument("--cell", required=True, help="the base cell: a built-in id or a cell file (robots, platform, margin, ...)")
+    p.add_argument("-o", "--output", required=True, help="the cell file to write (.toml): the base cell, the scene's obstacles")
+    p.add_argument("--name", help="the new cell's id (default: the output file's name without .toml)")
+    p.add_argument("--world-frame", default="world", metavar="FRAME",
+                   help="the scene frame that is the cell's world frame (default world)")  # fmt: skip
+    p.add_argument("--max-vertices", type=int_arg, default=32, help="meshes and prisms: hulls of at most this many vertices, "
+                   "4..64 (default 32)")  # fmt: skip
+    p.add_argument("--package", action="append", default=[], metavar="NAME=DIR",
+                   help="a mesh `resource` package://NAME/... is DIR/... (repeatable)")  # fmt: skip
+    p.set_defaults(func=cmd_import_scene)
 
     p = sub.add_parser("serve", help="serve checks, plans and approvals over zenoh")
     p.add_argument(
