@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from beatguard import ModelError, frame_poses, world_shapes
-from beatguard.layout import (
+from beatguard._core.layout import (
     DH_STANDARD,
     JOINT_A,
     JOINT_CHILD,

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from beatguard._core.layout import HULL_MAX_VERTICES
 from beatguard.errors import BadInput
-from beatguard.layout import HULL_MAX_VERTICES
 
 from .fit import KINDS, Fit, fit_vertices, rpy_from_rotation
 

@@ -19,7 +19,8 @@ Units: metres, radians (prismatic joints in metres), seconds.
 
 # First: installs the cache locator of the kernels before any kernel module is imported
 # (numba picks a function's cache when the function is decorated).
-from . import kernel_cache  # noqa: F401  isort: skip
+from ._core import kernel_cache  # noqa: F401  isort: skip
+from ._core.geometry import Relation
 from .detector import (
     BatchResult,
     CheckMode,
@@ -38,7 +39,6 @@ from .detector import (
     world_shapes,
 )
 from .errors import BadInput, ModelError, UnknownName
-from .geometry import Relation
 from .loading import load_cell, load_robot, parse_loads
 from .model import Cell, JointType, Load, Robot, ShapeKind, cell_digest
 from .validation import validate_state, validate_states

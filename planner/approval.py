@@ -37,10 +37,10 @@ from enum import Enum
 import numba
 import numpy as np
 
-from . import batch_kernels, kernels
+from ._core import batch_kernels, kernels
+from ._core.layout import SPHERE_WIDTH, CertifyStatus, certification
 from .curves import Curve, curvature_bounds, hermite
 from .errors import BadInput
-from .layout import SPHERE_WIDTH, CertifyStatus, certification
 from .model import Cell, cell_digest
 from .timing import TimedPath, time_parametrize
 from .validation import validate_beat, validate_path, validate_states

@@ -27,9 +27,9 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 
 from . import detector
+from ._core.layout import certification
 from .approval import Approval, approve_motion, approve_timed_path, beat_times
 from .curves import WIDTH, Curve, hermite
-from .layout import certification
 from .model import Cell
 from .timing import _A, _J, _P, _PHASES, _START, _V, TimedPath, profiles_readable, time_parametrize
 

@@ -23,10 +23,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import batch_kernels, kernel_cache, kernels, packed
-from .errors import BadInput
-from .geometry import Relation, closest_points, relation
-from .layout import (
+from ._core import batch_kernels, kernel_cache, kernels, packed
+from ._core.geometry import Relation, closest_points, relation
+from ._core.layout import (
     BOX_AXIS_X,
     BOX_AXIS_Y,
     BOX_AXIS_Z,
@@ -51,6 +50,7 @@ from .layout import (
     SPHERE_WIDTH,
     ShapeKind,
 )
+from .errors import BadInput
 from .model import Cell
 from .validation import validate_state, validate_states
 

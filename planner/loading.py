@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 from beatguard import robots as robot_files
 
+from ._core.layout import HULL_MAX_VERTICES
 from .errors import BadInput, ModelError, UnknownName
-from .layout import HULL_MAX_VERTICES
 from .model import (
     IDENTITY3,
     Cell,

@@ -20,9 +20,9 @@ from enum import IntEnum, StrEnum
 
 import numpy as np
 
-from . import layout
+from ._core import layout
+from ._core.layout import Convention, JointType, ShapeKind
 from .errors import ModelError, UnknownName
-from .layout import Convention, JointType, ShapeKind
 
 
 class Geometry(StrEnum):
@@ -608,8 +608,8 @@ def _static_distances(arrays: CellArrays, static: np.ndarray, q: np.ndarray) -> 
     state gives the same: nothing moves them relative to each other)."""
     if len(static) == 0:
         return []
-    from .geometry import closest_points  # numba kernels: imported when a cell has static pairs
-    from .kernels import forward_kinematics, world_shapes_kernel
+    from ._core.geometry import closest_points  # numba kernels: imported when a cell has static pairs
+    from ._core.kernels import forward_kinematics, world_shapes_kernel
 
     frames = arrays.fixed_frames.copy()
     world = np.zeros(arrays.shape_f.shape)

@@ -35,12 +35,12 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from . import detector
+from ._core.layout import Certification, CertifyStatus, certification
 from .approval import Approval, approve_path, approve_spline, approve_timed_path
 from .blending import shortcut_for_time
 from .curves import hermite
 from .detector import CheckStatus, check, check_batch, state_status, workspace_for
 from .errors import BadInput
-from .layout import Certification, CertifyStatus, certification
 from .model import Cell
 from .timing import TimedPath, time_parametrize
 from .validation import validate_beat, validate_seed, validate_speed_scale, validate_state, validate_time_limit

@@ -28,8 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from beatguard import BadInput, Cell, CheckStatus, Relation
-from beatguard import batch_kernels as bk
-from beatguard.batch_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines, report_batch_kernel
+from beatguard._core import batch_kernels as bk
+from beatguard._core.batch_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines, report_batch_kernel
 
 from .sentcell import digest_of
 from .statetext import parse_state_line

@@ -19,7 +19,7 @@ from beatguard import (
     WorldShape,
     cell_digest,
 )
-from beatguard.layout import BOX_HALF_EXTENTS, HULL_COUNT, ROUND_RADIUS
+from beatguard._core.layout import BOX_HALF_EXTENTS, HULL_COUNT, ROUND_RADIUS
 
 
 def _num(x: float) -> float | None:

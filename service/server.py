@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 
 import zenoh
 from beatguard import BadInput, Cell, load_cell
-from beatguard.kernel_cache import announce_compile
+from beatguard._core.kernel_cache import announce_compile
 from beatguard.validation import MAX_TIME_LIMIT
 
 from .codes import ErrorCode

@@ -192,9 +192,9 @@ def test_waypoints_whose_neighbours_see_each_other_are_dropped_and_the_motion_is
     cell's margin, the ends and the detour kept (each straight start-goal line collides);
     `shortcut_for_time` of a path with a needless corner added is approved without it, and
     faster than the blend through it."""
+    from beatguard._core.layout import certification
     from beatguard.blending import CHORD_BUDGET, drop_waypoints, shortcut_for_time
     from beatguard.detector import segment_certificate
-    from beatguard.layout import certification
     from beatguard.timing import time_parametrize
 
     def certified(a, b):

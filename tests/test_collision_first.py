@@ -3,9 +3,10 @@ time order and reports `uncertified` only when no configuration below the margin
 
 import numpy as np
 import pytest
-from beatguard import CheckMode, approval, check, check_batch, kernels, load_cell
+from beatguard import CheckMode, approval, check, check_batch, load_cell
+from beatguard._core import kernels
+from beatguard._core.layout import MODE_MINIMUM, ROW_LENGTH, SPHERE_WIDTH, CertifyStatus, certification
 from beatguard.approval import ViolationKind, approve_path, approve_trajectory
-from beatguard.layout import MODE_MINIMUM, ROW_LENGTH, SPHERE_WIDTH, CertifyStatus, certification
 from beatguard.timing import time_parametrize
 from conftest import DATA
 

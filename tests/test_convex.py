@@ -11,8 +11,8 @@ import time
 import coal
 import numpy as np
 import pytest
-from beatguard.geometry import Relation, closest_points, pair_distance, relation
-from beatguard.layout import (
+from beatguard._core.geometry import Relation, closest_points, pair_distance, relation
+from beatguard._core.layout import (
     KIND_BOX,
     KIND_CAPSULE,
     KIND_CYLINDER,
@@ -522,7 +522,7 @@ def test_benchmark_printout(capsys):
 
 @pytest.mark.parametrize("other", [CAP, BOX, CYL, HULL])
 def test_cylinder_iterations_reach_their_tolerance(other):
-    from beatguard import convex
+    from beatguard._core import convex
 
     rng = np.random.default_rng(40 + other)
     iterations = []
@@ -551,7 +551,7 @@ def test_cylinder_iterations_reach_their_tolerance(other):
 def test_apart_boxes_by_gjk_agree_with_the_closed_form():
     # Two boxes proven apart by GJK take its distance (and witnesses); the closed form (SAT and
     # edge groups) stays for touching and overlapping boxes. Both must agree wherever GJK is used.
-    from beatguard import convex, geometry
+    from beatguard._core import convex, geometry
 
     rng = np.random.default_rng(515)
     apart = overlapping = 0
@@ -589,7 +589,7 @@ def test_a_verdict_needs_no_depth_but_keeps_its_answer(k1, k2):
     # pair_distance_below(margin) is below the margin exactly when the distance is, for every
     # margin (0 and negative included); it equals the distance unless the cores overlap, where
     # it is an upper bound (no EPA).
-    from beatguard.geometry import pair_distance_below
+    from beatguard._core.geometry import pair_distance_below
 
     shortcut = 0
     for ka, ra, kb, rb, d in _random_pairs(900 + 10 * k1 + k2, k1, k2, 200):
@@ -609,7 +609,7 @@ def test_a_distance_until_is_exact_below_it_and_a_lower_bound_above_it(k1, k2):
     # it that is at least `until`, for every `until`, negative ones included (a pruned sweep of
     # a colliding state asks below its negative minimum: GJK's early stop there must not hand a
     # partial simplex to EPA, which then claimed a depth of 0)
-    from beatguard.geometry import pair_distance_until
+    from beatguard._core.geometry import pair_distance_until
 
     stopped_below_zero = 0
     for ka, ra, kb, rb, d in _random_pairs(1300 + 10 * k1 + k2, k1, k2, 200):

@@ -137,8 +137,8 @@ def test_accelerations_need_velocities():
 
 
 def _certify(cell, curve, linear=False):
-    from beatguard import kernels
-    from beatguard.layout import SPHERE_WIDTH, certification
+    from beatguard._core import kernels
+    from beatguard._core.layout import SPHERE_WIDTH, certification
 
     a = cell.arrays
     knots = np.ascontiguousarray(curve.knots)
@@ -173,7 +173,7 @@ def test_a_spline_through_an_obstacle_is_a_collision_its_chord_is_not():
     # that bow the cubic between them into the cell: searched from fixed seeds until the dense
     # samples of the spline collide. The curve certificate must find the contact; the same
     # samples read as a polyline are certified clear.
-    from beatguard.layout import CertifyStatus
+    from beatguard._core.layout import CertifyStatus
 
     cell = load_cell("dual-ur5")
     rng = np.random.default_rng(17)
@@ -199,7 +199,7 @@ def test_a_spline_through_an_obstacle_is_a_collision_its_chord_is_not():
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_a_certified_curve_is_clear_at_every_dense_sample(seed):
-    from beatguard.layout import CertifyStatus
+    from beatguard._core.layout import CertifyStatus
 
     cell = load_cell("dual-ur5")
     rng = np.random.default_rng(seed)

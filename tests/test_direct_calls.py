@@ -1,13 +1,14 @@
-"""The hot paths' direct calls (`beatguard.packed`), the OMPL state reader and the motion sweep
+"""The hot paths' direct calls (`beatguard._core.packed`), the OMPL state reader and the motion sweep
 give what the checked paths give, and refuse what those refuse."""
 
 import threading
 
 import numpy as np
 import pytest
-from beatguard import BadInput, CheckMode, CheckStatus, batch_kernels, check, check_batch, kernels, load_cell, state_status
+from beatguard import BadInput, CheckMode, CheckStatus, check, check_batch, load_cell, state_status
+from beatguard._core import batch_kernels, kernels
+from beatguard._core.layout import MODE_ALL, certification
 from beatguard.detector import segment_certificate, workspace_for
-from beatguard.layout import MODE_ALL, certification
 from beatguard.planning import StateReader, _state_array, setup_ompl
 
 
@@ -61,7 +62,7 @@ def test_segment_certificate_refuses_another_cells_workspace_and_bad_vectors(cel
 
 
 def test_a_motion_with_a_non_finite_end_is_never_certified(cell):
-    from beatguard.layout import CertifyStatus
+    from beatguard._core.layout import CertifyStatus
 
     for bad in (np.nan, np.inf, -np.inf):
         for end in (0, 1):
@@ -151,8 +152,8 @@ def _strided(q: np.ndarray) -> np.ndarray:
 
 
 def test_direct_calls_without_an_entry_point_are_the_dispatchers_alike(cell, states, monkeypatch):
-    from beatguard import packed
-    from beatguard.layout import MODE_MINIMUM
+    from beatguard._core import packed
+    from beatguard._core.layout import MODE_MINIMUM
 
     ws = workspace_for(cell)
     m, s, p, margin = ws.packed_model, ws.packed_scratch, ws.packed_pools, float(cell.margin)

@@ -12,7 +12,7 @@ from fractions import Fraction
 import coal
 import numpy as np
 import pytest
-from beatguard.geometry import (
+from beatguard._core.geometry import (
     KIND_BOX,
     KIND_CAPSULE,
     KIND_HALFSPACE,

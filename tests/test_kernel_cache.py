@@ -10,18 +10,19 @@ from pathlib import Path
 import beatguard
 import beatguard.robots
 import pytest
-from beatguard import kernel_cache
-from beatguard.kernel_cache import kernel_sources, source_key
+from beatguard._core import kernel_cache
+from beatguard._core.kernel_cache import kernel_sources, source_key
 
 PACKAGE = Path(beatguard.__file__).parent
+CORE = PACKAGE / "_core"
 
 
 @pytest.fixture
 def package_copy(tmp_path):
-    """The core's modules copied to a folder of their own."""
+    """The compiled core's modules, and package modules that compile nothing, copied to a folder of their own."""
     copy = tmp_path / "core"
     copy.mkdir()
-    for path in PACKAGE.glob("*.py"):
+    for path in [*CORE.glob("*.py"), PACKAGE / "planning.py", PACKAGE / "approval.py", PACKAGE / "transforms.py"]:
         shutil.copy(path, copy / path.name)
     return copy
 
@@ -55,7 +56,7 @@ def test_key_ignores_modules_the_kernels_do_not_use(package_copy):
 
 
 def test_beatguard_kernels_are_cached_under_the_key_and_nobody_elses_code_moves(tmp_path):
-    from beatguard import kernels
+    from beatguard._core import kernels
 
     directory = kernel_cache.cache_directory()
     assert directory.name.endswith(kernel_cache.kernel_key())
@@ -120,7 +121,7 @@ def _environment(cache: Path, pythonpath: Path | None = None) -> dict:
 def test_an_unwritable_numba_cache_dir_falls_back_to_a_keyed_directory(tmp_path):
     blocker = tmp_path / "a-file"
     blocker.write_text("not a directory")
-    code = "from beatguard import kernel_cache as k; print(k.cache_directory()); print(k.kernel_key())"
+    code = "from beatguard._core import kernel_cache as k; print(k.cache_directory()); print(k.kernel_key())"
     done = _run(code, _environment(blocker / "numba"), tmp_path)
     assert done.returncode == 0, done.stderr
     directory, key = done.stdout.split()
@@ -129,7 +130,7 @@ def test_an_unwritable_numba_cache_dir_falls_back_to_a_keyed_directory(tmp_path)
 
 ANNOUNCE = """
 import beatguard
-from beatguard.kernel_cache import announce_compile
+from beatguard._core.kernel_cache import announce_compile
 from beatguard.planning import warm_up
 compiling = announce_compile()
 announce_compile()  # once per process
@@ -162,8 +163,8 @@ def test_first_run_announces_compiling_once_and_a_cached_run_says_nothing(compil
 
 PROBE = """
 import numpy as np, beatguard
-from beatguard import kernels
-from beatguard.layout import MODE_ALL, ROW_LENGTH, SPHERE_WIDTH
+from beatguard._core import kernels
+from beatguard._core.layout import MODE_ALL, ROW_LENGTH, SPHERE_WIDTH
 assert beatguard.__file__.startswith({site!r}), beatguard.__file__
 cell = beatguard.load_cell("sr5a")
 a = cell.arrays
@@ -192,7 +193,7 @@ def test_a_changed_kernel_source_is_compiled_again_not_loaded_stale(tmp_path, co
     probe = PROBE.format(site=str(site))
     before = _run(probe, env, tmp_path)
     assert before.returncode == 0, before.stderr
-    geometry = package / "geometry.py"
+    geometry = package / "_core" / "geometry.py"
     text = geometry.read_text()
     assert text.count("LENGTH_TOLERANCE = 1e-9") == 1
     # relation() calls every capsule axis a POINT when the length tolerance exceeds every link

@@ -5,9 +5,10 @@ import math
 
 import numpy as np
 import pytest
-from beatguard import geometry, kernels, layout, load_cell
+from beatguard import load_cell
+from beatguard._core import geometry, kernels, layout
+from beatguard._core.layout import Certification, CertifyStatus, Convention, JointType, ShapeKind, certification
 from beatguard.detector import CheckMode, CheckStatus, world_shapes
-from beatguard.layout import Certification, CertifyStatus, Convention, JointType, ShapeKind, certification
 from beatguard.model import (
     Cell,
     Joint,

@@ -335,8 +335,9 @@ def test_a_cylinder_load_rides_on_the_flange(tmp_path):
 def test_group_spheres_prune_without_changing_a_verdict_or_a_minimum():
     """Pairs between two links of several shapes are skipped by their groups' spheres first: the
     verdicts and minima are those of computing every pair exactly."""
-    from beatguard import CheckMode, kernels
-    from beatguard.layout import (
+    from beatguard import CheckMode
+    from beatguard._core import kernels
+    from beatguard._core.layout import (
         GROUP_BOX_CENTER,
         GROUP_BOX_HALF,
         GROUP_SPHERE,
@@ -390,8 +391,8 @@ def test_the_minimum_sweep_leaves_every_pair_a_lower_bound_and_every_run_that_ma
     run (link pair) whose exact smallest is below the margin or is the state's minimum keeps
     that smallest exactly; a pair not computed keeps a bound that could not change the verdict:
     >= the margin and the minimum, or >= its run's smallest."""
-    from beatguard import kernels
-    from beatguard.layout import MODE_ALL, MODE_MINIMUM, PAIR_RUN_END
+    from beatguard._core import kernels
+    from beatguard._core.layout import MODE_ALL, MODE_MINIMUM, PAIR_RUN_END
 
     cell = load_cell(DATA / "shapes_cell.toml")
     a = cell.arrays

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 from beatguard import BadInput, load_cell
-from beatguard.batch_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines
+from beatguard._core.batch_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines
 from beatguard.service.cli import main
 from beatguard.service.requests import joint_matrix
 from beatguard.service.statetext import decimal, fields, float_arg, int_arg, parse_state_line, parse_state_text

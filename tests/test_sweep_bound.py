@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from beatguard import kernels, load_cell
+from beatguard import load_cell
 from beatguard import robots as robot_files
-from beatguard.layout import JOINT_CHILD, JOINT_PARENT, JOINT_SOURCE, MODE_ALL, SHAPE_FRAME, SHAPE_FRAME_B
+from beatguard._core import kernels
+from beatguard._core.layout import JOINT_CHILD, JOINT_PARENT, JOINT_SOURCE, MODE_ALL, SHAPE_FRAME, SHAPE_FRAME_B
 from conftest import DATA
 from hypothesis import given, settings
 from hypothesis import strategies as st

@@ -10,7 +10,7 @@ import tomllib
 import numpy as np
 import pytest
 from beatguard import ModelError, frame_poses, load_cell, load_robot, parse_loads
-from beatguard.layout import JOINT_PARENT, Convention
+from beatguard._core.layout import JOINT_PARENT, Convention
 from conftest import DATA
 from scipy.spatial.transform import Rotation
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from beatguard import check, frame_poses, load_cell, load_robot, world_shapes
-from beatguard.layout import MODE_ALL
+from beatguard._core.layout import MODE_ALL
 from beatguard.service.cli import main
 from conftest import robot_data_share
 
@@ -218,7 +218,7 @@ def test_after_import_every_mesh_vertex_lies_inside_its_link_s_shapes(imported, 
 
 def test_the_motion_bound_holds_on_an_imported_tree_with_a_mimic_joint(imported, tmp_path):
     """Panda: the fingers are two branches of the hand, the second a mimic of the first."""
-    from beatguard import kernels
+    from beatguard._core import kernels
 
     cell = load_cell(_cell(tmp_path, {"a": imported["panda"], "b": imported["panda"]}))
     assert [j.name for j in cell.robots[0].robot.mimics] == ["panda_finger_joint2"]

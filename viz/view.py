@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from beatguard import Cell, CheckStatus, Verdict, check, world_shapes
+from beatguard._core.layout import SHAPE_FRAME, SHAPE_FRAME_B
 from beatguard.detector import frame_poses, witness_points
-from beatguard.layout import SHAPE_FRAME, SHAPE_FRAME_B
 from beatguard.model import JointType, Role
 
 # Colours (RGB 0-255): robots in turn, then the fixed kinds of shape.

@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         backend = Backend(args)
         if backend.client is None and getattr(args, "kernels", False):
-            from beatguard.kernel_cache import announce_compile
+            from beatguard._core.kernel_cache import announce_compile
 
             announce_compile()  # once, on stderr, when the kernels are not cached yet
         code = args.func(args, backend)
