@@ -13,13 +13,22 @@ Public API:
     verdict = check(cell, cell.home)            # Verdict: status, min_distance, closest, ...
     batch = check_batch(cell, states)           # BatchResult for an (N, n_joints) array
     cell = cell.with_loads(parse_loads([...], cell))   # replace the carried loads
+    result = plan(cell, start, goal)            # PlanResult: OMPL, ruckig timing, approval at the beat
+    approval = approve_path(cell, [start, goal])   # Approval of a joint-space path at the beat
 
 Units: metres, radians (prismatic joints in metres), seconds.
+
+The names of planning and approval (`plan`, `approve_path`, ...) are imported on first use
+(PEP 562 module `__getattr__`), so that `import beatguard` loads neither OMPL nor ruckig. The
+compiled core, `beatguard._core` (kernels, packed arguments, table layout, the kernels' cache
+and their warm-up), is private.
 """
 
-# First: installs the cache locator of the kernels before any kernel module is imported
-# (numba picks a function's cache when the function is decorated).
-from ._core import kernel_cache  # noqa: F401  isort: skip
+from importlib import import_module
+
+# First: the compiled core's package installs the kernels' cache locator before any kernel
+# module is imported (numba picks a function's cache when the function is decorated).
+from . import _core  # noqa: F401  isort: skip
 from ._core.geometry import Relation
 from .detector import (
     BatchResult,
@@ -43,7 +52,38 @@ from .loading import load_cell, load_robot, parse_loads
 from .model import Cell, JointType, Load, Robot, ShapeKind, cell_digest
 from .validation import validate_state, validate_states
 
+# Imported on first use (`__getattr__`), name -> module: planning imports OMPL, approval ruckig.
+_LAZY = {
+    "Approval": "approval",
+    "ApprovalStatus": "approval",
+    "Violation": "approval",
+    "ViolationKind": "approval",
+    "approve_path": "approval",
+    "approve_spline": "approval",
+    "approve_timed_path": "approval",
+    "approve_trajectory": "approval",
+    "PlanResult": "planning",
+    "PlanStatus": "planning",
+    "plan": "planning",
+}
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(f".{module}", __name__), name)
+    globals()[name] = value  # the next look-up finds it without `__getattr__`
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
+
 __all__ = [
+    "Approval",
+    "ApprovalStatus",
     "BadInput",
     "BatchResult",
     "Cell",
@@ -54,20 +94,29 @@ __all__ = [
     "Load",
     "ModelError",
     "PairResult",
+    "PlanResult",
+    "PlanStatus",
     "Relation",
     "Robot",
     "ShapeKind",
     "UnknownName",
     "Verdict",
+    "Violation",
+    "ViolationKind",
     "Workspace",
     "WorldShape",
-    "check",
+    "approve_path",
+    "approve_spline",
+    "approve_timed_path",
+    "approve_trajectory",
     "cell_digest",
+    "check",
     "check_batch",
     "frame_poses",
     "load_cell",
     "load_robot",
     "parse_loads",
+    "plan",
     "state_status",
     "validate_state",
     "validate_states",

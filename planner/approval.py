@@ -10,7 +10,7 @@ A trajectory is approved only when
    joints upstream of both shapes of a same-robot pair), so a pair whose distances at both
    ends exceed the margin by more than that sweep is proven clear; pieces that are not proven are
    bisected until they are, or a colliding configuration is found, or their largest joint
-   step is below `kernels.RESOLUTION` (then they stay unproven, and the search goes on).
+   step is below `certificate.RESOLUTION` (then they stay unproven, and the search goes on).
 
 Anything not proven is a rejection (fail closed). Which one is reported: every sample is
 checked first, and the first colliding sample bounds where the first contact can be; the
@@ -37,9 +37,10 @@ from enum import Enum
 import numba
 import numpy as np
 
-from ._core import batch_kernels, kernels
-from ._core.layout import SPHERE_WIDTH, CertifyStatus, certification
+from ._core import batch_kernels, certificate, packed
+from ._core.layout import CertifyStatus, certification
 from .curves import Curve, curvature_bounds, hermite
+from .detector import Workspace
 from .errors import BadInput
 from .model import Cell, cell_digest
 from .timing import TimedPath, time_parametrize
@@ -223,19 +224,14 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
     # Certify the motion up to the first colliding knot (all of it when none collides): a
     # contact between that knot and the one before is located by bisection.
     end = int(hit[0]) + 1 if hit.size else len(knots_q)
-    a_ = cell.arrays
-    frames = a_.fixed_frames.copy()
-    world = np.zeros(a_.shape_f.shape)
-    spheres = np.zeros((a_.shape_i.shape[0], SPHERE_WIDTH))
-    scratch = kernels.certify_scratch(cell.n_joints, a_.pairs.shape[0], APPROVAL_BUDGET)
-    common = (knots_q[:end], pair_d[:end], a_.joint_i, a_.joint_f, a_.shape_i, a_.shape_f, a_.pairs, a_.pair_sweep,
-              frames, world, spheres, cell.margin, *scratch)  # fmt: skip
+    ws = Workspace(cell)  # scratch of its own
+    pools = packed.pack_pools(*certificate.certify_scratch(cell.n_joints, cell.arrays.pairs.shape[0], APPROVAL_BUDGET))
+    common = (knots_q[:end], pair_d[:end], ws.packed_model, ws.packed_scratch, pools, cell.margin)
     if where is None:
-        proof = certification(kernels.certify_polyline(*common))
+        proof = certification(packed.polyline_entry(*common))
     else:
         piece, u_lo, u_hi = where
-        proof = certification(kernels.certify_curve(*common, curve.coeffs, curvature_bounds(curve.coeffs), piece,
-                                                    u_lo, u_hi))  # fmt: skip
+        proof = certification(packed.curve_entry(*common, curve.coeffs, curvature_bounds(curve.coeffs), piece, u_lo, u_hi))
     checked = len(knots_q) + proof.configurations
     certified = proof.certified and not hit.size
     mine, why = _motion_violation(cell, proof, hit, knots_t, t, distance, pair)
@@ -297,7 +293,7 @@ def _motion_violation(cell: Cell, proof, hit, knots_t, t, distance, pair) -> tup
     if proof.status == CertifyStatus.UNPROVEN:
         return uncertified, (f"uncertified: clearance of {a} - {b} not proven between t = {tt:.7f} and "
                              f"{at(proof.segment, proof.u_end):.7f} s (no configuration below the margin found down "
-                             f"to a joint step of {kernels.RESOLUTION:g} rad / m)")  # fmt: skip
+                             f"to a joint step of {certificate.RESOLUTION:g} rad / m)")  # fmt: skip
     budget = (f"the work budget of {proof.configurations} configurations ran out at t = {tt:.7f} s with the "
               f"clearance of {a} - {b} not proven")  # fmt: skip
     if hit.size:  # the contact at that knot is a fact; one before it is not excluded

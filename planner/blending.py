@@ -6,7 +6,7 @@ multi-DoF ruckig motion (time-synchronized) from one waypoint to the next with a
 each interior waypoint (`waypoint_velocities`, each waypoint's scaled for the fastest blend:
 `fastest_velocities`), at rest at both ends of the path. Such a
 segment leaves the straight line, so its approval certifies the curve itself
-(`curves.Curve`, `kernels.certify_curve`): within a phase of constant jerk each joint is a
+(`curves.Curve`, `certificate.certify_curve`): within a phase of constant jerk each joint is a
 cubic, so the segment is exactly a sequence of cubic pieces between the joints' phase ends.
 
 `approve_blended` falls back where a blend cannot be certified: a violation in a segment

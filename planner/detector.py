@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._core import batch_kernels, kernel_cache, kernels, packed
+from ._core import certificate, detection, kernel_cache, packed, warmup
 from ._core.geometry import Relation, closest_points, relation
 from ._core.layout import (
     BOX_AXIS_X,
@@ -194,11 +194,11 @@ class Workspace:
 
     @property
     def packed_pools(self) -> packed.PackedPools:
-        """The certification scratch (`kernels.certify_scratch`) packed for `packed.segment_entry`,
+        """The certification scratch (`certificate.certify_scratch`) packed for `packed.segment_entry`,
         made on first use (its size does not depend on the budget, which each call passes)."""
         if self._packed_pools is None:
             arrays = self._arrays()
-            self._packed_pools = packed.pack_pools(*kernels.certify_scratch(arrays.reach.shape[1], arrays.pairs.shape[0], 1))
+            self._packed_pools = packed.pack_pools(*certificate.certify_scratch(arrays.reach.shape[1], arrays.pairs.shape[0], 1))
         return self._packed_pools
 
 
@@ -219,39 +219,19 @@ class _Direct:
 
 
 def _compile_all(cell: Cell, ws: Workspace) -> None:
-    """Once per process, at its first workspace: load the kernels of a check; and when the
-    kernels are not cached for the current sources (a first run after install or update),
-    compile every kernel now, so that the cache is complete after one run. Every public kernel
-    (`kernel_cache.kernels_cached` looks for each) is called here."""
+    """Once per process, at its first workspace: make the direct calls, which loads the kernels of
+    a check, so that no check pays for it; and when the kernels are not cached for the current
+    sources (a first run after install or update), compile every kernel now (`warmup.warm_up`),
+    so that the cache is complete after one run."""
     global _all_compiled
     if _all_compiled:
         return
     a = cell.arrays
-    # Load (or compile) the kernels of a check now, so that no check pays for it.
-    kernels.report_kernel(cell.home, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, ws.frames, ws.world,
-                          ws.spheres, ws.pair_d, MODE_MINIMUM, cell.margin, ws.hits, ws.hit_relation,
-                          ws.hit_distance)  # fmt: skip
-    relation(a.shape_i[0, SHAPE_KIND], ws.world[0], a.shape_i[0, SHAPE_KIND], ws.world[0])
-    # The direct calls take q of any layout (a strided float64 vector too), so the example is one.
-    q = np.repeat(cell.home, 2)[::2]
-    m, s, margin = ws.packed_model, ws.packed_scratch, float(cell.margin)
-    _Direct.status = packed.Direct(packed.status_entry, q, m, s, margin).call
-    _Direct.report = packed.Direct(packed.report_entry, q, m, s, MODE_MINIMUM, margin).call
-    _Direct.segment = packed.Direct(packed.segment_entry, q, q, m, s, ws.packed_pools, 1, margin).call
+    _Direct.status, _Direct.report, _Direct.segment = warmup.direct_calls(cell.home, ws.packed_model, ws.packed_scratch,
+                                                                          ws.packed_pools, cell.margin)  # fmt: skip
+    relation(a.shape_i[0, SHAPE_KIND], ws.world[0], a.shape_i[0, SHAPE_KIND], ws.world[0])  # a verdict's relations
     if not kernel_cache.kernels_cached():
-        q = cell.home
-        scratch = kernels.certify_scratch(cell.n_joints, a.pairs.shape[0], 1)
-        kernels.segment_clear(q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep, ws.frames, ws.world,
-                              ws.spheres, cell.margin, *scratch)  # fmt: skip
-        knots = np.array([q, q])
-        kernels.certify_polyline(knots, np.full((2, a.pairs.shape[0]), np.inf), a.joint_i, a.joint_f, a.shape_i,
-                                 a.shape_f, a.pairs, a.pair_sweep, ws.frames, ws.world, ws.spheres, cell.margin,
-                                 *scratch)  # fmt: skip
-        check_batch(cell, q[None, :])
-        frame_poses(cell, q)
-        world_shapes(cell, q, ws)
-        closest_points(a.shape_i[0, SHAPE_KIND], ws.world[0], a.shape_i[0, SHAPE_KIND], ws.world[0], np.zeros(6))
-        batch_kernels.warm_up(cell)
+        warmup.warm_up(a, cell.home, cell.margin, ws.packed_model)
     _all_compiled = True
 
 
@@ -285,7 +265,7 @@ def state_status(cell: Cell, q: np.ndarray, workspace: Workspace | None = None) 
 
 
 def segment_certificate(cell: Cell, qa: np.ndarray, qb: np.ndarray, budget: int, workspace: Workspace | None = None):
-    """`kernels.segment_clear`'s result for the straight motion qa -> qb (rad / m, float64 vectors
+    """`certificate.segment_clear`'s result for the straight motion qa -> qb (rad / m, float64 vectors
     of the cell's length; BadInput otherwise) with at most `budget` new configurations, on this
     thread's workspace; `layout.certification` makes it a `Certification`."""
     ws = workspace if workspace is not None else workspace_for(cell)
@@ -383,11 +363,9 @@ def check_batch(cell: Cell, states, *, mode: CheckMode = CheckMode.VERDICT) -> B
     status = np.empty(n, dtype=np.int8)
     distance = np.empty(n)
     pair = np.empty(n, dtype=np.int64)
-    a = cell.arrays
     if n:
-        kernels.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
-                                   int(mode), cell.margin, status, distance, pair,
-                                   np.empty((0, a.pairs.shape[0])))  # fmt: skip
+        packed.batch_entry(states, workspace_for(cell).packed_model, int(mode), cell.margin, status, distance, pair,
+                           np.empty((0, cell.arrays.pairs.shape[0])))  # fmt: skip
     return BatchResult(status=status, distance=distance, pair=pair, mode=CheckMode(mode))
 
 
@@ -395,7 +373,7 @@ def frame_poses(cell: Cell, q) -> np.ndarray:
     """World poses (n_frames, 4, 4) of every frame: 0 = world, then each robot's base and joints."""
     q = validate_state(cell, q)
     frames = cell.arrays.fixed_frames.copy()
-    kernels.forward_kinematics(q, cell.arrays.joint_i, cell.arrays.joint_f, frames)
+    detection.forward_kinematics(q, cell.arrays.joint_i, cell.arrays.joint_f, frames)
     out = np.zeros((frames.shape[0], 4, 4))
     out[:, :3, :] = frames
     out[:, 3, 3] = 1.0
@@ -444,8 +422,8 @@ def world_shapes(cell: Cell, q, workspace: Workspace | None = None) -> list[Worl
     if not ws.belongs_to(cell):
         raise _foreign(cell)
     a = cell.arrays
-    kernels.forward_kinematics(q, a.joint_i, a.joint_f, ws.frames)
-    kernels.world_shapes_kernel(ws.frames, a.shape_i, a.shape_f, ws.world, ws.spheres)
+    detection.forward_kinematics(q, a.joint_i, a.joint_f, ws.frames)
+    detection.world_shapes_kernel(ws.frames, a.shape_i, a.shape_f, ws.world, ws.spheres)
     out = []
     for name, kind, part, w in zip(cell.shape_names, cell.shape_kinds, cell.shape_parts, ws.world):
         if kind in (ShapeKind.CAPSULE, ShapeKind.CYLINDER):

@@ -608,8 +608,8 @@ def _static_distances(arrays: CellArrays, static: np.ndarray, q: np.ndarray) -> 
     state gives the same: nothing moves them relative to each other)."""
     if len(static) == 0:
         return []
+    from ._core.detection import forward_kinematics, world_shapes_kernel
     from ._core.geometry import closest_points  # numba kernels: imported when a cell has static pairs
-    from ._core.kernels import forward_kinematics, world_shapes_kernel
 
     frames = arrays.fixed_frames.copy()
     world = np.zeros(arrays.shape_f.shape)

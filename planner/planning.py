@@ -36,10 +36,11 @@ from ompl import util as ou
 
 from . import detector
 from ._core.layout import Certification, CertifyStatus, certification
-from .approval import Approval, approve_path, approve_spline, approve_timed_path
+from ._core.warmup import warm_up as core_warm_up
+from .approval import Approval, approve_timed_path
 from .blending import shortcut_for_time
 from .curves import hermite
-from .detector import CheckStatus, check, check_batch, state_status, workspace_for
+from .detector import CheckStatus, check, state_status, workspace_for
 from .errors import BadInput
 from .model import Cell
 from .timing import TimedPath, time_parametrize
@@ -470,11 +471,8 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
 
 
 def warm_up(cell: Cell) -> None:
-    """Load (or, on a first run, compile) every kernel the checks, planner and approval use,
-    so that no request pays for it."""
+    """Load (or, on a first run, compile) every kernel (`_core.warmup.warm_up`) and set OMPL up
+    for `cell`, so that no request pays for it."""
+    core_warm_up(cell.arrays, cell.home, cell.margin, workspace_for(cell).packed_model)
     check(cell, cell.home)
-    check_batch(cell, cell.home[None, :])
-    near = cell.home + 1e-3 * (cell.upper - cell.lower)
-    approve_path(cell, [cell.home, near])
-    approve_spline(cell, [0.0, 1.0], [cell.home, near], np.zeros((2, cell.n_joints)))  # the curve certificate's kernels
     setup_ompl(cell)

@@ -4,7 +4,7 @@ time order and reports `uncertified` only when no configuration below the margin
 import numpy as np
 import pytest
 from beatguard import CheckMode, approval, check, check_batch, load_cell
-from beatguard._core import kernels
+from beatguard._core import certificate, detection
 from beatguard._core.layout import MODE_MINIMUM, ROW_LENGTH, SPHERE_WIDTH, CertifyStatus, certification
 from beatguard.approval import ViolationKind, approve_path, approve_trajectory
 from beatguard.timing import time_parametrize
@@ -165,14 +165,14 @@ def certify(cell, knots, budget):
     a = cell.arrays
     knots = np.ascontiguousarray(knots, dtype=np.float64)
     knot_d = np.empty((len(knots), len(a.pairs)))
-    kernels.check_batch_kernel(knots, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
+    detection.check_batch_kernel(knots, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
                                MODE_MINIMUM, cell.margin, np.empty(len(knots), np.int8), np.empty(len(knots)),
                                np.empty(len(knots), np.int64), knot_d)  # fmt: skip
     frames = a.fixed_frames.copy()
     world = np.zeros((len(a.shape_i), ROW_LENGTH))
     spheres = np.zeros((len(a.shape_i), SPHERE_WIDTH))
-    scratch = kernels.certify_scratch(cell.n_joints, len(a.pairs), budget)
-    return certification(kernels.certify_polyline(knots, knot_d, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs,
+    scratch = certificate.certify_scratch(cell.n_joints, len(a.pairs), budget)
+    return certification(certificate.certify_polyline(knots, knot_d, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs,
                                                   a.pair_sweep, frames, world, spheres, cell.margin, *scratch))  # fmt: skip
 
 
@@ -190,11 +190,11 @@ def test_a_contact_after_an_unproven_piece_wins(ur5):
     both = certify(ur5, [qa, qb, B], 65_536)
     assert both.status == CertifyStatus.COLLISION and both.segment == 1 and both.distance < ur5.margin
     a = ur5.arrays
-    ws_scratch = kernels.certify_scratch(ur5.n_joints, len(a.pairs), 65_536)
+    ws_scratch = certificate.certify_scratch(ur5.n_joints, len(a.pairs), 65_536)
     frames = a.fixed_frames.copy()
     world = np.zeros((len(a.shape_i), ROW_LENGTH))
     spheres = np.zeros((len(a.shape_i), SPHERE_WIDTH))
-    quick = certification(kernels.segment_clear(qa, qb, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
+    quick = certification(certificate.segment_clear(qa, qb, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
                                                 frames, world, spheres, ur5.margin, *ws_scratch))  # fmt: skip
     assert quick.status == CertifyStatus.UNPROVEN and not quick.certified
     assert quick.configurations <= alone.configurations

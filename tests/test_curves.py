@@ -133,11 +133,11 @@ def test_accelerations_need_velocities():
 
 
 # ---------------------------------------------------------------------------------------------
-# The curved-motion certificate (kernels.certify_curve)
+# The curved-motion certificate (certificate.certify_curve)
 
 
 def _certify(cell, curve, linear=False):
-    from beatguard._core import kernels
+    from beatguard._core import certificate, detection
     from beatguard._core.layout import SPHERE_WIDTH, certification
 
     a = cell.arrays
@@ -148,15 +148,15 @@ def _certify(cell, curve, linear=False):
     world = np.zeros(a.shape_f.shape)
     spheres = np.zeros((a.shape_i.shape[0], SPHERE_WIDTH))
     for i, q in enumerate(knots):
-        kernels.check_kernel(q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres, pair_d[i],
+        detection.check_kernel(q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres, pair_d[i],
                              1, cell.margin)  # fmt: skip
-    scratch = kernels.certify_scratch(cell.n_joints, a.pairs.shape[0], 200_000)
+    scratch = certificate.certify_scratch(cell.n_joints, a.pairs.shape[0], 200_000)
     common = (knots, pair_d, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep, frames, world, spheres,
               cell.margin, *scratch)  # fmt: skip
     if linear:
-        return certification(kernels.certify_polyline(*common))
+        return certification(certificate.certify_polyline(*common))
     piece = np.arange(m, dtype=np.int64)
-    return certification(kernels.certify_curve(*common, curve.coeffs, curvature_bounds(curve.coeffs), piece,
+    return certification(certificate.certify_curve(*common, curve.coeffs, curvature_bounds(curve.coeffs), piece,
                                                np.zeros(m), np.ones(m)))  # fmt: skip
 
 

@@ -6,7 +6,7 @@ import threading
 import numpy as np
 import pytest
 from beatguard import BadInput, CheckMode, CheckStatus, check, check_batch, load_cell, state_status
-from beatguard._core import batch_kernels, kernels
+from beatguard._core import batch_kernels, detection
 from beatguard._core.layout import MODE_ALL, certification
 from beatguard.detector import segment_certificate, workspace_for
 from beatguard.planning import StateReader, _state_array, setup_ompl
@@ -110,7 +110,7 @@ def test_motion_sweep_is_the_minimum_sweep_with_sound_bounds(cell):
     n, p = states.shape[0], a.pairs.shape[0]
     exact = np.empty((n, p))
     st, d, pr = np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64)
-    kernels.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL,
+    detection.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL,
                                cell.margin, st, d, pr, exact)  # fmt: skip
     minimum = check_batch(cell, states, mode=CheckMode.MINIMUM)
     for chunks in (1, 3, 8):
@@ -125,6 +125,36 @@ def test_motion_sweep_is_the_minimum_sweep_with_sound_bounds(cell):
         assert np.array_equal(pair_d[below], exact[below])
         bound = pair_d != exact
         assert (pair_d[bound] >= cell.margin).all() and (pair_d[bound] >= distance[:, None].repeat(p, 1)[bound]).all()
+
+
+def test_batch_and_certificate_entries_are_their_kernels_alike(cell, states):
+    """The entry kernels of `check_batch` and of the approval's certificate (one packed model,
+    one packed scratch) give what their inner kernels give on the unpacked arrays, bit for bit."""
+    from beatguard._core import certificate, packed
+    from beatguard.curves import curvature_bounds, hermite
+
+    a = cell.arrays
+    ws = workspace_for(cell)
+    knots = np.ascontiguousarray(states[:12])
+    n, n_pairs = knots.shape[0], a.pairs.shape[0]
+    raw = (np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, n_pairs)))
+    detection.check_batch_kernel(knots, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL,
+                                 cell.margin, *raw)  # fmt: skip
+    entry = (np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, n_pairs)))
+    packed.batch_entry(knots, ws.packed_model, MODE_ALL, cell.margin, *entry)
+    assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(raw, entry))
+    knot_d = raw[3]
+    curve = hermite(np.arange(float(n)), knots)
+    curved = (curve.coeffs, curvature_bounds(curve.coeffs), np.arange(n - 1, dtype=np.int64), np.zeros(n - 1), np.ones(n - 1))
+    for kernel, entry_kernel, extra in ((certificate.certify_polyline, packed.polyline_entry, ()),
+                                        (certificate.certify_curve, packed.curve_entry, curved)):  # fmt: skip
+        scratch = certificate.certify_scratch(cell.n_joints, n_pairs, 2000)
+        frames, world, spheres = a.fixed_frames.copy(), np.zeros_like(ws.world), np.zeros_like(ws.spheres)
+        expected = kernel(knots, knot_d, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep, frames, world,
+                          spheres, cell.margin, *scratch, *extra)  # fmt: skip
+        pools = packed.pack_pools(*certificate.certify_scratch(cell.n_joints, n_pairs, 2000))
+        got = entry_kernel(knots, knot_d, ws.packed_model, ws.packed_scratch, pools, cell.margin, *extra)
+        assert packed._same(got, expected), kernel
 
 
 # --------------------------------------------------------------------------- fallbacks of private APIs

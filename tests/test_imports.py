@@ -72,8 +72,8 @@ def imports_of(path: Path) -> set[str]:
 
 def test_core_sources_import_no_front_end_even_lazily():
     core = Path(beatguard.__file__).parent
-    files = sorted(core.glob("*.py"))
-    assert len(files) >= len(CORE)
+    files = sorted(core.rglob("*.py"))  # the compiled core (`_core/`) too
+    assert len(files) >= len(CORE) and core / "_core" / "detection.py" in files
     found = {f.name: sorted(n for n in imports_of(f) if under(n, [*FRONT_ENDS, "zenoh", "matplotlib"])
                             and not under(n, LAZY.get(f.name, []))) for f in files}  # fmt: skip
     assert {name: hits for name, hits in found.items() if hits} == {}
@@ -83,3 +83,29 @@ def test_the_source_check_sees_a_lazy_front_end_import(tmp_path):
     path = tmp_path / "lazy.py"
     path.write_text("def f():\n    from .service import cli\n    import zenoh\n")
     assert {"beatguard.service.cli", "zenoh"} <= imports_of(path)
+
+
+PUBLIC = """
+import json, sys
+import beatguard
+before = sorted(m for m in sys.modules if m.split(".")[0] in ("ompl", "ruckig"))
+from beatguard import approve_path, plan, PlanStatus
+print(json.dumps([before, plan.__module__, approve_path.__module__, PlanStatus.__module__,
+                  "ompl" in sys.modules, sorted(set(beatguard.__all__) - set(dir(beatguard)))]))
+"""
+
+
+def test_import_beatguard_loads_no_ompl_and_plan_and_approve_resolve_on_use(tmp_path):
+    run = subprocess.run([sys.executable, "-c", PUBLIC], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    before, plan_module, approve_module, status_module, ompl_after, missing = json.loads(run.stdout.splitlines()[-1])
+    assert before == []  # neither OMPL nor ruckig at `import beatguard`
+    assert (plan_module, approve_module, status_module) == ("beatguard.planning", "beatguard.approval", "beatguard.planning")
+    assert ompl_after and missing == []  # the first use imported planning; every public name is listed by dir()
+
+
+@pytest.mark.parametrize("name", ["kernels", "batch_kernels", "packed", "kernel_cache", "layout", "geometry", "detection"])
+def test_the_compiled_core_is_not_in_the_public_namespace(name):
+    assert name not in beatguard.__all__ and name not in dir(beatguard)
+    with pytest.raises(AttributeError):
+        getattr(beatguard, name)

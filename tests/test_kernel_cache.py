@@ -29,7 +29,7 @@ def package_copy(tmp_path):
 
 def test_kernel_sources_are_the_kernel_modules_and_what_they_import(package_copy):
     names = [p.name for p in kernel_sources(package_copy)]
-    assert {"kernels.py", "geometry.py", "layout.py"} <= set(names)
+    assert {"detection.py", "certificate.py", "geometry.py", "layout.py"} <= set(names)
     assert "planning.py" not in names and "approval.py" not in names  # no kernels, not imported by kernels
     # a new kernel module counts without an edit anywhere, and so do the modules it imports
     (package_copy / "batch_kernels.py").write_text("from numba import njit\n\nfrom .transforms import rpy_to_rotation\n\n\n"
@@ -38,7 +38,7 @@ def test_kernel_sources_are_the_kernel_modules_and_what_they_import(package_copy
     assert "batch_kernels.py" in names and "transforms.py" in names
 
 
-@pytest.mark.parametrize("name", ["geometry.py", "kernels.py", "layout.py"])
+@pytest.mark.parametrize("name", ["geometry.py", "detection.py", "certificate.py", "layout.py"])
 def test_key_changes_when_a_kernel_source_changes(package_copy, name):
     before = source_key(kernel_sources(package_copy))
     path = package_copy / name
@@ -56,11 +56,11 @@ def test_key_ignores_modules_the_kernels_do_not_use(package_copy):
 
 
 def test_beatguard_kernels_are_cached_under_the_key_and_nobody_elses_code_moves(tmp_path):
-    from beatguard._core import kernels
+    from beatguard._core import detection
 
     directory = kernel_cache.cache_directory()
     assert directory.name.endswith(kernel_cache.kernel_key())
-    assert Path(kernels.check_kernel._cache.cache_path) == directory
+    assert Path(detection.check_kernel._cache.cache_path) == directory
     module = tmp_path / "someone_else.py"
     module.write_text("from numba import njit\n\n@njit(cache=True)\ndef f(x):\n    return x + 1\n")
     sys.path.insert(0, str(tmp_path))
@@ -130,12 +130,15 @@ def test_an_unwritable_numba_cache_dir_falls_back_to_a_keyed_directory(tmp_path)
 
 ANNOUNCE = """
 import beatguard
-from beatguard._core.kernel_cache import announce_compile
+from beatguard._core.kernel_cache import announce_compile, kernels_cached
 from beatguard.planning import warm_up
 compiling = announce_compile()
 announce_compile()  # once per process
-warm_up(beatguard.load_cell("sr5a"))
-print(compiling)
+cell = beatguard.load_cell("sr5a")
+beatguard.check(cell, cell.home)
+complete = kernels_cached()  # the first check leaves every kernel cached
+warm_up(cell)
+print(compiling, complete)
 """
 
 
@@ -153,17 +156,17 @@ def compiled_cache(tmp_path_factory):
 def test_first_run_announces_compiling_once_and_a_cached_run_says_nothing(compiled_cache):
     cache, first, second = compiled_cache
     assert first.returncode == 0, first.stderr
-    assert first.stdout.strip() == "True"
+    assert first.stdout.strip() == "True True"
     assert first.stderr.count("compiling the collision kernels") == 1, first.stderr
     assert [p.name for p in cache.iterdir()] == [f"beatguard-kernels-{kernel_cache.kernel_key()}"]
     assert second.returncode == 0, second.stderr
-    assert second.stdout.strip() == "False"
+    assert second.stdout.strip() == "False True"
     assert "compiling" not in second.stderr, second.stderr
 
 
 PROBE = """
 import numpy as np, beatguard
-from beatguard._core import kernels
+from beatguard._core import detection
 from beatguard._core.layout import MODE_ALL, ROW_LENGTH, SPHERE_WIDTH
 assert beatguard.__file__.startswith({site!r}), beatguard.__file__
 cell = beatguard.load_cell("sr5a")
@@ -172,7 +175,7 @@ n = len(a.pairs)
 frames, world = a.fixed_frames.copy(), np.zeros((len(a.shape_i), ROW_LENGTH))
 spheres = np.zeros((len(a.shape_i), SPHERE_WIDTH))
 hits, relations = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
-kernels.report_kernel(cell.home, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres,
+detection.report_kernel(cell.home, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres,
                       np.zeros(n), MODE_ALL, 1e6, hits, relations, np.zeros(n))
 print(int((relations == int(beatguard.Relation.POINT)).sum()))
 """
@@ -181,7 +184,7 @@ print(int((relations == int(beatguard.Relation.POINT)).sum()))
 @pytest.mark.integration
 def test_a_changed_kernel_source_is_compiled_again_not_loaded_stale(tmp_path, compiled_cache):
     """End to end, with the cache of a first run: a copy of the package with one constant of
-    geometry.py changed (kernels.py inlines geometry.py) shows the changed behaviour at once."""
+    geometry.py changed (detection.py inlines geometry.py) shows the changed behaviour at once."""
     cache, first, _ = compiled_cache
     assert first.returncode == 0, first.stderr
     site = tmp_path / "site"

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 from beatguard import load_cell
-from beatguard._core import geometry, kernels, layout
+from beatguard._core import certificate, detection, geometry, layout
 from beatguard._core.layout import Certification, CertifyStatus, Convention, JointType, ShapeKind, certification
 from beatguard.detector import CheckMode, CheckStatus, world_shapes
 from beatguard.model import (
@@ -138,8 +138,8 @@ def test_kernels_read_the_columns_compile_cell_writes():
     a = cell.arrays
     world = np.zeros((4, layout.ROW_LENGTH))
     frames = a.fixed_frames.copy()
-    kernels.forward_kinematics(q, a.joint_i, a.joint_f, frames)
-    kernels.world_shapes_kernel(frames, a.shape_i, a.shape_f, world, np.zeros((4, layout.SPHERE_WIDTH)))
+    detection.forward_kinematics(q, a.joint_i, a.joint_f, frames)
+    detection.world_shapes_kernel(frames, a.shape_i, a.shape_f, world, np.zeros((4, layout.SPHERE_WIDTH)))
     kinds = a.shape_i[:, layout.SHAPE_KIND]
     floor = 3
     expected = [1.1 - 0.05, 1.6 - 0.07, 1.6 - 0.3]
@@ -156,14 +156,14 @@ def test_certification_is_a_typed_record():
     frames = a.fixed_frames.copy()
     world = np.zeros((len(a.shape_i), layout.ROW_LENGTH))
     spheres = np.zeros((len(a.shape_i), layout.SPHERE_WIDTH))
-    scratch = kernels.certify_scratch(cell.n_joints, len(a.pairs), 16)
+    scratch = certificate.certify_scratch(cell.n_joints, len(a.pairs), 16)
     q = cell.home
-    found = certification(kernels.segment_clear(q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
+    found = certification(certificate.segment_clear(q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
                                                 frames, world, spheres, cell.margin, *scratch))  # fmt: skip
     assert found == Certification(CertifyStatus.CERTIFIED, -1, 0.0, -1, math.inf, 0) and found.certified
     bad = q.copy()
     bad[0] = cell.upper[0] + 0.1  # the end is outside the joint range
-    found = certification(kernels.segment_clear(q, bad, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
+    found = certification(certificate.segment_clear(q, bad, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
                                                 frames, world, spheres, cell.margin, *scratch))  # fmt: skip
     assert found.status == CertifyStatus.COLLISION and (found.segment, found.u) == (0, 1.0) and not found.certified
     assert isinstance(found.pair, int) and isinstance(found.configurations, int)

@@ -336,7 +336,7 @@ def test_group_spheres_prune_without_changing_a_verdict_or_a_minimum():
     """Pairs between two links of several shapes are skipped by their groups' spheres first: the
     verdicts and minima are those of computing every pair exactly."""
     from beatguard import CheckMode
-    from beatguard._core import kernels
+    from beatguard._core import detection
     from beatguard._core.layout import (
         GROUP_BOX_CENTER,
         GROUP_BOX_HALF,
@@ -368,8 +368,8 @@ def test_group_spheres_prune_without_changing_a_verdict_or_a_minimum():
     spheres = np.zeros((len(a.shape_i), SPHERE_WIDTH))
     compiled = 0
     for q in states[:50]:
-        kernels.forward_kinematics(q, a.joint_i, a.joint_f, frames)
-        kernels.world_shapes_kernel(frames, a.shape_i, a.shape_f, world, spheres)
+        detection.forward_kinematics(q, a.joint_i, a.joint_f, frames)
+        detection.world_shapes_kernel(frames, a.shape_i, a.shape_f, world, spheres)
         for s, g in enumerate(a.shape_i[:, SHAPE_GROUP]):
             if np.isinf(spheres[g, GROUP_SPHERE + 3]):
                 continue
@@ -391,7 +391,7 @@ def test_the_minimum_sweep_leaves_every_pair_a_lower_bound_and_every_run_that_ma
     run (link pair) whose exact smallest is below the margin or is the state's minimum keeps
     that smallest exactly; a pair not computed keeps a bound that could not change the verdict:
     >= the margin and the minimum, or >= its run's smallest."""
-    from beatguard._core import kernels
+    from beatguard._core import detection
     from beatguard._core.layout import MODE_ALL, MODE_MINIMUM, PAIR_RUN_END
 
     cell = load_cell(DATA / "shapes_cell.toml")
@@ -402,7 +402,7 @@ def test_the_minimum_sweep_leaves_every_pair_a_lower_bound_and_every_run_that_ma
     out = {}
     for mode in (MODE_ALL, MODE_MINIMUM):
         st, d, pr, pair_d = np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, p))
-        kernels.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, mode,
+        detection.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, mode,
                                    cell.margin, st, d, pr, pair_d)  # fmt: skip
         out[mode] = d, pair_d
     (d_all, exact), (d_min, pruned) = out[MODE_ALL], out[MODE_MINIMUM]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from beatguard import load_cell
 from beatguard import robots as robot_files
-from beatguard._core import kernels
+from beatguard._core import detection
 from beatguard._core.layout import JOINT_CHILD, JOINT_PARENT, JOINT_SOURCE, MODE_ALL, SHAPE_FRAME, SHAPE_FRAME_B
 from conftest import DATA
 from hypothesis import given, settings
@@ -31,7 +31,7 @@ def pair_distances(cell, states: np.ndarray) -> np.ndarray:
     a = cell.arrays
     n = len(states)
     out = np.empty((n, a.pairs.shape[0]))
-    kernels.check_batch_kernel(np.ascontiguousarray(states), a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f,
+    detection.check_batch_kernel(np.ascontiguousarray(states), a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f,
                                a.pairs, MODE_ALL, cell.margin, np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64),
                                out)  # fmt: skip
     return out

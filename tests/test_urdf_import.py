@@ -218,7 +218,7 @@ def test_after_import_every_mesh_vertex_lies_inside_its_link_s_shapes(imported, 
 
 def test_the_motion_bound_holds_on_an_imported_tree_with_a_mimic_joint(imported, tmp_path):
     """Panda: the fingers are two branches of the hand, the second a mimic of the first."""
-    from beatguard._core import kernels
+    from beatguard._core import detection
 
     cell = load_cell(_cell(tmp_path, {"a": imported["panda"], "b": imported["panda"]}))
     assert [j.name for j in cell.robots[0].robot.mimics] == ["panda_finger_joint2"]
@@ -230,7 +230,7 @@ def test_the_motion_bound_holds_on_an_imported_tree_with_a_mimic_joint(imported,
         states = np.ascontiguousarray(qa + np.linspace(0, 1, 201)[:, None] * dq)
         n = len(states)
         d = np.empty((n, a.pairs.shape[0]))
-        kernels.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL,
+        detection.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL,
                                    cell.margin, np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), d)  # fmt: skip
         bound = a.pair_sweep @ np.abs(dq)
         assert (np.abs(np.diff(d, axis=0)) <= bound / (n - 1) + 1e-12).all()

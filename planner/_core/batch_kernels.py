@@ -6,9 +6,6 @@ workspace per chunk. `parse_state_lines` turns lines of state text into numbers 
 a line it does not accept outright is left to the caller's exact parser. `report_json_kernel`
 writes the reports' JSON lines from text fragments, its floats by `write_repr` (Python's repr;
 a number it does not decide is left to the caller).
-
-numba's cache tracks this file only: after editing `kernels.py` or `geometry.py`, delete
-`planner/__pycache__/*.nb*` (as for `kernels.py` itself).
 """
 
 from __future__ import annotations
@@ -20,7 +17,7 @@ from numba import njit, prange, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from . import kernels
+from . import detection as kernels
 from .layout import CHECK_COLLISION, CHECK_JOINT_LIMIT, CHECK_VALID, MODE_MINIMUM, SPHERE_WIDTH
 
 LINE_BLANK = 0  # nothing but whitespace and a comment
@@ -561,28 +558,3 @@ def report_json_kernel(status, distance, pair, relation, n_hits, hits, hit_relat
             pos += size
         line_at[k + 1] = pos
     return left
-
-
-def warm_up(cell) -> None:
-    """Compile (or load) this module's kernels for the argument types the command line passes
-    (`beatguard.service.qfile`), on empty inputs: `detector`'s first workspace calls it when the
-    kernels are not cached yet, so that one run leaves every kernel cached."""
-    a = cell.arrays
-    n_pairs = a.pairs.shape[0]
-    i8, i64, f64 = np.int8, np.int64, np.float64
-    states = np.ascontiguousarray(cell.home[None, :])
-    report_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, cell.margin,
-                        np.empty(1, i8), np.empty(1), np.empty(1, i64), np.empty(1, i64), np.empty(1, i64),
-                        np.empty(1, i64), np.empty((1, n_pairs), i64), np.empty((1, n_pairs), i64),
-                        np.empty((1, n_pairs)))  # fmt: skip
-    sweep_motion_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
-                        np.ascontiguousarray(a.pair_sweep.max(axis=1)), cell.margin, 1, np.empty(1, i8), np.empty(1),
-                        np.empty(1, i64), np.empty((1, n_pairs)))  # fmt: skip
-    buf = np.frombuffer(b"0\n", dtype=np.uint8)  # read-only, as the file blocks are
-    parse_state_lines(buf, np.array([0, 2], dtype=i64), np.empty((1, cell.n_joints)), np.empty(1, i8), True)
-    write_repr(1.5, np.empty(32, dtype=np.uint8), 0)
-    empty_text = np.frombuffer(b" ", dtype=np.uint8)
-    report_json_kernel(np.empty(0, i8), np.empty(0, f64), np.empty(0, i64), np.empty(0, i64), np.empty(0, i64),
-                       np.empty((0, n_pairs), i64), np.empty((0, n_pairs), i64), np.empty((0, n_pairs)), empty_text,
-                       np.zeros(1, i64), n_pairs, empty_text, np.zeros(1, i64), np.zeros(1, i64),
-                       np.empty(1, np.uint8), np.zeros(1, i64))  # fmt: skip

@@ -1,7 +1,7 @@
 """Where numba caches beatguard's compiled kernels, keyed by the kernels' source.
 
 numba's own cache notices a change to a function's own file only, while beatguard's kernels
-inline code from other modules (`kernels.py` inlines `geometry.py`, both read `layout.py`'s
+inline code from other modules (`detection.py` inlines `geometry.py`, both read `layout.py`'s
 constants). So beatguard's kernels are cached in a directory named after a hash of every
 kernel source: the package modules that define numba kernels (found by their decorators, so a
 new kernel module counts without an edit here) and the package modules they import. Any

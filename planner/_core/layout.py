@@ -205,7 +205,7 @@ SPHERE_WIDTH = 12  # bounding spheres (S, 12): centre x, y, z, radius (inf: unbo
 #                   first shape of a group, columns 4..7 the same of its whole group (GROUP_SPHERE);
 #                   columns 8..10 the half extents of the shape's world-axis box about the same centre
 #                   (AXIS_BOX; inf for a half-space); on a group's first shape, column 11 1.0 once
-#                   its shapes are placed in this state, 0.0 before (GROUP_PLACED: `kernels.place_groups`)
+#                   its shapes are placed in this state, 0.0 before (GROUP_PLACED: `detection.place_groups`)
 GROUP_SPHERE = 4
 AXIS_BOX = 8
 GROUP_PLACED = 11

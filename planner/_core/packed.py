@@ -7,7 +7,7 @@ code (`beatguard bench detector` measures the calls; docs/BENCHMARKS.md). The ho
 
 - `PackedModel`: the compiled cell's read-only tables (`CellArrays`), one per workspace;
 - `PackedScratch`: the workspace's scratch arrays, one per workspace;
-- `PackedPools`: the certification scratch (`kernels.certify_scratch`), made on first use;
+- `PackedPools`: the certification scratch (`certificate.certify_scratch`), made on first use;
 
 numba structrefs holding references to the very same arrays (no copies), to entry kernels that
 unpack them in compiled code. And they call each entry kernel's compiled entry point for its one
@@ -27,10 +27,12 @@ import numpy as np
 from numba import njit, typeof, types
 from numba.experimental import structref
 
-from .kernels import check_kernel, report_kernel, segment_clear
+from .certificate import certify_curve, certify_polyline, segment_clear
+from .detection import check_batch_kernel, check_kernel, report_kernel
 from .layout import MODE_VERDICT
 
 _RO_F2 = types.Array(types.float64, 2, "C", readonly=True)
+_RO_F3 = types.Array(types.float64, 3, "C", readonly=True)
 _RO_I2 = types.Array(types.int64, 2, "C", readonly=True)
 _F1 = types.Array(types.float64, 1, "C")
 _F2 = types.Array(types.float64, 2, "C")
@@ -68,11 +70,11 @@ class PackedScratch(structref.StructRefProxy):
 
 
 class PackedPools(structref.StructRefProxy):
-    """The certification scratch of a workspace as one kernel argument (`kernels.certify_scratch`)."""
+    """The certification scratch of a workspace as one kernel argument (`certificate.certify_scratch`)."""
 
 
 _MODEL_FIELDS = (("joint_i", _RO_I2), ("joint_f", _RO_F2), ("shape_i", _RO_I2), ("shape_f", _RO_F2),
-                 ("pairs", _RO_I2), ("pair_sweep", _RO_F2))  # fmt: skip
+                 ("pairs", _RO_I2), ("pair_sweep", _RO_F2), ("fixed_frames", _RO_F3))  # fmt: skip
 _SCRATCH_FIELDS = (("frames", _F3), ("world", _F2), ("spheres", _F2), ("pair_d", _F1), ("hits", _I1),
                    ("hit_relation", _I1), ("hit_distance", _F1))  # fmt: skip
 _POOL_FIELDS = (("pool_q", _F2), ("pool_d", _F2), ("pool_u", _F1), ("stack", _I2), ("budget", _I1))
@@ -85,7 +87,7 @@ structref.define_boxing(_PoolsType, PackedPools)
 
 
 @njit(cache=True, nogil=True)
-def _new_model(joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep):
+def _new_model(joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, fixed_frames):
     m = structref.new(_MODEL)
     m.joint_i = joint_i
     m.joint_f = joint_f
@@ -93,6 +95,7 @@ def _new_model(joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep):
     m.shape_f = shape_f
     m.pairs = pairs
     m.pair_sweep = pair_sweep
+    m.fixed_frames = fixed_frames
     return m
 
 
@@ -133,7 +136,8 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 def pack_model(arrays) -> PackedModel:
     """The packed tables of a compiled cell (`model.CellArrays`)."""
     return _new_model(_read_only(arrays.joint_i), _read_only(arrays.joint_f), _read_only(arrays.shape_i),
-                      _read_only(arrays.shape_f), _read_only(arrays.pairs), _read_only(arrays.pair_sweep))  # fmt: skip
+                      _read_only(arrays.shape_f), _read_only(arrays.pairs), _read_only(arrays.pair_sweep),
+                      _read_only(arrays.fixed_frames))  # fmt: skip
 
 
 def pack_scratch(frames, world, spheres, pair_d, hits, hit_relation, hit_distance) -> PackedScratch:
@@ -142,13 +146,13 @@ def pack_scratch(frames, world, spheres, pair_d, hits, hit_relation, hit_distanc
 
 
 def pack_pools(pool_q, pool_d, pool_u, stack, budget) -> PackedPools:
-    """The packed certification scratch (`kernels.certify_scratch`'s arrays)."""
+    """The packed certification scratch (`certificate.certify_scratch`'s arrays)."""
     return _new_pools(pool_q, pool_d, pool_u, stack, budget)
 
 
 @njit(cache=True, nogil=True)
 def status_entry(q, m, s, margin):
-    """`kernels.check_kernel` in MODE_VERDICT: returns (distance, joint-limit count); a state with
+    """`detection.check_kernel` in MODE_VERDICT: returns (distance, joint-limit count); a state with
     a non-finite value counts as outside the joint ranges and checks nothing."""
     for j in range(q.shape[0]):
         if not math.isfinite(q[j]):
@@ -160,17 +164,42 @@ def status_entry(q, m, s, margin):
 
 @njit(cache=True, nogil=True)
 def report_entry(q, m, s, mode, margin):
-    """`kernels.report_kernel`: the same returns, the same scratch outputs (in `s`)."""
+    """`detection.report_kernel`: the same returns, the same scratch outputs (in `s`)."""
     return report_kernel(q, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, s.frames, s.world, s.spheres, s.pair_d,
                          mode, margin, s.hits, s.hit_relation, s.hit_distance)  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
 def segment_entry(qa, qb, m, s, p, budget, margin):
-    """`kernels.segment_clear` with a work budget of `budget` configurations: the same returns."""
+    """`certificate.segment_clear` with a work budget of `budget` configurations: the same returns."""
     p.budget[0] = budget
     return segment_clear(qa, qb, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, m.pair_sweep, s.frames, s.world,
                          s.spheres, margin, p.pool_q, p.pool_d, p.pool_u, p.stack, p.budget)  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def batch_entry(states, m, mode, margin, out_status, out_distance, out_pair, out_pair_d):
+    """`detection.check_batch_kernel` of `states` (N, n) in `mode`, into the caller's outputs
+    (status (N,) int8, distance (N,), pair (N,) int64, pair_d (N, P) or (0, P)), in parallel."""
+    check_batch_kernel(states, m.joint_i, m.joint_f, m.fixed_frames, m.shape_i, m.shape_f, m.pairs, mode, margin,
+                       out_status, out_distance, out_pair, out_pair_d)  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def polyline_entry(knots, knot_d, m, s, p, margin):
+    """`certificate.certify_polyline` of `knots` (M, n) with their pair distances `knot_d` (M, P),
+    the budget in `p`: the same returns."""
+    return certify_polyline(knots, knot_d, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, m.pair_sweep, s.frames,
+                            s.world, s.spheres, margin, p.pool_q, p.pool_d, p.pool_u, p.stack, p.budget)  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def curve_entry(knots, knot_d, m, s, p, margin, coeffs, curvature, piece, u_lo, u_hi):
+    """`certificate.certify_curve` (the curve's `coeffs`, its `curvature` bounds, each segment's
+    piece and parameter range), the budget in `p`: the same returns."""
+    return certify_curve(knots, knot_d, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, m.pair_sweep, s.frames,
+                         s.world, s.spheres, margin, p.pool_q, p.pool_d, p.pool_u, p.stack, p.budget, coeffs, curvature,
+                         piece, u_lo, u_hi)  # fmt: skip
 
 
 def entry_point(kernel, example: tuple):
@@ -206,5 +235,5 @@ class Direct:
         self.call = entry if self.direct else kernel
 
 
-__all__ = ["Direct", "PackedModel", "PackedPools", "PackedScratch", "entry_point", "pack_model", "pack_pools", "pack_scratch",
-           "report_entry", "segment_entry", "status_entry"]  # fmt: skip
+__all__ = ["Direct", "PackedModel", "PackedPools", "PackedScratch", "batch_entry", "curve_entry", "entry_point", "pack_model",
+           "pack_pools", "pack_scratch", "polyline_entry", "report_entry", "segment_entry", "status_entry"]  # fmt: skip

@@ -1,0 +1,91 @@
+"""Warm-up of the compiled core, in one place: load (or, on a first run, compile) every kernel
+Python calls, for the argument types Python passes, so that no check, plan or request pays for
+it and one run leaves every kernel cached (`kernel_cache.kernels_cached`).
+
+`direct_calls` makes the hot paths' direct calls (`packed.Direct`), which loads their kernels;
+`warm_up` makes them too and calls every other kernel once, on a cell's home state.
+`detector`'s first workspace calls `direct_calls`, and `warm_up` when the kernels are not
+cached for the current sources (a first run after install or update); the service calls
+`warm_up` at its start (`planning.warm_up`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .batch_kernels import parse_state_lines, report_batch_kernel, report_json_kernel, sweep_motion_kernel, write_repr
+from .certificate import certify_scratch
+from .curvature import curvature_bounds
+from .detection import forward_kinematics, world_shapes_kernel
+from .geometry import closest_points, relation
+from .layout import MODE_MINIMUM, MODE_VERDICT, SHAPE_KIND, SPHERE_WIDTH
+from .packed import (
+    Direct,
+    batch_entry,
+    curve_entry,
+    pack_pools,
+    pack_scratch,
+    polyline_entry,
+    report_entry,
+    segment_entry,
+    status_entry,
+)
+
+
+def direct_calls(home: np.ndarray, m, s, p, margin: float) -> tuple:
+    """The direct calls (status, report, segment) of `packed.status_entry`, `report_entry` and
+    `segment_entry`, made (so loaded or compiled) from example arguments: the state `home`, a
+    workspace's packed model `m`, scratch `s` and pools `p`, the cell's `margin`."""
+    # The direct calls take q of any layout (a strided float64 vector too), so the example is one.
+    q = np.repeat(np.asarray(home, dtype=np.float64), 2)[::2]
+    margin = float(margin)
+    return (Direct(status_entry, q, m, s, margin).call, Direct(report_entry, q, m, s, MODE_MINIMUM, margin).call,
+            Direct(segment_entry, q, q, m, s, p, 1, margin).call)  # fmt: skip
+
+
+def warm_up(arrays, home: np.ndarray, margin: float, m) -> None:
+    """Call every kernel Python calls once, on the state `home` of the cell whose compiled tables
+    are `arrays` (`CellArrays`) and packed model `m`, at its `margin`; scratch of its own."""
+    q = np.ascontiguousarray(home, dtype=np.float64)
+    n_joints = q.shape[0]
+    n_shapes, n_pairs = arrays.shape_i.shape[0], arrays.pairs.shape[0]
+    margin = float(margin)
+    frames = arrays.fixed_frames.copy()
+    world = np.zeros((n_shapes, arrays.shape_f.shape[1]))
+    spheres = np.zeros((n_shapes, SPHERE_WIDTH))
+    i8, i64, f64 = np.int8, np.int64, np.float64
+    s = pack_scratch(frames, world, spheres, np.zeros(n_pairs), np.zeros(n_pairs, i64), np.zeros(n_pairs, i64),
+                     np.zeros(n_pairs))  # fmt: skip
+    p = pack_pools(*certify_scratch(n_joints, n_pairs, 1))
+    direct_calls(q, m, s, p, margin)  # the hot paths' entries
+    states = np.ascontiguousarray(q[None, :])
+    batch_entry(states, m, MODE_VERDICT, margin, np.empty(1, i8), np.empty(1), np.empty(1, i64), np.empty((0, n_pairs)))
+    knots = np.array([q, q])
+    knot_d = np.full((2, n_pairs), np.inf)
+    polyline_entry(knots, knot_d, m, s, p, margin)
+    coeffs = np.zeros((1, n_joints, 6))
+    coeffs[0, :, 0] = q  # the constant curve through the knots
+    curve_entry(knots, knot_d, m, s, p, margin, coeffs, curvature_bounds(coeffs), np.zeros(1, i64), np.zeros(1),
+                np.ones(1))  # fmt: skip
+    # frame poses, world shapes, witness points
+    forward_kinematics(q, arrays.joint_i, arrays.joint_f, frames)
+    world_shapes_kernel(frames, arrays.shape_i, arrays.shape_f, world, spheres)
+    kind = arrays.shape_i[0, SHAPE_KIND]
+    relation(kind, world[0], kind, world[0])
+    closest_points(kind, world[0], kind, world[0], np.zeros(6))
+    # the batch paths of the command line (`beatguard.service.qfile`) and the approval's sweep
+    report_batch_kernel(states, arrays.joint_i, arrays.joint_f, arrays.fixed_frames, arrays.shape_i, arrays.shape_f,
+                        arrays.pairs, margin, np.empty(1, i8), np.empty(1), np.empty(1, i64), np.empty(1, i64),
+                        np.empty(1, i64), np.empty(1, i64), np.empty((1, n_pairs), i64), np.empty((1, n_pairs), i64),
+                        np.empty((1, n_pairs)))  # fmt: skip
+    sweep_motion_kernel(states, arrays.joint_i, arrays.joint_f, arrays.fixed_frames, arrays.shape_i, arrays.shape_f,
+                        arrays.pairs, np.ascontiguousarray(arrays.pair_sweep.max(axis=1)), margin, 1, np.empty(1, i8),
+                        np.empty(1), np.empty(1, i64), np.empty((1, n_pairs)))  # fmt: skip
+    buf = np.frombuffer(b"0\n", dtype=np.uint8)  # read-only, as the file blocks are
+    parse_state_lines(buf, np.array([0, 2], dtype=i64), np.empty((1, n_joints)), np.empty(1, i8), True)
+    write_repr(1.5, np.empty(32, dtype=np.uint8), 0)
+    empty_text = np.frombuffer(b" ", dtype=np.uint8)
+    report_json_kernel(np.empty(0, i8), np.empty(0, f64), np.empty(0, i64), np.empty(0, i64), np.empty(0, i64),
+                       np.empty((0, n_pairs), i64), np.empty((0, n_pairs), i64), np.empty((0, n_pairs)), empty_text,
+                       np.zeros(1, i64), n_pairs, empty_text, np.zeros(1, i64), np.zeros(1, i64),
+                       np.empty(1, np.uint8), np.zeros(1, i64))  # fmt: skip
