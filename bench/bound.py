@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 from beatguard import load_cell
 from beatguard.bench.plan import SUITE
-from beatguard.model import frozen
+from beatguard.compilation import frozen
 from beatguard.planning import plan
 from beatguard.progress import Progress
 

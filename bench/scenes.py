@@ -49,7 +49,7 @@ near the scene (from a pool of random states, those whose true clearance is in [
 the rest, bisection between a clear and a colliding state to a clearance drawn in [2 mm, NEAR)).
 
 **Metrics** per robot, at the cell margin (`--margin`, default 0.01 m) and at margin 0 (the same
-cell, `dataclasses.replace(cell, margin=0)`):
+cell, checked with `QueryOptions(margin=0.0)`):
 
 - `soundness_violations`: states beatguard calls VALID whose true clearance is < the margin (must be 0);
 - `tightness`: among states whose true clearance is >= margin + TIGHT_SLACK, the fraction beatguard
@@ -71,7 +71,6 @@ given seed (timings aside). Units: m, rad, s.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -820,11 +819,11 @@ class RobotRun:
     timing: dict = field(default_factory=dict)
 
 
-def _beatguard(cell, states: np.ndarray) -> dict:
+def _beatguard(cell, states: np.ndarray, options=None) -> dict:
     from beatguard import CheckMode, CheckStatus, check_batch
 
     t0 = time.perf_counter()
-    batch = check_batch(cell, states, mode=CheckMode.MINIMUM)
+    batch = check_batch(cell, states, mode=CheckMode.MINIMUM, options=options)
     dt = time.perf_counter() - t0
     valid = batch.status == int(CheckStatus.VALID)
     kinds = [_pair_kind(cell, int(p)) if p >= 0 else "" for p in batch.pair]
@@ -844,7 +843,7 @@ def run_robot(name: str, *, scenes: int, states: int, plans: int, seed: int, mar
               families: tuple[str, ...] = FAMILIES, agreement_states: int = 5, progress=None) -> RobotRun:  # fmt: skip
     """Every measurement of one robot (module docstring). `robot_file`: beatguard's robot file to
     measure instead of the imported one (a test's shrunken robot)."""
-    from beatguard import load_robot
+    from beatguard import QueryOptions, load_robot
     from beatguard.planning import plan
 
     spec = ROBOTS[name]
@@ -893,8 +892,7 @@ def run_robot(name: str, *, scenes: int, states: int, plans: int, seed: int, mar
         is_near = np.r_[np.zeros(len(rand), bool), np.ones(len(near), bool)]
         verdicts = {}
         for m in (margin, 0.0):
-            c = cell if m == margin else dataclasses.replace(cell, margin=m)
-            verdicts[m] = _beatguard(c, qs)
+            verdicts[m] = _beatguard(cell, qs, None if m == margin else QueryOptions(margin=m))
             bg_time += verdicts[m]["seconds"]
             bg_n += len(qs)
         for i in range(len(qs)):

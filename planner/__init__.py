@@ -8,11 +8,17 @@ robot and cell files are `beatguard.robots`.
 
 Public API:
 
-    from beatguard import load_cell, check, check_batch
-    cell = load_cell("dual-ur5")               # built-in id or a path to a .toml cell file
-    verdict = check(cell, cell.home)            # Verdict: status, min_distance, closest, ...
+    from beatguard import load_cell, check, check_batch, QueryOptions
+    cell = load_cell("dual-ur5")               # built-in id or a path to a .toml cell file: a compiled Cell
+    ws = cell.workspace()                       # scratch of the queries (one per thread)
+    verdict = check(cell, cell.home, workspace=ws)   # Verdict: status, min_distance, closest, ...
     batch = check_batch(cell, states)           # BatchResult for an (N, n_joints) array
+    padded = check(cell, q, workspace=ws, options=QueryOptions(padding=0.005))  # the margin + 5 mm
     cell = cell.with_loads(parse_loads([...], cell))   # replace the carried loads
+
+A `Cell` is compiled and complete; what its file says is `cell.spec` (a `CellSpec`), and
+`compile_cell(spec)` (or `spec.compile()`) compiles one. Query options (`QueryOptions`: a
+margin, a padding, the mode, explain) travel with each query, never in a copy of the cell.
 
 Units: metres, radians (prismatic joints in metres), seconds.
 """
@@ -20,6 +26,7 @@ Units: metres, radians (prismatic joints in metres), seconds.
 # First: installs the cache locator of the kernels before any kernel module is imported
 # (numba picks a function's cache when the function is decorated).
 from . import kernel_cache  # noqa: F401  isort: skip
+from .compilation import compile_cell
 from .detector import (
     BatchResult,
     CheckMode,
@@ -40,13 +47,15 @@ from .detector import (
 from .errors import BadInput, ModelError, UnknownName
 from .geometry import Relation
 from .loading import load_cell, load_robot, parse_loads
-from .model import Cell, JointType, Load, Robot, ShapeKind, cell_digest
+from .model import Cell, CellSpec, JointType, Load, Robot, ShapeKind, cell_digest
+from .options import QueryOptions
 from .validation import validate_state, validate_states
 
 __all__ = [
     "BadInput",
     "BatchResult",
     "Cell",
+    "CellSpec",
     "CheckMode",
     "CheckStatus",
     "JointLimitViolation",
@@ -54,6 +63,7 @@ __all__ = [
     "Load",
     "ModelError",
     "PairResult",
+    "QueryOptions",
     "Relation",
     "Robot",
     "ShapeKind",
@@ -64,6 +74,7 @@ __all__ = [
     "check",
     "cell_digest",
     "check_batch",
+    "compile_cell",
     "frame_poses",
     "load_cell",
     "load_robot",

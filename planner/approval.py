@@ -39,8 +39,9 @@ import numpy as np
 
 from . import batch_kernels, kernels
 from .curves import Curve, curvature_bounds, hermite
+from .detector import Workspace, checked_workspace
 from .errors import BadInput
-from .layout import SPHERE_WIDTH, CertifyStatus, certification
+from .layout import CertifyStatus, certification
 from .model import Cell, cell_digest
 from .timing import TimedPath, time_parametrize
 from .validation import validate_beat, validate_path, validate_states
@@ -187,12 +188,15 @@ def _limit_violation(cell: Cell, t, values, limits, kind: ViolationKind) -> Viol
 
 def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, beat: float,
                    corners_t: np.ndarray, corners_q: np.ndarray, violations=(), curve: Curve | None = None,
-                   ) -> Approval:  # fmt: skip
+                   workspace: Workspace | None = None) -> Approval:  # fmt: skip
     """Approve beat samples (t, q, qd, qdd) whose continuous motion is the polyline through the
     samples and the `corners` (waypoints or given samples, at times `corners_t`), in time order,
     or, with `curve`, that curve (`curves.Curve`; the beat samples on it, its knots as the
-    corners). `violations` found by the caller count as well: the earliest of all is reported."""
+    corners). `violations` found by the caller count as well: the earliest of all is reported.
+    The certification places the shapes in `workspace` (this thread's without one; another
+    cell's is BadInput)."""
     start = time.perf_counter()
+    ws = checked_workspace(cell, workspace)
     knots_t = np.concatenate([t, corners_t])
     order = np.argsort(knots_t, kind="stable")
     knots_t = knots_t[order]
@@ -224,12 +228,9 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
     # contact between that knot and the one before is located by bisection.
     end = int(hit[0]) + 1 if hit.size else len(knots_q)
     a_ = cell.arrays
-    frames = a_.fixed_frames.copy()
-    world = np.zeros(a_.shape_f.shape)
-    spheres = np.zeros((a_.shape_i.shape[0], SPHERE_WIDTH))
     scratch = kernels.certify_scratch(cell.n_joints, a_.pairs.shape[0], APPROVAL_BUDGET)
     common = (knots_q[:end], pair_d[:end], a_.joint_i, a_.joint_f, a_.shape_i, a_.shape_f, a_.pairs, a_.pair_sweep,
-              frames, world, spheres, cell.margin, *scratch)  # fmt: skip
+              ws.frames, ws.world, ws.spheres, cell.margin, *scratch)  # fmt: skip
     if where is None:
         proof = certification(kernels.certify_polyline(*common))
     else:
@@ -314,13 +315,16 @@ def _sample_index(t: np.ndarray, tt: float) -> int | None:
     return None
 
 
-def approve_timed_path(cell: Cell, timed: TimedPath, beat: float | None = None) -> Approval:
-    """Sample a ruckig-timed path at the beat and approve it (see the module docstring)."""
+def approve_timed_path(
+    cell: Cell, timed: TimedPath, beat: float | None = None, *, workspace: Workspace | None = None
+) -> Approval:
+    """Sample a ruckig-timed path at the beat and approve it (see the module docstring; `workspace`:
+    see `approve_motion`)."""
     beat = validate_beat(beat, cell)
     t = beat_times(0.0, timed.duration, beat)
     q, qd, qdd = timed.sample(t)
     # The motion is the straight line between consecutive waypoints: the waypoints are its corners.
-    return approve_motion(cell, t, q, qd, qdd, beat, timed.starts, timed.waypoints)
+    return approve_motion(cell, t, q, qd, qdd, beat, timed.starts, timed.waypoints, workspace=workspace)
 
 
 def approve_path(cell: Cell, path, *, beat: float | None = None, speed_scale: float = 1.0) -> Approval:

@@ -252,7 +252,9 @@ def time_blended(cell: Cell, timed: TimedPath, stops: np.ndarray | None = None) 
     return BlendedPath(waypoints=path, velocities=v, starts=np.array(starts), curve=curve), stops
 
 
-def approve_blended(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval, BlendedPath | TimedPath]:
+def approve_blended(
+    cell: Cell, timed: TimedPath, beat: float, *, workspace: detector.Workspace | None = None
+) -> tuple[Approval, BlendedPath | TimedPath]:
     """Time the path of `timed` through its waypoints and approve the motion produced; where
     the approval finds a violation, stop at the two waypoints of the segment it lies in and try
     again; when every waypoint is a stop, `approve_timed_path(cell, timed, beat)` (today's).
@@ -262,7 +264,7 @@ def approve_blended(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval
     certified as that spline (`approve_motion` with the curve), with interpolation 'quintic'
     and an approval id over that spline, so that `approve` of the samples with
     `interpolation` quintic gives back the same id. Returns the approval and the motion timed
-    (a `BlendedPath`, or `timed`)."""
+    (a `BlendedPath`, or `timed`). `workspace`: see `approval.approve_motion`."""
     k = len(timed.waypoints)
     stops = np.zeros(k, dtype=bool)
     for _ in range(k if timed.profiles is not None else 0):  # no phase table: `timing.profiles_readable`
@@ -274,7 +276,7 @@ def approve_blended(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval
         qd[[0, -1]] = 0.0  # at rest at both ends (ruckig's ends, to rounding)
         qdd[[0, -1]] = 0.0
         spline = hermite(t, q, qd, qdd)
-        approval = approve_motion(cell, t, q, qd, qdd, beat, spline.times, spline.knots, curve=spline)
+        approval = approve_motion(cell, t, q, qd, qdd, beat, spline.times, spline.knots, curve=spline, workspace=workspace)
         if approval.approved:
             return approval, blended
         at = approval.violation.t if approval.violation is not None and approval.violation.t is not None else None
@@ -284,48 +286,53 @@ def approve_blended(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval
         if stops[seg] and stops[seg + 1]:  # a straight-line segment: blending is not what failed
             break
         stops[seg] = stops[seg + 1] = True
-    return approve_timed_path(cell, timed, beat), timed
+    return approve_timed_path(cell, timed, beat, workspace=workspace), timed
 
 
 # Configurations one chord of `drop_waypoints` may bisect into (the planner's motion budget).
 CHORD_BUDGET = 512
 
 
-def drop_waypoints(cell: Cell, path: np.ndarray, budget: int = CHORD_BUDGET) -> np.ndarray:
+def drop_waypoints(
+    cell: Cell, path: np.ndarray, budget: int = CHORD_BUDGET, *, workspace: detector.Workspace | None = None
+) -> np.ndarray:
     """`path` (K, n) without the interior waypoints it can do without: in order, a waypoint is
     dropped when the straight motion from the last waypoint kept to the next one is certified
     clear at the cell's own margin (`detector.segment_certificate`, at most `budget`
     configurations; unproven keeps the waypoint). The planner's simplifier shortcuts at its
     padded margin, so a plan often keeps waypoints whose neighbours see each other at the
-    cell's margin: each corner dropped is a slow-down the blend no longer makes."""
+    cell's margin: each corner dropped is a slow-down the blend no longer makes. `workspace`: this
+    thread's without one."""
     kept = [path[0]]
     for i in range(1, len(path) - 1):
-        chord = certification(detector.segment_certificate(cell, kept[-1], path[i + 1], budget))
+        chord = certification(detector.segment_certificate(cell, kept[-1], path[i + 1], budget, workspace))
         if not chord.certified:
             kept.append(path[i])
     kept.append(path[-1])
     return np.array(kept)
 
 
-def shortcut_for_time(cell: Cell, timed: TimedPath, beat: float) -> tuple[Approval, BlendedPath | TimedPath, TimedPath]:
+def shortcut_for_time(
+    cell: Cell, timed: TimedPath, beat: float, *, workspace: detector.Workspace | None = None
+) -> tuple[Approval, BlendedPath | TimedPath, TimedPath]:
     """`approve_blended` of the faster of two paths: `timed`'s, and the same path with the
     waypoints `drop_waypoints` finds needless (timed rest-to-rest at the same speed scale).
     The shorter path is taken when its approved motion is no slower than `timed`'s blend
     before approval (which approval can only keep or slow down by stopping); else `timed`'s
     path is approved as without the shortcut, and when that is rejected the shorter path's
     approval stands (an approved motion is never given up for a rejection). Returns (approval,
-    motion, the rest-to-rest timing of the path approved)."""
+    motion, the rest-to-rest timing of the path approved). `workspace`: see `approval.approve_motion`."""
     fallback = None
     if len(timed.waypoints) > 2 and timed.profiles is not None:
-        reduced = drop_waypoints(cell, timed.waypoints)
+        reduced = drop_waypoints(cell, timed.waypoints, workspace=workspace)
         if len(reduced) < len(timed.waypoints):
             shorter = time_parametrize(cell, reduced, timed.speed_scale)
-            approval, motion = approve_blended(cell, shorter, beat)
+            approval, motion = approve_blended(cell, shorter, beat, workspace=workspace)
             if approval.approved:
                 if approval.duration <= time_blended(cell, timed)[0].duration:
                     return approval, motion, shorter
                 fallback = (approval, motion, shorter)
-    approval, motion = approve_blended(cell, timed, beat)
+    approval, motion = approve_blended(cell, timed, beat, workspace=workspace)
     if not approval.approved and fallback is not None:
         return fallback
     return approval, motion, timed

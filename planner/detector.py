@@ -1,11 +1,17 @@
 """The detector: is a state of a cell collision-free, and how close is it?
 
-Free functions over a compiled `Cell` and a reusable `Workspace` (one per thread):
+Free functions over a compiled `Cell` and a reusable `Workspace` made from it (one per
+thread, `cell.workspace()`, as pinocchio's `model.createData()`), with the query's options
+(`QueryOptions`: a padded margin, the mode) apart from both:
 
     cell = load_cell("dual-ur5")
-    verdict = check(cell, q)                  # one state, full report
+    ws = cell.workspace()
+    verdict = check(cell, q, workspace=ws)    # one state, full report
     status = state_status(cell, q, ws)        # one state, fastest path (planner callbacks)
-    batch = check_batch(cell, states)         # many states, parallel
+    batch = check_batch(cell, states)         # many states, parallel (per-thread scratch of its own)
+
+Without a workspace, a call takes this thread's (`workspace_for(cell)`), a convenience for
+callers outside the hot paths.
 
 States are joint vectors in the cell's state-vector order: radians for revolute joints,
 metres for prismatic ones. Distances are signed surface distances in metres (negative =
@@ -41,7 +47,6 @@ from .layout import (
     JOINT_UPPER,
     MODE_ALL,
     MODE_MINIMUM,
-    MODE_VERDICT,
     PLANE_NORMAL,
     PLANE_POINT,
     ROUND_A,
@@ -52,6 +57,7 @@ from .layout import (
     ShapeKind,
 )
 from .model import Cell
+from .options import CheckMode, QueryOptions
 from .validation import validate_state, validate_states
 
 
@@ -68,14 +74,6 @@ class CheckStatus(IntEnum):
 
     def __str__(self) -> str:
         return self.label
-
-
-class CheckMode(IntEnum):
-    """How much of the pair sweep a check computes exactly."""
-
-    VERDICT = MODE_VERDICT  # stop at the first pair below the margin
-    MINIMUM = MODE_MINIMUM  # exact minimum, exact distance of every pair below the margin
-    ALL = MODE_ALL  # exact distance of every pair
 
 
 class PairResult(NamedTuple):
@@ -203,7 +201,7 @@ class Workspace:
 
 
 def _foreign(cell: Cell) -> BadInput:
-    return BadInput(f"workspace: made for another cell, not for cell {cell.id!r} (make one with Workspace(cell) "
+    return BadInput(f"workspace: made for another cell, not for cell {cell.id!r} (make one with cell.workspace() "
                     "or use workspace_for(cell))", field="workspace")  # fmt: skip
 
 
@@ -269,25 +267,45 @@ def workspace_for(cell: Cell) -> Workspace:
     return ws
 
 
-def state_status(cell: Cell, q: np.ndarray, workspace: Workspace | None = None) -> CheckStatus:
+def checked_workspace(cell: Cell, workspace: Workspace | None = None) -> Workspace:
+    """`workspace`, or this thread's for `cell` without one; BadInput when it was made for another cell."""
+    ws = workspace if workspace is not None else workspace_for(cell)
+    if not ws.belongs_to(cell):
+        raise _foreign(cell)
+    return ws
+
+
+def state_status(
+    cell: Cell, q: np.ndarray, workspace: Workspace | None = None, options: QueryOptions | None = None
+) -> CheckStatus:
     """Fast verdict of one state (a float64 vector of the cell's length, rad / m): stops at the
-    first pair below the margin. A state with a non-finite value is JOINT_LIMIT (outside every
-    range); a vector of another length or type raises BadInput."""
+    first pair below the margin (`options.margin_for(cell)`, the cell's without options). A
+    state with a non-finite value is JOINT_LIMIT (outside every range); a vector of another
+    length or type raises BadInput."""
     ws = workspace if workspace is not None else workspace_for(cell)
     if ws._arrays() is not cell.arrays:
         raise _foreign(cell)
     if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != ws.q_shape:
         q = _as_vector(cell, q)
-    d, n_limit = _Direct.status(q, ws.packed_model, ws.packed_scratch, cell.margin)
+    margin = cell.margin if options is None else options.margin_for(cell)
+    d, n_limit = _Direct.status(q, ws.packed_model, ws.packed_scratch, margin)
     if n_limit:
         return CheckStatus.JOINT_LIMIT
-    return CheckStatus.COLLISION if d < cell.margin else CheckStatus.VALID
+    return CheckStatus.COLLISION if d < margin else CheckStatus.VALID
 
 
-def segment_certificate(cell: Cell, qa: np.ndarray, qb: np.ndarray, budget: int, workspace: Workspace | None = None):
+def segment_certificate(
+    cell: Cell,
+    qa: np.ndarray,
+    qb: np.ndarray,
+    budget: int,
+    workspace: Workspace | None = None,
+    options: QueryOptions | None = None,
+):
     """`kernels.segment_clear`'s result for the straight motion qa -> qb (rad / m, float64 vectors
-    of the cell's length; BadInput otherwise) with at most `budget` new configurations, on this
-    thread's workspace; `layout.certification` makes it a `Certification`."""
+    of the cell's length; BadInput otherwise) with at most `budget` new configurations, at the
+    margin `options.margin_for(cell)` (the cell's without options), on `workspace` (this
+    thread's without one); `layout.certification` makes it a `Certification`."""
     ws = workspace if workspace is not None else workspace_for(cell)
     if ws._arrays() is not cell.arrays:
         raise _foreign(cell)
@@ -295,7 +313,8 @@ def segment_certificate(cell: Cell, qa: np.ndarray, qb: np.ndarray, budget: int,
         qa = validate_state(cell, qa, "qa")
     if qb.__class__ is not np.ndarray or qb.dtype is not _F64 or qb.shape != ws.q_shape:
         qb = validate_state(cell, qb, "qb")
-    return _Direct.segment(qa, qb, ws.packed_model, ws.packed_scratch, ws.packed_pools, budget, cell.margin)
+    margin = cell.margin if options is None else options.margin_for(cell)
+    return _Direct.segment(qa, qb, ws.packed_model, ws.packed_scratch, ws.packed_pools, budget, margin)
 
 
 def _pair_result(cell: Cell, ws: Workspace, p: int, distance: float) -> PairResult:
@@ -330,22 +349,30 @@ def _collisions(names, parts, hits: list, distances: list, relations: list) -> t
     return tuple(out)
 
 
-def check(cell: Cell, q, *, workspace: Workspace | None = None, explain: bool = False) -> Verdict:
+def check(
+    cell: Cell, q, *, workspace: Workspace | None = None, explain: bool = False, options: QueryOptions | None = None
+) -> Verdict:
     """Check one state: every pair of the collision matrix, joint ranges.
 
-    `q`: joint vector (rad / m) in `cell.joint_names` order. With `explain`, every pair's exact
-    distance and relation are returned in `Verdict.pairs`. Raises BadInput for a wrong length
-    or non-finite values; out-of-range joints are a verdict, not an error.
+    `q`: joint vector (rad / m) in `cell.joint_names` order. With `explain` (or
+    `options.explain`), every pair's exact distance and relation are returned in
+    `Verdict.pairs`. The margin is `options.margin_for(cell)` (the cell's without options).
+    Raises BadInput for a wrong length or non-finite values; out-of-range joints are a
+    verdict, not an error.
     """
     ws = workspace if workspace is not None else workspace_for(cell)
     start = time.perf_counter()
+    margin = cell.margin
+    if options is not None:
+        margin = options.margin_for(cell)
+        explain = explain or options.explain
     a = cell.arrays
     if ws._arrays() is not a:
         raise _foreign(cell)
     if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != ws.q_shape:
         q = _as_vector(cell, q)
     d, p, n_limit, n_hits, closest_rel = _Direct.report(q, ws.packed_model, ws.packed_scratch,
-                                                        MODE_ALL if explain else MODE_MINIMUM, cell.margin)  # fmt: skip
+                                                        MODE_ALL if explain else MODE_MINIMUM, margin)  # fmt: skip
     if n_limit < 0:
         validate_state(cell, q)  # raises, naming the non-finite joints
     names, parts = cell.pair_names, cell.pair_parts
@@ -372,12 +399,17 @@ def check(cell: Cell, q, *, workspace: Workspace | None = None, explain: bool = 
         status = CheckStatus.COLLISION
     else:
         status = CheckStatus.VALID
-    return _new(Verdict, (status, d, cell.margin, closest, collisions, violations, len(names),
+    return _new(Verdict, (status, d, margin, closest, collisions, violations, len(names),
                           (time.perf_counter() - start) * 1e6, pairs))  # fmt: skip
 
 
-def check_batch(cell: Cell, states, *, mode: CheckMode = CheckMode.VERDICT) -> BatchResult:
-    """Check many states (N, n_joints) in parallel on all cores. See `BatchResult`."""
+def check_batch(cell: Cell, states, *, mode: CheckMode | None = None, options: QueryOptions | None = None) -> BatchResult:
+    """Check many states (N, n_joints) in parallel on all cores, each thread on scratch of its
+    own. See `BatchResult`. `mode` (else `options.mode`; VERDICT without either); the margin
+    is `options.margin_for(cell)` (the cell's without options)."""
+    margin = cell.margin if options is None else options.margin_for(cell)
+    if mode is None:
+        mode = CheckMode.VERDICT if options is None else options.mode
     states = validate_states(cell, states)
     n = states.shape[0]
     status = np.empty(n, dtype=np.int8)
@@ -386,7 +418,7 @@ def check_batch(cell: Cell, states, *, mode: CheckMode = CheckMode.VERDICT) -> B
     a = cell.arrays
     if n:
         kernels.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
-                                   int(mode), cell.margin, status, distance, pair,
+                                   int(mode), margin, status, distance, pair,
                                    np.empty((0, a.pairs.shape[0])))  # fmt: skip
     return BatchResult(status=status, distance=distance, pair=pair, mode=CheckMode(mode))
 
@@ -491,11 +523,13 @@ __all__ = [
     "CheckStatus",
     "JointLimitViolation",
     "PairResult",
+    "QueryOptions",
     "Verdict",
     "Workspace",
     "WorldShape",
     "check",
     "check_batch",
+    "checked_workspace",
     "frame_poses",
     "segment_certificate",
     "state_status",

@@ -17,11 +17,13 @@ from typing import Any
 import numpy as np
 from beatguard import robots as robot_files
 
+from .compilation import compile_cell
 from .errors import BadInput, ModelError, UnknownName
 from .layout import HULL_MAX_VERTICES
 from .model import (
     IDENTITY3,
     Cell,
+    CellSpec,
     Convention,
     Cover,
     Geometry,
@@ -33,7 +35,6 @@ from .model import (
     RobotInstance,
     ShapeKind,
     ShapeSpec,
-    compile_cell,
 )
 from .transforms import rpy_to_rotation
 
@@ -773,7 +774,7 @@ def _cell_from_toml(data: dict, path: str, sent_robots: dict[str, str] | None = 
     collision = top.table("collision", ("allow", "check"), {})
     margin = head.number("margin", 0.01, nonnegative=True)
     beat = head.number("beat", 0.004, positive=True)
-    cell = Cell(
+    spec = CellSpec(
         id=cell_id,
         name=cell_id,
         description=head.string("description", ""),
@@ -788,10 +789,10 @@ def _cell_from_toml(data: dict, path: str, sent_robots: dict[str, str] | None = 
         allow=collision.name_pairs("allow"),
         check=collision.name_pairs("check"),
     )
-    return compile_cell(replace(cell, poses=_poses(top, cell, scale)))
+    return compile_cell(replace(spec, poses=_poses(top, spec, scale)))
 
 
-def _poses(top: _Table, cell: Cell, scale: float) -> tuple[tuple[str, tuple[float, ...]], ...]:
+def _poses(top: _Table, cell: CellSpec, scale: float) -> tuple[tuple[str, tuple[float, ...]], ...]:
     table = top.get("poses", {})
     if not isinstance(table, dict):
         raise top.error("poses", "expected a table of named states")

@@ -26,7 +26,7 @@ import ctypes
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
@@ -38,10 +38,11 @@ from . import detector
 from .approval import Approval, approve_path, approve_spline, approve_timed_path
 from .blending import shortcut_for_time
 from .curves import hermite
-from .detector import CheckStatus, check, check_batch, state_status, workspace_for
+from .detector import CheckStatus, Workspace, check, check_batch, state_status, workspace_for
 from .errors import BadInput
 from .layout import Certification, CertifyStatus, certification
 from .model import Cell
+from .options import QueryOptions
 from .timing import TimedPath, time_parametrize
 from .validation import validate_beat, validate_seed, validate_speed_scale, validate_state, validate_time_limit
 
@@ -195,33 +196,55 @@ class Deadline:
             raise PlanStopped(f"the plan's deadline passed {late:.2f} s before {what}")
 
 
+class _Workspaces:
+    """The workspaces of one checker, one per thread (OMPL calls a checker from several threads:
+    PRM), each taken once per thread and passed explicitly to every check."""
+
+    __slots__ = ("cell", "_local")
+
+    def __init__(self, cell: Cell) -> None:
+        self.cell = cell
+        self._local = threading.local()
+
+    def get(self) -> Workspace:
+        ws = getattr(self._local, "workspace", None)
+        if ws is None:
+            ws = self._local.workspace = workspace_for(self.cell)  # the thread's, shared by its checkers
+        return ws
+
+
 class DetectorValidityChecker(ob.StateValidityChecker):
     """beatguard's detector as an OMPL state validity checker (thread-safe: one workspace per thread).
 
-    `isValid`: inside the joint ranges and no pair of the collision matrix below the margin.
+    `isValid`: inside the joint ranges and no pair of the collision matrix below the margin
+    (`options.margin_for(cell)`: the planner pads the cell's margin).
     `clearance`: the exact minimum signed distance (m; negative = penetration depth).
     `stop` (optional, a callable): once it returns True, every state is refused unchecked (a
     plan past its deadline: whatever still asks, the simplifier, ends at once).
     """
 
-    def __init__(self, si, cell: Cell, stop: Callable[[], bool] | None = None) -> None:
+    def __init__(self, si, cell: Cell, stop: Callable[[], bool] | None = None, options: QueryOptions | None = None) -> None:
         super().__init__(si)
         self.cell = cell
+        self.options = options
         self.n = cell.n_joints
         self.checks = 0
         self.stop = stop
         self._lock = threading.Lock()  # OMPL calls from several threads (PRM): counts stay exact
         self._reader = StateReader(si.getStateSpace(), cell.n_joints)
+        self._workspaces = _Workspaces(cell)
 
     def isValid(self, state) -> bool:
         if self.stop is not None and self.stop():
             return False
         with self._lock:
             self.checks += 1
-        return state_status(self.cell, self._reader.read(state), workspace_for(self.cell)) == CheckStatus.VALID
+        q = self._reader.read(state)
+        return state_status(self.cell, q, self._workspaces.get(), self.options) == CheckStatus.VALID
 
     def clearance(self, state) -> float:
-        return check(self.cell, _state_array(state, self.n)).min_distance
+        ws = self._workspaces.get()
+        return check(self.cell, _state_array(state, self.n), workspace=ws, options=self.options).min_distance
 
 
 class CertifiedMotionValidator(ob.MotionValidator):
@@ -234,9 +257,18 @@ class CertifiedMotionValidator(ob.MotionValidator):
     `stop` (optional, a callable): once it returns True, every motion is refused unchecked.
     """
 
-    def __init__(self, si, cell: Cell, budget: int = MOTION_BUDGET, stop: Callable[[], bool] | None = None) -> None:
+    def __init__(
+        self,
+        si,
+        cell: Cell,
+        budget: int = MOTION_BUDGET,
+        stop: Callable[[], bool] | None = None,
+        options: QueryOptions | None = None,
+    ) -> None:
         super().__init__(si)
         self.cell = cell
+        self.options = options
+        self._workspaces = _Workspaces(cell)
         self.n = cell.n_joints
         self.budget = budget
         self.stop = stop
@@ -249,8 +281,9 @@ class CertifiedMotionValidator(ob.MotionValidator):
 
     def certify(self, qa: np.ndarray, qb: np.ndarray) -> Certification:
         """Certify the straight motion qa -> qb (rad / m, each a float64 vector of the cell's
-        length; BadInput otherwise) with this thread's workspace."""
-        return certification(detector.segment_certificate(self.cell, qa, qb, self.budget))
+        length; BadInput otherwise) with this thread's workspace, at the options' margin."""
+        ws = self._workspaces.get()
+        return certification(detector.segment_certificate(self.cell, qa, qb, self.budget, ws, self.options))
 
     def checkMotion(self, s1, s2) -> bool:
         if self.stop is not None and self.stop():
@@ -284,15 +317,16 @@ class OmplSetup:
     motion: CertifiedMotionValidator
 
 
-def setup_ompl(cell: Cell, stop: Callable[[], bool] | None = None) -> OmplSetup:
+def setup_ompl(cell: Cell, stop: Callable[[], bool] | None = None, options: QueryOptions | None = None) -> OmplSetup:
     """A `SimpleSetup` on the cell's joint space with beatguard's checker and motion validator
-    (`stop`: see `DetectorValidityChecker`)."""
+    (`stop`: see `DetectorValidityChecker`), both checking at `options.margin_for(cell)` (the
+    cell's margin without options)."""
     space = state_space(cell)
     ss = og.SimpleSetup(space)
     si = ss.getSpaceInformation()
-    checker = DetectorValidityChecker(si, cell, stop)
+    checker = DetectorValidityChecker(si, cell, stop, options)
     ss.setStateValidityChecker(checker)
-    motion = CertifiedMotionValidator(si, cell, stop=stop)
+    motion = CertifiedMotionValidator(si, cell, stop=stop, options=options)
     si.setMotionValidator(motion)
     return OmplSetup(ss, space, checker, motion)
 
@@ -381,9 +415,10 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
     speed_scale = validate_speed_scale(speed_scale)
     seed = validate_seed(seed)
     name = cls.__name__
+    ws = workspace_for(cell)  # this thread's: the end checks and the approval (the planner's threads take theirs)
     ends = []
     for q, which in ((start, "start"), (goal, "goal")):
-        verdict = check(cell, q)
+        verdict = check(cell, q, workspace=ws)
         ends.append(verdict.min_distance)
         problem = _endpoint_problem(verdict, which)
         if problem is not None:
@@ -399,7 +434,8 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
         ou.setLogLevel(ou.LOG_NONE)
         ou.RNG.setSeed(seed)
         ou.setLogLevel(ou.LOG_WARN)
-        wired = setup_ompl(replace(cell, margin=cell.margin + padding), None if deadline is None else deadline.passed)
+        stop = None if deadline is None else deadline.passed
+        wired = setup_ompl(cell, stop, QueryOptions(padding=padding))  # the planner's margin: the cell's + padding
         wired.motion.configurations = 0
         ss, space = wired.setup, wired.space
         s_start, s_goal = space.allocState(), space.allocState()
@@ -452,9 +488,9 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
         deadline.check("the approval")
     t0 = time.perf_counter()
     if stop_at_waypoints:
-        approval, motion = approve_timed_path(cell, timed, beat), timed
+        approval, motion = approve_timed_path(cell, timed, beat, workspace=ws), timed
     else:
-        approval, motion, timed = shortcut_for_time(cell, timed, beat)
+        approval, motion, timed = shortcut_for_time(cell, timed, beat, workspace=ws)
         path = timed.waypoints
         if approval.interpolation == "quintic":  # what was certified, and what its id covers
             motion = hermite(approval.t, approval.q, approval.qd, approval.qdd)

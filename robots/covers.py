@@ -31,12 +31,13 @@ __all__ = ["dh_link_entries", "frame_relation", "mesh_lines"]
 
 def _poses(robot: Robot, q: np.ndarray) -> np.ndarray:
     """Robot-local poses (n_frames, 4, 4) of `robot`'s frames at state `q`, base at the identity."""
-    from beatguard.model import Cell, RobotInstance, compile_cell
+    from beatguard.compilation import compile_cell
+    from beatguard.model import CellSpec, RobotInstance
     from beatguard.model import Pose as _Pose
 
-    cell = compile_cell(Cell(id="frames", name="frames", description="", file="", margin=0.0, beat=1.0,
-                             robots=(RobotInstance("r", robot, _Pose()),), loads=(), obstacles=(), platform=None,
-                             platform_ignore=frozenset(), allow=frozenset(), check=frozenset()))  # fmt: skip
+    cell = compile_cell(CellSpec(id="frames", name="frames", description="", file="", margin=0.0, beat=1.0,
+                                 robots=(RobotInstance("r", robot, _Pose()),), loads=(), obstacles=(), platform=None,
+                                 platform_ignore=frozenset(), allow=frozenset(), check=frozenset()))  # fmt: skip
     from beatguard.detector import frame_poses
 
     return frame_poses(cell, q)[1:]

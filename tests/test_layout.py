@@ -6,16 +6,17 @@ import math
 import numpy as np
 import pytest
 from beatguard import geometry, kernels, layout, load_cell
+from beatguard.compilation import compile_cell
 from beatguard.detector import CheckMode, CheckStatus, world_shapes
 from beatguard.layout import Certification, CertifyStatus, Convention, JointType, ShapeKind, certification
 from beatguard.model import (
     Cell,
+    CellSpec,
     Joint,
     Pose,
     Robot,
     RobotInstance,
     ShapeSpec,
-    compile_cell,
 )
 
 
@@ -87,9 +88,9 @@ def _one_joint_cell(shapes: tuple[ShapeSpec, ...]) -> Cell:
                   max_velocity=1.0, max_acceleration=1.0, max_jerk=1.0)  # fmt: skip
     robot = Robot(id="probe", name="probe", maker="", convention=Convention.STANDARD, source="", joints=(joint,),
                   links=shapes, flange_frame=1, flange=Pose(), flange_links=(), allow=frozenset(), file="")  # fmt: skip
-    cell = Cell(id="probe", name="probe", description="", file="", margin=0.01, beat=0.1,
-                robots=(RobotInstance("r", robot, Pose(xyz=(1.0, 0.0, 0.0))),), loads=(), obstacles=(),
-                platform=None, platform_ignore=frozenset(), allow=frozenset(), check=frozenset())  # fmt: skip
+    cell = CellSpec(id="probe", name="probe", description="", file="", margin=0.01, beat=0.1,
+                    robots=(RobotInstance("r", robot, Pose(xyz=(1.0, 0.0, 0.0))),), loads=(), obstacles=(),
+                    platform=None, platform_ignore=frozenset(), allow=frozenset(), check=frozenset())  # fmt: skip
     return compile_cell(cell)
 
 

@@ -320,9 +320,9 @@ def test_a_cylinder_load_rides_on_the_flange(tmp_path):
     # the flange (frame 3) at x = 1.4, z = 0.3 stretched out; the can's axis along the flange x (rpy y 90)
     np.testing.assert_allclose(sorted([can.a[0], can.b[0]]), [1.35, 1.55], atol=1e-12)
     # the incremental attachment gives the tables a full compile gives
-    from beatguard.model import compile_cell
+    from beatguard.compilation import compile_cell
 
-    full = compile_cell(__import__("dataclasses").replace(cell, loads=loads))
+    full = compile_cell(__import__("dataclasses").replace(cell.spec, loads=loads))
     for name in ("shape_i", "shape_f", "pairs", "reach", "pair_sweep"):
         np.testing.assert_array_equal(getattr(carried.arrays, name), getattr(full.arrays, name), err_msg=name)
     with pytest.raises(ModelError, match="length"):
@@ -360,7 +360,7 @@ def test_group_spheres_prune_without_changing_a_verdict_or_a_minimum():
     assert 0.1 < (exact >= cell.margin).mean() < 0.95  # both verdicts occur
     # every group sphere holds its shapes (the balls whose hull holds each: capsule ends, box
     # corners), compiled or computed per state, and so does every compiled group box
-    from beatguard.model import _shape_points
+    from beatguard.compilation import _shape_points
 
     frames = a.fixed_frames.copy()
     world = np.zeros(a.shape_f.shape)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from beatguard import ModelError, check, load_cell, parse_loads
 from beatguard import robots as robot_files
-from beatguard.model import compile_cell
+from beatguard.compilation import compile_cell
 from beatguard.service.client import Client
 from beatguard.service.handlers import handle
 from beatguard.service.harness import ServerProcess
@@ -41,7 +41,7 @@ def assert_same_cell(attached, full) -> None:
         a, b = getattr(attached.arrays, name), getattr(full.arrays, name)
         assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b), name
         assert not a.flags.writeable, name
-    for name in ("shape_names", "shape_kinds", "shape_roles", "pair_names", "loads", "frame_offsets", "dof"):
+    for name in ("shape_names", "shape_kinds", "shape_roles", "pair_names", "loads", "frame_offsets", "n_joints"):
         assert getattr(attached, name) == getattr(full, name), name
 
 
@@ -52,11 +52,11 @@ def test_attached_loads_equal_a_full_compile(cell_id):
     rng = np.random.default_rng(sum(map(ord, cell_id)))
     for trial in range(40):
         loads = parse_loads(random_loads(rng, cell, trial % 4), cell, angle_unit="rad")
-        assert_same_cell(cell.with_loads(loads), compile_cell(replace(cell, loads=loads)))
+        assert_same_cell(cell.with_loads(loads), compile_cell(replace(cell.spec, loads=loads)))
     # Loads attached to a cell that already carries request loads: the same again.
     twice = cell.with_loads(parse_loads(random_loads(rng, cell, 2), cell, angle_unit="rad"))
     loads = parse_loads(random_loads(rng, cell, 3), cell, angle_unit="rad")
-    assert_same_cell(twice.with_loads(loads), compile_cell(replace(cell, loads=loads)))
+    assert_same_cell(twice.with_loads(loads), compile_cell(replace(cell.spec, loads=loads)))
 
 
 def test_attached_loads_give_the_verdicts_of_a_full_compile():
@@ -65,7 +65,7 @@ def test_attached_loads_give_the_verdicts_of_a_full_compile():
     states = rng.uniform(cell.lower, cell.upper, size=(200, cell.n_joints))
     for _ in range(5):
         loads = parse_loads(random_loads(rng, cell, 2), cell, angle_unit="rad")
-        attached, full = cell.with_loads(loads), compile_cell(replace(cell, loads=loads))
+        attached, full = cell.with_loads(loads), compile_cell(replace(cell.spec, loads=loads))
         for q in states:
             a, b = check(attached, q), check(full, q)
             assert (a.status, a.min_distance, a.collisions) == (b.status, b.min_distance, b.collisions)
@@ -79,7 +79,7 @@ def test_cell_whose_overrides_name_a_load_is_recompiled_whole(tmp_path):
     cell = load_cell(path)
     assert ("a/load", "b/L3") not in cell.pair_names and ("b/L3", "a/load") not in cell.pair_names
     same = parse_loads([{"name": "load", "robot": "a", "shape": "sphere", "radius": 0.05}], cell)
-    assert_same_cell(cell.with_loads(same), compile_cell(replace(cell, loads=same)))
+    assert_same_cell(cell.with_loads(same), compile_cell(replace(cell.spec, loads=same)))
     assert frozenset(("a/load", "b/L3")) not in {frozenset(p) for p in cell.with_loads(same).pair_names}
     other = parse_loads([{"name": "ball", "robot": "b", "shape": "sphere", "radius": 0.05}], cell)
     with pytest.raises(ModelError) as info:  # the override names a shape the new loads do not have

@@ -167,13 +167,13 @@ def test_loads_below_a_mimic_joint_attach_as_a_full_compile(tmp_path):
     sums both (the incremental attach and the full compile agree)."""
     from dataclasses import replace
 
-    from beatguard.model import compile_cell
+    from beatguard.compilation import compile_cell
     from test_loads import assert_same_cell
 
     cell = load_cell(_variant(tmp_path, '[flange]\nframe = "right_tool"', '[flange]\nframe = "left_fore_tip"'))
     loads = parse_loads([{"name": "ball", "robot": "a", "shape": "sphere", "radius": 0.05, "xyz": [0.1, 0, 0]}], cell)
     attached = cell.with_loads(loads)
-    assert_same_cell(attached, compile_cell(replace(cell, loads=loads)))
+    assert_same_cell(attached, compile_cell(replace(cell.spec, loads=loads)))
     ball = attached.shape_names.index("a/ball")
     elbow = cell.joint_names.index("a/left_elbow")
     assert attached.arrays.reach[ball, elbow] == pytest.approx((0.15 + 0.1 + 0.05) + 0.5 * (0.1 + 0.05))  # joint + mimic
