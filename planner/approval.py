@@ -327,35 +327,42 @@ def approve_timed_path(
     return approve_motion(cell, t, q, qd, qdd, beat, timed.starts, timed.waypoints, workspace=workspace)
 
 
-def approve_path(cell: Cell, path, *, beat: float | None = None, speed_scale: float = 1.0) -> Approval:
-    """Time-parametrize a waypoint path (K, n) with ruckig, then approve it at the beat."""
+def approve_path(
+    cell: Cell, path, *, beat: float | None = None, speed_scale: float = 1.0, workspace: Workspace | None = None
+) -> Approval:
+    """Time-parametrize a waypoint path (K, n) with ruckig, then approve it at the beat
+    (`workspace`: see `approve_motion`)."""
     path = validate_path(cell, path)
-    return approve_timed_path(cell, time_parametrize(cell, path, speed_scale), beat)
+    return approve_timed_path(cell, time_parametrize(cell, path, speed_scale), beat, workspace=workspace)
 
 
-def approve_request(cell: Cell, request, *, beat: float | None = None, speed_scale: float = 1.0) -> tuple[Approval, dict]:
+def approve_request(
+    cell: Cell, request, *, beat: float | None = None, speed_scale: float = 1.0, workspace: Workspace | None = None
+) -> tuple[Approval, dict]:
     """Approve a `requests.ApproveRequest`: time its path with ruckig, or take its trajectory as
-    given. Returns the approval and the timings (ms: parametrize, approve, total)."""
+    given (`workspace`: see `approve_motion`). Returns the approval and the timings (ms:
+    parametrize, approve, total)."""
     start = time.perf_counter()
     if request.path is not None:
         timed = time_parametrize(cell, validate_path(cell, request.path), speed_scale)
         t_param = (time.perf_counter() - start) * 1e3
-        approval = approve_timed_path(cell, timed, beat)
+        approval = approve_timed_path(cell, timed, beat, workspace=workspace)
     else:
         t_param = 0.0
         if request.interpolation == "linear":
-            approval = approve_trajectory(cell, request.t, request.q, beat=beat)
+            approval = approve_trajectory(cell, request.t, request.q, beat=beat, workspace=workspace)
         else:
-            approval = approve_spline(cell, request.t, request.q, request.qd, request.qdd, beat=beat)
+            approval = approve_spline(cell, request.t, request.q, request.qd, request.qdd, beat=beat, workspace=workspace)
     return approval, {"parametrize": t_param, "approve": approval.elapsed_ms, "total": (time.perf_counter() - start) * 1e3}
 
 
-def approve_spline(cell: Cell, t, q, qd, qdd=None, *, beat: float | None = None) -> Approval:
+def approve_spline(cell: Cell, t, q, qd, qdd=None, *, beat: float | None = None, workspace: Workspace | None = None) -> Approval:
     """Approve a trajectory as a controller executes a spline through its samples: `t` (K,) s
     strictly increasing, positions `q` (K, n), velocities `qd` (K, n) (cubic Hermite) and
     optionally accelerations `qdd` (K, n) (quintic). The beat samples are taken on the spline
     (limits checked there), and the certificate is of the spline itself (`curves.py`: its
-    deviation from each chord bounded by A h^2 / 8), not of straight lines between samples."""
+    deviation from each chord bounded by A h^2 / 8), not of straight lines between samples.
+    `workspace`: see `approve_motion`."""
     beat = validate_beat(beat, cell)
     q = validate_states(cell, q, field="trajectory.q")
     qd = validate_states(cell, qd, field="trajectory.qd")
@@ -367,13 +374,13 @@ def approve_spline(cell: Cell, t, q, qd, qdd=None, *, beat: float | None = None)
         raise BadInput(f"trajectory.{exc}", field=f"trajectory.{exc.field}") from None
     tb = beat_times(float(curve.times[0]), float(curve.times[-1]), beat)
     qb, qdb, qddb = curve.sample(tb)
-    return approve_motion(cell, tb, qb, qdb, qddb, beat, curve.times, curve.knots, curve=curve)
+    return approve_motion(cell, tb, qb, qdb, qddb, beat, curve.times, curve.knots, curve=curve, workspace=workspace)
 
 
-def approve_trajectory(cell: Cell, t, q, *, beat: float | None = None) -> Approval:
+def approve_trajectory(cell: Cell, t, q, *, beat: float | None = None, workspace: Workspace | None = None) -> Approval:
     """Approve a timed trajectory given as samples (`t` (K,) s strictly increasing, `q` (K, n)),
     assuming linear interpolation between them; it is resampled at the beat, velocities and
-    accelerations are finite differences of the beat samples."""
+    accelerations are finite differences of the beat samples. `workspace`: see `approve_motion`."""
     beat = validate_beat(beat, cell)
     try:
         t = np.asarray(t, dtype=np.float64)
@@ -400,4 +407,4 @@ def approve_trajectory(cell: Cell, t, q, *, beat: float | None = None) -> Approv
         extra = (Violation(seg.kind, seg.t, _sample_index(tb, seg.t), joint=seg.joint, value=seg.value,
                            limit=seg.limit),)  # fmt: skip
     # The controller interpolates linearly between the given samples: they are the corners.
-    return approve_motion(cell, tb, qb, qd, qdd, beat, t, q, extra)
+    return approve_motion(cell, tb, qb, qd, qdd, beat, t, q, extra, workspace=workspace)

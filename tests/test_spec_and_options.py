@@ -125,7 +125,7 @@ def test_the_planners_checker_pads_by_options(cell, states):
 
 
 def test_a_workspace_is_made_from_its_cell_and_refused_by_another(cell):
-    from beatguard.approval import approve_timed_path
+    from beatguard.approval import approve_path, approve_spline, approve_timed_path
     from beatguard.blending import drop_waypoints
     from beatguard.timing import time_parametrize
 
@@ -136,8 +136,11 @@ def test_a_workspace_is_made_from_its_cell_and_refused_by_another(cell):
     near = cell.home + 1e-3 * (cell.upper - cell.lower)
     timed = time_parametrize(cell, np.array([cell.home, near]))
     assert approve_timed_path(cell, timed, workspace=ws).approved
+    assert approve_path(cell, [cell.home, near], workspace=ws).approved
     for call in (
         lambda: approve_timed_path(cell, timed, workspace=foreign),
+        lambda: approve_path(cell, [cell.home, near], workspace=foreign),
+        lambda: approve_spline(cell, [0.0, 1.0], [cell.home, near], np.zeros((2, cell.n_joints)), workspace=foreign),
         lambda: drop_waypoints(cell, np.array([cell.home, near, cell.home]), workspace=foreign),
         lambda: segment_certificate(cell, cell.home, near, 16, foreign, QueryOptions(padding=0.001)),
         lambda: check(cell, cell.home, workspace=foreign, options=QueryOptions()),
