@@ -8,13 +8,19 @@ robot and cell files are `beatguard.robots`.
 
 Public API:
 
-    from beatguard import load_cell, check, check_batch
-    cell = load_cell("dual-ur5")               # built-in id or a path to a .toml cell file
-    verdict = check(cell, cell.home)            # Verdict: status, min_distance, closest, ...
+    from beatguard import load_cell, check, check_batch, QueryOptions
+    cell = load_cell("dual-ur5")               # built-in id or a path to a .toml cell file: a compiled Cell
+    ws = cell.workspace()                       # scratch of the queries (one per thread)
+    verdict = check(cell, cell.home, workspace=ws)   # Verdict: status, min_distance, closest, ...
     batch = check_batch(cell, states)           # BatchResult for an (N, n_joints) array
+    padded = check(cell, q, workspace=ws, options=QueryOptions(padding=0.005))  # the margin + 5 mm
     cell = cell.with_loads(parse_loads([...], cell))   # replace the carried loads
     result = plan(cell, start, goal)            # PlanResult: OMPL, ruckig timing, approval at the beat
     approval = approve_path(cell, [start, goal])   # Approval of a joint-space path at the beat
+
+A `Cell` is compiled and complete; what its file says is `cell.spec` (a `CellSpec`), and
+`compile_cell(spec)` (or `spec.compile()`) compiles one. Query options (`QueryOptions`: a
+margin, a padding, the mode, explain) travel with each query, never in a copy of the cell.
 
 Units: metres, radians (prismatic joints in metres), seconds.
 
@@ -30,6 +36,7 @@ from importlib import import_module
 # module is imported (numba picks a function's cache when the function is decorated).
 from . import _core  # noqa: F401  isort: skip
 from ._core.geometry import Relation
+from .compilation import compile_cell
 from .detector import (
     BatchResult,
     CheckMode,
@@ -49,7 +56,8 @@ from .detector import (
 )
 from .errors import BadInput, ModelError, UnknownName
 from .loading import load_cell, load_robot, parse_loads
-from .model import Cell, JointType, Load, Robot, ShapeKind, cell_digest
+from .model import Cell, CellSpec, JointType, Load, Robot, ShapeKind, cell_digest
+from .options import QueryOptions
 from .validation import validate_state, validate_states
 
 # Imported on first use (`__getattr__`), name -> module: planning imports OMPL, approval ruckig.
@@ -87,6 +95,7 @@ __all__ = [
     "BadInput",
     "BatchResult",
     "Cell",
+    "CellSpec",
     "CheckMode",
     "CheckStatus",
     "JointLimitViolation",
@@ -96,6 +105,7 @@ __all__ = [
     "PairResult",
     "PlanResult",
     "PlanStatus",
+    "QueryOptions",
     "Relation",
     "Robot",
     "ShapeKind",
@@ -112,6 +122,7 @@ __all__ = [
     "cell_digest",
     "check",
     "check_batch",
+    "compile_cell",
     "frame_poses",
     "load_cell",
     "load_robot",
