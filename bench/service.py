@@ -57,6 +57,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from beatguard.service.codes import ErrorCode
 from beatguard.service.harness import ChildProcess, ServerProcess, answers_info, free_ports, loopback
 
 CELL = "dual-ur5"
@@ -242,7 +243,7 @@ def _plan_rate(endpoint: str, instances: int, work: list[dict], servers: list[Ch
                 reply = c.request(CELL, "plan", body, timeout=PLAN_TIME_LIMIT + 30.0)
                 break
             except RemoteError as exc:
-                if exc.code != "busy":
+                if exc.code != ErrorCode.BUSY:
                     raise
                 time.sleep(min(exc.retry_after_s or 0.05, 0.05))
         with lock:
@@ -373,7 +374,7 @@ def plan_load(endpoint: str, server: ChildProcess, states: list[list[float]]) ->
     by_status: dict[str, int] = {}
     for status, _, _ in answers:
         by_status[status] = by_status.get(status, 0) + 1
-    hints = [h for status, _, h in answers if status == "busy" and h is not None]
+    hints = [h for status, _, h in answers if status == ErrorCode.BUSY and h is not None]
     if len(answers) != PLAN_LOAD_PLANS:
         errors.append(f"plan load: {len(answers)} of {PLAN_LOAD_PLANS} plans answered")
     return {

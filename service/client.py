@@ -29,6 +29,7 @@ import time
 import zenoh
 
 from .codes import ErrorCode, error_code
+from .contract import plan_time_limit
 from .server import DEFAULT_LISTEN, zenoh_config
 
 JSON = "application/json"
@@ -191,8 +192,7 @@ class Client:
 
     def plan(self, cell: str, start, goal, **options) -> dict:
         body = {"start": list(map(float, start)), "goal": list(map(float, goal)), **options}
-        limit = options.get("time_limit")
-        limit = float(limit) if isinstance(limit, (int, float)) and 0 < limit < 1e6 else 1.0  # the server checks it
+        limit = plan_time_limit(options)  # the server's deadline; the server checks the value
         return self.request(cell, "plan", body, timeout=max(self.timeout, limit + 30.0))
 
     def approve(self, cell: str, body: dict, *, cell_digest: str | None = None,

@@ -8,9 +8,11 @@ to publish. Bad requests raise `beatguard.BadInput` naming the field. No zenoh h
 from __future__ import annotations
 
 from beatguard import BadInput, Cell, check, world_shapes
+from beatguard.service import contract
+from beatguard.service.contract import MAX_EXPLAIN_STATES, MAX_STATES
 from beatguard.service.requests import (
-    MAX_STATES,
     cell_for_request,
+    flag,
     joint_matrix,
     joint_vector,
     optional_number,
@@ -23,21 +25,16 @@ from beatguard.service.requests import (
 from beatguard.service.schema import approval_json, cell_info_json, plan_json, verdict_json
 from beatguard.service.sentcell import compare_digest
 
-OPS = ("check", "plan", "approve", "info")
-MAX_EXPLAIN_STATES = 1000  # states of one check request with explain (each adds every shape and pair)
-
-
-def _flag(data: dict, key: str) -> bool:
-    value = data.get(key, False)
-    if not isinstance(value, bool):
-        raise BadInput(f"{key}: expected true or false, got {value!r}", field=key)
-    return value
+OPS = tuple(contract.OPERATIONS)
+_CHECK_FIELDS = contract.fields_of(contract.CheckRequest)
+_PLAN_FIELDS = contract.fields_of(contract.PlanRequest)
+_INFO_FIELDS = contract.fields_of(contract.InfoRequest)
 
 
 def do_check(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
-    reject_unknown(data, ("q", "states", "pose", "units", "loads", "explain", "request_id"))
+    reject_unknown(data, _CHECK_FIELDS)
     units = units_scale(data)
-    explain = _flag(data, "explain")
+    explain = flag(data, "explain")
     cell = cell_for_request(cell, data, units)
     if sum(key in data for key in ("q", "states", "pose")) != 1:
         raise BadInput('q: give exactly one of "q" (one state), "states" (a list of states) or "pose" (a name)',
@@ -70,9 +67,8 @@ def do_plan(cell: Cell, data: dict, deadline=None) -> tuple[dict, list[dict]]:
     """`deadline`: a `beatguard.planning.Deadline` (the service's), or None."""
     from beatguard.planning import DEFAULT_PLANNER, plan
 
-    reject_unknown(data, ("start", "goal", "units", "planner", "time_limit", "beat", "speed_scale", "seed", "loads",
-                          "stop_at_waypoints", "request_id"))  # fmt: skip
-    stop = _flag(data, "stop_at_waypoints")
+    reject_unknown(data, _PLAN_FIELDS)
+    stop = flag(data, "stop_at_waypoints")
     units = units_scale(data)
     cell = cell_for_request(cell, data, units)
     for key in ("start", "goal"):
@@ -84,10 +80,10 @@ def do_plan(cell: Cell, data: dict, deadline=None) -> tuple[dict, list[dict]]:
         state_or_pose(cell, data["start"], "start", units),
         state_or_pose(cell, data["goal"], "goal", units),
         planner=data.get("planner") or DEFAULT_PLANNER,
-        time_limit=optional_number(data, "time_limit", 1.0),
+        time_limit=optional_number(data, "time_limit", contract.DEFAULT_TIME_LIMIT),
         seed=seed,
         beat=data.get("beat"),
-        speed_scale=optional_number(data, "speed_scale", 1.0),
+        speed_scale=optional_number(data, "speed_scale", contract.DEFAULT_SPEED_SCALE),
         deadline=deadline,
         stop_at_waypoints=stop,
     )
@@ -103,8 +99,8 @@ def approval_of(cell: Cell, data: dict):
     units = units_scale(data)
     cell = cell_for_request(cell, data, units)
     request = parse_approve(cell, data, extra_keys=("request_id",))
-    approval, timing = approve_request(cell, request, beat=data.get("beat"),
-                                       speed_scale=optional_number(data, "speed_scale", 1.0))  # fmt: skip
+    speed_scale = optional_number(data, "speed_scale", contract.DEFAULT_SPEED_SCALE)
+    approval, timing = approve_request(cell, request, beat=data.get("beat"), speed_scale=speed_scale)
     return cell, request, approval, timing
 
 
@@ -115,7 +111,7 @@ def do_approve(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
 
 
 def do_info(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
-    reject_unknown(data, ("loads", "units", "request_id"))
+    reject_unknown(data, _INFO_FIELDS)
     return cell_info_json(cell_for_request(cell, data, units_scale(data))), []
 
 

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from beatguard import BadInput, Cell, parse_loads
 
-MAX_STATES = 100_000  # states (or samples, or waypoints) in one request
+from . import contract
+from .contract import MAX_STATES
 
 
 def units_scale(data: dict) -> str:
@@ -135,6 +136,13 @@ def optional_number(data: dict, key: str, default):
     return value
 
 
+def flag(data: dict, key: str) -> bool:
+    value = data.get(key, False)
+    if not isinstance(value, bool):
+        raise BadInput(f"{key}: expected true or false, got {value!r}", field=key)
+    return value
+
+
 def require_object(data, what: str = "request") -> dict:
     if not isinstance(data, dict):
         raise BadInput(f"{what}: expected a JSON object, got {type(data).__name__}", field=what)
@@ -164,11 +172,6 @@ class ApproveRequest:
     interpolation: str = "linear"
 
 
-# A plan's JSON output is accepted back by approve: these keys are ignored.
-PLAN_OUTPUT_KEYS = ("status", "reason", "planner", "seed", "timing_ms", "min_distance", "min_distance_at", "certified",
-                    "approval_id", "violation", "checks", "configurations_checked")  # fmt: skip
-
-
 def parse_approve(cell: Cell, data, extra_keys: tuple[str, ...] = ()) -> ApproveRequest:
     """`{"path": [[...], ...]}` or `{"trajectory": {"t": [...], "q": [[...], ...]}}` (optionally
     `"qd"`, `"qdd"` in the request's units per second, per second squared) or a trajectory in
@@ -178,8 +181,7 @@ def parse_approve(cell: Cell, data, extra_keys: tuple[str, ...] = ()) -> Approve
     both at once only as a plan's output gives them: the trajectory is what is checked, and the
     path must be its path (`_same_path`), else BadInput naming `path`."""
     data = require_object(data)
-    reject_unknown(data, ("path", "trajectory", "units", "loads", "beat", "speed_scale", "interpolation", "fixed")
-                   + PLAN_OUTPUT_KEYS + extra_keys)  # fmt: skip
+    reject_unknown(data, contract.fields_of(contract.ApproveRequest, request_id=False) + extra_keys)
     units = units_scale(data)
     interpolation = data.get("interpolation")
     given = data.get("trajectory").get("interpolation") if isinstance(data.get("trajectory"), dict) else None

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import queue
 import signal
@@ -46,9 +45,9 @@ from dataclasses import dataclass, field
 import zenoh
 from beatguard import BadInput, Cell, load_cell
 from beatguard.kernel_cache import announce_compile
-from beatguard.validation import MAX_TIME_LIMIT
 
 from .codes import ErrorCode
+from .contract import MAX_REQUEST_ID, MAX_TIME_LIMIT, plan_time_limit
 from .defaults import DEFAULT_LISTEN
 from .handlers import OPS, handle
 from .jsontext import parse_json
@@ -298,8 +297,9 @@ class Server:
         except BadInput as exc:
             raise _Refusal(ErrorCode.BAD_REQUEST, str(exc)[:500], exc.field) from None
         request_id = request.get("request_id") if isinstance(request, dict) else None
-        if request_id is not None and (not isinstance(request_id, str) or len(request_id) > 200):
-            raise _Refusal(ErrorCode.BAD_REQUEST, "request_id: expected a string of at most 200 characters", "request_id")
+        if request_id is not None and (not isinstance(request_id, str) or len(request_id) > MAX_REQUEST_ID):
+            raise _Refusal(ErrorCode.BAD_REQUEST, f"request_id: expected a string of at most {MAX_REQUEST_ID} characters",
+                           "request_id")  # fmt: skip
         request_id = request_id or os.urandom(16).hex()
         try:
             # the served cell, or the one the request sent (sentcell); unknown_cell without either
@@ -317,7 +317,7 @@ class Server:
         """Run the plan on this (planning) thread with its deadline counted from `ticket.arrival`."""
         from beatguard.planning import Deadline, PlanStopped  # here: a client does not load OMPL
 
-        limit = _time_limit(request)
+        limit = plan_time_limit(request)
         grace = self.config.plan_grace
         deadline = Deadline.after(ticket.arrival if ticket else time.monotonic(), limit, grace, self._cancel)
         if ticket is not None:
@@ -388,15 +388,6 @@ def endpoints(config: zenoh.Config) -> str:
     return "; ".join(parts) or "no endpoints"
 
 
-def _time_limit(request) -> float:
-    """A plan request's time limit (s) for its deadline: the request's, clamped to [0,
-    MAX_TIME_LIMIT], or the default 1 s when it is absent or no number (the handler reports it)."""
-    limit = request.get("time_limit", 1.0) if isinstance(request, dict) else 1.0
-    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not math.isfinite(limit):
-        limit = 1.0
-    return min(max(float(limit), 0.0), MAX_TIME_LIMIT)
-
-
 _PEEK_PAYLOAD = 16 * 1024  # bytes: a plan this small has its time limit read on zenoh's thread (~10 us)
 
 
@@ -408,7 +399,7 @@ def _declared_time_limit(payload) -> float:
     if len(payload) > _PEEK_PAYLOAD:
         return MAX_TIME_LIMIT
     try:
-        return _time_limit(parse_json(payload.to_bytes(), "payload"))
+        return plan_time_limit(parse_json(payload.to_bytes(), "payload"))
     except Exception:  # BadInput (its thread will answer it) or anything else: only a hint
         return MAX_TIME_LIMIT
 
@@ -432,13 +423,18 @@ class _Refusal(Exception):
 _ENCODER = json.JSONEncoder(allow_nan=False)
 
 
-def _reply_error(query: zenoh.Query, code: str, message: str, field: str | None = None, **extra) -> None:
+def error_body(code: str, message: str, field: str | None = None, **extra) -> dict:
+    """An `err` reply's object (`contract.ErrorReply`)."""
     body = {"error": code, "message": message}
     if field:
         body["field"] = field
     body.update(extra)
+    return body
+
+
+def _reply_error(query: zenoh.Query, code: str, message: str, field: str | None = None, **extra) -> None:
     try:
-        query.reply_err(json.dumps(body), encoding=JSON)
+        query.reply_err(json.dumps(error_body(code, message, field, **extra)), encoding=JSON)
     except Exception:
         log.debug("could not send error reply", exc_info=True)
 

@@ -171,8 +171,10 @@ def test_the_protocol_s_error_codes_are_the_service_s():
                                                           "retry_after_s"} == set(SERVICE_CODES)  # fmt: skip
     service = ROOT / "service"
     files = [service / f for f in ("server.py", "client.py", "sentcell.py")] + sorted((service / "cli").glob("*.py"))
+    files += sorted((ROOT / "bench").glob("*.py"))
     sources = "".join(f.read_text() for f in files)
     named = set(re.findall(r"ErrorCode\.([A-Z_]+)", sources))
     assert named <= set(ErrorCode.__members__) and len(named) >= 12
     literal = re.findall(r'(?:_Refusal|CellRefused|RemoteError|_reply_error\(query,)\(?\s*"([a-z_]+)"', sources)
+    literal += re.findall(r'\b(?:code|status)\s*[!=]=\s*"(' + "|".join(SERVICE_CODES) + ')"', sources)
     assert literal == [], literal  # no code as a bare string

@@ -22,10 +22,12 @@ import zenoh
 from beatguard import load_cell
 from beatguard.service.cli import main as cli_main
 from beatguard.service.client import Client, RemoteError
+from beatguard.service.contract import schemas
 from beatguard.service.handlers import handle
 from beatguard.service.harness import ServerProcess, answers_info, free_ports, loopback, running, wait_until
 from beatguard.service.server import MAX_PAYLOAD, Server, ServiceConfig, zenoh_config
 from conftest import without
+from jsonschema import Draft202012Validator
 
 pytestmark = pytest.mark.integration  # real zenoh services, in-process and as subprocesses
 
@@ -99,6 +101,18 @@ def spawn(tmp_path):
             proc.stop()
 
 
+_VALIDATORS = {(op, part): Draft202012Validator(schema) for op, parts in schemas().items() for part, schema in parts.items()}
+
+
+def conforms(key: str, body: dict, part: str) -> dict:
+    """`body`, a reply of the service on `key`, after checking it against `beatguard schema`'s
+    `part` ("reply" or "error") of the key's operation (a key of no operation: as it is)."""
+    op = key.rsplit("/", 1)[-1]
+    if (op, part) in _VALIDATORS:
+        _VALIDATORS[op, part].validate(body)
+    return body
+
+
 def raw_get(c: Client, key: str, payload: bytes | str, timeout: float = 10.0) -> list:
     return list(c.session.get(key, payload=payload, encoding="application/json", timeout=timeout))
 
@@ -109,10 +123,10 @@ def one_reply(c: Client, key: str, payload: bytes | str, timeout: float = 10.0) 
     assert len(replies) == 1, f"{len(replies)} replies for {key} {payload[:80]!r}"
     reply = replies[0]
     if reply.ok is not None:
-        return json.loads(reply.ok.payload.to_bytes()), None
+        return conforms(key, json.loads(reply.ok.payload.to_bytes()), "reply"), None
     text = reply.err.payload.to_bytes()
     try:
-        return None, json.loads(text)
+        return None, conforms(key, json.loads(text), "error")
     except json.JSONDecodeError:
         raise AssertionError(f"transport-level error for {key}: {text[:200]!r}") from None
 
@@ -130,7 +144,7 @@ STATES = [HOME, TABLE2, EASY["start"], EASY["goal"], DETOUR["start"]]
     {"q": np.degrees(TABLE2).tolist(), "units": "deg"}, {"q": HOME, "loads": []},
 ], ids=lambda b: "-".join(f"{k}" for k in b))  # fmt: skip
 def test_check_round_trip_matches_local(client, cell, body):
-    remote = client.request(CELL, "check", body)
+    remote = conforms("check", client.request(CELL, "check", body), "reply")
     assert isinstance(remote.pop("request_id"), str)
     assert strip(remote) == strip(local(cell, "check", body))
 
@@ -149,20 +163,20 @@ def test_small_and_large_checks_take_both_server_paths_alike(client, cell):
 
 
 def test_info_round_trip_matches_local(client, cell):
-    assert strip(client.info(CELL)) == strip(local(cell, "info", {}))
+    assert strip(conforms("info", client.info(CELL), "reply")) == strip(local(cell, "info", {}))
 
 
 @pytest.mark.parametrize("problem", [EASY, DETOUR], ids=["direct", "detour"])
 def test_plan_and_approve_round_trip_match_local(client, cell, problem):
     body = {"start": problem["start"], "goal": problem["goal"], "seed": 11, "time_limit": 5.0}
-    remote = client.plan(CELL, **body)
+    remote = conforms("plan", client.plan(CELL, **body), "reply")
     mine = local(cell, "plan", body)
     assert remote["status"] == mine["status"] == "approved"
     assert remote["approval_id"] == mine["approval_id"] and remote["path"] == mine["path"]
     assert strip(remote) == strip(mine)
     # The path back through approve (timed again), and the plan's reply as it is (its trajectory).
     for approve_body in ({"path": remote["path"]}, remote, {"trajectory": remote["trajectory"]}):
-        got = client.approve(CELL, approve_body)
+        got = conforms("approve", client.approve(CELL, approve_body), "reply")
         assert strip(got) == strip(local(cell, "approve", approve_body))
         assert got["status"] == "approved"
     assert client.approve(CELL, remote)["approval_id"] == remote["approval_id"]
@@ -170,7 +184,7 @@ def test_plan_and_approve_round_trip_match_local(client, cell, problem):
 
 def test_rejected_approve_round_trip(client, cell):
     body = {"path": [DETOUR["start"], DETOUR["goal"]]}
-    remote = client.approve(CELL, body)
+    remote = conforms("approve", client.approve(CELL, body), "reply")
     assert remote["status"] == "rejected" and remote["approval_id"] is None
     assert strip(remote) == strip(local(cell, "approve", body))
 

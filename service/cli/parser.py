@@ -14,6 +14,7 @@ from .importing import cmd_import_mesh, cmd_import_urdf
 from .info import cmd_info, cmd_matrix, cmd_robots
 from .plan import cmd_approve, cmd_plan
 from .render import cmd_render
+from .schema import cmd_schema
 from .serve import cmd_router, cmd_serve
 from .view import cmd_view
 
@@ -217,6 +218,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("robots", help="list built-in robots and cells")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_robots)
+
+    p = sub.add_parser("schema", help="the JSON Schema of every operation's request and reply (docs/PROTOCOL.md)")
+    p.add_argument("--compact", action="store_true", help="on one line")
+    p.set_defaults(func=cmd_schema)
 
     p = sub.add_parser("bench", help="benchmarks")
     p.add_argument("what", choices=["detector", "plan", "loads", "service", "startup", "bound", "scenes"])
