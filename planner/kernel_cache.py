@@ -28,6 +28,7 @@ from __future__ import annotations
 import atexit
 import hashlib
 import importlib
+import importlib.util
 import os
 import re
 import shutil
@@ -86,9 +87,27 @@ def source_key(files: Iterable[Path]) -> str:
     return h.hexdigest()[:16]
 
 
+# Kernel modules of the front ends, outside this folder (they import no package module
+# relatively): kernel sources too, served by the locator, compiled on their first use.
+FRONT_END_KERNELS = ("beatguard.service.qfile_kernels",)
+
+
+@lru_cache(maxsize=1)
+def _front_end_kernel_files() -> tuple[Path, ...]:
+    files = []
+    for name in FRONT_END_KERNELS:
+        try:
+            spec = importlib.util.find_spec(name)
+        except ModuleNotFoundError:  # a copy of the core without its front ends
+            spec = None
+        if spec is not None and spec.origin:
+            files.append(Path(spec.origin).resolve())
+    return tuple(files)
+
+
 @lru_cache(maxsize=1)
 def _package_kernel_sources() -> tuple[Path, ...]:
-    return tuple(kernel_sources())
+    return tuple(kernel_sources()) + _front_end_kernel_files()
 
 
 @lru_cache(maxsize=1)
@@ -148,7 +167,8 @@ class KernelCacheLocator(getattr(caching, "_CacheLocator", object)):
 
     @classmethod
     def from_function(cls, py_func, py_file: str):
-        if Path(py_file).resolve().parent != PACKAGE_DIR:
+        path = Path(py_file).resolve()
+        if path.parent != PACKAGE_DIR and path not in _front_end_kernel_files():
             return None  # not beatguard's: numba's own locators decide
         return cls(py_func, py_file, cache_directory())
 
@@ -198,6 +218,8 @@ def _kernel_dispatchers() -> list:
 
     out = []
     for path in _package_kernel_sources():
+        if path.parent != PACKAGE_DIR:
+            continue  # a front end's, compiled on its first use
         if not _KERNEL_DECORATOR.search(path.read_bytes()):
             continue  # a module the kernels import, with no kernels of its own
         module = importlib.import_module(f"{__package__}.{path.stem}")

@@ -28,9 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from beatguard import BadInput, Cell, CheckStatus, Relation
-from beatguard import batch_kernels as bk
-from beatguard.batch_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines, report_batch_kernel
+from beatguard.batch_kernels import report_batch_kernel
 
+from . import qfile_kernels as bk
+from .qfile_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines
 from .sentcell import digest_of
 from .statetext import parse_state_line
 
@@ -284,7 +285,7 @@ class BatchReporter:
 
     def json_bytes(self, r: BatchReport) -> bytes | memoryview:
         """Every state's `json.dumps(state_dict)` line, each ending with '\\n', written by
-        `batch_kernels.report_json_kernel` (a line with a number it leaves to Python's repr: here);
+        `qfile_kernels.report_json_kernel` (a line with a number it leaves to Python's repr: here);
         bytes-like, valid until the next call."""
         n = len(r.states)
         if self._several:

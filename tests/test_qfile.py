@@ -146,7 +146,7 @@ def test_kernel_json_is_json_dumps_of_the_state_objects():
 
 
 def test_compiled_repr_is_python_repr():
-    from beatguard.batch_kernels import write_repr
+    from beatguard.service.qfile_kernels import write_repr
     from numba import njit
 
     @njit

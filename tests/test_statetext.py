@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 from beatguard import BadInput, load_cell
-from beatguard.batch_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines
 from beatguard.service.cli import main
+from beatguard.service.qfile_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines
 from beatguard.service.requests import joint_matrix
 from beatguard.service.statetext import decimal, fields, float_arg, int_arg, parse_state_line, parse_state_text
 
@@ -142,6 +142,65 @@ def test_parse_kernel_accepts_only_plain_numbers_and_matches_float():
     kind, values = _kernel_parse("\n  \t\n# only a comment\n1 2 3 # and a comment\r\n1,2\t,3#x\n", 3)
     assert kind.tolist() == [LINE_BLANK, LINE_BLANK, LINE_BLANK, LINE_OK, LINE_OK]
     assert values[3:].tolist() == [[1, 2, 3], [1, 2, 3]]
+
+
+# One grammar: `statetext` defines it; the compiled parser is a fast subset of it that leaves
+# every other line to statetext. On one corpus of edge cases, and on random lines from their
+# pieces: a line the kernel takes (LINE_OK) statetext takes with the same values, bit for bit; a
+# line the kernel calls blank statetext finds blank; the kernel takes nothing statetext refuses.
+GRAMMAR_CORPUS = [
+    b"1 2 3", b"-1 -2.5 -0.0", b"+1,+2,+3", b"1e5 1E-5 2e+2", b".5 5. 0.0", b"007 -007 1e0007",
+    b"1 , 2 , 3", b"1,2\t,3", b"\t1\t2\t3\t", b"1 2 3 # a comment", b"1,2,3#x", b"1 2 3\r",
+    b"", b"   ", b"\t", b"# only a comment", b"  # indented comment", b"\r",
+    b"nan 1 2", b"inf 1 2", b"-inf 1 2", b"Infinity 1 2", b"NaN 1 2", b"1e999 1 2", b"-1e999 1 2",
+    b"1,,2,3", b",1,2,3", b"1,2,3,", b"1 2", b"1 2 3 4", b"1_0 2 3", b"0x10 2 3", b"1e 2 3", b". 2 3",
+    b"+ 2 3", b"--1 2 3", b"1.2.3 2 3", b"e5 2 3", b"1\r2 3", b"1\x0b2 3", b"1\x0c2 3",
+    b"\xef\xbc\x91 2 3", b"\xd9\xa1 2 3", b"1 2 \xff", b"\xff\xfe 1 2 3", b"1 2 3 \x80",
+    b"0.001e301 0 0", b"1e299 0 0", b"1.7976931348623157e308 0 0", b"2.4703282292062328e-324 0 0",
+    b"9" * 40 + b" 0 0", b"0." + b"3" * 60 + b" 0 0",
+]  # fmt: skip
+_PIECES = [b"1", b"-2.5", b"+.5", b"5.", b"1e3", b"-0", b"1e-320", b"nan", b"1_0", b"e", b".", b"\xff", b"#", b",", b" ",
+           b"\t", b"\r", b"1e400", b"0.001e305"]  # fmt: skip
+
+
+def _statetext_outcome(line: bytes):
+    """ "blank", the values, or "refused": `statetext` alone on one state-file line (as qfile
+    reads it: UTF-8 with replacement, the comment cut)."""
+    text = line.decode("utf-8", errors="replace").split("#", 1)[0]
+    if not text.strip():
+        return "blank"
+    try:
+        return parse_state_line(text, "f:1", "c", ("a", "b", "c"))
+    except BadInput:
+        return "refused"
+
+
+def _grammar_lines() -> list[bytes]:
+    rng = np.random.default_rng(19)
+    random_lines = [b"".join(_PIECES[k] for k in rng.integers(0, len(_PIECES), rng.integers(0, 9))) for _ in range(4000)]
+    return [line.replace(b"\n", b"") for line in GRAMMAR_CORPUS + random_lines]
+
+
+def test_the_compiled_parser_is_a_subset_of_statetexts_grammar():
+    lines = _grammar_lines()
+    data = b"".join(line + b"\n" for line in lines)
+    buf = np.frombuffer(data, dtype=np.uint8)
+    starts = np.concatenate(([0], np.flatnonzero(buf == 10) + 1)).astype(np.int64)
+    values = np.zeros((len(lines), 3))
+    kind = np.zeros(len(lines), dtype=np.int8)
+    parse_state_lines(buf, starts, values, kind, True)
+    seen = set()
+    for line, k, row in zip(lines, kind.tolist(), values):
+        expected = _statetext_outcome(line)
+        if k == LINE_OK:
+            assert isinstance(expected, list), (line, expected)
+            assert np.array_equal(row.view(np.int64), np.array(expected).view(np.int64)), line
+        elif k == LINE_BLANK:
+            assert expected == "blank", (line, expected)
+        seen.add((k, expected if isinstance(expected, str) else "values"))
+    # every outcome is in the corpus: lines each takes, blank lines, lines only statetext takes
+    assert seen >= {(LINE_OK, "values"), (LINE_BLANK, "blank"), (LINE_OTHER, "refused"), (LINE_OTHER, "values")}
+    assert _statetext_outcome(b"0.001e301 0 0") == [1e298, 0.0, 0.0]  # left to statetext (it may overflow)
 
 
 # --------------------------------------------------------------------------- numbers are ASCII decimal
