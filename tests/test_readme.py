@@ -54,6 +54,7 @@ RUN = {
     "approve dual-ur5 plan.json": 0,
     "approve dual-ur5 ros.json --interpolation cubic": 0,  # ros.json: docs/PROTOCOL.md's JointTrajectory example
     "render dual-ur5 --pose paper-table3 -o pose.png": 1,
+    "schema": 0,
 }
 NOT_RUN = {"plan dual-ur5 ... --report out/", "bench detector", "bench detector --unions", "bench plan", "bench loads",
            "bench startup", "bench bound",
