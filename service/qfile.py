@@ -11,14 +11,14 @@ it, as soon as that many bytes without a '\\n' have been read: memory stays boun
 block size whatever the file holds (one line of a gigabyte included).
 
 `BatchReporter` checks the states of a block with `batch_kernels.report_batch_kernel` and
-writes each state's JSON exactly as `schema.verdict_json` + `json.dumps` do, except
-`elapsed_us`: there it is the kernel's wall time for the batch divided by its number of states.
+writes each state's JSON as `schema.verdict_json` (the one definition) + `json.dumps` do, its
+lines compiled (`qfile_kernels.report_json_kernel`, tested against it), except `elapsed_us`:
+there it is the kernel's wall time for the batch divided by its number of states.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
 import stat
 import tempfile
@@ -27,11 +27,12 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from beatguard import BadInput, Cell, CheckStatus, Relation
+from beatguard import BadInput, Cell, CheckStatus, JointLimitViolation, PairResult, Relation, Verdict
 from beatguard.batch_kernels import report_batch_kernel
 
 from . import qfile_kernels as bk
 from .qfile_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines
+from .schema import verdict_json
 from .sentcell import digest_of
 from .statetext import parse_state_line
 
@@ -119,7 +120,7 @@ class StateFile:
         return first + np.flatnonzero(ok), values[ok], n_lines
 
 
-_RELATION_LABELS = tuple(r.label for r in Relation)
+_RELATIONS = tuple(Relation)  # by the kernels' relation code
 
 
 class _LongLine(Exception):
@@ -239,49 +240,41 @@ class BatchReporter:
             raise RuntimeError("non-finite state in a checked batch")
         return BatchReport(states=q, elapsed_us=elapsed, **out)
 
-    def _limits(self, q: np.ndarray) -> list[dict]:
+    def _limits(self, q: np.ndarray) -> list[JointLimitViolation]:
         lower, upper = self.cell.lower, self.cell.upper
-        return [{"joint": self._joint_names[k], "value": float(q[k]), "range": [float(lower[k]), float(upper[k])]}
+        return [JointLimitViolation(joint=self._joint_names[k], value=float(q[k]), lower=float(lower[k]), upper=float(upper[k]))
                 for k in range(len(q)) if not lower[k] <= q[k] <= upper[k]]  # fmt: skip
 
+    def verdict(self, r: BatchReport, k: int) -> Verdict:
+        """State k's `Verdict`, as `check` gives it (elapsed_us: the batch's share)."""
+        names, parts = self.cell.pair_names, self.cell.pair_parts
+
+        def pair(p: int, d: float, rel: int) -> PairResult:
+            return PairResult(names[p][0], names[p][1], d, _RELATIONS[rel], parts[p][0], parts[p][1])
+
+        collisions, seen = [], set()  # hits come closest first: each pair of names once
+        n_hits = int(r.n_hits[k])
+        for h, dist, rel in zip(r.hits[k, :n_hits].tolist(), r.hit_distance[k, :n_hits].tolist(),
+                                r.hit_relation[k, :n_hits].tolist()):  # fmt: skip
+            if names[h] not in seen:
+                seen.add(names[h])
+                collisions.append(pair(h, dist, rel))
+        d, p = float(r.distance[k]), int(r.pair[k])
+        return Verdict(
+            status=CheckStatus(int(r.status[k])),
+            min_distance=d,
+            margin=self.cell.margin,
+            closest=pair(p, d, int(r.relation[k])) if p >= 0 else None,
+            collisions=tuple(collisions),
+            joint_limit_violations=tuple(self._limits(r.states[k])) if r.n_limit[k] else (),
+            pairs_checked=self._pairs_checked,
+            elapsed_us=r.elapsed_us,
+        )
+
     def state_dict(self, r: BatchReport, k: int) -> dict:
-        """State k's object, as `schema.verdict_json` makes it (elapsed_us: the batch's share)."""
-        names, parts, relations = self.cell.pair_names, self.cell.pair_parts, _RELATION_LABELS
-
-        def pair(p: int, d: float, rel: int) -> dict:
-            out = {"a": names[p][0], "b": names[p][1], "distance": d if math.isfinite(d) else None,
-                   "relation": relations[rel]}  # fmt: skip
-            if parts[p][0] >= 0:
-                out["a_shape"] = parts[p][0]
-            if parts[p][1] >= 0:
-                out["b_shape"] = parts[p][1]
-            return out
-
-        def collisions(hits: list[int], distances: list[float], rels: list[int]) -> list[dict]:
-            out, seen = [], set()  # hits come closest first: each pair of names once
-            for h, dist, rel in zip(hits, distances, rels):
-                if names[h] not in seen:
-                    seen.add(names[h])
-                    out.append(pair(h, dist, rel))
-            return out
-
-        d, p, n_hits = float(r.distance[k]), int(r.pair[k]), int(r.n_hits[k])
-        status = CheckStatus(int(r.status[k]))
-        return {
-            "cell": self.cell.id,
-            "valid": status == CheckStatus.VALID,
-            "status": status.label,
-            "min_distance": d if math.isfinite(d) else None,
-            "margin": self.cell.margin,
-            "closest": pair(p, d, int(r.relation[k])) if p >= 0 else None,
-            "collisions": collisions(
-                r.hits[k, :n_hits].tolist(), r.hit_distance[k, :n_hits].tolist(), r.hit_relation[k, :n_hits].tolist()
-            ),  # fmt: skip
-            "joint_limit_violations": self._limits(r.states[k]) if r.n_limit[k] else [],
-            "pairs_checked": self._pairs_checked,
-            "elapsed_us": round(r.elapsed_us, 3),
-            "cell_digest": self._digest,
-        }
+        """State k's object: `schema.verdict_json` of its verdict, the one definition of a
+        state's JSON (with the `cell_digest` that `handlers.handle` adds)."""
+        return {**verdict_json(self.cell, self.verdict(r, k)), "cell_digest": self._digest}
 
     def json_bytes(self, r: BatchReport) -> bytes | memoryview:
         """Every state's `json.dumps(state_dict)` line, each ending with '\\n', written by
@@ -297,7 +290,7 @@ class BatchReporter:
         frag_at[1:] = np.cumsum([len(f) for f in frags])
         limited = np.flatnonzero(r.n_limit).tolist()
         limit_len = np.zeros(n, dtype=np.int64)
-        limit_text = [json.dumps(self._limits(r.states[k])).encode() for k in limited]
+        limit_text = [json.dumps([v.as_dict() for v in self._limits(r.states[k])]).encode() for k in limited]
         limit_len[limited] = [len(t) for t in limit_text]
         limits_at = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(limit_len, out=limits_at[1:])

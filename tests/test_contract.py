@@ -206,3 +206,23 @@ def test_the_protocols_limits_are_the_contracts():
     assert f'"request_id": "<string, ≤ {contract.MAX_REQUEST_ID} chars>"' in text
     assert "`seed` ∈ [1, 2³¹)" in text and contract.MAX_SEED == 2**31
     assert "`beatguard schema`" in text
+
+
+def test_one_verdict_writer_in_the_contracts_field_order(cell):
+    """A state's JSON is `schema.verdict_json`'s, in the order of `contract.Verdict`; the q-file
+    path writes the same object (`qfile.BatchReporter.state_dict` calls it, and its compiled
+    lines are tested against that in tests/test_qfile.py)."""
+    import numpy as np
+    from beatguard.service import qfile
+
+    fields = [f for f in contract.Verdict.__struct_fields__ if f not in ("shapes", "pairs")]
+    states = np.array([HOME, TABLE2, [10.0] + HOME[1:]])
+    reporter = qfile.BatchReporter(cell)
+    (report,) = reporter.reports(states)
+    for k, q in enumerate(states.tolist()):
+        single = reply(cell, "check", {"q": q})
+        assert list(single)[: len(fields)] == fields
+        batch = reporter.state_dict(report, k)
+        assert list(batch) == [*fields, "cell_digest"]
+        single.pop("request_id")
+        assert {**json.loads(json.dumps(batch)), "elapsed_us": None} == {**single, "elapsed_us": None}
