@@ -27,7 +27,10 @@ MAX_EXPLAIN_STATES = 1000  # states of one check request with explain (each adds
 MAX_REQUEST_ID = 200  # characters of a request_id
 DEFAULT_TIME_LIMIT = 1.0  # s: a plan's time limit when the request gives none
 DEFAULT_SPEED_SCALE = 1.0
-MAX_SEED = 2**31  # seeds are in [1, MAX_SEED)
+# the bounds of `beatguard.validation` (its messages say them; tests/test_contract.py holds them equal)
+MAX_BEAT = 1.0  # s
+MAX_SPEED_SCALE = 1.0
+SEED_END = 2**31  # seeds are in [1, SEED_END)
 
 Number = float  # a JSON number (an integer is accepted where a number is)
 State = Annotated[list[Number], Meta(description="one state in state-vector order (info -> joints), in `units`")]
@@ -36,8 +39,8 @@ Units = Literal["rad", "deg"]
 Interpolation = Literal["linear", "cubic", "quintic"]
 RequestId = Annotated[str, Meta(max_length=MAX_REQUEST_ID, description="echoed by the reply")]
 Digest = Annotated[str, Meta(pattern="^[0-9a-f]{64}$", description="SHA-256 of a cell (info -> digest)")]
-Beat = Annotated[float, Meta(gt=0.0, le=1.0, description="s")]
-SpeedScale = Annotated[float, Meta(gt=0.0, le=1.0)]
+Beat = Annotated[float, Meta(gt=0.0, le=MAX_BEAT, description="s")]
+SpeedScale = Annotated[float, Meta(gt=0.0, le=MAX_SPEED_SCALE)]
 
 
 class CellDefinition(Struct, forbid_unknown_fields=True):
@@ -96,7 +99,7 @@ class PlanRequest(Struct, forbid_unknown_fields=True):
     time_limit: Annotated[float, Meta(gt=0.0, le=MAX_TIME_LIMIT, description="s")] | None = DEFAULT_TIME_LIMIT
     beat: Beat | None = None
     speed_scale: SpeedScale | None = DEFAULT_SPEED_SCALE
-    seed: Annotated[int, Meta(ge=1, lt=MAX_SEED)] | None = None
+    seed: Annotated[int, Meta(ge=1, lt=SEED_END)] | None = None
     loads: Loads | None = None
     stop_at_waypoints: bool = False
     request_id: RequestId | None = None

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from beatguard import BadInput, Cell, parse_loads
+from beatguard.validation import validate_beat
 
 from . import contract
 from .contract import MAX_STATES
@@ -261,7 +262,10 @@ def _same_path(cell: Cell, path: np.ndarray, q: np.ndarray, beat) -> None:
     first waypoint, ends at the last, and passes every waypoint in order, each to within one
     beat's travel at the joints' velocity limits (the motion rests at each waypoint; the beat
     samples need not fall on it). BadInput naming `path`."""
-    step = float(beat) if isinstance(beat, (int, float)) and not isinstance(beat, bool) and 0 < beat <= 1 else cell.beat
+    try:
+        step = validate_beat(beat, cell)
+    except BadInput:
+        step = cell.beat  # the request's beat is reported by its own check
     reach = np.array([j.max_velocity for j in cell.joints]) * step
     for end, k, i in (("first", 0, 0), ("last", -1, -1)):
         if not (np.abs(path[k] - q[i]) <= reach).all():

@@ -204,7 +204,8 @@ def test_the_protocols_limits_are_the_contracts():
     assert f"`time_limit` ∈ (0, {contract.MAX_TIME_LIMIT:g}] s" in text
     assert f"`states` ≤ {contract.MAX_STATES:,} (≤ {contract.MAX_EXPLAIN_STATES:,} with `explain`)" in text
     assert f'"request_id": "<string, ≤ {contract.MAX_REQUEST_ID} chars>"' in text
-    assert "`seed` ∈ [1, 2³¹)" in text and contract.MAX_SEED == 2**31
+    assert "`seed` ∈ [1, 2³¹)" in text and contract.SEED_END == 2**31
+    assert f"`beat` ∈ (0, {contract.MAX_BEAT:g}] s" in text and f"`speed_scale` ∈ (0, {contract.MAX_SPEED_SCALE:g}]" in text
     assert "`beatguard schema`" in text
 
 
@@ -226,3 +227,23 @@ def test_one_verdict_writer_in_the_contracts_field_order(cell):
         assert list(batch) == [*fields, "cell_digest"]
         single.pop("request_id")
         assert {**json.loads(json.dumps(batch)), "elapsed_us": None} == {**single, "elapsed_us": None}
+
+
+def test_the_contracts_bounds_are_the_validators():
+    import math
+
+    from beatguard import validation as v
+
+    cell = load_cell("sr5a")
+    assert v.MAX_TIME_LIMIT == contract.MAX_TIME_LIMIT
+    for check, bound in ((lambda x: v.validate_beat(x, cell), contract.MAX_BEAT),
+                         (v.validate_speed_scale, contract.MAX_SPEED_SCALE),
+                         (v.validate_time_limit, contract.MAX_TIME_LIMIT)):  # fmt: skip
+        assert check(bound) == bound
+        for beyond in (math.nextafter(bound, math.inf), 0.0):
+            with pytest.raises(BadInput):
+                check(beyond)
+    assert v.validate_seed(contract.SEED_END - 1) == contract.SEED_END - 1 and v.validate_seed(1) == 1
+    for beyond in (contract.SEED_END, 0):
+        with pytest.raises(BadInput):
+            v.validate_seed(beyond)
