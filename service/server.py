@@ -47,7 +47,7 @@ from beatguard import BadInput, Cell, load_cell
 from beatguard.kernel_cache import announce_compile
 
 from .codes import ErrorCode
-from .contract import MAX_REQUEST_ID, MAX_TIME_LIMIT, plan_time_limit
+from .contract import DEFAULT_TIME_LIMIT, MAX_REQUEST_ID, MAX_TIME_LIMIT, plan_time_limit
 from .defaults import DEFAULT_LISTEN
 from .handlers import OPS, handle
 from .jsontext import parse_json
@@ -395,7 +395,7 @@ def _declared_time_limit(payload) -> float:
     """The time limit of a plan request as it arrives, for the `busy` hint of the plans after it;
     the longest a plan may ask for when the payload is large or no JSON object."""
     if payload is None:
-        return 1.0
+        return DEFAULT_TIME_LIMIT
     if len(payload) > _PEEK_PAYLOAD:
         return MAX_TIME_LIMIT
     try:
