@@ -1,6 +1,7 @@
 """Warm-up of the compiled core, in one place: load (or, on a first run, compile) every kernel
 Python calls, for the argument types Python passes, so that no check, plan or request pays for
-it and one run leaves every kernel cached (`kernel_cache.kernels_cached`).
+it and one run leaves every kernel cached (`kernel_cache.kernels_cached`). (The front ends'
+kernels, `beatguard.service.qfile_kernels`, warm up on their first use.)
 
 `direct_calls` makes the hot paths' direct calls (`packed.Direct`), which loads their kernels;
 `warm_up` makes them too and calls every other kernel once, on a cell's home state.
@@ -13,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .batch_kernels import parse_state_lines, report_batch_kernel, report_json_kernel, sweep_motion_kernel, write_repr
+from .batch_kernels import report_batch_kernel, sweep_motion_kernel
 from .certificate import certify_scratch
 from .curvature import curvature_bounds
 from .detection import forward_kinematics, world_shapes_kernel
@@ -53,7 +54,7 @@ def warm_up(arrays, home: np.ndarray, margin: float, m) -> None:
     frames = arrays.fixed_frames.copy()
     world = np.zeros((n_shapes, arrays.shape_f.shape[1]))
     spheres = np.zeros((n_shapes, SPHERE_WIDTH))
-    i8, i64, f64 = np.int8, np.int64, np.float64
+    i8, i64 = np.int8, np.int64
     s = pack_scratch(frames, world, spheres, np.zeros(n_pairs), np.zeros(n_pairs, i64), np.zeros(n_pairs, i64),
                      np.zeros(n_pairs))  # fmt: skip
     p = pack_pools(*certify_scratch(n_joints, n_pairs, 1))
@@ -81,11 +82,3 @@ def warm_up(arrays, home: np.ndarray, margin: float, m) -> None:
     sweep_motion_kernel(states, arrays.joint_i, arrays.joint_f, arrays.fixed_frames, arrays.shape_i, arrays.shape_f,
                         arrays.pairs, np.ascontiguousarray(arrays.pair_sweep.max(axis=1)), margin, 1, np.empty(1, i8),
                         np.empty(1), np.empty(1, i64), np.empty((1, n_pairs)))  # fmt: skip
-    buf = np.frombuffer(b"0\n", dtype=np.uint8)  # read-only, as the file blocks are
-    parse_state_lines(buf, np.array([0, 2], dtype=i64), np.empty((1, n_joints)), np.empty(1, i8), True)
-    write_repr(1.5, np.empty(32, dtype=np.uint8), 0)
-    empty_text = np.frombuffer(b" ", dtype=np.uint8)
-    report_json_kernel(np.empty(0, i8), np.empty(0, f64), np.empty(0, i64), np.empty(0, i64), np.empty(0, i64),
-                       np.empty((0, n_pairs), i64), np.empty((0, n_pairs), i64), np.empty((0, n_pairs)), empty_text,
-                       np.zeros(1, i64), n_pairs, empty_text, np.zeros(1, i64), np.zeros(1, i64),
-                       np.empty(1, np.uint8), np.zeros(1, i64))  # fmt: skip
