@@ -1,9 +1,9 @@
 """Loads that change per request, attached to a compiled cell.
 
 The paper's motivating case: a line controller sends the load it is carrying with every call.
-Compiling the whole cell costs ~0.6 ms; attaching the loads to a compiled copy of the cell
-without loads (its skeleton, cached per cell under a lock) costs a few tens of microseconds
-and gives exactly the tables `compile_cell` would (tests compare them).
+Attaching the loads to a compiled copy of the cell without loads (its skeleton, cached per
+cell under a lock) costs a small part of compiling the whole cell (docs/BENCHMARKS.md, "Costs
+quoted by the code") and gives exactly the tables `compile_cell` would (tests compare them).
 """
 
 from __future__ import annotations

@@ -261,29 +261,10 @@ class Load:
 
 @dataclass(frozen=True, slots=True, eq=False, weakref_slot=True)
 class CellArrays:
-    """The flat tables the kernels read; built once per cell by `compile_cell`.
-
-    Columns and row layouts are named in `layout.py` (and docs/LAYOUT.md):
-    joint_i (J, JOINT_I_WIDTH) int64: child frame, JointType, Convention (the row's form),
-        parent frame, driving state coordinate. Rows 0..n-1: the state joints; then mimic joints.
-    joint_f (J, JOINT_F_WIDTH) float64: a DH row or a URDF origin and axis, the range, the
-        mimic multiplier and offset (`layout.py`).
-    fixed_frames (F, 3, 4) float64: world poses of frames that never move (world, bases);
-        frames driven by joints are overwritten per query.
-    shape_i (S, SHAPE_I_WIDTH) int64: ShapeKind, frame of A end / centre, frame of B end.
-    shape_f (S, ROW_LENGTH) float64: local geometry, one shape row each.
-    pairs (P, 2) int64: shape index pairs of the collision matrix.
-    reach (S, n) float64: how far any point of shape s can move per unit motion of state
-        coordinate j (summed over the joints j drives, itself and its mimics, each weighted by
-        |multiplier|: m/rad for revolute joints, a bound on the point's distance to the joint
-        axis over every configuration; 1 for prismatic joints it rides on; 0 for joints it does
-        not ride on).
-        A motion along a straight joint-space segment dq moves every point of shape s by at
-        most `sum_j reach[s, j] * |dq_j|`.
-    pair_sweep (P, n) float64: how far the distance of pair p can change per unit motion of
-        joint j, so that along a straight segment dq it changes by at most
-        `sum_j pair_sweep[p, j] * |dq_j|` (see `pair_sweep_table`).
-    """
+    """The flat tables the kernels read, frozen; built once per cell by `compile_cell`:
+    `joint_i`, `joint_f` (the joint rows), `fixed_frames`, `shape_i`, `shape_f` (the shape
+    rows), `pairs` (the collision matrix), `reach` and `pair_sweep` (the motion bounds).
+    Their columns are named in `beatguard._core.layout` and specified in docs/LAYOUT.md."""
 
     joint_i: np.ndarray
     joint_f: np.ndarray

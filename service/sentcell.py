@@ -68,7 +68,7 @@ _digests_lock = threading.Lock()
 
 
 def digest_of(cell: Cell) -> str:
-    """`beatguard.cell_digest(cell)`, computed once per compiled cell (it costs ~45 µs)."""
+    """`beatguard.cell_digest(cell)`, computed once per compiled cell (it costs more than a check: docs/BENCHMARKS.md)."""
     with _digests_lock:
         found = _digests.get(cell.arrays)
     rest = (cell.margin, cell.beat, cell.shape_names, cell.poses, cell.robots)

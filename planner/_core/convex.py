@@ -43,8 +43,8 @@ than the truth (up to rounding of the support computations, ~1e-16 of the coordi
   knows its three neighbours, so adding a vertex costs the faces it removes, not a search of
   the polytope (a third of EPA's time on the covers' cylinders). A verdict needs no depth:
   `depth=False` returns at GJK's proof of overlap with an upper bound (`geometry.pair_distance_below`).
-- Two boxes: GJK first (its distance when it proves them apart: ~4x faster than the closed
-  form's separated branch); touching or overlapping boxes keep the closed form (SAT).
+- Two boxes: GJK first (its distance when it proves them apart: faster than the closed
+  form's separated branch, docs/BENCHMARKS.md); touching or overlapping boxes keep the closed form (SAT).
 - Witness points: GJK's (or EPA's nearest face's) barycentric combination of the support
   points, moved by the radii. For cylinders the distance converges quadratically in the
   direction, so to GJK's 1e-13 the points are good to ~1e-7 m tangentially (their distance
@@ -792,8 +792,9 @@ def box_pair_bound(ra, rb, until):
     their distance (m; exact to GJK's tolerance, 1e-12 m: polytopes end on the closest point)
     or, when at least `until`, a lower bound of it that is at least `until`. Otherwise they
     may touch or overlap and d means nothing: the caller takes the closed form (SAT), which is
-    exact for penetrations. GJK is ~4x faster than the closed form's separated branch on the
-    box pairs of real robots (and stops at `until` after one or two supports when far)."""
+    exact for penetrations. GJK is faster than the closed form's separated branch on the box
+    pairs of real robots (docs/BENCHMARKS.md; and stops at `until` after one or two supports
+    when far)."""
     status, lb, n, W, A, B, lam, it = _gjk(KIND_BOX, ra, KIND_BOX, rb, until)
     return lb, _apart(status, lb)
 

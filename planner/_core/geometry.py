@@ -1,23 +1,9 @@
 """Exact signed distances between the solids of a robot cell.
 
 Every shape is one row of a float64 world-shape array (a 1-D view of length `ROW_LENGTH`)
-plus an int kind; rows and kinds are defined in `layout.py`. All lengths are metres, all
-coordinates world coordinates.
-
-    kind 0 CAPSULE    row[0:3] axis end A, row[3:6] axis end B, row[6] radius (A may equal B)
-    kind 1 SPHERE     the capsule layout with A == B: row[0:3] centre, row[3:6] the same centre,
-                      row[6] radius; the maths is that of a zero-length capsule
-    kind 2 BOX        row[0:3] centre, row[3:6] unit x-axis u, row[6:9] unit y-axis v,
-                      row[9:12] unit z-axis w (orthonormal, right-handed), row[12:15] half
-                      extents (hx, hy, hz) along u, v, w
-    kind 3 HALFSPACE  row[0:3] a point p on the plane, row[3:6] unit normal n; the solid is
-                      {x : (x - p) . n <= 0}, the free side is where n points
-    kind 4 CYLINDER   the capsule layout: row[0:3], row[3:6] the centres of the two end caps,
-                      row[6] radius; a solid right circular cylinder (A == B: the sphere of
-                      that centre and radius, which holds every such disc)
-    kind 5 HULL       row[0] vertex count m (a float), row[1:4] and row[4] a sphere holding the
-                      vertices, row[5:5+3m] the vertices; the solid is their convex hull. Its
-                      rows are longer than ROW_LENGTH (`layout.hull_row_length`)
+plus an int kind: capsules, spheres, boxes, half-spaces, cylinders and convex hulls, their rows
+named in `layout.py` and specified in docs/LAYOUT.md ("Shape rows"). All lengths are metres,
+all coordinates world coordinates.
 
 Pairs with a cylinder or a hull are computed in `convex.py`: closed forms for cylinder-half-space,
 hull-half-space and sphere-cylinder, else GJK (apart) and EPA (overlapping), exact for

@@ -1,64 +1,13 @@
-"""The compiled layout: the one definition of the flat tables the kernels read and write.
+"""The compiled layout's names: every column, row offset, kind code and result code of the
+flat tables the kernels read and write.
 
-`model.compile_cell` writes these tables (`CellArrays`), the kernels (`kernels.py`,
-`geometry.py`) read them, and Python code that looks into them (`detector.py`) names their
-columns from here. The kernels use the module-level integer
+`compilation.compile_cell` writes these tables (`CellArrays`), the kernels (`detection.py`,
+`certificate.py`, `geometry.py`, `convex.py`) read them, and Python code that looks into them
+(`detector.py`) names their columns from here. The kernels use the module-level integer
 constants as compile-time constants (numba freezes module globals), so a named column costs
-nothing at run time. docs/LAYOUT.md has the same specification and the checklist for adding a
-joint or shape kind.
-
-Tables of a compiled cell (n joints, F frames, S shapes, P pairs):
-
-    joint_i (J, JOINT_I_WIDTH) int64      JOINT_CHILD      frame the joint drives
-                                          JOINT_TYPE       JointType code
-                                          JOINT_CONVENTION Convention code: the row's form (DH or URDF)
-                                          JOINT_PARENT     the frame it is fixed in (a tree: any
-                                                           frame computed before it)
-                                          JOINT_SOURCE     the state coordinate that drives it
-    joint_f (J, JOINT_F_WIDTH) float64    JOINT_A, JOINT_COS_ALPHA, JOINT_SIN_ALPHA, JOINT_D,
-                                          JOINT_THETA      a DH row (m, rad; alpha as cos/sin)
-                                          JOINT_LOWER, JOINT_UPPER   the joint range (rad / m)
-                                          JOINT_ROT_COS:+9, JOINT_ROT_SIN:+9, JOINT_ROT_VERS:+9,
-                                          JOINT_ORIGIN_XYZ:+3, JOINT_AXIS:+3   a URDF row (below)
-                                          JOINT_MIMIC_MULTIPLIER, JOINT_MIMIC_OFFSET   a mimic row
-    Rows 0..n-1 are the n state coordinates in state order (row j is driven by q[j]); rows
-    n..J-1 are mimic joints (value = multiplier * q[JOINT_SOURCE] + offset, no range of their
-    own). Every row's JOINT_PARENT is a fixed frame or the child of an earlier row.
-    fixed_frames (F, 3, 4) float64        world poses of frames no joint drives (world, bases)
-    shape_i (S, SHAPE_I_WIDTH) int64      SHAPE_KIND       ShapeKind code
-                                          SHAPE_FRAME      frame of end A / the centre / the point / the hull
-                                          SHAPE_FRAME_B    frame of end B (capsule, cylinder; others their own)
-                                          SHAPE_GROUP      first shape of its link, load or obstacle
-    shape_f (S, W) float64                the shape's geometry in its frame(s): a shape row
-                                          (W = ROW_LENGTH, or hull_row_length of the largest hull)
-    pairs (P, PAIRS_WIDTH) int64          PAIR_A, PAIR_B the shape indices of the collision matrix,
-                                          PAIR_RUN_END the end of the run of pairs of two groups,
-                                          PAIR_GROUP_A, PAIR_GROUP_B their shapes' groups
-    reach (S, n) float64                  motion bound of shape s per unit motion of coordinate j
-    pair_sweep (P, n) float64             distance-change bound of pair p per unit of coordinate j
-
-A URDF row (origin rotation R and translation t, unit axis u in the child frame, value v):
-the child frame is parent * [M | t'] with, for a revolute joint, M = cos(v) ROT_COS +
-sin(v) ROT_SIN + (1 - cos(v)) ROT_VERS, t' = t (ROT_COS = R, ROT_SIN = R [u]x, ROT_VERS =
-(R u) u^T, all row-major: Rodrigues' formula premultiplied by R), and for a prismatic one
-M = ROT_COS, t' = t + v AXIS (AXIS = R u, the axis in the parent frame).
-
-Shape rows (`shape_f` in the shape's frames, the kernels' world rows `world` (S, W) in world
-coordinates; lengths in metres; unused entries are zero):
-
-    CAPSULE  ROUND_A:+3 axis end A, ROUND_B:+3 axis end B, ROUND_RADIUS radius
-    SPHERE   the capsule row with A == B (centre), ROUND_RADIUS radius
-    BOX      BOX_CENTER:+3 centre, BOX_AXIS_X, BOX_AXIS_Y, BOX_AXIS_Z:+3 the box's unit axes
-             (columns of its rotation), BOX_HALF_EXTENTS:+3 half extents along them
-    PLANE    PLANE_POINT:+3 a point on the plane, PLANE_NORMAL:+3 its unit normal; the solid
-             is the half-space opposite the normal (geometry's "half-space")
-    CYLINDER the capsule row: ROUND_A, ROUND_B the centres of its flat ends, ROUND_RADIUS
-    HULL     HULL_COUNT n, HULL_CENTER:+3 and HULL_RADIUS a sphere holding the vertices,
-             HULL_VERTICES:+3n the vertices (obstacles only)
-
-Results of the kernels: `check_kernel` returns (distance, pair, joint-limit count); the batch
-kernel writes `CHECK_*` status codes; certification returns a tuple that Python wraps into a
-`Certification` with a `CertifyStatus`.
+nothing at run time. What each table, column and row holds is specified once, in
+docs/LAYOUT.md (with the checklists for adding a joint or shape kind); the comments below
+only name each constant's place.
 """
 
 from __future__ import annotations
@@ -166,7 +115,7 @@ ROW_LENGTH = 26  # floats per shape row (local and world) of a cell without hull
 #                  `hull_row_length` of its largest hull (the tables take their width from shape_f)
 GROUP_LOCAL = 10  # the last GROUP_LOCAL floats of every local shape row (shape_f[s, -10:]): on a group's
 #                   first shape, a sphere and a box holding every shape of its group, in that shape's
-#                   frame (compiled once, `model.put_group_spheres`); the sphere's radius -1 for a
+#                   frame (compiled once, `compilation.put_group_spheres`); the sphere's radius -1 for a
 #                   group of shapes on several frames or a half-space (its sphere is then computed per
 #                   state from its shapes' spheres, and it has no box). Offsets from the row's end:
 GROUP_BOX_CENTER = -10  # :+3 the box's centre; its axes are the frame's

@@ -1,8 +1,9 @@
 """The hot calls with one argument per cell and one per workspace.
 
-A numba dispatcher call from Python types and unboxes every argument, about 60 ns per array:
-1.1 us of the 16 arrays of one state check, as much as the check itself costs in compiled
-code (`beatguard bench detector` measures the calls; docs/BENCHMARKS.md). The hot paths
+A numba dispatcher call from Python types and unboxes every argument: for the 16 arrays of
+one state check that costs about as much as the check itself in compiled code
+(docs/BENCHMARKS.md, "Costs quoted by the code"; `beatguard bench detector` measures the
+calls). The hot paths
 (`detector.state_status`, `detector.check`, OMPL's motion validator) instead pass
 
 - `PackedModel`: the compiled cell's read-only tables (`CellArrays`), one per workspace;
@@ -11,7 +12,7 @@ code (`beatguard bench detector` measures the calls; docs/BENCHMARKS.md). The ho
 
 numba structrefs holding references to the very same arrays (no copies), to entry kernels that
 unpack them in compiled code. And they call each entry kernel's compiled entry point for its one
-signature (`Direct`), which skips the dispatcher's type resolution: 0.2 us for the call in all.
+signature (`Direct`), which skips the dispatcher's type resolution.
 
 An entry point does not check its arguments' types, so every caller passes exactly the types
 it was compiled for: `Direct` is made from example arguments of those types, and `q` must be a

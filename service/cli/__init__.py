@@ -84,8 +84,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def run() -> None:
     """Console entry point. Once main() has returned (its sessions closed, its files written),
-    exit without interpreter finalization: that would only cost time (~60 ms of tearing down
-    numba's compiled code) and, after OMPL was used, print its bindings' reference-leak warnings."""
+    exit without interpreter finalization: that would only cost time (tearing down numba's
+    compiled code: docs/BENCHMARKS.md) and, after OMPL was used, print its bindings'
+    reference-leak warnings."""
     code = main()
     with contextlib.suppress(OSError, ValueError):
         sys.stdout.flush()
