@@ -45,16 +45,18 @@ def measure(cells=CELLS, time_limit: float = 2.0, show_progress: bool = False) -
         for label, results in runs.items():
             ok = [r for r in results if r.status.value == "approved"]
             total = np.array([r.timing_ms["total"] for r in ok])
-            rows.append({
-                "cell": cell_id,
-                "bound": label,
-                "problems": len(results),
-                "approved": len(ok),
-                "total_ms_median": round(float(np.median(total)), 2) if ok else None,
-                "total_ms_p95": round(float(np.percentile(total, 95)), 2) if ok else None,
-                "checks_median": int(np.median([r.checks for r in ok])) if ok else None,
-                "motions_unproven": sum(r.motions_unproven for r in results),
-            })  # fmt: skip
+            rows.append(
+                {
+                    "cell": cell_id,
+                    "bound": label,
+                    "problems": len(results),
+                    "approved": len(ok),
+                    "total_ms_median": round(float(np.median(total)), 2) if ok else None,
+                    "total_ms_p95": round(float(np.percentile(total, 95)), 2) if ok else None,
+                    "checks_median": int(np.median([r.checks for r in ok])) if ok else None,
+                    "motions_unproven": sum(r.motions_unproven for r in results),
+                }
+            )
     return rows
 
 
@@ -65,7 +67,9 @@ def main(json_out: bool = False, time_limit: float = 2.0) -> int:
         return 0
     print("certificate bound, confirmed plan suites (same run, interleaved):")
     for r in rows:
-        print(f"  {r['cell']:<9} {r['bound']:<12} approved {r['approved']}/{r['problems']}, total median "
-              f"{r['total_ms_median']} ms, p95 {r['total_ms_p95']} ms, {r['checks_median']} checks per plan, "
-              f"{r['motions_unproven']} motions unproven")  # fmt: skip
+        print(
+            f"  {r['cell']:<9} {r['bound']:<12} approved {r['approved']}/{r['problems']}, total median "
+            f"{r['total_ms_median']} ms, p95 {r['total_ms_p95']} ms, {r['checks_median']} checks per plan, "
+            f"{r['motions_unproven']} motions unproven"
+        )
     return 0

@@ -221,12 +221,20 @@ def scaling_pairs(seconds: float, pinocchio: bool) -> list[dict]:
             from beatguard.bench.pinocchio_peer import build
 
             peer_us = round(_pinocchio_us(build(cell), states, seconds), 3)
-        rows.append({
-            "cell": cell.id, "robots": len(cell.robots), "joints": cell.n_joints, "loads": len(cell.loads),
-            "pairs": int(len(cell.arrays.pairs)), "valid_fraction": round(fraction, 4),
-            "check_us": round(check_us, 3), "check_valid_us": round(valid_us, 3),
-            "us_per_pair": round(valid_us / len(cell.arrays.pairs), 4), "pinocchio_coal_us": peer_us,
-        })  # fmt: skip
+        rows.append(
+            {
+                "cell": cell.id,
+                "robots": len(cell.robots),
+                "joints": cell.n_joints,
+                "loads": len(cell.loads),
+                "pairs": int(len(cell.arrays.pairs)),
+                "valid_fraction": round(fraction, 4),
+                "check_us": round(check_us, 3),
+                "check_valid_us": round(valid_us, 3),
+                "us_per_pair": round(valid_us / len(cell.arrays.pairs), 4),
+                "pinocchio_coal_us": peer_us,
+            }
+        )
     return rows
 
 
@@ -246,10 +254,17 @@ def scaling_samples(seconds: float) -> list[dict]:
             approval = approve_trajectory(cell, t, q)
             times.append(time.perf_counter() - t0)
         ms = float(np.median(times)) * 1e3
-        rows.append({
-            "cell": cell.id, "duration_s": duration, "beat_s": cell.beat, "samples": len(approval.t),
-            "approved": approval.approved, "approve_ms": round(ms, 3), "us_per_sample": round(ms * 1e3 / len(approval.t), 3),
-        })  # fmt: skip
+        rows.append(
+            {
+                "cell": cell.id,
+                "duration_s": duration,
+                "beat_s": cell.beat,
+                "samples": len(approval.t),
+                "approved": approval.approved,
+                "approve_ms": round(ms, 3),
+                "us_per_sample": round(ms * 1e3 / len(approval.t), 3),
+            }
+        )
     return rows
 
 
@@ -275,8 +290,10 @@ def shape_unions(seconds: float, robots=UNION_ROBOTS, progress=None) -> list[dic
         spec = S.ROBOTS[name]
         files_ = {"single": S.imported_robot(spec, share, max_shapes=1), "union": S.imported_robot(spec, share)}
         scene = S.make_scene("table", [1, S.zlib_id(name), 1])
-        cells = {k: S.load_scene_cell(scene, f, folder, margin=S.MARGIN, base_link_names=(), name=f"{name}-{k}")[0]
-                 for k, f in files_.items()}  # fmt: skip
+        cells = {
+            k: S.load_scene_cell(scene, f, folder, margin=S.MARGIN, base_link_names=(), name=f"{name}-{k}")[0]
+            for k, f in files_.items()
+        }
         states = random_states(cells["single"], 20_000, seed=11)
         timed = {k: {"check": [], "status": []} for k in cells}
         for _ in range(2):
@@ -306,8 +323,9 @@ def _shapes_by_link(cell) -> dict:
     return out
 
 
-def measure(cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool = False, peer: bool = True,
-            pinocchio: bool = True) -> dict:  # fmt: skip
+def measure(
+    cell_id: str = "dual-ur5", seconds: float = 1.0, show_progress: bool = False, peer: bool = True, pinocchio: bool = True
+) -> dict:
     """All detector figures for one cell and the scaling tables; coal's pair by pair unless
     `peer` is False, pinocchio + coal's unless `pinocchio` is False."""
     cell = load_cell(cell_id)
@@ -382,8 +400,10 @@ def main(json_out: bool = False, cell_id: str = "dual-ur5", seconds: float = 1.0
     if json_out:
         print(json.dumps(figures))
         return _status(figures)
-    print(f"detector benchmark, cell {figures['cell']} ({figures['pairs']} pairs, loads {', '.join(figures['loads'])}),"
-          f" {figures['cores']} cores; random states, {figures['valid_fraction']:.0%} valid")  # fmt: skip
+    print(
+        f"detector benchmark, cell {figures['cell']} ({figures['pairs']} pairs, loads {', '.join(figures['loads'])}),"
+        f" {figures['cores']} cores; random states, {figures['valid_fraction']:.0%} valid"
+    )
     print(f"  one state, check():          {figures['single_state_us']:>12.2f} us median")
     print(f"  one valid state, check():    {figures['single_state_valid_us']:>12.2f} us median")
     print(f"  one state, state_status():   {figures['single_status_us']:>12.2f} us median")
@@ -394,28 +414,37 @@ def main(json_out: bool = False, cell_id: str = "dual-ur5", seconds: float = 1.0
         print(f"  coal, pair by pair:          skipped: {skipped}")
     else:
         print(f"  coal, pair by pair:          {figures['coal_states_per_s']:>12,.0f} states/s")
-        print(f"  ratio vs coal:               {figures['ratio_vs_coal']:>12.1f} x (batch), "
-              f"{figures['ratio_single_vs_coal']:.1f} x (one call per state)")  # fmt: skip
+        print(
+            f"  ratio vs coal:               {figures['ratio_vs_coal']:>12.1f} x (batch), "
+            f"{figures['ratio_single_vs_coal']:.1f} x (one call per state)"
+        )
     if figures["pinocchio_skipped"]:
         print(f"  pinocchio + coal:            skipped: {figures['pinocchio_skipped']}")
     else:
         print(f"  pinocchio + coal, one state: {figures['pinocchio_coal_us']:>12.2f} us median (computeDistances)")
-        print(f"  ratio vs pinocchio + coal:   {figures['ratio_check_vs_pinocchio']:>12.2f} x (check), "
-              f"{figures['ratio_status_vs_pinocchio']:.2f} x (state_status); pair distances agree to "
-              f"{figures['pinocchio_max_abs_diff_m']:.1e} m on valid states")  # fmt: skip
+        print(
+            f"  ratio vs pinocchio + coal:   {figures['ratio_check_vs_pinocchio']:>12.2f} x (check), "
+            f"{figures['ratio_status_vs_pinocchio']:.2f} x (state_status); pair distances agree to "
+            f"{figures['pinocchio_max_abs_diff_m']:.1e} m on valid states"
+        )
     print("check() per state against pairs (random states; valid: every pair computed):")
-    print(f"  {'cell':<10} {'robots':>6} {'loads':>5} {'pairs':>5} {'check us':>9} {'valid us':>9} {'us/pair':>8}"
-          f" {'pin+coal us':>11}")  # fmt: skip
+    print(
+        f"  {'cell':<10} {'robots':>6} {'loads':>5} {'pairs':>5} {'check us':>9} {'valid us':>9} {'us/pair':>8}"
+        f" {'pin+coal us':>11}"
+    )
     for row in figures["scaling_pairs"]:
         peer_us = "-" if row["pinocchio_coal_us"] is None else f"{row['pinocchio_coal_us']:.2f}"
-        print(f"  {row['cell']:<10} {row['robots']:>6} {row['loads']:>5} {row['pairs']:>5} {row['check_us']:>9.2f}"
-              f" {row['check_valid_us']:>9.2f} {row['us_per_pair']:>8.3f} {peer_us:>11}")  # fmt: skip
+        print(
+            f"  {row['cell']:<10} {row['robots']:>6} {row['loads']:>5} {row['pairs']:>5} {row['check_us']:>9.2f}"
+            f" {row['check_valid_us']:>9.2f} {row['us_per_pair']:>8.3f} {peer_us:>11}"
+        )
     print(f"approval against trajectory length ({figures['scaling_samples'][0]['cell']}, one straight slow motion):")
     print(f"  {'duration s':>10} {'samples':>8} {'approve ms':>11} {'us/sample':>10}  verdict")
     for row in figures["scaling_samples"]:
         verdict = "approved" if row["approved"] else "REJECTED"
-        print(f"  {row['duration_s']:>10g} {row['samples']:>8} {row['approve_ms']:>11.2f} {row['us_per_sample']:>10.2f}"
-              f"  {verdict}")  # fmt: skip
+        print(
+            f"  {row['duration_s']:>10g} {row['samples']:>8} {row['approve_ms']:>11.2f} {row['us_per_sample']:>10.2f}  {verdict}"
+        )
     return _status(figures)
 
 
@@ -427,12 +456,16 @@ def _unions_main(json_out: bool, seconds: float) -> int:
         return 0
     print("one covering shape per link against the default union (example-robot-data, imported by beatguard import urdf;")
     print("the `table` scene of bench scenes, seed 1; the same uniform random states; medians, us):")
-    print(f"  {'robot':<6} {'shapes':>6} {'pairs 1/K':>10} {'check 1':>8} {'check K':>8} {'ratio':>6} {'status 1':>9}"
-          f" {'status K':>9} {'ratio':>6}")  # fmt: skip
+    print(
+        f"  {'robot':<6} {'shapes':>6} {'pairs 1/K':>10} {'check 1':>8} {'check K':>8} {'ratio':>6} {'status 1':>9}"
+        f" {'status K':>9} {'ratio':>6}"
+    )
     for r in rows:
-        print(f"  {r['robot']:<6} {r['max_shapes_per_link']:>6} {r['pairs_single']:>4}/{r['pairs_union']:<5} "
-              f"{r['check_us_single']:>8.2f} {r['check_us_union']:>8.2f} {r['ratio_check']:>6.2f} "
-              f"{r['status_us_single']:>9.2f} {r['status_us_union']:>9.2f} {r['ratio_status']:>6.2f}")  # fmt: skip
+        print(
+            f"  {r['robot']:<6} {r['max_shapes_per_link']:>6} {r['pairs_single']:>4}/{r['pairs_union']:<5} "
+            f"{r['check_us_single']:>8.2f} {r['check_us_union']:>8.2f} {r['ratio_check']:>6.2f} "
+            f"{r['status_us_single']:>9.2f} {r['status_us_union']:>9.2f} {r['ratio_status']:>6.2f}"
+        )
     return 0
 
 

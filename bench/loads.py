@@ -162,14 +162,16 @@ def main(json_out: bool = False, requests: int = 100_000, served: bool = False, 
     print(f"loads benchmark, cell {figures['cell']}: one check request through the handlers, medians")
     print(f"  plain check:                {figures['plain_check_us']:>9.1f} us")
     print(f"  check with new loads:       {figures['new_loads_check_us']:>9.1f} us ({figures['new_loads_ratio']:.1f} x)")
-    print(f"  check with repeated loads:  {figures['repeated_loads_check_us']:>9.1f} us "
-          f"({figures['repeated_loads_ratio']:.1f} x)")  # fmt: skip
+    print(
+        f"  check with repeated loads:  {figures['repeated_loads_check_us']:>9.1f} us ({figures['repeated_loads_ratio']:.1f} x)"
+    )
     growth = figures["memory_growth_mb"]
-    print(f"  memory over {figures['requests']:,} requests with new loads: "
-          + ("n/a" if growth is None else f"{growth:+.1f} MB"))  # fmt: skip
+    print(f"  memory over {figures['requests']:,} requests with new loads: " + ("n/a" if growth is None else f"{growth:+.1f} MB"))
     if served:
         growth = figures["served_memory_growth_mb"]
-        print(f"  served, memory over {figures['served_requests']:,} requests with new loads: "
-              + ("n/a" if growth is None else f"{growth:+.1f} MB")
-              + f" ({figures['served_requests_per_s']:,} requests/s)")  # fmt: skip
+        print(
+            f"  served, memory over {figures['served_requests']:,} requests with new loads: "
+            + ("n/a" if growth is None else f"{growth:+.1f} MB")
+            + f" ({figures['served_requests_per_s']:,} requests/s)"
+        )
     return 0

@@ -137,8 +137,9 @@ def generate(per_cell: int = PER_CELL, seed: int = 2024, progress=print) -> dict
 def untuned_box(cell, spread: float = UNTUNED_SPREAD_RAD) -> tuple[np.ndarray, np.ndarray]:
     """The box the untuned suite draws from (rad / m): home +- `spread` rad per revolute joint,
     +- `spread` quarters of the stroke per prismatic joint, clipped to the joint ranges."""
-    half = np.array([spread * UNTUNED_SPREAD_STROKE * (j.upper - j.lower) if j.type == JointType.PRISMATIC
-                     else spread for j in cell.joints])  # fmt: skip
+    half = np.array(
+        [spread * UNTUNED_SPREAD_STROKE * (j.upper - j.lower) if j.type == JointType.PRISMATIC else spread for j in cell.joints]
+    )
     return np.maximum(cell.lower, cell.home - half), np.minimum(cell.upper, cell.home + half)
 
 
@@ -157,8 +158,9 @@ def untuned_problem(cell, cell_id: str, seed: int, index: int, spread: float = U
     raise RuntimeError(f"{cell_id}: no valid start/goal pair in {UNTUNED_MAX_DRAWS} draws around the home pose")
 
 
-def untuned_suite(cell, cell_id: str, per_cell: int = UNTUNED_PER_CELL, seed: int = UNTUNED_SEED,
-                  spread: float = UNTUNED_SPREAD_RAD) -> list[dict]:  # fmt: skip
+def untuned_suite(
+    cell, cell_id: str, per_cell: int = UNTUNED_PER_CELL, seed: int = UNTUNED_SEED, spread: float = UNTUNED_SPREAD_RAD
+) -> list[dict]:
     """The first `per_cell` problems of the untuned suite of one cell."""
     return [untuned_problem(cell, cell_id, seed, k, spread) for k in range(per_cell)]
 
@@ -209,18 +211,26 @@ def detour_table(cell_ids, detours: int, seed: int, spread: float, time_limit: f
                 stopped = approve_timed_path(cell, result.timed, result.approval.beat)
                 approve_stop_ms = (time.perf_counter() - t0) * 1e3
                 tm = result.timing_ms
-                row.update(duration_s=result.approval.duration, stop_s=stopped.duration if stopped.approved else None,
-                           lower_bound_s=lower_bound_s(cell, problem["start"], problem["goal"]),
-                           interpolation=result.approval.interpolation,
-                           time_ratio=tm["total"] / (tm["total"] - tm["approve"] + approve_stop_ms))  # fmt: skip
+                row.update(
+                    duration_s=result.approval.duration,
+                    stop_s=stopped.duration if stopped.approved else None,
+                    lower_bound_s=lower_bound_s(cell, problem["start"], problem["goal"]),
+                    interpolation=result.approval.interpolation,
+                    time_ratio=tm["total"] / (tm["total"] - tm["approve"] + approve_stop_ms),
+                )
             rows.append(row)
         ok = [r for r in rows if "duration_s" in r]
         med = lambda xs: round(float(np.median(xs)), 3) if xs else None  # noqa: E731
-        out[cid] = {"problems_drawn": k, "detours": len(rows), "approved": len(ok),
-                    "blended": sum(r["interpolation"] == "quintic" for r in ok),
-                    "approved_vs_lower_bound": med([r["duration_s"] / r["lower_bound_s"] for r in ok]),
-                    "stop_vs_lower_bound": med([r["stop_s"] / r["lower_bound_s"] for r in ok if r["stop_s"]]),
-                    "time_vs_stop": med([r["time_ratio"] for r in ok]), "runs": rows}  # fmt: skip
+        out[cid] = {
+            "problems_drawn": k,
+            "detours": len(rows),
+            "approved": len(ok),
+            "blended": sum(r["interpolation"] == "quintic" for r in ok),
+            "approved_vs_lower_bound": med([r["duration_s"] / r["lower_bound_s"] for r in ok]),
+            "stop_vs_lower_bound": med([r["stop_s"] / r["lower_bound_s"] for r in ok if r["stop_s"]]),
+            "time_vs_stop": med([r["time_ratio"] for r in ok]),
+            "runs": rows,
+        }
         if progress:
             progress(cid, out[cid])
     return out
@@ -263,27 +273,57 @@ def plan_run(cell, problem: dict, index: int, time_limit: float) -> dict:
     result = plan(cell, problem["start"], problem["goal"], time_limit=time_limit, seed=seed)
     timing, approval = result.timing_ms, result.approval
     status = _ompl_status(result)
-    run = {"problem": index, "planner_seed": seed, "detour": bool(problem["detour"]), "status": str(result.status),
-           "reason": result.reason, "ompl_status": status, "solved": status in ("Exact solution", "Approximate solution"),
-           "approximate": status == "Approximate solution", "approved": result.status == PlanStatus.APPROVED,
-           "checks": result.checks, "motions": result.motions, "motions_unproven": result.motions_unproven,
-           "plan_s": timing["plan"] / 1e3 if "plan" in timing else None,
-           "total_s": timing["total"] / 1e3, "simplify_s": None, "parametrize_s": None, "approve_s": None,
-           "length": None, "segments": None, "approval_checks": None, "certified": None, "budget_exhausted": None,
-           "strict": None, "duration_s": None, "stop_s": None, "lower_bound_s": None, "approve_stop_s": None}  # fmt: skip
+    run = {
+        "problem": index,
+        "planner_seed": seed,
+        "detour": bool(problem["detour"]),
+        "status": str(result.status),
+        "reason": result.reason,
+        "ompl_status": status,
+        "solved": status in ("Exact solution", "Approximate solution"),
+        "approximate": status == "Approximate solution",
+        "approved": result.status == PlanStatus.APPROVED,
+        "checks": result.checks,
+        "motions": result.motions,
+        "motions_unproven": result.motions_unproven,
+        "plan_s": timing["plan"] / 1e3 if "plan" in timing else None,
+        "total_s": timing["total"] / 1e3,
+        "simplify_s": None,
+        "parametrize_s": None,
+        "approve_s": None,
+        "length": None,
+        "segments": None,
+        "approval_checks": None,
+        "certified": None,
+        "budget_exhausted": None,
+        "strict": None,
+        "duration_s": None,
+        "stop_s": None,
+        "lower_bound_s": None,
+        "approve_stop_s": None,
+    }
     if result.path is not None:
-        run.update(simplify_s=timing["simplify"] / 1e3, parametrize_s=timing["parametrize"] / 1e3,
-                   approve_s=timing["approve"] / 1e3, segments=len(result.path) - 1,
-                   length=float(np.linalg.norm(np.diff(result.path, axis=0), axis=1).sum()),
-                   approval_checks=approval.configurations_checked, certified=approval.certified,
-                   budget_exhausted=approval.violation is not None and approval.violation.kind == ViolationKind.UNCERTIFIED,
-                   duration_s=approval.duration, strict=False)  # fmt: skip
+        run.update(
+            simplify_s=timing["simplify"] / 1e3,
+            parametrize_s=timing["parametrize"] / 1e3,
+            approve_s=timing["approve"] / 1e3,
+            segments=len(result.path) - 1,
+            length=float(np.linalg.norm(np.diff(result.path, axis=0), axis=1).sum()),
+            approval_checks=approval.configurations_checked,
+            certified=approval.certified,
+            budget_exhausted=approval.violation is not None and approval.violation.kind == ViolationKind.UNCERTIFIED,
+            duration_s=approval.duration,
+            strict=False,
+        )
     if run["approved"]:
         t0 = time.perf_counter()
         stopped = approve_timed_path(cell, result.timed, approval.beat)  # what --stop-at-waypoints approves
-        run.update(strict=_strict_ok(cell, result), stop_s=stopped.duration if stopped.approved else None,
-                   approve_stop_s=time.perf_counter() - t0,
-                   lower_bound_s=lower_bound_s(cell, problem["start"], problem["goal"]))  # fmt: skip
+        run.update(
+            strict=_strict_ok(cell, result),
+            stop_s=stopped.duration if stopped.approved else None,
+            approve_stop_s=time.perf_counter() - t0,
+            lower_bound_s=lower_bound_s(cell, problem["start"], problem["goal"]),
+        )
     return run
 
 
@@ -340,8 +380,16 @@ def failures(problems: list[dict], runs: list[dict], cell=None, retry_time_limit
     for p, r in zip(problems, runs):
         if r["approved"]:
             continue
-        f = {"index": r["problem"], "planner_seed": r["planner_seed"], "status": r["status"], "ompl_status": r["ompl_status"],
-             "reason": r["reason"], "detour": r["detour"], "start": p["start"], "goal": p["goal"]}  # fmt: skip
+        f = {
+            "index": r["problem"],
+            "planner_seed": r["planner_seed"],
+            "status": r["status"],
+            "ompl_status": r["ompl_status"],
+            "reason": r["reason"],
+            "detour": r["detour"],
+            "start": p["start"],
+            "goal": p["goal"],
+        }
         if retry_time_limit > 0 and r["ompl_status"] not in ("Invalid start", "Invalid goal"):
             again = plan(cell, p["start"], p["goal"], time_limit=retry_time_limit, seed=r["planner_seed"])
             f["retry"] = {"time_limit_s": retry_time_limit, "status": str(again.status), "reason": again.reason}
@@ -363,17 +411,30 @@ def run_suite(cell, label: str, problems: list[dict], time_limit: float, show_pr
 
 # (the property as OMPL's parser reads it: its name's words, then its SQL type; the key in `plan_run`'s record)
 _LOG_PROPERTIES = (
-    ("time REAL", "plan_s"), ("solved BOOLEAN", "solved"), ("approximate solution BOOLEAN", "approximate"),
-    ("status ENUM", "ompl_status"), ("simplification time REAL", "simplify_s"),
-    ("simplified solution length REAL", "length"), ("simplified solution segments INTEGER", "segments"),
-    ("correct solution BOOLEAN", "approved"), ("correct solution strict BOOLEAN", "strict"),
-    ("problem INTEGER", "problem"), ("planner seed INTEGER", "planner_seed"), ("detour BOOLEAN", "detour"),
-    ("configurations checked INTEGER", "checks"), ("parametrize time REAL", "parametrize_s"),
-    ("approve time REAL", "approve_s"), ("total time REAL", "total_s"),
-    ("approval configurations checked INTEGER", "approval_checks"), ("certified BOOLEAN", "certified"),
-    ("budget exhausted BOOLEAN", "budget_exhausted"), ("approved BOOLEAN", "approved"), ("duration REAL", "duration_s"),
-    ("motions INTEGER", "motions"), ("motions unproven INTEGER", "motions_unproven"),
-)  # fmt: skip
+    ("time REAL", "plan_s"),
+    ("solved BOOLEAN", "solved"),
+    ("approximate solution BOOLEAN", "approximate"),
+    ("status ENUM", "ompl_status"),
+    ("simplification time REAL", "simplify_s"),
+    ("simplified solution length REAL", "length"),
+    ("simplified solution segments INTEGER", "segments"),
+    ("correct solution BOOLEAN", "approved"),
+    ("correct solution strict BOOLEAN", "strict"),
+    ("problem INTEGER", "problem"),
+    ("planner seed INTEGER", "planner_seed"),
+    ("detour BOOLEAN", "detour"),
+    ("configurations checked INTEGER", "checks"),
+    ("parametrize time REAL", "parametrize_s"),
+    ("approve time REAL", "approve_s"),
+    ("total time REAL", "total_s"),
+    ("approval configurations checked INTEGER", "approval_checks"),
+    ("certified BOOLEAN", "certified"),
+    ("budget exhausted BOOLEAN", "budget_exhausted"),
+    ("approved BOOLEAN", "approved"),
+    ("duration REAL", "duration_s"),
+    ("motions INTEGER", "motions"),
+    ("motions unproven INTEGER", "motions_unproven"),
+)
 
 
 def _ompl_statuses() -> list[str]:
@@ -399,25 +460,59 @@ def ompl_log_path(base: Path, cell_id: str, suite: str) -> Path:
     return base.with_name(f"{base.stem}.{cell_id}.{suite}{base.suffix}")
 
 
-def write_ompl_log(path: Path, cell, cell_id: str, suite: str, problems: list[dict], runs: list[dict],
-                   time_limit: float, seed: int, spread: float, elapsed_s: float, started: datetime) -> None:  # fmt: skip
+def write_ompl_log(
+    path: Path,
+    cell,
+    cell_id: str,
+    suite: str,
+    problems: list[dict],
+    runs: list[dict],
+    time_limit: float,
+    seed: int,
+    spread: float,
+    elapsed_s: float,
+    started: datetime,
+) -> None:
     """One experiment in OMPL's benchmark log format (grammar: OMPL's benchmark documentation;
     parser: `ompl/_benchmark_statistics.py`): the cell and suite, one planner, one run per problem."""
     statuses = _ompl_statuses()
-    setup = [f"beatguard bench plan: cell {cell_id}, {suite} suite, {len(problems)} problems, one run each",
-             f"state space: {cell.n_joints} joints (rad / m), bounded by the joint ranges",
-             "validity: beatguard detector (margin plus planning padding); motions: certified (CertifiedMotionValidator)",
-             "after planning: simplified, timed with ruckig (rest to rest), approved at the cell's beat"]  # fmt: skip
-    lines = [f"beatguard version {version('beatguard')}", f"Experiment beatguard-{cell_id}-{suite}",
-             "4 experiment properties", f"cell VARCHAR(64) = {cell_id}", f"suite VARCHAR(16) = {suite}",
-             f"suite_seed INTEGER = {seed}", f"spread REAL = {spread!r}",
-             f"Running on {platform.node() or 'localhost'}", f"Starting at {started.strftime('%Y-%m-%d %H:%M:%S')}",
-             "<<<|", *setup, "|>>>", "<<<|", f"{platform.machine()} {platform.processor()}".strip(), "|>>>",
-             "1 is the random seed", f"{time_limit!r} seconds per run", "0 MB per run", f"{len(runs)} runs per planner",
-             f"{elapsed_s!r} seconds spent to collect the data", "1 enum types", "|".join(["status", *statuses]),
-             "1 planners", "geometric_RRTConnect", "1 common properties", f"range = {PLANNER_RANGE!r}",
-             f"{len(_LOG_PROPERTIES)} properties for each run", *(name for name, _ in _LOG_PROPERTIES),
-             f"{len(runs)} runs"]  # fmt: skip
+    setup = [
+        f"beatguard bench plan: cell {cell_id}, {suite} suite, {len(problems)} problems, one run each",
+        f"state space: {cell.n_joints} joints (rad / m), bounded by the joint ranges",
+        "validity: beatguard detector (margin plus planning padding); motions: certified (CertifiedMotionValidator)",
+        "after planning: simplified, timed with ruckig (rest to rest), approved at the cell's beat",
+    ]
+    lines = [
+        f"beatguard version {version('beatguard')}",
+        f"Experiment beatguard-{cell_id}-{suite}",
+        "4 experiment properties",
+        f"cell VARCHAR(64) = {cell_id}",
+        f"suite VARCHAR(16) = {suite}",
+        f"suite_seed INTEGER = {seed}",
+        f"spread REAL = {spread!r}",
+        f"Running on {platform.node() or 'localhost'}",
+        f"Starting at {started.strftime('%Y-%m-%d %H:%M:%S')}",
+        "<<<|",
+        *setup,
+        "|>>>",
+        "<<<|",
+        f"{platform.machine()} {platform.processor()}".strip(),
+        "|>>>",
+        "1 is the random seed",
+        f"{time_limit!r} seconds per run",
+        "0 MB per run",
+        f"{len(runs)} runs per planner",
+        f"{elapsed_s!r} seconds spent to collect the data",
+        "1 enum types",
+        "|".join(["status", *statuses]),
+        "1 planners",
+        "geometric_RRTConnect",
+        "1 common properties",
+        f"range = {PLANNER_RANGE!r}",
+        f"{len(_LOG_PROPERTIES)} properties for each run",
+        *(name for name, _ in _LOG_PROPERTIES),
+        f"{len(runs)} runs",
+    ]
     lines += ["".join(_log_value(run[key], statuses) + "; " for _, key in _LOG_PROPERTIES) for run in runs]
     lines.append(".")
     path.write_text("\n".join(lines) + "\n")
@@ -435,22 +530,36 @@ def approve_10s(suite: dict) -> dict:
         t0 = time.perf_counter()
         approval = approve_timed_path(cell, timed)
         times.append((time.perf_counter() - t0) * 1e3)
-    return {"approve_10s_ms": round(float(np.median(times)), 3), "approve_10s_samples": len(approval.t),
-            "approve_10s_approved": approval.approved}  # fmt: skip
+    return {
+        "approve_10s_ms": round(float(np.median(times)), 3),
+        "approve_10s_samples": len(approval.t),
+        "approve_10s_approved": approval.approved,
+    }
 
 
 def _human_line(label: str, c: dict) -> str:
-    return (f"{label:<19} success {c['success_rate']:.0%} of {c['problems']} ({c['detour_fraction']:.0%} detours);"
-            f" total median {c['total_ms']['median']} ms, p95 {c['total_ms']['p95']} ms; plan+simplify "
-            f"{c['plan_ms']['median']} ms, parametrize {c['parametrize_ms']['median']} ms, approve "
-            f"{c['approve_ms']['median']} ms; {c['checks_per_plan']} checks; {c['duration_s']} s "
-            f"(stopping {c['duration_stop_s']} s; detours over the lower bound {c['detour_vs_lower_bound']['approved']}, "
-            f"stopping {c['detour_vs_lower_bound']['stop']}); strict {c['strict_correct_rate']}")  # fmt: skip
+    return (
+        f"{label:<19} success {c['success_rate']:.0%} of {c['problems']} ({c['detour_fraction']:.0%} detours);"
+        f" total median {c['total_ms']['median']} ms, p95 {c['total_ms']['p95']} ms; plan+simplify "
+        f"{c['plan_ms']['median']} ms, parametrize {c['parametrize_ms']['median']} ms, approve "
+        f"{c['approve_ms']['median']} ms; {c['checks_per_plan']} checks; {c['duration_s']} s "
+        f"(stopping {c['duration_stop_s']} s; detours over the lower bound {c['detour_vs_lower_bound']['approved']}, "
+        f"stopping {c['detour_vs_lower_bound']['stop']}); strict {c['strict_correct_rate']}"
+    )
 
 
-def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = False, cell_id: str | None = None,
-         untuned: int = UNTUNED_PER_CELL, untuned_seed: int = UNTUNED_SEED, untuned_spread: float = UNTUNED_SPREAD_RAD,
-         ompl_log: str | None = None, retry_time_limit: float = RETRY_TIME_LIMIT, detours: int = 0) -> int:  # fmt: skip
+def main(
+    json_out: bool = False,
+    time_limit: float = 2.0,
+    regenerate: bool = False,
+    cell_id: str | None = None,
+    untuned: int = UNTUNED_PER_CELL,
+    untuned_seed: int = UNTUNED_SEED,
+    untuned_spread: float = UNTUNED_SPREAD_RAD,
+    ompl_log: str | None = None,
+    retry_time_limit: float = RETRY_TIME_LIMIT,
+    detours: int = 0,
+) -> int:
     """`cell_id`: only this cell (default every cell of the suite); `untuned`: problems per cell
     of the untuned suite (0: none); `ompl_log`: write OMPL benchmark logs next to this path;
     `detours` > 0: only `detour_table` with that many detours per cell."""
@@ -461,23 +570,38 @@ def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = Fal
     if untuned_seed < 0:
         raise BadInput(f"--untuned-seed: expected a seed of at least 0, got {untuned_seed}", field="untuned-seed")
     if not (math.isfinite(untuned_spread) and untuned_spread > 0):
-        raise BadInput(f"--untuned-spread: expected a positive number of radians, got {untuned_spread}",
-                       field="untuned-spread")  # fmt: skip
+        raise BadInput(f"--untuned-spread: expected a positive number of radians, got {untuned_spread}", field="untuned-spread")
     if not (math.isfinite(retry_time_limit) and retry_time_limit >= 0):
         raise BadInput(f"--retry-time-limit: expected seconds, at least 0, got {retry_time_limit}", field="retry-time-limit")
     if ompl_log is not None and not Path(ompl_log).parent.is_dir():
         raise BadInput(f"--ompl-log: no directory {str(Path(ompl_log).parent)!r} to write into", field="ompl-log")
     if detours:
         cells = [cell_id] if cell_id is not None else DETOUR_CELLS
-        show = None if json_out else (lambda cid, c: print(
-            f"{cid}: {c['detours']} detours of {c['problems_drawn']} problems, {c['approved']} approved "
-            f"({c['blended']} blended); duration over the lower bound, median: {c['approved_vs_lower_bound']} "
-            f"(stopping at every waypoint {c['stop_vs_lower_bound']}); plan + approval time over stopping's "
-            f"{c['time_vs_stop']}"))  # fmt: skip
+        show = (
+            None
+            if json_out
+            else (
+                lambda cid, c: print(
+                    f"{cid}: {c['detours']} detours of {c['problems_drawn']} problems, {c['approved']} approved "
+                    f"({c['blended']} blended); duration over the lower bound, median: {c['approved_vs_lower_bound']} "
+                    f"(stopping at every waypoint {c['stop_vs_lower_bound']}); plan + approval time over stopping's "
+                    f"{c['time_vs_stop']}"
+                )
+            )
+        )
         table = detour_table(cells, detours, untuned_seed, untuned_spread, time_limit, show)
         if json_out:
-            print(json.dumps({"detours": detours, "seed": untuned_seed, "spread_rad": untuned_spread,
-                              "time_limit_s": time_limit, "cells": table}))  # fmt: skip
+            print(
+                json.dumps(
+                    {
+                        "detours": detours,
+                        "seed": untuned_seed,
+                        "spread_rad": untuned_spread,
+                        "time_limit_s": time_limit,
+                        "cells": table,
+                    }
+                )
+            )
         return 0
     if regenerate or not SUITE.exists():
         suite = generate(progress=(lambda *_: None) if json_out else print)
@@ -485,10 +609,17 @@ def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = Fal
     suite = json.loads(SUITE.read_text())
     if cell_id is not None and cell_id not in suite["cells"]:
         raise BadInput(f"--cell: no problems for {cell_id!r}; cells: {', '.join(suite['cells'])}", field="cell")
-    report = {"time_limit_s": time_limit,
-              "untuned": {"per_cell": untuned, "seed": untuned_seed, "spread_rad": untuned_spread,
-                          "spread_stroke": untuned_spread * UNTUNED_SPREAD_STROKE,
-                          "retry_time_limit_s": retry_time_limit}, "cells": {}}  # fmt: skip
+    report = {
+        "time_limit_s": time_limit,
+        "untuned": {
+            "per_cell": untuned,
+            "seed": untuned_seed,
+            "spread_rad": untuned_spread,
+            "spread_stroke": untuned_spread * UNTUNED_SPREAD_STROKE,
+            "retry_time_limit_s": retry_time_limit,
+        },
+        "cells": {},
+    }
     logs = []
     for cid, confirmed in suite["cells"].items():
         if cell_id is not None and cid != cell_id:
@@ -522,8 +653,10 @@ def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = Fal
                 print(_human_line(f"{cid} untuned", c["untuned"]))
                 for f in c["untuned"]["failures"]:
                     retry = f" (retry: {f['retry']['status']} within {f['retry']['time_limit_s']:g} s)" if "retry" in f else ""
-                    print(f"  untuned problem {f['index']} (planner seed {f['planner_seed']}, "
-                          f"{'detour' if f['detour'] else 'direct'}): {f['status']}: {f['reason']}{retry}")  # fmt: skip
+                    print(
+                        f"  untuned problem {f['index']} (planner seed {f['planner_seed']}, "
+                        f"{'detour' if f['detour'] else 'direct'}): {f['status']}: {f['reason']}{retry}"
+                    )
     if logs:
         report["ompl_logs"] = logs
     if "dual-ur5" in report["cells"]:
@@ -534,6 +667,8 @@ def main(json_out: bool = False, time_limit: float = 2.0, regenerate: bool = Fal
         for path in logs:
             print(f"OMPL benchmark log: {path}")
         if "approve_10s_ms" in report:
-            print(f"approval of a 10 s trajectory ({report['approve_10s_samples']} samples at 0.004 s): "
-                  f"{report['approve_10s_ms']} ms median")  # fmt: skip
+            print(
+                f"approval of a 10 s trajectory ({report['approve_10s_samples']} samples at 0.004 s): "
+                f"{report['approve_10s_ms']} ms median"
+            )
     return 0

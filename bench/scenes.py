@@ -111,11 +111,19 @@ class RobotSpec:
 
 
 ROBOTS = {
-    "ur5": RobotSpec("ur5", "ur_description/urdf/ur5_gripper.urdf", "ur_description/srdf/ur5_gripper.srdf",
-                     "UR5 with a rigid fork gripper (three boxes on tool0, no moving joint); SRDF ur5_gripper.srdf"),
-    "panda": RobotSpec("panda", "panda_description/urdf/panda.urdf", "panda_description/srdf/panda.srdf",
-                       "Panda with its hand (two prismatic fingers, the second a mimic); SRDF panda.srdf"),
-}  # fmt: skip
+    "ur5": RobotSpec(
+        "ur5",
+        "ur_description/urdf/ur5_gripper.urdf",
+        "ur_description/srdf/ur5_gripper.srdf",
+        "UR5 with a rigid fork gripper (three boxes on tool0, no moving joint); SRDF ur5_gripper.srdf",
+    ),
+    "panda": RobotSpec(
+        "panda",
+        "panda_description/urdf/panda.urdf",
+        "panda_description/srdf/panda.srdf",
+        "Panda with its hand (two prismatic fingers, the second a mimic); SRDF panda.srdf",
+    ),
+}
 
 
 def robot_data_share() -> Path:
@@ -233,8 +241,13 @@ class Obstacle:
 
     def as_dict(self) -> dict:
         if self.kind == "box":
-            return {"name": self.name, "shape": "box", "xyz": list(self.center), "rpy_deg": list(np.degrees(self.rpy)),
-                    "size": list(self.size)}  # fmt: skip
+            return {
+                "name": self.name,
+                "shape": "box",
+                "xyz": list(self.center),
+                "rpy_deg": list(np.degrees(self.rpy)),
+                "size": list(self.size),
+            }
         return {"name": self.name, "shape": "cylinder", "from": list(self.a), "to": list(self.b), "radius": self.radius}
 
 
@@ -271,8 +284,11 @@ class _Builder:
 
     def box(self, center, size, yaw: float = 0.0) -> None:
         name = f"{self.prefix}{len(self.items)}"
-        self.items.append(Obstacle(name, "box", center=self._world(center), rpy=(0.0, 0.0, self.heading + yaw),
-                                   size=tuple(float(v) for v in size)))  # fmt: skip
+        self.items.append(
+            Obstacle(
+                name, "box", center=self._world(center), rpy=(0.0, 0.0, self.heading + yaw), size=tuple(float(v) for v in size)
+            )
+        )
 
     def cylinder(self, a, b, radius: float) -> None:
         name = f"{self.prefix}{len(self.items)}"
@@ -351,8 +367,9 @@ def _cage(rng, b: _Builder) -> None:
 _FAMILY = {"shelf": _shelf, "table": _table, "bin": _bin, "cage": _cage}
 
 
-def make_scene(family: str, seed, *, table_top: float = TABLE_TOP, mount: float = MOUNT,
-               base_yaw_deg: float = BASE_YAW_DEG) -> Scene:  # fmt: skip
+def make_scene(
+    family: str, seed, *, table_top: float = TABLE_TOP, mount: float = MOUNT, base_yaw_deg: float = BASE_YAW_DEG
+) -> Scene:
     """A seeded scene of `family`; `seed` is anything `numpy.random.default_rng` takes."""
     rng = np.random.default_rng(seed)
     base = np.array([0.0, 0.0, table_top])
@@ -370,27 +387,52 @@ def _vec(v) -> str:
     return "[" + ", ".join(_num(x) for x in v) + "]"
 
 
-def cell_text(scene: Scene, robot_file: Path, *, margin: float, base_link_names: tuple[str, ...], cylinders: bool = True,
-              name: str = "scene") -> str:  # fmt: skip
+def cell_text(
+    scene: Scene,
+    robot_file: Path,
+    *,
+    margin: float,
+    base_link_names: tuple[str, ...],
+    cylinders: bool = True,
+    name: str = "scene",
+) -> str:
     """The cell file of a scene: `cylinders=False` writes every cylinder as the capsule with the same
     from, to and radius."""
-    lines = ['angle_unit = "deg"', "", "[cell]", f'name = "{name}"', f"margin = {_num(margin)}", "", "[platform]",
-             f"point = {_vec((0.0, 0.0, scene.table_top))}", "normal = [0.0, 0.0, 1.0]",
-             "ignore = [" + ", ".join(f'"{ROBOT_INSTANCE}/{n}"' for n in base_link_names) + "]  # the base stands on the table",
-             "", "[[robots]]", f'name = "{ROBOT_INSTANCE}"', f'model = "{robot_file}"', f"xyz = {_vec(scene.base_xyz)}",
-             f"rpy = {_vec((0.0, 0.0, math.degrees(scene.base_yaw)))}"]  # fmt: skip
+    lines = [
+        'angle_unit = "deg"',
+        "",
+        "[cell]",
+        f'name = "{name}"',
+        f"margin = {_num(margin)}",
+        "",
+        "[platform]",
+        f"point = {_vec((0.0, 0.0, scene.table_top))}",
+        "normal = [0.0, 0.0, 1.0]",
+        "ignore = [" + ", ".join(f'"{ROBOT_INSTANCE}/{n}"' for n in base_link_names) + "]  # the base stands on the table",
+        "",
+        "[[robots]]",
+        f'name = "{ROBOT_INSTANCE}"',
+        f'model = "{robot_file}"',
+        f"xyz = {_vec(scene.base_xyz)}",
+        f"rpy = {_vec((0.0, 0.0, math.degrees(scene.base_yaw)))}",
+    ]
     for o in scene.obstacles:
         lines += ["", "[[obstacles]]", f'name = "{o.name}"']
         if o.kind == "box":
             lines += ['shape = "box"', f"xyz = {_vec(o.center)}", f"rpy = {_vec(np.degrees(o.rpy))}", f"size = {_vec(o.size)}"]
         else:
-            lines += [f'shape = "{"cylinder" if cylinders else "capsule"}"', f"from = {_vec(o.a)}", f"to = {_vec(o.b)}",
-                      f"radius = {_num(o.radius)}"]  # fmt: skip
+            lines += [
+                f'shape = "{"cylinder" if cylinders else "capsule"}"',
+                f"from = {_vec(o.a)}",
+                f"to = {_vec(o.b)}",
+                f"radius = {_num(o.radius)}",
+            ]
     return "\n".join(lines) + "\n"
 
 
-def load_scene_cell(scene: Scene, robot_file: Path, folder: Path, *, margin: float, base_link_names: tuple[str, ...],
-                    name: str = "scene"):  # fmt: skip
+def load_scene_cell(
+    scene: Scene, robot_file: Path, folder: Path, *, margin: float, base_link_names: tuple[str, ...], name: str = "scene"
+):
     """(cell, cylinder note): the scene's cell with cylinder obstacles, or with covering capsules
     in their place when the loader refuses cylinders (the note then says why)."""
     from beatguard import BadInput, load_cell
@@ -429,8 +471,17 @@ class Truth:
     kind ("self", "obstacle", "table") and the pair. `robot` is beatguard's `Robot` (for the state
     vector's joint order and its mimic joints)."""
 
-    def __init__(self, urdf: Path, share: Path, srdf: Path | None, robot, base_xyz=(0.0, 0.0, 0.0), base_yaw: float = 0.0,
-                 table_top: float = 0.0, obstacles: list[Obstacle] = ()):  # fmt: skip
+    def __init__(
+        self,
+        urdf: Path,
+        share: Path,
+        srdf: Path | None,
+        robot,
+        base_xyz=(0.0, 0.0, 0.0),
+        base_yaw: float = 0.0,
+        table_top: float = 0.0,
+        obstacles: list[Obstacle] = (),
+    ):
         import coal
         import pinocchio as pin
 
@@ -752,8 +803,15 @@ def agreement(cell, truth: Truth, states: np.ndarray) -> dict:
                 frame_err = max(frame_err, float(np.abs(ours - truth.frame_pose(name)).max()))
             except Exception:  # a frame pinocchio does not know
                 continue
-    return {"states": len(states), "vertices_checked": checked, "vertices_outside": outside, "worst_excess_m": worst,
-            "worst_link": worst_at, "frame_error_m": frame_err, "not_checked": sorted(unknown)}  # fmt: skip
+    return {
+        "states": len(states),
+        "vertices_checked": checked,
+        "vertices_outside": outside,
+        "worst_excess_m": worst,
+        "worst_link": worst_at,
+        "frame_error_m": frame_err,
+        "not_checked": sorted(unknown),
+    }
 
 
 # --------------------------------------------------------------------------------------------
@@ -838,9 +896,22 @@ def _dense_truth(truth: Truth, result) -> float:
     return float(truth.clearances(q)["clearance"].min())
 
 
-def run_robot(name: str, *, scenes: int, states: int, plans: int, seed: int, margin: float = MARGIN,
-              time_limit: float = 2.0, mount: float = MOUNT, table_top: float = TABLE_TOP, robot_file: Path | None = None,
-              families: tuple[str, ...] = FAMILIES, agreement_states: int = 5, progress=None) -> RobotRun:  # fmt: skip
+def run_robot(
+    name: str,
+    *,
+    scenes: int,
+    states: int,
+    plans: int,
+    seed: int,
+    margin: float = MARGIN,
+    time_limit: float = 2.0,
+    mount: float = MOUNT,
+    table_top: float = TABLE_TOP,
+    robot_file: Path | None = None,
+    families: tuple[str, ...] = FAMILIES,
+    agreement_states: int = 5,
+    progress=None,
+) -> RobotRun:
     """Every measurement of one robot (module docstring). `robot_file`: beatguard's robot file to
     measure instead of the imported one (a test's shrunken robot)."""
     from beatguard import QueryOptions, load_robot
@@ -864,8 +935,9 @@ def run_robot(name: str, *, scenes: int, states: int, plans: int, seed: int, mar
         if truth is None:
             truth = Truth(urdf, share, srdf, robot)
         truth.set_scene(scene.base_xyz, scene.base_yaw, scene.table_top, scene.obstacles)
-        cell, cyl = load_scene_cell(scene, robot_file, folder, margin=margin, base_link_names=truth.base_links,
-                                    name=f"{name}-{family}-{k}")  # fmt: skip
+        cell, cyl = load_scene_cell(
+            scene, robot_file, folder, margin=margin, base_link_names=truth.base_links, name=f"{name}-{family}-{k}"
+        )
         if cyl != "cylinder":
             run.cylinder_fallbacks.append(cyl.split(": ", 1)[-1].rstrip(")"))
         if k == 0:
@@ -897,8 +969,17 @@ def run_robot(name: str, *, scenes: int, states: int, plans: int, seed: int, mar
             bg_n += len(qs)
         for i in range(len(qs)):
             bg = {m: (bool(v["valid"][i]), float(v["distance"][i]), v["kind"][i]) for m, v in verdicts.items()}
-            run.records.append({"scene": k, "family": family, "near": bool(is_near[i]), "truth": float(tc[i]),
-                                "q": qs[i].tolist(), "truth_pair": pairs[i], "bg": bg})  # fmt: skip
+            run.records.append(
+                {
+                    "scene": k,
+                    "family": family,
+                    "near": bool(is_near[i]),
+                    "truth": float(tc[i]),
+                    "q": qs[i].tolist(),
+                    "truth_pair": pairs[i],
+                    "bg": bg,
+                }
+            )
         ok = (tc >= margin + TIGHT_SLACK) & verdicts[margin]["valid"]
         plan_candidates.append((k, cell, scene, qs[ok], is_near[ok], int((tc >= margin + TIGHT_SLACK).sum())))
         if progress:
@@ -920,8 +1001,13 @@ def run_robot(name: str, *, scenes: int, states: int, plans: int, seed: int, mar
         t1 = time.perf_counter()
         result = plan(cell, qs[si], qs[gi], time_limit=time_limit, seed=p + 1)
         plan_s.append(time.perf_counter() - t1)
-        rec = {"scene": k, "status": str(result.status), "reason": result.reason, "goal_near": bool(near[gi]),
-               "plan_ms": result.timing_ms.get("total")}  # fmt: skip
+        rec = {
+            "scene": k,
+            "status": str(result.status),
+            "reason": result.reason,
+            "goal_near": bool(near[gi]),
+            "plan_ms": result.timing_ms.get("total"),
+        }
         if result.approval is not None and result.approval.approved:
             t1 = time.perf_counter()
             rec["truth_min_clearance"] = _dense_truth(truth, result)
@@ -955,8 +1041,13 @@ def _self_pair_diff(cell, truth: Truth) -> dict:
 
 
 def summarize(run: RobotRun) -> dict:
-    out = {"robot": run.robot, "note": ROBOTS[run.robot].note, "states": len(run.records),
-           "near_states": sum(r["near"] for r in run.records), "margins": {}}  # fmt: skip
+    out = {
+        "robot": run.robot,
+        "note": ROBOTS[run.robot].note,
+        "states": len(run.records),
+        "near_states": sum(r["near"] for r in run.records),
+        "margins": {},
+    }
     truth = np.array([r["truth"] for r in run.records])
     out["truth_colliding"] = int((truth < 0).sum())
     for m in (run.margin, 0.0):
@@ -983,7 +1074,7 @@ def summarize(run: RobotRun) -> dict:
                     "q": run.records[i]["q"],
                 }
                 for i in np.flatnonzero(unsound)[:5]
-            ],  # fmt: skip
+            ],
             "truly_clear": int(clear.sum()),
             "tightness": float(valid[clear].mean()) if clear.any() else None,
             "tightness_by_family": by_family,
@@ -1022,8 +1113,10 @@ def summarize(run: RobotRun) -> dict:
     if run.cylinder_fallbacks:
         out["obstacle_cylinders"] = "capsule"
         why = run.cylinder_fallbacks[0]
-        out["notes"].append(f"obstacle cylinders written as covering capsules (same from, to, radius) in "
-                            f"{len(run.cylinder_fallbacks)} scenes: the loader refused cylinders ({why})")  # fmt: skip
+        out["notes"].append(
+            f"obstacle cylinders written as covering capsules (same from, to, radius) in "
+            f"{len(run.cylinder_fallbacks)} scenes: the loader refused cylinders ({why})"
+        )
     out["timing"] = run.timing
     return out
 
@@ -1042,16 +1135,21 @@ def _fmt(v, pct=False) -> str:
 
 
 def table(report: dict) -> str:
-    lines = [f"beatguard bench scenes: seed {report['seed']}, {report['scenes']} scenes x {report['states']} random "
-             f"(+ up to {report['states']} near) states per robot, {report['plans']} plans, margin {report['margin']} m, "
-             f"table top {report['table_top']} m, mount {report['mount']} m", ""]  # fmt: skip
+    lines = [
+        f"beatguard bench scenes: seed {report['seed']}, {report['scenes']} scenes x {report['states']} random "
+        f"(+ up to {report['states']} near) states per robot, {report['plans']} plans, margin {report['margin']} m, "
+        f"table top {report['table_top']} m, mount {report['mount']} m",
+        "",
+    ]
     for s in report["robots"].values():
         lines.append(f"{s['robot']}: {s['note']}")
         lines.append(f"  states {s['states']} ({s['near_states']} near the scene, {s['truth_colliding']} colliding in truth)")
         a = s["agreement"]
-        lines.append(f"  placement agreement: {a['vertices_outside']} of {a['vertices_checked']} true vertices outside "
-                     f"beatguard's shapes at {a['states']} states (worst {_fmt(a['worst_excess_m'])} m, {a['worst_link']}); "
-                     f"frame error {_fmt(a['frame_error_m'])} m")  # fmt: skip
+        lines.append(
+            f"  placement agreement: {a['vertices_outside']} of {a['vertices_checked']} true vertices outside "
+            f"beatguard's shapes at {a['states']} states (worst {_fmt(a['worst_excess_m'])} m, {a['worst_link']}); "
+            f"frame error {_fmt(a['frame_error_m'])} m"
+        )
         if a["not_checked"]:
             lines.append(f"    not checked: {', '.join(a['not_checked'])}")
         diff = s["self_pairs_diff"]
@@ -1063,19 +1161,25 @@ def table(report: dict) -> str:
         for m, r in s["margins"].items():
             lost = ", ".join(f"{k} {v}" for k, v in sorted(r["lost_to"].items())) or "-"
             fam = ", ".join(f"{k} {_fmt(v, True)}" for k, v in r["tightness_by_family"].items())
-            lines.append(f"  {m:>8} {r['soundness_violations']:>8} {r['truly_clear']:>7} {_fmt(r['tightness'], True):>10}  "
-                         f"{lost:<35} {fam}")  # fmt: skip
+            lines.append(
+                f"  {m:>8} {r['soundness_violations']:>8} {r['truly_clear']:>7} {_fmt(r['tightness'], True):>10}  "
+                f"{lost:<35} {fam}"
+            )
         p = s["plans"]
         if not p["attempted"]:
             lines.append("  plans: none (no scene has two truly clear states that beatguard accepts)")
         else:
-            lines.append(f"  plans: {p['approved']}/{p['attempted']} approved {p['statuses']}; approved touching in truth "
-                         f"(< margin) {p['plans_touching']}, in contact {p['plans_touching_margin0']}; smallest true clearance "
-                         f"along approved {_fmt(p['min_truth_clearance'])} m; truly clear pairs beatguard accepts at both ends "
-                         f"{_fmt(p['plannable_pair_fraction'], True)}")  # fmt: skip
+            lines.append(
+                f"  plans: {p['approved']}/{p['attempted']} approved {p['statuses']}; approved touching in truth "
+                f"(< margin) {p['plans_touching']}, in contact {p['plans_touching_margin0']}; smallest true clearance "
+                f"along approved {_fmt(p['min_truth_clearance'])} m; truly clear pairs beatguard accepts at both ends "
+                f"{_fmt(p['plannable_pair_fraction'], True)}"
+            )
         t = s["timing"]
-        lines.append(f"  timing: truth {t['truth_us_per_state']:.0f} us/state, beatguard {t['beatguard_us_per_state']:.1f} "
-                     f"us/state (batch), plan median {_fmt(t['plan_s_median'])} s, import {t['import_s']:.1f} s")  # fmt: skip
+        lines.append(
+            f"  timing: truth {t['truth_us_per_state']:.0f} us/state, beatguard {t['beatguard_us_per_state']:.1f} "
+            f"us/state (batch), plan median {_fmt(t['plan_s_median'])} s, import {t['import_s']:.1f} s"
+        )
         for note in s["notes"]:
             lines.append(f"  note: {note}")
         lines.append("")
@@ -1083,18 +1187,52 @@ def table(report: dict) -> str:
     return "\n".join(lines)
 
 
-def measure(robots=("ur5", "panda"), *, scenes: int = 4, states: int = 40, plans: int = 4, seed: int = 1,
-            margin: float = MARGIN, time_limit: float = 2.0, mount: float = MOUNT, table_top: float = TABLE_TOP,
-            progress=None, robot_files: dict | None = None, families: tuple[str, ...] = FAMILIES,
-            agreement_states: int = 5) -> dict:  # fmt: skip
+def measure(
+    robots=("ur5", "panda"),
+    *,
+    scenes: int = 4,
+    states: int = 40,
+    plans: int = 4,
+    seed: int = 1,
+    margin: float = MARGIN,
+    time_limit: float = 2.0,
+    mount: float = MOUNT,
+    table_top: float = TABLE_TOP,
+    progress=None,
+    robot_files: dict | None = None,
+    families: tuple[str, ...] = FAMILIES,
+    agreement_states: int = 5,
+) -> dict:
     t0 = time.perf_counter()
-    report = {"seed": seed, "scenes": scenes, "states": states, "plans": plans, "margin": margin, "mount": mount,
-              "table_top": table_top, "time_limit": time_limit, "machine": _platform.machine(), "cpus": os.cpu_count(),
-              "robots": {}}  # fmt: skip
+    report = {
+        "seed": seed,
+        "scenes": scenes,
+        "states": states,
+        "plans": plans,
+        "margin": margin,
+        "mount": mount,
+        "table_top": table_top,
+        "time_limit": time_limit,
+        "machine": _platform.machine(),
+        "cpus": os.cpu_count(),
+        "robots": {},
+    }
     for name in robots:
-        run = run_robot(name, scenes=scenes, states=states, plans=plans, seed=seed, margin=margin, time_limit=time_limit,
-                        mount=mount, table_top=table_top, progress=progress, families=families,
-                        robot_file=(robot_files or {}).get(name), agreement_states=agreement_states)  # fmt: skip
+        run = run_robot(
+            name,
+            scenes=scenes,
+            states=states,
+            plans=plans,
+            seed=seed,
+            margin=margin,
+            time_limit=time_limit,
+            mount=mount,
+            table_top=table_top,
+            progress=progress,
+            families=families,
+            robot_file=(robot_files or {}).get(name),
+            agreement_states=agreement_states,
+        )
         report["robots"][name] = summarize(run)
     report["wall_s"] = time.perf_counter() - t0
     return report
@@ -1127,9 +1265,18 @@ def main(argv=None) -> int:
     def progress(msg):
         print(msg, file=sys.stderr, flush=True)
 
-    report = measure(args.robots, scenes=args.scenes, states=args.states, plans=args.plans, seed=args.seed,
-                     margin=args.margin, time_limit=args.time_limit, mount=args.mount, table_top=args.table_top,
-                     progress=progress)  # fmt: skip
+    report = measure(
+        args.robots,
+        scenes=args.scenes,
+        states=args.states,
+        plans=args.plans,
+        seed=args.seed,
+        margin=args.margin,
+        time_limit=args.time_limit,
+        mount=args.mount,
+        table_top=args.table_top,
+        progress=progress,
+    )
     if args.json:
         print(json.dumps(report, indent=1, default=float))
     else:

@@ -87,16 +87,20 @@ def _serve(port: int, instance: str, connect: int | None = None, plan_workers: i
     if plan_workers is None:
         extra = ("--connect", loopback(connect)) if connect is not None else ()
         return ServerProcess(port, cell=CELL, instance=instance, extra=extra)
-    argv = [sys.executable, "-m", "beatguard.bench.service", "serve", str(port), instance, str(plan_workers),
-            str(connect or 0)]  # fmt: skip
+    argv = [sys.executable, "-m", "beatguard.bench.service", "serve", str(port), instance, str(plan_workers), str(connect or 0)]
     return ServerProcess(port, cell=CELL, instance=instance, argv=argv)
 
 
 def serve_main(port: int, instance: str, plan_workers: int, connect: int) -> int:
     from beatguard.service.server import ServiceConfig, serve
 
-    config = ServiceConfig(cells=[CELL], listen=[loopback(port)], connect=[loopback(connect)] if connect else [],
-                           plan_workers=plan_workers, instance_id=instance)  # fmt: skip
+    config = ServiceConfig(
+        cells=[CELL],
+        listen=[loopback(port)],
+        connect=[loopback(connect)] if connect else [],
+        plan_workers=plan_workers,
+        instance_id=instance,
+    )
     code = serve(config)
     sys.stdout.flush()
     os._exit(code)  # as `beatguard serve` does after OMPL was used (no binding-leak noise at exit)
@@ -217,8 +221,9 @@ def _throughput(make_client, call, work, clients: int, seconds: float) -> tuple[
 
 def _plan_work() -> list[dict]:
     problems = json.loads(SUITE.read_text())["cells"][CELL]
-    return [{"start": p["start"], "goal": p["goal"], "seed": k + 1, "time_limit": PLAN_TIME_LIMIT}
-            for k, p in enumerate(problems)]  # fmt: skip
+    return [
+        {"start": p["start"], "goal": p["goal"], "seed": k + 1, "time_limit": PLAN_TIME_LIMIT} for k, p in enumerate(problems)
+    ]
 
 
 def _plan_rate(endpoint: str, instances: int, work: list[dict], servers: list[ChildProcess]) -> tuple[float, float, float, list]:
@@ -256,8 +261,9 @@ def _plan_rate(endpoint: str, instances: int, work: list[dict], servers: list[Ch
     return rate, approved, cores, errors
 
 
-def _plan_scaling(port: int, port_b: int, plan_workers: int | None, procs: list[ChildProcess], work: list[dict],
-                  first=None) -> dict:  # fmt: skip
+def _plan_scaling(
+    port: int, port_b: int, plan_workers: int | None, procs: list[ChildProcess], work: list[dict], first=None
+) -> dict:
     """Plans per second with one instance, then two (the second joins the first as a peer)."""
     from beatguard.service.client import Client
 
@@ -279,8 +285,14 @@ def _plan_scaling(port: int, port_b: int, plan_workers: int | None, procs: list[
         p.stop()
         if p in procs:
             procs.remove(p)
-    return {"rate1": rate1, "rate2": rate2, "cores1": cores1, "cores2": cores2,
-            "approved": min(approved1, approved2), "errors": errors + errs}  # fmt: skip
+    return {
+        "rate1": rate1,
+        "rate2": rate2,
+        "cores1": cores1,
+        "cores2": cores2,
+        "approved": min(approved1, approved2),
+        "errors": errors + errs,
+    }
 
 
 def _percentile_ms(samples: list[float], q: float) -> float | None:
@@ -295,9 +307,16 @@ def plan_load(endpoint: str, server: ChildProcess, states: list[list[float]]) ->
     from beatguard.service.client import Client, RemoteError
 
     problems = json.loads(SUITE.read_text())["cells"][CELL]
-    bodies = [{"start": problems[k % len(problems)]["start"], "goal": problems[k % len(problems)]["goal"],
-               "planner": PLAN_LOAD_PLANNER, "time_limit": PLAN_LOAD_TIME_LIMIT, "seed": k + 1}
-              for k in range(PLAN_LOAD_PLANS)]  # fmt: skip
+    bodies = [
+        {
+            "start": problems[k % len(problems)]["start"],
+            "goal": problems[k % len(problems)]["goal"],
+            "planner": PLAN_LOAD_PLANNER,
+            "time_limit": PLAN_LOAD_TIME_LIMIT,
+            "seed": k + 1,
+        }
+        for k in range(PLAN_LOAD_PLANS)
+    ]
     check_body = {"states": [states[k % len(states)] for k in range(PLAN_LOAD_STATES)], "units": "rad"}
     errors: list[str] = []
     lock = threading.Lock()
@@ -399,12 +418,14 @@ def plan_load(endpoint: str, server: ChildProcess, states: list[list[float]]) ->
 
 
 def _plan_load_line(r: dict) -> str:
-    return (f"plan load: {r['plan_load_plans']} {r['plan_load_planner']} plans ({r['plan_load_time_limit_s']:g} s) with "
-            f"{r['plan_load_check_states']}-state checks every {r['plan_load_check_period_s'] * 1e3:g} ms: check p50 "
-            f"{r['plan_load_check_p50_ms']} ms, p95 {r['plan_load_check_p95_ms']} ms, p99 {r['plan_load_check_p99_ms']} ms "
-            f"(max {r['plan_load_check_max_ms']} ms, {r['plan_load_checks']} checks); plans {r['plan_load_answers']}, "
-            f"latest answer time limit + {r['plan_load_worst_answer_over_limit_s']} s; idle "
-            f"{r['plan_load_idle_after_s']} s after the last answer")  # fmt: skip
+    return (
+        f"plan load: {r['plan_load_plans']} {r['plan_load_planner']} plans ({r['plan_load_time_limit_s']:g} s) with "
+        f"{r['plan_load_check_states']}-state checks every {r['plan_load_check_period_s'] * 1e3:g} ms: check p50 "
+        f"{r['plan_load_check_p50_ms']} ms, p95 {r['plan_load_check_p95_ms']} ms, p99 {r['plan_load_check_p99_ms']} ms "
+        f"(max {r['plan_load_check_max_ms']} ms, {r['plan_load_checks']} checks); plans {r['plan_load_answers']}, "
+        f"latest answer time limit + {r['plan_load_worst_answer_over_limit_s']} s; idle "
+        f"{r['plan_load_idle_after_s']} s after the last answer"
+    )
 
 
 def run_plan_load(port: int | None = None, progress=print, plan_workers: int | None = None) -> dict:
@@ -427,8 +448,12 @@ def run(port: int | None = None, progress=print) -> dict:
     from beatguard.service.client import Client
 
     states, valid_fraction = _states()
-    report: dict = {"cell": CELL, "cpus": os.cpu_count(), "load_average_before": round(os.getloadavg()[0], 2),
-                    "valid_fraction_of_states": round(valid_fraction, 3)}  # fmt: skip
+    report: dict = {
+        "cell": CELL,
+        "cpus": os.cpu_count(),
+        "load_average_before": round(os.getloadavg()[0], 2),
+        "valid_fraction_of_states": round(valid_fraction, 3),
+    }
     errors: list = []
     procs: list[ChildProcess] = []
     port, echo_port, port_b = free_ports(3) if port is None else (port, port + 1, port + 2)
@@ -441,13 +466,20 @@ def run(port: int | None = None, progress=print) -> dict:
         with Client(loopback(echo_port), timeout=10.0) as c:
             p50, p99 = _latency(lambda q: _echo_round_trip(c, body_of(q)), states, CHECKS_SEQUENTIAL)
         report["raw_zenoh_p50_ms"], report["raw_zenoh_p99_ms"] = round(p50, 3), round(p99, 3)
-        rate, _, errs = _throughput(lambda: Client(loopback(echo_port), timeout=10.0),
-                                    lambda c, q: _echo_round_trip(c, body_of(q)), states, 8, CHECK_SECONDS)  # fmt: skip
+        rate, _, errs = _throughput(
+            lambda: Client(loopback(echo_port), timeout=10.0),
+            lambda c, q: _echo_round_trip(c, body_of(q)),
+            states,
+            8,
+            CHECK_SECONDS,
+        )
         report["raw_zenoh_per_s_8_clients"] = round(rate)
         errors += errs
         echo.stop()
-        progress(f"raw zenoh echo: p50 {report['raw_zenoh_p50_ms']} ms, p99 {report['raw_zenoh_p99_ms']} ms, "
-                 f"{report['raw_zenoh_per_s_8_clients']}/s with 8 clients")  # fmt: skip
+        progress(
+            f"raw zenoh echo: p50 {report['raw_zenoh_p50_ms']} ms, p99 {report['raw_zenoh_p99_ms']} ms, "
+            f"{report['raw_zenoh_per_s_8_clients']}/s with 8 clients"
+        )
 
         # --- checks against one server
         a = _serve(port, "bench-a")
@@ -456,13 +488,16 @@ def run(port: int | None = None, progress=print) -> dict:
         with Client(loopback(port), timeout=10.0) as c:
             p50, p99 = _latency(lambda q: c.check(CELL, q), states, CHECKS_SEQUENTIAL)
         report["check_p50_ms"], report["check_p99_ms"] = round(p50, 3), round(p99, 3)
-        rate, _, errs = _throughput(lambda: Client(loopback(port), timeout=10.0), lambda c, q: c.check(CELL, q),
-                                    states, 8, CHECK_SECONDS)  # fmt: skip
+        rate, _, errs = _throughput(
+            lambda: Client(loopback(port), timeout=10.0), lambda c, q: c.check(CELL, q), states, 8, CHECK_SECONDS
+        )
         report["checks_per_s_8_clients"] = round(rate)
         errors += errs
         report["check_vs_raw_p50_ratio"] = round(report["check_p50_ms"] / report["raw_zenoh_p50_ms"], 2)
-        progress(f"check: p50 {report['check_p50_ms']} ms, p99 {report['check_p99_ms']} ms, "
-                 f"{report['checks_per_s_8_clients']}/s with 8 clients")  # fmt: skip
+        progress(
+            f"check: p50 {report['check_p50_ms']} ms, p99 {report['check_p99_ms']} ms, "
+            f"{report['checks_per_s_8_clients']}/s with 8 clients"
+        )
 
         # --- checks alongside a burst of plans beyond the instance's capacity
         load = plan_load(loopback(port), a, states)
@@ -482,8 +517,10 @@ def run(port: int | None = None, progress=print) -> dict:
             report[f"plan_server_cores_1_instance{key}"] = round(r["cores1"], 2)
             report[f"plan_server_cores_2_instances{key}"] = round(r["cores2"], 2)
             errors += r["errors"]
-            progress(f"plan{key.replace('_', ' ')}: {r['rate1']:.1f}/s with 1 instance ({r['cores1']:.2f} cores), "
-                     f"{r['rate2']:.1f}/s with 2 ({r['cores2']:.2f} cores): x{report[f'scale_ratio{key}']}")  # fmt: skip
+            progress(
+                f"plan{key.replace('_', ' ')}: {r['rate1']:.1f}/s with 1 instance ({r['cores1']:.2f} cores), "
+                f"{r['rate2']:.1f}/s with 2 ({r['cores2']:.2f} cores): x{report[f'scale_ratio{key}']}"
+            )
         report["plan_approved_fraction"] = round(min(default["approved"], single["approved"]), 3)
         report["plan_clients"] = PLAN_CLIENTS
         report["plan_time_limit_s"] = PLAN_TIME_LIMIT
@@ -514,9 +551,11 @@ def main(json_out: bool = False, port: int | None = None, plan_load_only: bool =
     if json_out:
         print(json.dumps(report))
     else:
-        print(f"service/raw p50 ratio {report['check_vs_raw_p50_ratio']}; "
-              f"plans {report['plan_per_s_1_instance']}/s -> {report['plan_per_s_2_instances']}/s "
-              f"(x{report['scale_ratio']}), approved {report['plan_approved_fraction']:.0%}")  # fmt: skip
+        print(
+            f"service/raw p50 ratio {report['check_vs_raw_p50_ratio']}; "
+            f"plans {report['plan_per_s_1_instance']}/s -> {report['plan_per_s_2_instances']}/s "
+            f"(x{report['scale_ratio']}), approved {report['plan_approved_fraction']:.0%}"
+        )
         if report["errors"]:
             print("errors:", *report["errors"], sep="\n  ")
     return 0 if not report["errors"] else 3

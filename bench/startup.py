@@ -77,7 +77,9 @@ def main(json_out: bool = False, rounds: int = 10) -> int:
     print(f"start-up, medians of {rounds} rounds (each round runs all three, one after the other):")
     print(f"  python -c 'import numba':                 {figures['numba_s']:.3f} s")
     print(f"  numba program with one cached kernel:     {figures['numba_kernel_s']:.3f} s")
-    print(f"  beatguard check dual-ur5 --pose home:     {figures['check_s']:.3f} s "
-          f"({figures['ratio_vs_numba']:.2f} x the import, "
-          f"{figures['ratio_vs_numba_kernel']:.2f} x the one-kernel program)")  # fmt: skip
+    print(
+        f"  beatguard check dual-ur5 --pose home:     {figures['check_s']:.3f} s "
+        f"({figures['ratio_vs_numba']:.2f} x the import, "
+        f"{figures['ratio_vs_numba_kernel']:.2f} x the one-kernel program)"
+    )
     return 0

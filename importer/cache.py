@@ -67,8 +67,15 @@ def _importer_fingerprint() -> list:
     return [files, versions]
 
 
-def cache_key(urdf: str | Path, *, srdf=None, package_dirs=(), packages: dict | None = None, shapes: dict | None = None,
-              flange: str | None = None) -> str:  # fmt: skip
+def cache_key(
+    urdf: str | Path,
+    *,
+    srdf=None,
+    package_dirs=(),
+    packages: dict | None = None,
+    shapes: dict | None = None,
+    flange: str | None = None,
+) -> str:
     """The SHA-256 (hex) of the inputs of `import_urdf` (module docstring); BadInput naming a
     file that cannot be read (the URDF, the SRDF, a mesh)."""
     from .urdf import collision_mesh_files, urdf_source
@@ -142,8 +149,15 @@ def _store(folder: Path, path: Path, key: str, text: str) -> bool:
     return True
 
 
-def imported_robot(urdf: str | Path, *, srdf=None, package_dirs=(), packages: dict | None = None, shapes: dict | None = None,
-                   flange: str | None = None) -> CachedRobot:  # fmt: skip
+def imported_robot(
+    urdf: str | Path,
+    *,
+    srdf=None,
+    package_dirs=(),
+    packages: dict | None = None,
+    shapes: dict | None = None,
+    flange: str | None = None,
+) -> CachedRobot:
     """The robot file `import_urdf` makes of `urdf` with these options, from the cache when a
     verified entry exists, else imported now and stored. BadInput from the importer (naming
     the element), or naming the `import` extra when it is missing. Paths are resolved first:
@@ -162,7 +176,8 @@ def imported_robot(urdf: str | Path, *, srdf=None, package_dirs=(), packages: di
     try:
         imported = import_urdf(urdf, srdf=srdf, package_dirs=package_dirs, packages=packages, shapes=shapes, flange=flange)
     except ImportError as exc:
-        raise BadInput(f"importing a URDF needs the import extra: pip install 'beatguard[import]' ({exc})",
-                       field="import") from None  # fmt: skip
+        raise BadInput(
+            f"importing a URDF needs the import extra: pip install 'beatguard[import]' ({exc})", field="import"
+        ) from None
     stored = _store(folder, path, key, imported.text)
     return CachedRobot(text=imported.text, path=path if stored else None, key=key, hit=False)

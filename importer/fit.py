@@ -66,8 +66,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["KINDS", "TOLERANCE", "Fit", "capsule_volume", "cylinder_volume", "fit_vertices", "rotation_from_rpy",
-           "rpy_from_rotation"]  # fmt: skip
+__all__ = [
+    "KINDS",
+    "TOLERANCE",
+    "Fit",
+    "capsule_volume",
+    "cylinder_volume",
+    "fit_vertices",
+    "rotation_from_rpy",
+    "rpy_from_rotation",
+]
 
 TOLERANCE = 1e-9  # m: outward inflation of every fitted shape (see the module docstring)
 SEARCH_LIMIT = 300  # hull vertices above which `search_cells` thins the search set
@@ -255,15 +263,28 @@ def _hull_fit(points: np.ndarray, hull: np.ndarray, hull_volume: float) -> Fit:
     height = float((points @ planes[:, :3].T + planes[:, 3]).max())
     grow = hull_growth(corners, planes, max(height, 0.0) + 2.0 * TOLERANCE)
     if grow * float(np.linalg.norm(corners - centre, axis=1).max()) > HULL_GROWTH_LIMIT:
-        raise ValueError("the points are too thin for a hull (growing it to hold them would move a vertex "
-                         f"more than {HULL_GROWTH_LIMIT:g} m)")  # fmt: skip
+        raise ValueError(
+            f"the points are too thin for a hull (growing it to hold them would move a vertex more than {HULL_GROWTH_LIMIT:g} m)"
+        )
     corners = centre + (corners - centre) * (1.0 + grow)
     outer = ConvexHull(corners)
     worst = float((points @ outer.equations[:, :3].T + outer.equations[:, 3]).max())
     if worst > -TOLERANCE:
         raise ValueError(f"the fitted hull misses a vertex by {worst:.3g} m")
-    return Fit(kind="hull", a=None, b=None, radius=None, center=None, rpy=None, size=None, volume=float(outer.volume),
-               hull_volume=hull_volume, largest_vertex_distance=worst, n_vertices=len(points), points=corners)  # fmt: skip
+    return Fit(
+        kind="hull",
+        a=None,
+        b=None,
+        radius=None,
+        center=None,
+        rpy=None,
+        size=None,
+        volume=float(outer.volume),
+        hull_volume=hull_volume,
+        largest_vertex_distance=worst,
+        n_vertices=len(points),
+        points=corners,
+    )
 
 
 def _hull_normals(hull_points: np.ndarray) -> np.ndarray:
@@ -344,9 +365,19 @@ def _min_ball(points: np.ndarray, seed: int = 0) -> tuple[np.ndarray, float]:
 def _sphere_fit(points: np.ndarray, center: np.ndarray, hull_volume: float) -> Fit:
     largest = float(np.max(np.linalg.norm(points - center, axis=1)))
     radius = largest + TOLERANCE
-    return Fit(kind="sphere", a=None, b=None, radius=radius, center=center, rpy=None, size=None,
-               volume=4.0 / 3.0 * math.pi * radius**3, hull_volume=hull_volume,
-               largest_vertex_distance=largest, n_vertices=len(points))  # fmt: skip
+    return Fit(
+        kind="sphere",
+        a=None,
+        b=None,
+        radius=radius,
+        center=center,
+        rpy=None,
+        size=None,
+        volume=4.0 / 3.0 * math.pi * radius**3,
+        hull_volume=hull_volume,
+        largest_vertex_distance=largest,
+        n_vertices=len(points),
+    )
 
 
 # --- box ---------------------------------------------------------------------------------------
@@ -405,11 +436,13 @@ def rotation_from_rpy(rpy) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll) for rpy = (roll, pitch, yaw), rad."""
     roll, pitch, yaw = (float(v) for v in rpy)
     cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])  # fmt: skip
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def _nearest_to_identity(rotation: np.ndarray) -> np.ndarray:
@@ -433,9 +466,19 @@ def _box_fit(points: np.ndarray, rotation: np.ndarray, hull_volume: float) -> Fi
     half = np.max(np.abs((points - center) @ rotation), axis=0) + TOLERANCE
     needed = float(np.max(np.abs((points - center) @ rotation) - half))
     size = 2.0 * half
-    return Fit(kind="box", a=None, b=None, radius=None, center=center, rpy=rpy, size=size,
-               volume=float(np.prod(size)), hull_volume=hull_volume, largest_vertex_distance=needed,
-               n_vertices=len(points))  # fmt: skip
+    return Fit(
+        kind="box",
+        a=None,
+        b=None,
+        radius=None,
+        center=center,
+        rpy=rpy,
+        size=size,
+        volume=float(np.prod(size)),
+        hull_volume=hull_volume,
+        largest_vertex_distance=needed,
+        n_vertices=len(points),
+    )
 
 
 # --- capsule -----------------------------------------------------------------------------------
@@ -592,9 +635,19 @@ def _capsule_fit(points: np.ndarray, hull: np.ndarray, hull_volume: float) -> Fi
 def _capsule_result(points: np.ndarray, a: np.ndarray, b: np.ndarray, hull_volume: float) -> Fit:
     largest = float(np.max(_segment_distances(points, a, b)))
     radius = largest + TOLERANCE
-    return Fit(kind="capsule", a=a, b=b, radius=radius, center=None, rpy=None, size=None,
-               volume=capsule_volume(radius, float(np.linalg.norm(b - a))), hull_volume=hull_volume,
-               largest_vertex_distance=largest, n_vertices=len(points))  # fmt: skip
+    return Fit(
+        kind="capsule",
+        a=a,
+        b=b,
+        radius=radius,
+        center=None,
+        rpy=None,
+        size=None,
+        volume=capsule_volume(radius, float(np.linalg.norm(b - a))),
+        hull_volume=hull_volume,
+        largest_vertex_distance=largest,
+        n_vertices=len(points),
+    )
 
 
 # --- cylinder ----------------------------------------------------------------------------------
@@ -699,9 +752,19 @@ def _cylinder_result(points: np.ndarray, direction: np.ndarray, point: np.ndarra
         pad *= 2.0
     radius = float(radial.max()) + TOLERANCE
     needed = float(max(np.max(radial - radius), np.max(np.maximum(-axial, axial - length))))
-    return Fit(kind="cylinder", a=a, b=b, radius=radius, center=None, rpy=None, size=None,
-               volume=cylinder_volume(radius, length), hull_volume=hull_volume, largest_vertex_distance=needed,
-               n_vertices=len(points))  # fmt: skip
+    return Fit(
+        kind="cylinder",
+        a=a,
+        b=b,
+        radius=radius,
+        center=None,
+        rpy=None,
+        size=None,
+        volume=cylinder_volume(radius, length),
+        hull_volume=hull_volume,
+        largest_vertex_distance=needed,
+        n_vertices=len(points),
+    )
 
 
 def _cylinder_coordinates(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -28,8 +28,20 @@ from beatguard.errors import BadInput
 
 from .fit import KINDS, Fit, fit_vertices, rpy_from_rotation
 
-__all__ = ["CYLINDER_SIDES", "Element", "element_vertices", "elements_of_urdf_link", "exact_fit", "fit_link", "fit_table",
-           "link_entry", "link_vertices", "load_vertices", "obstacle_entry", "sha256_of"]  # fmt: skip
+__all__ = [
+    "CYLINDER_SIDES",
+    "Element",
+    "element_vertices",
+    "elements_of_urdf_link",
+    "exact_fit",
+    "fit_link",
+    "fit_table",
+    "link_entry",
+    "link_vertices",
+    "load_vertices",
+    "obstacle_entry",
+    "sha256_of",
+]
 
 CYLINDER_SIDES = 32  # sides of the prism circumscribed about a cylinder (radius x 1.0048)
 ELEMENT_KINDS = ("mesh", "box", "cylinder", "sphere")
@@ -99,8 +111,20 @@ def _unit_icosphere_circumscribed() -> np.ndarray:
     from scipy.spatial import ConvexHull
 
     t = (1.0 + math.sqrt(5.0)) / 2.0
-    verts = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t),
-             (0, -1, -t), (0, 1, -t), (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]  # fmt: skip
+    verts = [
+        (-1, t, 0),
+        (1, t, 0),
+        (-1, -t, 0),
+        (1, -t, 0),
+        (0, -1, t),
+        (0, 1, t),
+        (0, -1, -t),
+        (0, 1, -t),
+        (t, 0, -1),
+        (t, 0, 1),
+        (-t, 0, -1),
+        (-t, 0, 1),
+    ]
     points = np.array(verts, dtype=np.float64)
     points /= np.linalg.norm(points, axis=1, keepdims=True)
     for _ in range(2):
@@ -128,8 +152,9 @@ def element_vertices(element: Element) -> np.ndarray:
     elif element.kind == "sphere":
         local = _unit_icosphere_circumscribed() * element.radius
     else:
-        raise BadInput(f"{label}: unknown collision element kind {element.kind!r}; expected {', '.join(ELEMENT_KINDS)}",
-                       field="collision")  # fmt: skip
+        raise BadInput(
+            f"{label}: unknown collision element kind {element.kind!r}; expected {', '.join(ELEMENT_KINDS)}", field="collision"
+        )
     origin = np.asarray(element.origin, dtype=np.float64)
     return local @ origin[:3, :3].T + origin[:3, 3]
 
@@ -148,8 +173,15 @@ def elements_of_urdf_link(link, resolve) -> list[Element]:
         elif geometry.box is not None:
             elements.append(Element("box", origin, size=tuple(float(v) for v in geometry.box.size), label=label))
         elif geometry.cylinder is not None:
-            elements.append(Element("cylinder", origin, radius=float(geometry.cylinder.radius),
-                                    length=float(geometry.cylinder.length), label=label))  # fmt: skip
+            elements.append(
+                Element(
+                    "cylinder",
+                    origin,
+                    radius=float(geometry.cylinder.radius),
+                    length=float(geometry.cylinder.length),
+                    label=label,
+                )
+            )
         elif geometry.sphere is not None:
             elements.append(Element("sphere", origin, radius=float(geometry.sphere.radius), label=label))
         else:
@@ -170,20 +202,56 @@ def exact_fit(element: Element) -> Fit:
     if element.kind == "sphere":
         r = float(element.radius)
         volume = 4.0 / 3.0 * math.pi * r**3
-        return Fit(kind="sphere", a=None, b=None, radius=r, center=center, rpy=None, size=None, volume=volume,
-                   hull_volume=volume, largest_vertex_distance=r, n_vertices=0, exact=True)  # fmt: skip
+        return Fit(
+            kind="sphere",
+            a=None,
+            b=None,
+            radius=r,
+            center=center,
+            rpy=None,
+            size=None,
+            volume=volume,
+            hull_volume=volume,
+            largest_vertex_distance=r,
+            n_vertices=0,
+            exact=True,
+        )
     if element.kind == "cylinder":
         r, h = float(element.radius), 0.5 * float(element.length)
         a, b = origin[:3, :3] @ np.array([0.0, 0.0, -h]) + center, origin[:3, :3] @ np.array([0.0, 0.0, h]) + center
         volume = math.pi * r * r * 2.0 * h
-        return Fit(kind="cylinder", a=a, b=b, radius=r, center=None, rpy=None, size=None, volume=volume,
-                   hull_volume=volume, largest_vertex_distance=0.0, n_vertices=0, exact=True)  # fmt: skip
+        return Fit(
+            kind="cylinder",
+            a=a,
+            b=b,
+            radius=r,
+            center=None,
+            rpy=None,
+            size=None,
+            volume=volume,
+            hull_volume=volume,
+            largest_vertex_distance=0.0,
+            n_vertices=0,
+            exact=True,
+        )
     if element.kind != "box":
         raise ValueError(f"only a box, a sphere or a cylinder is kept exactly, not a {element.kind}")
     size = np.asarray(element.size, dtype=np.float64)
     volume = float(np.prod(size))
-    return Fit(kind="box", a=None, b=None, radius=None, center=center, rpy=rpy_from_rotation(origin[:3, :3]), size=size,
-               volume=volume, hull_volume=volume, largest_vertex_distance=0.0, n_vertices=8, exact=True)  # fmt: skip
+    return Fit(
+        kind="box",
+        a=None,
+        b=None,
+        radius=None,
+        center=center,
+        rpy=rpy_from_rotation(origin[:3, :3]),
+        size=size,
+        volume=volume,
+        hull_volume=volume,
+        largest_vertex_distance=0.0,
+        n_vertices=8,
+        exact=True,
+    )
 
 
 def fit_link(elements: list[Element], kind: str | None = None) -> Fit:
@@ -207,15 +275,17 @@ def fit_table(rows: list[tuple[str, Fit]], prefix: str = "") -> str:
     lines = [header]
     for name, fit in rows:
         ratio = "exact" if fit.exact else f"{fit.volume_ratio:.3f}"
-        lines.append((
-            name,
-            fit.kind,
-            f"{fit.radius:.6f}" if fit.radius is not None else "-",
-            f"{fit.length:.6f}" if fit.kind == "capsule" else "-",
-            ratio,
-            f"{fit.largest_vertex_distance:.6f}",
-            " x ".join(f"{v:.6f}" for v in fit.size) if fit.kind == "box" else "-",
-        ))  # fmt: skip
+        lines.append(
+            (
+                name,
+                fit.kind,
+                f"{fit.radius:.6f}" if fit.radius is not None else "-",
+                f"{fit.length:.6f}" if fit.kind == "capsule" else "-",
+                ratio,
+                f"{fit.largest_vertex_distance:.6f}",
+                " x ".join(f"{v:.6f}" for v in fit.size) if fit.kind == "box" else "-",
+            )
+        )
     widths = [max(len(row[k]) for row in lines) for k in range(len(header))]
     return "\n".join(prefix + "  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip() for row in lines)
 
@@ -234,8 +304,11 @@ def link_entry(name: str, fit: Fit, frame: str | int, *, angle_unit: str = "rad"
     if fit.kind == "hull":
         lines += [f"frame = {frame_text}", "points = [", *[f"    {_toml_vector(p)}," for p in fit.points], "]"]
     elif fit.kind in ("capsule", "cylinder"):
-        lines += [f"radius = {fit.radius!r}", f"from = {{ frame = {frame_text}, xyz = {_toml_vector(fit.a)} }}",
-                  f"to = {{ frame = {frame_text}, xyz = {_toml_vector(fit.b)} }}"]  # fmt: skip
+        lines += [
+            f"radius = {fit.radius!r}",
+            f"from = {{ frame = {frame_text}, xyz = {_toml_vector(fit.a)} }}",
+            f"to = {{ frame = {frame_text}, xyz = {_toml_vector(fit.b)} }}",
+        ]
     else:
         lines += [f"frame = {frame_text}", f"xyz = {_toml_vector(fit.center)}"]
         if fit.kind == "box":
@@ -267,8 +340,11 @@ def obstacle_entry(fit: Fit, *, name: str, source: str, digest: str, scale: floa
     lines += ["[[obstacles]]", f"name = {_toml_string(name)}", f'shape = "{fit.kind}"']
     if fit.kind == "box":
         rpy = np.degrees(fit.rpy) if angle_unit == "deg" else fit.rpy
-        lines += [f"xyz = {_toml_vector(fit.center)}", f"rpy = {_toml_vector(rpy)}  # {angle_unit}",
-                  f"size = {_toml_vector(fit.size)}"]  # fmt: skip
+        lines += [
+            f"xyz = {_toml_vector(fit.center)}",
+            f"rpy = {_toml_vector(rpy)}  # {angle_unit}",
+            f"size = {_toml_vector(fit.size)}",
+        ]
     elif fit.kind == "sphere":
         lines += [f"xyz = {_toml_vector(fit.center)}", f"radius = {fit.radius!r}"]
     else:

@@ -83,13 +83,13 @@ def read_scene(path: str | Path) -> Any:
         try:
             return json.loads(text)
         except json.JSONDecodeError as exc:
-            raise BadInput(f"scene: {path}: not JSON: {exc.msg} at line {exc.lineno} column {exc.colno}",
-                           field="scene") from None  # fmt: skip
+            raise BadInput(f"scene: {path}: not JSON: {exc.msg} at line {exc.lineno} column {exc.colno}", field="scene") from None
     try:
         import yaml
     except ImportError:
-        raise BadInput("scene: a YAML scene needs PyYAML (install the import extra: pip install 'beatguard[import]')",
-                       field="scene") from None  # fmt: skip
+        raise BadInput(
+            "scene: a YAML scene needs PyYAML (install the import extra: pip install 'beatguard[import]')", field="scene"
+        ) from None
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -98,16 +98,24 @@ def read_scene(path: str | Path) -> Any:
         raise BadInput(f"scene: {path}: not YAML{at}: {getattr(exc, 'problem', None) or exc}", field="scene") from None
 
 
-def import_scene(path: str | Path, *, world_frame: str = "world", max_vertices: int = 32,
-                 packages: dict[str, str] | None = None) -> SceneImport:  # fmt: skip
+def import_scene(
+    path: str | Path, *, world_frame: str = "world", max_vertices: int = 32, packages: dict[str, str] | None = None
+) -> SceneImport:
     """`scene_obstacles` of a scene file; mesh files named by `resource` are looked for relative
     to the scene file's folder (`package://NAME/...` in `packages[NAME]`)."""
-    return scene_obstacles(read_scene(path), world_frame=world_frame, max_vertices=max_vertices,
-                           folder=Path(path).parent, packages=packages)  # fmt: skip
+    return scene_obstacles(
+        read_scene(path), world_frame=world_frame, max_vertices=max_vertices, folder=Path(path).parent, packages=packages
+    )
 
 
-def scene_obstacles(scene: Any, *, world_frame: str = "world", max_vertices: int = 32, folder: Path | None = None,
-                    packages: dict[str, str] | None = None) -> SceneImport:  # fmt: skip
+def scene_obstacles(
+    scene: Any,
+    *,
+    world_frame: str = "world",
+    max_vertices: int = 32,
+    folder: Path | None = None,
+    packages: dict[str, str] | None = None,
+) -> SceneImport:
     """The obstacles of a planning scene's world (see the module docstring). `scene` is a
     PlanningScene (a mapping with `world`), a PlanningSceneWorld (with `collision_objects`) or a
     list of CollisionObjects."""
@@ -134,8 +142,10 @@ def _world_of(scene: Any) -> tuple[dict, str]:
     if isinstance(scene, list):
         return {"collision_objects": scene}, ""
     if not isinstance(scene, dict):
-        raise BadInput(f"scene: expected a PlanningScene, a PlanningSceneWorld or a list of CollisionObjects, got "
-                       f"{type(scene).__name__}", field="scene")  # fmt: skip
+        raise BadInput(
+            f"scene: expected a PlanningScene, a PlanningSceneWorld or a list of CollisionObjects, got {type(scene).__name__}",
+            field="scene",
+        )
     if "world" in scene:
         world = scene["world"]
         if world is None:
@@ -145,8 +155,9 @@ def _world_of(scene: Any) -> tuple[dict, str]:
         return world, "world."
     if "collision_objects" in scene or "octomap" in scene:
         return scene, ""
-    raise BadInput("scene: no `world` (PlanningScene) and no `collision_objects` (PlanningSceneWorld): nothing to import",
-                   field="scene")  # fmt: skip
+    raise BadInput(
+        "scene: no `world` (PlanningScene) and no `collision_objects` (PlanningSceneWorld): nothing to import", field="scene"
+    )
 
 
 def _field(table: dict, key: str, where: str, kind: type, default: Any = None) -> Any:
@@ -154,8 +165,9 @@ def _field(table: dict, key: str, where: str, kind: type, default: Any = None) -
     if value is None:
         value = default
     if not isinstance(value, kind):
-        raise BadInput(f"{where}{key}: expected a {_KIND_NAMES.get(kind, kind.__name__)}, got {type(value).__name__}",
-                       field=f"{where}{key}")  # fmt: skip
+        raise BadInput(
+            f"{where}{key}: expected a {_KIND_NAMES.get(kind, kind.__name__)}, got {type(value).__name__}", field=f"{where}{key}"
+        )
     return value
 
 
@@ -187,8 +199,9 @@ def _xyz(table: Any, where: str, keys=("x", "y", "z"), default: float | None = 0
     return np.array(out)
 
 
-def _pose(table: Any, where: str, notes: list[str], *, translation: str = "position",
-          rotation: str = "orientation") -> np.ndarray:  # fmt: skip
+def _pose(
+    table: Any, where: str, notes: list[str], *, translation: str = "position", rotation: str = "orientation"
+) -> np.ndarray:
     """The (4, 4) transform of a geometry_msgs Pose (or Transform, with other keys)."""
     out = np.eye(4)
     if table is None:
@@ -224,8 +237,9 @@ class _Frames:
                 raise BadInput(f"{where}: expected a TransformStamped mapping", field=where)
             child = _frame_name(t.get("child_frame_id"))
             parent = _frame_name((t.get("header") or {}).get("frame_id") if isinstance(t.get("header"), dict) else None)
-            transform = _pose(t.get("transform"), f"{where}.transform", self.notes, translation="translation",
-                              rotation="rotation")  # fmt: skip
+            transform = _pose(
+                t.get("transform"), f"{where}.transform", self.notes, translation="translation", rotation="rotation"
+            )
             if child and child != world:
                 self.parent[child] = (parent or world, transform)
 
@@ -241,8 +255,9 @@ class _Frames:
         return out
 
 
-def _object(out: SceneImport, obj: Any, where: str, frames: _Frames, max_vertices: int, folder: Path | None,
-            packages: dict[str, str]) -> None:  # fmt: skip
+def _object(
+    out: SceneImport, obj: Any, where: str, frames: _Frames, max_vertices: int, folder: Path | None, packages: dict[str, str]
+) -> None:
     if not isinstance(obj, dict):
         raise BadInput(f"{where}: expected a CollisionObject mapping, got {type(obj).__name__}", field=where)
     ident = obj.get("id")
@@ -252,8 +267,10 @@ def _object(out: SceneImport, obj: Any, where: str, frames: _Frames, max_vertice
     operation = obj.get("operation", 0)
     op = _OPERATIONS.get(operation, operation.lower() if isinstance(operation, str) else None)
     if op not in ("add", "append", "remove", "move"):
-        raise BadInput(f"{where}.operation: expected ADD (0), REMOVE (1), APPEND (2) or MOVE (3), got {operation!r}",
-                       field=f"{where}.operation")  # fmt: skip
+        raise BadInput(
+            f"{where}.operation: expected ADD (0), REMOVE (1), APPEND (2) or MOVE (3), got {operation!r}",
+            field=f"{where}.operation",
+        )
     if op == "remove":
         out.skipped.append(f"{label}: operation REMOVE: nothing to add")
         return
@@ -261,16 +278,19 @@ def _object(out: SceneImport, obj: Any, where: str, frames: _Frames, max_vertice
     frame = _frame_name(header.get("frame_id")) if isinstance(header, dict) else ""
     placed = frames.to_world(frame)
     if placed is None:
-        out.skipped.append(f"{label}: frame {frame!r} is neither the world frame {frames.world!r} nor placed in it by "
-                           "fixed_frame_transforms (name the scene's world frame with --world-frame)")  # fmt: skip
+        out.skipped.append(
+            f"{label}: frame {frame!r} is neither the world frame {frames.world!r} nor placed in it by "
+            "fixed_frame_transforms (name the scene's world frame with --world-frame)"
+        )
         return
     base = placed @ _pose(obj.get("pose"), f"{where}.pose", out.notes)
     solids: list[dict] = []
     primitives = _field(obj, "primitives", f"{where}.", list, [])
     poses = _field(obj, "primitive_poses", f"{where}.", list, [])
     if len(poses) != len(primitives):
-        raise BadInput(f"{where}.primitive_poses: {len(poses)} poses for {len(primitives)} primitives",
-                       field=f"{where}.primitive_poses")  # fmt: skip
+        raise BadInput(
+            f"{where}.primitive_poses: {len(poses)} poses for {len(primitives)} primitives", field=f"{where}.primitive_poses"
+        )
     for k, (prim, pose) in enumerate(zip(primitives, poses, strict=True)):
         t = base @ _pose(pose, f"{where}.primitive_poses[{k}]", out.notes)
         solids.append(_primitive(prim, t, f"{where}.primitives[{k}]"))
@@ -287,8 +307,10 @@ def _object(out: SceneImport, obj: Any, where: str, frames: _Frames, max_vertice
             solids.append(solid)
     planes = _field(obj, "planes", f"{where}.", list, [])
     if planes:
-        out.skipped.append(f"{label}: {len(planes)} plane(s): a plane is a half-space of infinite extent; give it as the "
-                           "cell's [platform] (point, normal)")  # fmt: skip
+        out.skipped.append(
+            f"{label}: {len(planes)} plane(s): a plane is a half-space of infinite extent; give it as the "
+            "cell's [platform] (point, normal)"
+        )
     if not solids:
         if not planes and op != "move":
             out.skipped.append(f"{label}: no primitives and no meshes")
@@ -308,12 +330,15 @@ def _primitive(prim: Any, t: np.ndarray, where: str) -> dict:
     if isinstance(code, str) and code.strip().lower() in _DIMENSIONS:
         kind = code.strip().lower()
     if kind is None:
-        raise BadInput(f"{where}.type: expected BOX (1), SPHERE (2), CYLINDER (3), CONE (4) or PRISM (5), got {code!r}",
-                       field=f"{where}.type")  # fmt: skip
+        raise BadInput(
+            f"{where}.type: expected BOX (1), SPHERE (2), CYLINDER (3), CONE (4) or PRISM (5), got {code!r}",
+            field=f"{where}.type",
+        )
     dims = _field(prim, "dimensions", f"{where}.", list)
     if len(dims) < _DIMENSIONS[kind]:
-        raise BadInput(f"{where}.dimensions: a {kind} takes {_DIMENSIONS[kind]} dimension(s), got {len(dims)}",
-                       field=f"{where}.dimensions")  # fmt: skip
+        raise BadInput(
+            f"{where}.dimensions: a {kind} takes {_DIMENSIONS[kind]} dimension(s), got {len(dims)}", field=f"{where}.dimensions"
+        )
     d = [_number(v, f"{where}.dimensions[{i}]") for i, v in enumerate(dims[: _DIMENSIONS[kind]])]
     for i, v in enumerate(d):
         if not v > 0.0:
@@ -330,14 +355,16 @@ def _primitive(prim: Any, t: np.ndarray, where: str) -> dict:
         h, r = d
         rim = r / math.cos(math.pi / CONE_SIDES)
         a = 2.0 * math.pi * np.arange(CONE_SIDES) / CONE_SIDES
-        points = np.vstack([np.column_stack([rim * np.cos(a), rim * np.sin(a), np.full(CONE_SIDES, -h / 2)]),
-                            [[0.0, 0.0, h / 2]]])  # fmt: skip
+        points = np.vstack(
+            [np.column_stack([rim * np.cos(a), rim * np.sin(a), np.full(CONE_SIDES, -h / 2)]), [[0.0, 0.0, h / 2]]]
+        )
         return _hull(points, t)
     polygon = prim.get("polygon")
     vertices = _field(polygon if isinstance(polygon, dict) else {}, "points", f"{where}.polygon.", list, [])
     if len(vertices) < 3:
-        raise BadInput(f"{where}.polygon.points: a prism takes 3 or more points, got {len(vertices)}",
-                       field=f"{where}.polygon.points")  # fmt: skip
+        raise BadInput(
+            f"{where}.polygon.points: a prism takes 3 or more points, got {len(vertices)}", field=f"{where}.polygon.points"
+        )
     xy = np.array([_xyz(p, f"{where}.polygon.points[{i}]", ("x", "y"), default=None) for i, p in enumerate(vertices)])
     h = d[0]
     points = np.vstack([np.column_stack([xy, np.full(len(xy), -h / 2)]), np.column_stack([xy, np.full(len(xy), h / 2)])])
@@ -371,8 +398,7 @@ def _hull_of(vertices: np.ndarray, t: np.ndarray, max_vertices: int) -> dict | s
     return _hull(points, t)
 
 
-def _mesh(mesh: Any, t: np.ndarray, where: str, max_vertices: int, folder: Path | None,
-          packages: dict[str, str]) -> dict | str:  # fmt: skip
+def _mesh(mesh: Any, t: np.ndarray, where: str, max_vertices: int, folder: Path | None, packages: dict[str, str]) -> dict | str:
     if not isinstance(mesh, dict):
         raise BadInput(f"{where}: expected a Mesh mapping, got {type(mesh).__name__}", field=where)
     if mesh.get("resource"):
@@ -446,13 +472,17 @@ def _report_the_rest(out: SceneImport, scene: Any, world: dict, where: str) -> N
         tree = octomap.get("octomap") if isinstance(octomap.get("octomap"), dict) else octomap
         data = tree.get("data") if isinstance(tree, dict) else None
         if data:
-            out.skipped.append(f"{where}octomap: {len(data)} bytes of octree: beatguard takes solids only (fit a "
-                               "mesh of the measured points with `beatguard import mesh`)")  # fmt: skip
+            out.skipped.append(
+                f"{where}octomap: {len(data)} bytes of octree: beatguard takes solids only (fit a "
+                "mesh of the measured points with `beatguard import mesh`)"
+            )
     if isinstance(scene, dict):
         state = scene.get("robot_state")
         attached = state.get("attached_collision_objects") if isinstance(state, dict) else None
         for i, a in enumerate(attached or []):
             ident = (a.get("object") or {}).get("id") if isinstance(a, dict) and isinstance(a.get("object"), dict) else None
             link = a.get("link_name") if isinstance(a, dict) else None
-            out.skipped.append(f"robot_state.attached_collision_objects[{i}] ({ident!r} on link {link!r}): an object "
-                               "carried by the robot: give it as a load ([[loads]])")  # fmt: skip
+            out.skipped.append(
+                f"robot_state.attached_collision_objects[{i}] ({ident!r} on link {link!r}): an object "
+                "carried by the robot: give it as a load ([[loads]])"
+            )

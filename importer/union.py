@@ -96,8 +96,20 @@ import numpy as np
 
 from .fit import HULL_GROWTH_LIMIT, KINDS, TOLERANCE, Fit, _thinned, fit_vertices, hull_growth, rotation_from_rpy
 
-__all__ = ["DEFAULT_MAX_SHAPES", "MIN_GAIN", "SURFACE_SAMPLES", "UnionFit", "Verification", "fit_and_verify", "fit_links",
-           "fit_union", "signed_distance", "union_table", "union_volume_estimate", "verify"]  # fmt: skip
+__all__ = [
+    "DEFAULT_MAX_SHAPES",
+    "MIN_GAIN",
+    "SURFACE_SAMPLES",
+    "UnionFit",
+    "Verification",
+    "fit_and_verify",
+    "fit_links",
+    "fit_union",
+    "signed_distance",
+    "union_table",
+    "union_volume_estimate",
+    "verify",
+]
 
 DEFAULT_MAX_SHAPES = 4
 MIN_GAIN = 0.01  # a split must cut the estimated total cost by 1 % of the link's hull volume
@@ -687,8 +699,14 @@ def _inflated(fit: Fit) -> Fit:
         return replace(fit, radius=radius, volume=4.0 / 3.0 * math.pi * radius**3)
     axis = (fit.b - fit.a) / np.linalg.norm(fit.b - fit.a)
     a, b = fit.a - TOLERANCE * axis, fit.b + TOLERANCE * axis
-    return replace(fit, a=a, b=b, radius=radius, volume=math.pi * radius**2 * float(np.linalg.norm(b - a)),
-                   largest_vertex_distance=-TOLERANCE)  # fmt: skip
+    return replace(
+        fit,
+        a=a,
+        b=b,
+        radius=radius,
+        volume=math.pi * radius**2 * float(np.linalg.norm(b - a)),
+        largest_vertex_distance=-TOLERANCE,
+    )
 
 
 def _cut(whole: _Piece, budget: int, kinds, hull_volume: float, solids: list[np.ndarray], target: _Target) -> list[_Piece]:
@@ -736,8 +754,9 @@ def _fit_piece(piece: _Piece, kinds, target: _Target) -> Fit:
     fits = [fit for k in near if (fit := _try_fit(piece.vertices, k)) is not None]
     if not fits:  # only a hull was near the best and it cannot be had (a sliver): the best primitive
         fits = [fit_vertices(piece.vertices, min((k for k in cost if k != "hull"), key=cost.get), search_cells=SEARCH_CELLS)]
-    return min(fits, key=lambda f: _kind_cost(f.kind, target.weight * float(excess(fit_points(f)[None], target)[0]) * area
-                                              + f.volume))  # fmt: skip
+    return min(
+        fits, key=lambda f: _kind_cost(f.kind, target.weight * float(excess(fit_points(f)[None], target)[0]) * area + f.volume)
+    )
 
 
 def _try_fit(points: np.ndarray, kind: str) -> Fit | None:
@@ -843,8 +862,13 @@ def verify(elements, union: UnionFit, samples: int = SURFACE_SAMPLES, seed: int 
         surface, _ = trimesh.sample.sample_surface(joined, samples, seed=seed)
     points = np.vstack([vertices, surface, midpoints])
     gap = _union_distance(union.shapes, points)
-    return Verification(vertices=len(vertices), surface_samples=len(surface), edge_midpoints=len(midpoints),
-                        worst=float(gap.max()), outside=int(np.sum(gap > 0.0)))  # fmt: skip
+    return Verification(
+        vertices=len(vertices),
+        surface_samples=len(surface),
+        edge_midpoints=len(midpoints),
+        worst=float(gap.max()),
+        outside=int(np.sum(gap > 0.0)),
+    )
 
 
 def _same_primitive(element, shape: Fit) -> None:
@@ -909,8 +933,10 @@ def fit_and_verify(elements, max_shapes: int = DEFAULT_MAX_SHAPES, kinds=None, l
     union = fit_union(elements, max_shapes, kinds)
     check = verify(elements, union)
     if not check.ok:
-        raise AssertionError(f"{label}: {check.outside} of {check.points} checked points lie outside every fitted shape "
-                             f"(up to {check.worst:.3g} m)")  # fmt: skip
+        raise AssertionError(
+            f"{label}: {check.outside} of {check.points} checked points lie outside every fitted shape "
+            f"(up to {check.worst:.3g} m)"
+        )
     estimate = union_volume_estimate(union, samples=MC_SAMPLES) if len(union.shapes) > 1 else (union.volume, 0.0)
     return UnionFit(union.shapes, union.hull_volume, union.solid, union.cuts, union.kept, check, estimate)
 
@@ -973,8 +999,15 @@ def union_table(rows, prefix: str = "") -> str:
     their volumes over the link's convex hull volume (an upper bound of the union's), a
     Monte-Carlo estimate of the union's over the hull's, and the verification (points checked,
     all inside, the largest signed distance; solid or surface covered). Median and worst last."""
-    header = ("link", "shapes", "sum/hull", "union/hull (MC)", "checked: vertices + surface samples + edge midpoints",
-              "largest signed distance", "covers")  # fmt: skip
+    header = (
+        "link",
+        "shapes",
+        "sum/hull",
+        "union/hull (MC)",
+        "checked: vertices + surface samples + edge midpoints",
+        "largest signed distance",
+        "covers",
+    )
     lines, ratios = [header], []
     for name, union in rows:
         check = union.verification

@@ -106,8 +106,11 @@ def _resolver(urdf: Path, package_dirs: tuple[Path, ...], packages: dict[str, Pa
                 if candidate.exists():
                     return str(candidate)
             where = ", ".join(str(d) for d in package_dirs) or "no --package-dir given"
-            raise _error(f"mesh {filename!r}: package {name!r} not found (looked in: {where}; map a package to its "
-                         "folder with --package NAME=DIR)", field="package")  # fmt: skip
+            raise _error(
+                f"mesh {filename!r}: package {name!r} not found (looked in: {where}; map a package to its "
+                "folder with --package NAME=DIR)",
+                field="package",
+            )
         if filename.startswith("file://"):
             return filename[len("file://") :]
         path = Path(filename)
@@ -182,19 +185,38 @@ def _parse(path: Path, source: bytes):
     import yourdfpy
 
     try:
-        return yourdfpy.URDF.load(io.BytesIO(source), build_scene_graph=False, build_collision_scene_graph=False,
-                                  load_meshes=False, load_collision_meshes=False)  # fmt: skip
+        return yourdfpy.URDF.load(
+            io.BytesIO(source),
+            build_scene_graph=False,
+            build_collision_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
     except Exception as exc:  # yourdfpy reports malformed elements with assorted exceptions
         raise _error(f"{path}: not a URDF yourdfpy can read: {type(exc).__name__}: {exc}") from None
 
 
 # The numeric attributes of a URDF, checked in the XML as written: (path below <joint> or a
 # link's <collision>, attribute, how many numbers or None for any).
-JOINT_NUMBERS = (("origin", "xyz", 3), ("origin", "rpy", 3), ("axis", "xyz", 3), ("limit", "lower", 1),
-                 ("limit", "upper", 1), ("limit", "velocity", 1), ("mimic", "multiplier", 1), ("mimic", "offset", 1))  # fmt: skip
-COLLISION_NUMBERS = (("origin", "xyz", 3), ("origin", "rpy", 3), ("geometry/box", "size", 3),
-                     ("geometry/cylinder", "radius", 1), ("geometry/cylinder", "length", 1),
-                     ("geometry/sphere", "radius", 1), ("geometry/mesh", "scale", None))  # fmt: skip
+JOINT_NUMBERS = (
+    ("origin", "xyz", 3),
+    ("origin", "rpy", 3),
+    ("axis", "xyz", 3),
+    ("limit", "lower", 1),
+    ("limit", "upper", 1),
+    ("limit", "velocity", 1),
+    ("mimic", "multiplier", 1),
+    ("mimic", "offset", 1),
+)
+COLLISION_NUMBERS = (
+    ("origin", "xyz", 3),
+    ("origin", "rpy", 3),
+    ("geometry/box", "size", 3),
+    ("geometry/cylinder", "radius", 1),
+    ("geometry/cylinder", "length", 1),
+    ("geometry/sphere", "radius", 1),
+    ("geometry/mesh", "scale", None),
+)
 DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")  # ASCII decimal: no nan, inf, 1_0
 
 
@@ -214,15 +236,16 @@ def _check_xml(root) -> None:
                 good = all(DECIMAL.fullmatch(w) and np.isfinite(float(w)) for w in words) and words
                 if not good or (count is not None and len(words) != count):
                     many = f"{count} finite number{'s' if count > 1 else ''}" if count else "finite numbers"
-                    raise _error(f"{owner}: <{where.rsplit('/', 1)[-1]} {attribute}=\"{text}\">: expected {many}",
-                                 field="joint" if owner.startswith("joint") else "collision")  # fmt: skip
+                    raise _error(
+                        f'{owner}: <{where.rsplit("/", 1)[-1]} {attribute}="{text}">: expected {many}',
+                        field="joint" if owner.startswith("joint") else "collision",
+                    )
 
     for joint in root.findall("joint"):  # the robot's joints (not a transmission's)
         name, kind = joint.get("name"), joint.get("type")
         check(joint, JOINT_NUMBERS, f"joint {name!r}")
         if kind not in JOINT_TYPES:
-            raise _error(f"joint {name!r}: type {kind!r} is not supported (supported: {', '.join(JOINT_TYPES)})",
-                         field="joint")  # fmt: skip
+            raise _error(f"joint {name!r}: type {kind!r} is not supported (supported: {', '.join(JOINT_TYPES)})", field="joint")
         limit = joint.find("limit")
         if kind != "fixed" and joint.find("mimic") is None and (limit is None or limit.get("velocity") is None):
             raise _error(f"joint {name!r}: needs <limit velocity> > 0 (got None)", field="joint")
@@ -238,19 +261,26 @@ def _tree_order(robot) -> tuple[str, list]:
     parent_joint: dict[str, str] = {}
     for j in robot.joints:
         if j.type not in JOINT_TYPES:
-            raise _error(f"joint {j.name!r}: type {j.type!r} is not supported (supported: {', '.join(JOINT_TYPES)})",
-                         field="joint")  # fmt: skip
+            raise _error(
+                f"joint {j.name!r}: type {j.type!r} is not supported (supported: {', '.join(JOINT_TYPES)})", field="joint"
+            )
         for role, link in (("parent", j.parent), ("child", j.child)):
             if link not in known:
                 raise _error(f"joint {j.name!r}: {role} link {link!r} is not a link of the URDF", field="joint")
         if j.child in parent_joint:
-            raise _error(f"link {j.child!r} is the child of joints {parent_joint[j.child]!r} and {j.name!r}: a kinematic "
-                         "loop (a URDF is a tree: one parent joint per link)", field="link")  # fmt: skip
+            raise _error(
+                f"link {j.child!r} is the child of joints {parent_joint[j.child]!r} and {j.name!r}: a kinematic "
+                "loop (a URDF is a tree: one parent joint per link)",
+                field="link",
+            )
         parent_joint[j.child] = j.name
     roots = [name for name in links if name not in parent_joint]
     if len(roots) > 1:
-        raise _error(f"links {', '.join(map(repr, roots))} have no parent joint: a URDF is one tree with one root "
-                     f"(link {roots[1]!r} has no parent)", field="link")  # fmt: skip
+        raise _error(
+            f"links {', '.join(map(repr, roots))} have no parent joint: a URDF is one tree with one root "
+            f"(link {roots[1]!r} has no parent)",
+            field="link",
+        )
     if not roots:
         names = ", ".join(repr(j.name) for j in robot.joints)
         raise _error(f"joints {names} form a kinematic loop (every link has a parent joint: no root)", field="joint")
@@ -277,9 +307,15 @@ def _string(text: str) -> str:
 
 def _joint_entry(j) -> list[str]:
     origin = np.eye(4) if j.origin is None else _finite(j.origin, f"joint {j.name!r}: origin")
-    lines = ["[[joints]]", f"name = {_string(j.name)}", f'type = "{j.type}"', f"parent = {_string(j.parent)}",
-             f"child = {_string(j.child)}", f"xyz = {_vector(origin[:3, 3])}",
-             f"rpy = {_vector(rotation_to_rpy(origin[:3, :3]))}"]  # fmt: skip
+    lines = [
+        "[[joints]]",
+        f"name = {_string(j.name)}",
+        f'type = "{j.type}"',
+        f"parent = {_string(j.parent)}",
+        f"child = {_string(j.child)}",
+        f"xyz = {_vector(origin[:3, 3])}",
+        f"rpy = {_vector(rotation_to_rpy(origin[:3, :3]))}",
+    ]
     if j.type == "fixed":
         return lines
     axis = _finite(j.axis if j.axis is not None else (1.0, 0.0, 0.0), f"joint {j.name!r}: axis")
@@ -311,8 +347,11 @@ def _joint_entry(j) -> list[str]:
             home = lo if abs(lo) < abs(hi) else hi
             lines.append(f"home = {home!r}  # 0 lies outside the range: the nearest limit")
     acceleration = ACCELERATION_PER_VELOCITY * velocity
-    lines += [f"max_velocity = {velocity!r}", f"max_acceleration = {acceleration!r}  # default",
-              f"max_jerk = {JERK_PER_ACCELERATION * acceleration!r}  # default"]  # fmt: skip
+    lines += [
+        f"max_velocity = {velocity!r}",
+        f"max_acceleration = {acceleration!r}  # default",
+        f"max_jerk = {JERK_PER_ACCELERATION * acceleration!r}  # default",
+    ]
     return lines
 
 
@@ -334,9 +373,15 @@ class Srdf:
 
 # Where an SRDF names links: element tag -> its attributes that hold a link name. Every <joint
 # name> (in groups, group states, rotor parameters) and <passive_joint name> names a joint.
-SRDF_LINK_ATTRIBUTES = {"disable_collisions": ("link1", "link2"), "enable_collisions": ("link1", "link2"),
-                        "link": ("name",), "chain": ("base_link", "tip_link"), "end_effector": ("parent_link",),
-                        "virtual_joint": ("child_link",), "link_sphere_approximation": ("link",)}  # fmt: skip
+SRDF_LINK_ATTRIBUTES = {
+    "disable_collisions": ("link1", "link2"),
+    "enable_collisions": ("link1", "link2"),
+    "link": ("name",),
+    "chain": ("base_link", "tip_link"),
+    "end_effector": ("parent_link",),
+    "virtual_joint": ("child_link",),
+    "link_sphere_approximation": ("link",),
+}
 
 
 def read_srdf(path: str | Path) -> Srdf:
@@ -370,9 +415,16 @@ def read_srdf(path: str | Path) -> Srdf:
     for k, element in enumerate(root.iter("end_effector")):
         if element.get("parent_link"):
             effectors.append((element.get("name") or f"end_effector[{k}]", element.get("parent_link")))
-    return Srdf(path=path, robot=root.get("name", ""), digest=hashlib.sha256(data).hexdigest(), pairs=tuple(pairs),
-                links=tuple(links), joints=tuple(joints), virtual_joints=tuple(virtual),
-                end_effectors=tuple(effectors))  # fmt: skip
+    return Srdf(
+        path=path,
+        robot=root.get("name", ""),
+        digest=hashlib.sha256(data).hexdigest(),
+        pairs=tuple(pairs),
+        links=tuple(links),
+        joints=tuple(joints),
+        virtual_joints=tuple(virtual),
+        end_effectors=tuple(effectors),
+    )
 
 
 def _names(names, limit: int = 12) -> str:
@@ -391,18 +443,28 @@ def match_srdf(srdf: Srdf, robot_name: str, links, joints) -> list[str]:
     lost_joints = [n for n in srdf.joints if n not in joints]
     robots = f"(SRDF robot {srdf.robot!r}, URDF robot {robot_name!r})"
     if srdf.links and len(lost_links) == len(srdf.links):
-        raise _error(f"{srdf.path}: names none of the URDF's links {robots}: is it another robot's SRDF? "
-                     f"Links not in the URDF: {_names(lost_links)}", field="srdf")  # fmt: skip
+        raise _error(
+            f"{srdf.path}: names none of the URDF's links {robots}: is it another robot's SRDF? "
+            f"Links not in the URDF: {_names(lost_links)}",
+            field="srdf",
+        )
     if not srdf.links and srdf.joints and len(lost_joints) == len(srdf.joints):
-        raise _error(f"{srdf.path}: names none of the URDF's joints {robots}: is it another robot's SRDF? "
-                     f"Joints not in the URDF: {_names(lost_joints)}", field="srdf")  # fmt: skip
+        raise _error(
+            f"{srdf.path}: names none of the URDF's joints {robots}: is it another robot's SRDF? "
+            f"Joints not in the URDF: {_names(lost_joints)}",
+            field="srdf",
+        )
     warnings = []
     if lost_links:
-        warnings.append(f"SRDF {srdf.path.name}: {len(lost_links)} of the {len(srdf.links)} links it names are not in "
-                        f"the URDF {robots}, their entries ignored: {_names(lost_links)}")  # fmt: skip
+        warnings.append(
+            f"SRDF {srdf.path.name}: {len(lost_links)} of the {len(srdf.links)} links it names are not in "
+            f"the URDF {robots}, their entries ignored: {_names(lost_links)}"
+        )
     if lost_joints:
-        warnings.append(f"SRDF {srdf.path.name}: {len(lost_joints)} of the {len(srdf.joints)} joints it names are not in "
-                        f"the URDF: {_names(lost_joints)}")  # fmt: skip
+        warnings.append(
+            f"SRDF {srdf.path.name}: {len(lost_joints)} of the {len(srdf.joints)} joints it names are not in "
+            f"the URDF: {_names(lost_joints)}"
+        )
     if not srdf.links and not srdf.joints:
         warnings.append(f"SRDF {srdf.path.name}: names no link and no joint: nothing taken from it")
     return warnings
@@ -446,8 +508,11 @@ def _finger_joints(joints) -> dict[str, object]:
             yield k
             yield from below(k.child)
 
-    return {j.name: j for j in joints if j.type != "fixed" and finger_like(j)
-            and all(finger_like(k) for k in below(j.child) if k.type != "fixed")}  # fmt: skip
+    return {
+        j.name: j
+        for j in joints
+        if j.type != "fixed" and finger_like(j) and all(finger_like(k) for k in below(j.child) if k.type != "fixed")
+    }
 
 
 def choose_flange(joints, root: str, *, requested: str | None = None, end_effectors=()) -> FlangeChoice:
@@ -482,14 +547,18 @@ def choose_flange(joints, root: str, *, requested: str | None = None, end_effect
         moved = finger_moving(requested)
         warnings = ()
         if moved is not None:
-            warnings = (f"--flange {requested!r} is moved by the finger joint {moved.name!r}: a load there rides on "
-                        f"that finger (the link before the fingers is {moved.parent!r})",)  # fmt: skip
+            warnings = (
+                f"--flange {requested!r} is moved by the finger joint {moved.name!r}: a load there rides on "
+                f"that finger (the link before the fingers is {moved.parent!r})",
+            )
         return FlangeChoice(requested, "--flange", warnings)
     named = list(dict.fromkeys(link for _, link in end_effectors if link in links))
     if len(named) > 1:
         effectors = ", ".join(f"{n!r} at {link!r}" for n, link in end_effectors if link in links)
-        raise _error(f"cannot choose the flange: the SRDF names {len(named)} end-effector links ({effectors}): give "
-                     "--flange LINK", field="flange")  # fmt: skip
+        raise _error(
+            f"cannot choose the flange: the SRDF names {len(named)} end-effector links ({effectors}): give --flange LINK",
+            field="flange",
+        )
     if named:
         link = named[0]
         name = next(n for n, lk in end_effectors if lk == link)
@@ -497,10 +566,15 @@ def choose_flange(joints, root: str, *, requested: str | None = None, end_effect
         if moved is None:
             return FlangeChoice(link, f"the SRDF's end_effector {name!r}")
         hand = hand_of(_rigid_group(moved.parent, joints)) or moved.parent
-        return FlangeChoice(hand, f"the link before the fingers (the SRDF's end_effector {name!r} names {link!r})",
-                            (f"the SRDF's end_effector {name!r} names {link!r}, which the finger joint {moved.name!r} "
-                             f"moves: the flange is {hand!r}, the link before the fingers (--flange {link} to take the "
-                             "SRDF's)",))  # fmt: skip
+        return FlangeChoice(
+            hand,
+            f"the link before the fingers (the SRDF's end_effector {name!r} names {link!r})",
+            (
+                f"the SRDF's end_effector {name!r} names {link!r}, which the finger joint {moved.name!r} "
+                f"moves: the flange is {hand!r}, the link before the fingers (--flange {link} to take the "
+                "SRDF's)",
+            ),
+        )
     arm = [j for j in joints if j.type != "fixed" and j.mimic is None and j.name not in fingers]
     if not arm and not top:
         raise _error("no joint moves", field="joint")
@@ -514,8 +588,11 @@ def choose_flange(joints, root: str, *, requested: str | None = None, end_effect
         ends = [(hand, None, True)]
     if len(ends) > 1:
         where = ", ".join(f"{link!r} (after joint {j.name!r})" for link, j, _ in ends)
-        raise _error(f"cannot choose the flange: the robot has {len(ends)} ends: {where}: give --flange LINK (one of "
-                     "them or a link fixed to one)", field="flange")  # fmt: skip
+        raise _error(
+            f"cannot choose the flange: the robot has {len(ends)} ends: {where}: give --flange LINK (one of "
+            "them or a link fixed to one)",
+            field="flange",
+        )
     link, j, before_fingers = ends[0]
     if before_fingers:
         moved = [f.name for f in top if f.parent in _rigid_group(link, joints)]
@@ -590,9 +667,17 @@ def _check_element(element, label: str) -> None:
         raise _error(f"{label}: {element.kind} sizes must be > 0, got {values.tolist()}", field="collision")
 
 
-def validate_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dirs=(), packages: dict | None = None,
-                  shapes: dict | None = None, flange: str | None = None, name: str | None = None,
-                  max_shapes: int = DEFAULT_MAX_SHAPES) -> Checked:  # fmt: skip
+def validate_urdf(
+    urdf: str | Path,
+    *,
+    srdf: str | Path | None = None,
+    package_dirs=(),
+    packages: dict | None = None,
+    shapes: dict | None = None,
+    flange: str | None = None,
+    name: str | None = None,
+    max_shapes: int = DEFAULT_MAX_SHAPES,
+) -> Checked:
     """Every check of the import that needs no mesh, before any mesh is read or fitted (options
     as `import_urdf`): the XML, the tree, every joint (type, origin, axis, limits, mimic), every
     collision element's numbers and that its mesh file exists, the SRDF (readable, about this
@@ -604,8 +689,12 @@ def validate_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_d
     srdf_model, warnings = None, []
     if srdf is not None:  # before yourdfpy (and trimesh, scipy) is imported: another robot's SRDF is refused at once
         srdf_model = read_srdf(srdf)
-        warnings += match_srdf(srdf_model, xml.get("name", ""), [e.get("name") for e in xml.findall("link")],
-                               [e.get("name") for e in xml.findall("joint")])  # fmt: skip
+        warnings += match_srdf(
+            srdf_model,
+            xml.get("name", ""),
+            [e.get("name") for e in xml.findall("link")],
+            [e.get("name") for e in xml.findall("joint")],
+        )
     model = _parse(urdf, source)
     robot = model.robot
     root, joints = _tree_order(robot)
@@ -640,14 +729,25 @@ def validate_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_d
     allow = []
     if srdf_model is not None:
         allow = [(a, b, reason) for a, b, reason in srdf_model.pairs if a in with_shape and b in with_shape and a != b]
-    choice = choose_flange(joints, root, requested=flange,
-                           end_effectors=srdf_model.end_effectors if srdf_model is not None else ())  # fmt: skip
+    choice = choose_flange(
+        joints, root, requested=flange, end_effectors=srdf_model.end_effectors if srdf_model is not None else ()
+    )
     warnings += choice.warnings
     rigid = _rigid_group(choice.link, joints)
-    checked = Checked(urdf=urdf, digest=hashlib.sha256(source).hexdigest(), name=name or robot.name, root=root,
-                      joint_entries=joint_entries, jobs=tuple(jobs), flange=choice,
-                      flange_links=tuple(n for n in with_shape if n in rigid), srdf=srdf_model, allow=tuple(allow),
-                      warnings=tuple(warnings), max_shapes=max_shapes)  # fmt: skip
+    checked = Checked(
+        urdf=urdf,
+        digest=hashlib.sha256(source).hexdigest(),
+        name=name or robot.name,
+        root=root,
+        joint_entries=joint_entries,
+        jobs=tuple(jobs),
+        flange=choice,
+        flange_links=tuple(n for n in with_shape if n in rigid),
+        srdf=srdf_model,
+        allow=tuple(allow),
+        warnings=tuple(warnings),
+        max_shapes=max_shapes,
+    )
     _load_skeleton(checked)
     return checked
 
@@ -659,10 +759,23 @@ def _load_skeleton(checked: Checked) -> None:
 
     from beatguard import load_robot
 
-    links = [f"[[links]]\nname = {_string(n)}\nshape = \"sphere\"\nframe = {_string(n)}\nxyz = [0.0, 0.0, 0.0]\n"
-             "radius = 0.001\n" for n, _, _ in checked.jobs]  # fmt: skip
-    text = "\n".join(['angle_unit = "rad"', *_head(checked), *checked.joint_entries, *_flange_entry(checked), *links,
-                      *_collision_entry(checked)]) + "\n"  # fmt: skip
+    links = [
+        f'[[links]]\nname = {_string(n)}\nshape = "sphere"\nframe = {_string(n)}\nxyz = [0.0, 0.0, 0.0]\nradius = 0.001\n'
+        for n, _, _ in checked.jobs
+    ]
+    text = (
+        "\n".join(
+            [
+                'angle_unit = "rad"',
+                *_head(checked),
+                *checked.joint_entries,
+                *_flange_entry(checked),
+                *links,
+                *_collision_entry(checked),
+            ]
+        )
+        + "\n"
+    )
     with tempfile.TemporaryDirectory(prefix="beatguard-import-") as folder:
         path = Path(folder) / f"{checked.urdf.stem}.toml"
         path.write_text(text)
@@ -670,30 +783,52 @@ def _load_skeleton(checked: Checked) -> None:
             load_robot(path)
         except BadInput as exc:
             message = str(exc).removeprefix(f"{getattr(exc, 'file', None) or path}: ")
-            raise _error(f"{checked.urdf}: the robot file it makes would not load: {message}",
-                         field=exc.field or "urdf") from None  # fmt: skip
+            raise _error(
+                f"{checked.urdf}: the robot file it makes would not load: {message}", field=exc.field or "urdf"
+            ) from None
 
 
 def _head(checked: Checked) -> list[str]:
-    return ["[robot]", f"name = {_string(checked.name)}", 'convention = "urdf"', f"root = {_string(checked.root)}",
-            f"source = {_string(str(checked.urdf))}"]  # fmt: skip
+    return [
+        "[robot]",
+        f"name = {_string(checked.name)}",
+        'convention = "urdf"',
+        f"root = {_string(checked.root)}",
+        f"source = {_string(str(checked.urdf))}",
+    ]
 
 
 def _flange_entry(checked: Checked) -> list[str]:
-    return ["[flange]", f"# {checked.flange.reason}", f"frame = {_string(checked.flange.link)}",
-            f"links = [{', '.join(_string(n) for n in checked.flange_links)}]", ""]  # fmt: skip
+    return [
+        "[flange]",
+        f"# {checked.flange.reason}",
+        f"frame = {_string(checked.flange.link)}",
+        f"links = [{', '.join(_string(n) for n in checked.flange_links)}]",
+        "",
+    ]
 
 
 def _collision_entry(checked: Checked) -> list[str]:
     allow = [f"  [{_string(a)}, {_string(b)}],  # SRDF: {reason or 'no reason given'}" for a, b, reason in checked.allow]
     return ["[collision]", "# Links joined by a joint are never checked (adjacent)."] + (
-        ["allow = ["] + allow + ["]"] if allow else ["allow = []"])  # fmt: skip
+        ["allow = ["] + allow + ["]"] if allow else ["allow = []"]
+    )
 
 
-def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dirs=(), packages: dict | None = None,
-                shapes: dict | None = None, flange: str | None = None, name: str | None = None,
-                output: str | Path | None = None, max_shapes: int = DEFAULT_MAX_SHAPES,
-                workers: int | None = 1, on_warning=None) -> Imported:  # fmt: skip
+def import_urdf(
+    urdf: str | Path,
+    *,
+    srdf: str | Path | None = None,
+    package_dirs=(),
+    packages: dict | None = None,
+    shapes: dict | None = None,
+    flange: str | None = None,
+    name: str | None = None,
+    output: str | Path | None = None,
+    max_shapes: int = DEFAULT_MAX_SHAPES,
+    workers: int | None = 1,
+    on_warning=None,
+) -> Imported:
     """The robot file (text) of a URDF; see the module docstring. `validate_urdf` runs first, so
     every error that needs no mesh comes before any mesh is read; its warnings go to
     `on_warning(message)` as soon as they are known (and into the file's comments and
@@ -703,8 +838,16 @@ def import_urdf(urdf: str | Path, *, srdf: str | Path | None = None, package_dir
     process; None: up to 2, see `union.fit_links`); `flange`: the link loads attach to (default:
     `choose_flange`); `output`: where the file will be written (mesh paths under its folder are
     written relative to it; without it, absolute)."""
-    checked = validate_urdf(urdf, srdf=srdf, package_dirs=package_dirs, packages=packages, shapes=shapes, flange=flange,
-                            name=name, max_shapes=max_shapes)  # fmt: skip
+    checked = validate_urdf(
+        urdf,
+        srdf=srdf,
+        package_dirs=package_dirs,
+        packages=packages,
+        shapes=shapes,
+        flange=flange,
+        name=name,
+        max_shapes=max_shapes,
+    )
     for message in checked.warnings:
         if on_warning is not None:
             on_warning(message)
@@ -720,8 +863,10 @@ def fit_checked(checked: Checked, *, output: str | Path | None = None, workers: 
             raise _error(failure[0], field=failure[1])
         fits.append((link_name, union))
     urdf = checked.urdf
-    lines = [f"# Imported by `beatguard import urdf` from {urdf.name}",
-             f"# URDF SHA-256 {checked.digest}" + (" (as xacro expanded it)" if is_xacro(urdf) else "")]  # fmt: skip
+    lines = [
+        f"# Imported by `beatguard import urdf` from {urdf.name}",
+        f"# URDF SHA-256 {checked.digest}" + (" (as xacro expanded it)" if is_xacro(urdf) else ""),
+    ]
     if checked.srdf is not None:
         lines.append(f"# SRDF {checked.srdf.path.name} SHA-256 {checked.srdf.digest}")
     lines += [f"# Warning: {message}" for message in checked.warnings]
@@ -745,9 +890,15 @@ def fit_checked(checked: Checked, *, output: str | Path | None = None, workers: 
     for link_name, union in fits:
         lines.append(_link_entries(link_name, union, _covers_entry(elements[link_name], base)))
     lines += _collision_entry(checked)
-    return Imported(text="\n".join(lines) + "\n", fits=tuple(fits), root=checked.root, flange=checked.flange.link,
-                    max_shapes=checked.max_shapes, flange_reason=checked.flange.reason,
-                    warnings=checked.warnings)  # fmt: skip
+    return Imported(
+        text="\n".join(lines) + "\n",
+        fits=tuple(fits),
+        root=checked.root,
+        flange=checked.flange.link,
+        max_shapes=checked.max_shapes,
+        flange_reason=checked.flange.reason,
+        warnings=checked.warnings,
+    )
 
 
 def _fit_comment(fits, max_shapes: int) -> list[str]:

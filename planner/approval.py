@@ -147,8 +147,11 @@ def beat_times(t0: float, t1: float, beat: float) -> np.ndarray:
     """0, beat, 2 beat, ... from t0, and t1 itself (s). BadInput beyond MAX_SAMPLES samples."""
     count = (t1 - t0) / beat
     if not count <= MAX_SAMPLES:  # also inf / NaN: a tiny beat or speed_scale must not exhaust memory
-        raise BadInput(f"beat: a {t1 - t0:.6g} s trajectory at a beat of {beat:.6g} s has more than {MAX_SAMPLES} "
-                       "samples; raise the beat (or the speed_scale)", field="beat")  # fmt: skip
+        raise BadInput(
+            f"beat: a {t1 - t0:.6g} s trajectory at a beat of {beat:.6g} s has more than {MAX_SAMPLES} "
+            "samples; raise the beat (or the speed_scale)",
+            field="beat",
+        )
     n = int(np.floor(count + 1e-9))
     times = t0 + beat * np.arange(n + 1)
     if t1 - times[-1] > 1e-9:
@@ -168,9 +171,22 @@ def _sweep(cell: Cell, states: np.ndarray):
     if n:
         # runs of at least _RUN knots, four per thread for balance
         n_chunks = max(1, min(4 * numba.get_num_threads(), n // _RUN))
-        batch_kernels.sweep_motion_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
-                                          np.ascontiguousarray(a.pair_sweep.max(axis=1)), cell.margin, n_chunks,
-                                          status, distance, pair, pair_d)  # fmt: skip
+        batch_kernels.sweep_motion_kernel(
+            states,
+            a.joint_i,
+            a.joint_f,
+            a.fixed_frames,
+            a.shape_i,
+            a.shape_f,
+            a.pairs,
+            np.ascontiguousarray(a.pair_sweep.max(axis=1)),
+            cell.margin,
+            n_chunks,
+            status,
+            distance,
+            pair,
+            pair_d,
+        )
     return status, distance, pair, pair_d
 
 
@@ -182,13 +198,22 @@ def _limit_violation(cell: Cell, t, values, limits, kind: ViolationKind) -> Viol
     if not over.any():
         return None
     k, j = np.argwhere(over)[0]
-    return Violation(kind, float(t[k]), int(k), joint=cell.joint_names[j], value=float(values[k, j]),
-                     limit=float(limits[j]))  # fmt: skip
+    return Violation(kind, float(t[k]), int(k), joint=cell.joint_names[j], value=float(values[k, j]), limit=float(limits[j]))
 
 
-def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, beat: float,
-                   corners_t: np.ndarray, corners_q: np.ndarray, violations=(), curve: Curve | None = None,
-                   workspace: Workspace | None = None) -> Approval:  # fmt: skip
+def approve_motion(
+    cell: Cell,
+    t: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    beat: float,
+    corners_t: np.ndarray,
+    corners_q: np.ndarray,
+    violations=(),
+    curve: Curve | None = None,
+    workspace: Workspace | None = None,
+) -> Approval:
     """Approve beat samples (t, q, qd, qdd) whose continuous motion is the polyline through the
     samples and the `corners` (waypoints or given samples, at times `corners_t`), in time order,
     or, with `curve`, that curve (`curves.Curve`; the beat samples on it, its knots as the
@@ -210,9 +235,16 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
     if out_of_range.any():
         k, j = np.argwhere(out_of_range)[0]
         sample = _sample_index(t, knots_t[k])
-        found.append(Violation(ViolationKind.JOINT_LIMIT, float(knots_t[k]), sample, joint=cell.joint_names[j],
-                                    value=float(knots_q[k, j]), limit=float(upper[j] if knots_q[k, j] > upper[j]
-                                                                              else lower[j])))  # fmt: skip
+        found.append(
+            Violation(
+                ViolationKind.JOINT_LIMIT,
+                float(knots_t[k]),
+                sample,
+                joint=cell.joint_names[j],
+                value=float(knots_q[k, j]),
+                limit=float(upper[j] if knots_q[k, j] > upper[j] else lower[j]),
+            )
+        )
     for values, limits, kind in (
         (qd, np.array([jt.max_velocity for jt in joints]), ViolationKind.VELOCITY_LIMIT),
         (qdd, np.array([jt.max_acceleration for jt in joints]), ViolationKind.ACCELERATION_LIMIT),
@@ -254,11 +286,40 @@ def approve_motion(cell: Cell, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd
         reason = f"{first.kind.value} at t = {first.t:.4f} s ({where})"
         if first is mine and why is not None:
             reason = why
-        return Approval(ApprovalStatus.REJECTED, reason, beat, t, q, qd, min_distance, min_at, certified, None, first,
-                        checked, (time.perf_counter() - start) * 1e3, model, qdd)  # fmt: skip
-    return Approval(ApprovalStatus.APPROVED, "every beat sample checked and the motion between them certified",
-                    beat, t, q, qd, min_distance, min_at, True, approval_id(cell, t, q, curve), None, checked,
-                    (time.perf_counter() - start) * 1e3, model, qdd)  # fmt: skip
+        return Approval(
+            ApprovalStatus.REJECTED,
+            reason,
+            beat,
+            t,
+            q,
+            qd,
+            min_distance,
+            min_at,
+            certified,
+            None,
+            first,
+            checked,
+            (time.perf_counter() - start) * 1e3,
+            model,
+            qdd,
+        )
+    return Approval(
+        ApprovalStatus.APPROVED,
+        "every beat sample checked and the motion between them certified",
+        beat,
+        t,
+        q,
+        qd,
+        min_distance,
+        min_at,
+        True,
+        approval_id(cell, t, q, curve),
+        None,
+        checked,
+        (time.perf_counter() - start) * 1e3,
+        model,
+        qdd,
+    )
 
 
 def _curve_parts(curve: Curve, knots_t: np.ndarray):
@@ -281,8 +342,9 @@ def _motion_violation(cell: Cell, proof, hit, knots_t, t, distance, pair) -> tup
 
     def knot_collision(k):
         a, b = names[pair[k]]
-        return Violation(ViolationKind.COLLISION, float(knots_t[k]), _sample_index(t, knots_t[k]), a=a, b=b,
-                         distance=float(distance[k]))  # fmt: skip
+        return Violation(
+            ViolationKind.COLLISION, float(knots_t[k]), _sample_index(t, knots_t[k]), a=a, b=b, distance=float(distance[k])
+        )
 
     if proof.status == CertifyStatus.CERTIFIED or (proof.status == CertifyStatus.UNPROVEN and hit.size):
         # the motion up to the first colliding knot has no contact found: that knot is the first
@@ -293,11 +355,15 @@ def _motion_violation(cell: Cell, proof, hit, knots_t, t, distance, pair) -> tup
         return Violation(ViolationKind.COLLISION, tt, _sample_index(t, tt), a=a, b=b, distance=proof.distance), None
     uncertified = Violation(ViolationKind.UNCERTIFIED, tt, _sample_index(t, tt), a=a, b=b, distance=proof.distance)
     if proof.status == CertifyStatus.UNPROVEN:
-        return uncertified, (f"uncertified: clearance of {a} - {b} not proven between t = {tt:.7f} and "
-                             f"{at(proof.segment, proof.u_end):.7f} s (no configuration below the margin found down "
-                             f"to a joint step of {certificate.RESOLUTION:g} rad / m)")  # fmt: skip
-    budget = (f"the work budget of {proof.configurations} configurations ran out at t = {tt:.7f} s with the "
-              f"clearance of {a} - {b} not proven")  # fmt: skip
+        return uncertified, (
+            f"uncertified: clearance of {a} - {b} not proven between t = {tt:.7f} and "
+            f"{at(proof.segment, proof.u_end):.7f} s (no configuration below the margin found down "
+            f"to a joint step of {certificate.RESOLUTION:g} rad / m)"
+        )
+    budget = (
+        f"the work budget of {proof.configurations} configurations ran out at t = {tt:.7f} s with the "
+        f"clearance of {a} - {b} not proven"
+    )
     if hit.size:  # the contact at that knot is a fact; one before it is not excluded
         v = knot_collision(int(hit[0]))
         return v, f"collision at t = {v.t:.4f} s ({v.a} - {v.b}); an earlier one is not excluded: {budget}"
@@ -385,8 +451,9 @@ def approve_trajectory(cell: Cell, t, q, *, beat: float | None = None, workspace
         raise BadInput("trajectory.t: expected a list of times (s)", field="trajectory.t") from None
     q = validate_states(cell, q, field="trajectory.q")
     if t.ndim != 1 or len(t) != len(q):
-        raise BadInput(f"trajectory.t: expected {len(q)} times (one per sample of trajectory.q), got shape {t.shape}",
-                       field="trajectory.t")  # fmt: skip
+        raise BadInput(
+            f"trajectory.t: expected {len(q)} times (one per sample of trajectory.q), got shape {t.shape}", field="trajectory.t"
+        )
     if len(t) < 2:
         raise BadInput("trajectory: expected at least 2 samples", field="trajectory.t")
     if not np.isfinite(t).all() or not (np.diff(t) > 0).all():
@@ -401,7 +468,6 @@ def approve_trajectory(cell: Cell, t, q, *, beat: float | None = None, workspace
     seg = _limit_violation(cell, t[:-1], seg_v, vmax, ViolationKind.VELOCITY_LIMIT)
     extra = ()
     if seg is not None:  # indexed by the given samples: re-index by the beat samples
-        extra = (Violation(seg.kind, seg.t, _sample_index(tb, seg.t), joint=seg.joint, value=seg.value,
-                           limit=seg.limit),)  # fmt: skip
+        extra = (Violation(seg.kind, seg.t, _sample_index(tb, seg.t), joint=seg.joint, value=seg.value, limit=seg.limit),)
     # The controller interpolates linearly between the given samples: they are the corners.
     return approve_motion(cell, tb, qb, qd, qdd, beat, t, q, extra, workspace=workspace)

@@ -66,7 +66,7 @@ def _skeleton(cell: Cell) -> _Skeleton | None:
                     dtype=np.int64,
                 )
                 for r in cell.robots
-            },  # fmt: skip
+            },
             obstacles=np.array([s for s, role in enumerate(roles) if role == Role.OBSTACLE], dtype=np.int64),
             platform=roles.index(Role.PLATFORM) if Role.PLATFORM in roles else -1,
         )
@@ -138,9 +138,17 @@ def _attach(cell: Cell, sk: _Skeleton, loads: tuple[Load, ...]) -> Cell:
         reach=reach,
         pair_sweep=frozen((reach[matrix.pairs[:, 0]] + reach[matrix.pairs[:, 1]]) * matrix.sweep_mask, np.float64),
     )
-    return replace(bare, spec=replace(bare.spec, loads=loads), shape_names=matrix.shape_names, shape_kinds=matrix.shape_kinds,
-                   shape_roles=matrix.shape_roles, pair_names=matrix.pair_names, shape_parts=matrix.shape_parts,
-                   pair_parts=matrix.pair_parts, arrays=arrays)  # fmt: skip
+    return replace(
+        bare,
+        spec=replace(bare.spec, loads=loads),
+        shape_names=matrix.shape_names,
+        shape_kinds=matrix.shape_kinds,
+        shape_roles=matrix.shape_roles,
+        pair_names=matrix.pair_names,
+        shape_parts=matrix.shape_parts,
+        pair_parts=matrix.pair_parts,
+        arrays=arrays,
+    )
 
 
 @dataclass(frozen=True, slots=True, eq=False)

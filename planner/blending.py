@@ -120,8 +120,9 @@ def fastest_velocities(otg: Ruckig, path: np.ndarray, v: np.ndarray, stops: np.n
             best_t, best = float("inf"), best_v[i]
             for scale in VELOCITY_SCALES:
                 cand = np.clip(v[i] * scale, -cap, cap).tolist()
-                t = (_segment_time(otg, inp, traj, points[i - 1], points[i], best_v[i - 1], cand)
-                     + _segment_time(otg, inp, traj, points[i], points[i + 1], cand, best_v[i + 1]))  # fmt: skip
+                t = _segment_time(otg, inp, traj, points[i - 1], points[i], best_v[i - 1], cand) + _segment_time(
+                    otg, inp, traj, points[i], points[i + 1], cand, best_v[i + 1]
+                )
                 if t < best_t:
                     best_t, best = t, cand
             changed |= best != best_v[i]
@@ -200,9 +201,11 @@ def time_blended(cell: Cell, timed: TimedPath, stops: np.ndarray | None = None) 
     stops = np.zeros(k, dtype=bool) if stops is None else np.array(stops, dtype=bool)
     stops[0] = stops[-1] = True
     f = timed.speed_scale
-    limits = [[j.max_velocity * f * HEADROOM for j in cell.joints],
-              [j.max_acceleration * f * f * HEADROOM for j in cell.joints],
-              [j.max_jerk * f**3 * HEADROOM for j in cell.joints]]  # fmt: skip
+    limits = [
+        [j.max_velocity * f * HEADROOM for j in cell.joints],
+        [j.max_acceleration * f * f * HEADROOM for j in cell.joints],
+        [j.max_jerk * f**3 * HEADROOM for j in cell.joints],
+    ]
     otg = Ruckig(n)
     while True:
         v = waypoint_velocities(cell, path, timed, stops)
@@ -338,5 +341,12 @@ def shortcut_for_time(
     return approval, motion, timed
 
 
-__all__ = ["BlendedPath", "approve_blended", "drop_waypoints", "fastest_velocities", "shortcut_for_time", "time_blended",
-           "waypoint_velocities"]  # fmt: skip
+__all__ = [
+    "BlendedPath",
+    "approve_blended",
+    "drop_waypoints",
+    "fastest_velocities",
+    "shortcut_for_time",
+    "time_blended",
+    "waypoint_velocities",
+]

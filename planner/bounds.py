@@ -64,8 +64,12 @@ def sweep_mask(cell: CellSpec | Cell, offsets, shape_i: np.ndarray, pairs: np.nd
         same = np.flatnonzero((owner[a] == r) & (owner[b] == r))
         if len(same):
             tree = kinematic_tree(inst.robot)
-            cols = [shape_i[a[same], layout.SHAPE_FRAME], shape_i[a[same], layout.SHAPE_FRAME_B],
-                    shape_i[b[same], layout.SHAPE_FRAME], shape_i[b[same], layout.SHAPE_FRAME_B]]  # fmt: skip
+            cols = [
+                shape_i[a[same], layout.SHAPE_FRAME],
+                shape_i[a[same], layout.SHAPE_FRAME_B],
+                shape_i[b[same], layout.SHAPE_FRAME],
+                shape_i[b[same], layout.SHAPE_FRAME_B],
+            ]
             moved = [tree.moves[:, c - off] for c in cols]  # (rows, pairs) each
             common = moved[0] & moved[1] & moved[2] & moved[3]
             rigid = ~(moved[0] | moved[1] | moved[2] | moved[3]) | common  # the row changes nothing

@@ -265,8 +265,9 @@ def _static_distances(arrays: CellArrays, static: np.ndarray, q: np.ndarray) -> 
     return [float(closest_points(kinds[i], world[i], kinds[j], world[j], out)) for i, j in static.tolist()]
 
 
-def _put_joint_row(row_i: np.ndarray, row_f: np.ndarray, j: Joint, convention: Convention, child: int, parent: int,
-                   source: int) -> None:  # fmt: skip
+def _put_joint_row(
+    row_i: np.ndarray, row_f: np.ndarray, j: Joint, convention: Convention, child: int, parent: int, source: int
+) -> None:
     """Write one joint's `joint_i` and `joint_f` rows (global frames and state coordinate)."""
     row_i[layout.JOINT_CHILD] = child
     row_i[layout.JOINT_TYPE] = j.type
@@ -305,8 +306,10 @@ def shape_rows(specs: list[ShapeSpec], width: int = 0) -> tuple[np.ndarray, np.n
     """The `CellArrays.shape_i` and `shape_f` rows of shapes (frames already global), at least
     `width` floats wide; no group sphere yet (`put_group_spheres`)."""
     shape_i = np.zeros((len(specs), layout.SHAPE_I_WIDTH), dtype=np.int64)
-    width = max([layout.hull_row_length(len(spec.points)) for spec in specs if spec.kind == ShapeKind.HULL],
-                default=max(width, layout.ROW_LENGTH))  # fmt: skip
+    width = max(
+        [layout.hull_row_length(len(spec.points)) for spec in specs if spec.kind == ShapeKind.HULL],
+        default=max(width, layout.ROW_LENGTH),
+    )
     shape_f = np.zeros((len(specs), width))
     shape_f[:, layout.GROUP_SPHERE_RADIUS] = -1.0  # GROUP_LOCAL: no compiled group sphere
     for s, spec in enumerate(specs):
@@ -420,8 +423,9 @@ def _put_shape_row(row: np.ndarray, spec: ShapeSpec) -> None:
     elif spec.kind == ShapeKind.HULL:
         points = np.asarray(spec.points, dtype=np.float64).reshape(-1, 3)
         if not 4 <= len(points) <= layout.HULL_MAX_VERTICES:
-            raise ModelError(f"shape {spec.name!r}: a hull has 4..{layout.HULL_MAX_VERTICES} vertices, got {len(points)}",
-                             field="points")  # fmt: skip
+            raise ModelError(
+                f"shape {spec.name!r}: a hull has 4..{layout.HULL_MAX_VERTICES} vertices, got {len(points)}", field="points"
+            )
         centre, radius = hull_sphere(points)
         row[layout.HULL_COUNT] = len(points)
         row[layout.HULL_CENTER : layout.HULL_CENTER + 3] = centre

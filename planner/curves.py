@@ -78,8 +78,7 @@ def _times(t, field: str) -> np.ndarray:
     bad = np.flatnonzero(np.diff(t) <= 0.0)
     if bad.size:
         i = int(bad[0]) + 1
-        raise BadInput(f"{field}: times must increase strictly; index {i} ({t[i]!r} s) is not after {t[i - 1]!r} s",
-                       field=field)  # fmt: skip
+        raise BadInput(f"{field}: times must increase strictly; index {i} ({t[i]!r} s) is not after {t[i - 1]!r} s", field=field)
     return t
 
 

@@ -163,8 +163,20 @@ class Workspace:
     It keeps only a weak reference to the arrays, so it keeps no cell alive.
     """
 
-    __slots__ = ("_arrays", "frames", "world", "spheres", "pair_d", "hits", "hit_relation", "hit_distance",
-                 "q_shape", "packed_model", "packed_scratch", "_packed_pools")  # fmt: skip
+    __slots__ = (
+        "_arrays",
+        "frames",
+        "world",
+        "spheres",
+        "pair_d",
+        "hits",
+        "hit_relation",
+        "hit_distance",
+        "q_shape",
+        "packed_model",
+        "packed_scratch",
+        "_packed_pools",
+    )
 
     def __init__(self, cell: Cell) -> None:
         arrays = cell.arrays
@@ -181,8 +193,9 @@ class Workspace:
         self.q_shape = (arrays.reach.shape[1],)  # the state coordinates (joint rows may add mimic joints)
         # The same arrays as one argument each, for the direct calls (`packed`).
         self.packed_model = packed.pack_model(arrays)
-        self.packed_scratch = packed.pack_scratch(self.frames, self.world, self.spheres, self.pair_d, self.hits,
-                                                  self.hit_relation, self.hit_distance)  # fmt: skip
+        self.packed_scratch = packed.pack_scratch(
+            self.frames, self.world, self.spheres, self.pair_d, self.hits, self.hit_relation, self.hit_distance
+        )
         self._packed_pools = None
         _compile_all(cell, self)  # the process's first workspace loads (or compiles) the kernels
 
@@ -201,8 +214,10 @@ class Workspace:
 
 
 def _foreign(cell: Cell) -> BadInput:
-    return BadInput(f"workspace: made for another cell, not for cell {cell.id!r} (make one with cell.workspace() "
-                    "or use workspace_for(cell))", field="workspace")  # fmt: skip
+    return BadInput(
+        f"workspace: made for another cell, not for cell {cell.id!r} (make one with cell.workspace() or use workspace_for(cell))",
+        field="workspace",
+    )
 
 
 _all_compiled = False
@@ -225,8 +240,9 @@ def _compile_all(cell: Cell, ws: Workspace) -> None:
     if _all_compiled:
         return
     a = cell.arrays
-    _Direct.status, _Direct.report, _Direct.segment = warmup.direct_calls(cell.home, ws.packed_model, ws.packed_scratch,
-                                                                          ws.packed_pools, cell.margin)  # fmt: skip
+    _Direct.status, _Direct.report, _Direct.segment = warmup.direct_calls(
+        cell.home, ws.packed_model, ws.packed_scratch, ws.packed_pools, cell.margin
+    )
     relation(a.shape_i[0, SHAPE_KIND], ws.world[0], a.shape_i[0, SHAPE_KIND], ws.world[0])  # a verdict's relations
     if not kernel_cache.kernels_cached():
         warmup.warm_up(a, cell.home, cell.margin, ws.packed_model)
@@ -351,8 +367,9 @@ def check(
         raise _foreign(cell)
     if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != ws.q_shape:
         q = _as_vector(cell, q)
-    d, p, n_limit, n_hits, closest_rel = _Direct.report(q, ws.packed_model, ws.packed_scratch,
-                                                        MODE_ALL if explain else MODE_MINIMUM, margin)  # fmt: skip
+    d, p, n_limit, n_hits, closest_rel = _Direct.report(
+        q, ws.packed_model, ws.packed_scratch, MODE_ALL if explain else MODE_MINIMUM, margin
+    )
     if n_limit < 0:
         validate_state(cell, q)  # raises, naming the non-finite joints
     names, parts = cell.pair_names, cell.pair_parts
@@ -360,8 +377,9 @@ def check(
     closest = _new(PairResult, (*names[p], d, _RELATIONS[closest_rel], *parts[p])) if p >= 0 else None
     collisions = ()
     if n_hits:
-        collisions = _collisions(names, parts, ws.hits[:n_hits].tolist(), ws.hit_distance[:n_hits].tolist(),
-                                 ws.hit_relation[:n_hits].tolist())  # fmt: skip
+        collisions = _collisions(
+            names, parts, ws.hits[:n_hits].tolist(), ws.hit_distance[:n_hits].tolist(), ws.hit_relation[:n_hits].tolist()
+        )
     violations = ()
     if n_limit:
         lower, upper = a.joint_f[:, JOINT_LOWER], a.joint_f[:, JOINT_UPPER]
@@ -379,8 +397,9 @@ def check(
         status = CheckStatus.COLLISION
     else:
         status = CheckStatus.VALID
-    return _new(Verdict, (status, d, margin, closest, collisions, violations, len(names),
-                          (time.perf_counter() - start) * 1e6, pairs))  # fmt: skip
+    return _new(
+        Verdict, (status, d, margin, closest, collisions, violations, len(names), (time.perf_counter() - start) * 1e6, pairs)
+    )
 
 
 def check_batch(cell: Cell, states, *, mode: CheckMode | None = None, options: QueryOptions | None = None) -> BatchResult:
@@ -396,8 +415,16 @@ def check_batch(cell: Cell, states, *, mode: CheckMode | None = None, options: Q
     distance = np.empty(n)
     pair = np.empty(n, dtype=np.int64)
     if n:
-        packed.batch_entry(states, workspace_for(cell).packed_model, int(mode), margin, status, distance, pair,
-                           np.empty((0, cell.arrays.pairs.shape[0])))  # fmt: skip
+        packed.batch_entry(
+            states,
+            workspace_for(cell).packed_model,
+            int(mode),
+            margin,
+            status,
+            distance,
+            pair,
+            np.empty((0, cell.arrays.pairs.shape[0])),
+        )
     return BatchResult(status=status, distance=distance, pair=pair, mode=CheckMode(mode))
 
 
@@ -459,14 +486,18 @@ def world_shapes(cell: Cell, q, workspace: Workspace | None = None) -> list[Worl
     out = []
     for name, kind, part, w in zip(cell.shape_names, cell.shape_kinds, cell.shape_parts, ws.world):
         if kind in (ShapeKind.CAPSULE, ShapeKind.CYLINDER):
-            out.append(WorldShape(name, kind.label, a=_vec3(w, ROUND_A), b=_vec3(w, ROUND_B), radius=float(w[ROUND_RADIUS]),
-                                  part=part))  # fmt: skip
+            out.append(
+                WorldShape(name, kind.label, a=_vec3(w, ROUND_A), b=_vec3(w, ROUND_B), radius=float(w[ROUND_RADIUS]), part=part)
+            )
         elif kind == ShapeKind.SPHERE:
             out.append(WorldShape(name, kind.label, center=_vec3(w, ROUND_A), radius=float(w[ROUND_RADIUS]), part=part))
         elif kind == ShapeKind.BOX:
             axes = (_vec3(w, BOX_AXIS_X), _vec3(w, BOX_AXIS_Y), _vec3(w, BOX_AXIS_Z))
-            out.append(WorldShape(name, kind.label, center=_vec3(w, BOX_CENTER), axes=axes,
-                                  half_extents=_vec3(w, BOX_HALF_EXTENTS), part=part))  # fmt: skip
+            out.append(
+                WorldShape(
+                    name, kind.label, center=_vec3(w, BOX_CENTER), axes=axes, half_extents=_vec3(w, BOX_HALF_EXTENTS), part=part
+                )
+            )
         elif kind == ShapeKind.HULL:
             n = int(w[HULL_COUNT])
             points = tuple(_vec3(w, HULL_VERTICES + 3 * v) for v in range(n))

@@ -11,8 +11,7 @@ class BadInput(ValueError):
     line); `detail` is the whole message otherwise.
     """
 
-    def __init__(self, message: str, *, field: str | None = None, index: int | None = None,
-                 detail: str | None = None) -> None:  # fmt: skip
+    def __init__(self, message: str, *, field: str | None = None, index: int | None = None, detail: str | None = None) -> None:
         super().__init__(message)
         self.field = field
         self.index = index

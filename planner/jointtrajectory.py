@@ -73,8 +73,7 @@ def read_joint_trajectory(cell: Cell, message, fixed: dict | None = None) -> Joi
         raise BadInput("trajectory: expected an object with joint_names and points", field="trajectory")
     unknown = sorted(set(message) - {"joint_names", "points", "header"})
     if unknown:
-        raise BadInput(f"{unknown[0]}: unknown key (a JointTrajectory has joint_names, points, header)",
-                       field=unknown[0])  # fmt: skip
+        raise BadInput(f"{unknown[0]}: unknown key (a JointTrajectory has joint_names, points, header)", field=unknown[0])
     names = message.get("joint_names")
     if not isinstance(names, list) or not names:
         raise BadInput("joint_names: expected a non-empty list of joint names", field="joint_names")
@@ -82,8 +81,10 @@ def read_joint_trajectory(cell: Cell, message, fixed: dict | None = None) -> Joi
     seen = {}
     for i, name in enumerate(names):
         if not isinstance(name, str) or name not in index:
-            raise BadInput(f"joint_names[{i}]: {name!r} is not a joint of cell {cell.id!r} "
-                           f"({', '.join(cell.joint_names)})", field=f"joint_names[{i}]")  # fmt: skip
+            raise BadInput(
+                f"joint_names[{i}]: {name!r} is not a joint of cell {cell.id!r} ({', '.join(cell.joint_names)})",
+                field=f"joint_names[{i}]",
+            )
         if name in seen:
             raise BadInput(f"joint_names[{i}]: {name!r} is named twice (also at {seen[name]})", field=f"joint_names[{i}]")
         seen[name] = i
@@ -95,8 +96,10 @@ def read_joint_trajectory(cell: Cell, message, fixed: dict | None = None) -> Joi
             raise BadInput(f"fixed: {name!r} is also in joint_names", field=f"fixed.{name}")
     missing = [name for name in cell.joint_names if name not in seen and name not in fixed]
     if missing:
-        raise BadInput(f"joint_names: joint(s) {', '.join(missing)} of cell {cell.id!r} are neither named nor "
-                       "given as fixed values", field="joint_names")  # fmt: skip
+        raise BadInput(
+            f"joint_names: joint(s) {', '.join(missing)} of cell {cell.id!r} are neither named nor given as fixed values",
+            field="joint_names",
+        )
     points = message.get("points")
     if not isinstance(points, list) or len(points) < 2:
         raise BadInput("points: expected at least 2 points", field="points")
@@ -130,12 +133,13 @@ def read_joint_trajectory(cell: Cell, message, fixed: dict | None = None) -> Joi
     bad = np.flatnonzero(np.diff(t) <= 0.0)
     if bad.size:
         p = int(bad[0]) + 1
-        raise BadInput(f"points[{p}].time_from_start: {t[p]!r} s is not after the point before ({t[p - 1]!r} s)",
-                       field=f"points[{p}].time_from_start")  # fmt: skip
+        raise BadInput(
+            f"points[{p}].time_from_start: {t[p]!r} s is not after the point before ({t[p - 1]!r} s)",
+            field=f"points[{p}].time_from_start",
+        )
     if has.get("accelerations") and not has.get("velocities"):
         raise BadInput("points[0].accelerations: accelerations need velocities too", field="points[0].accelerations")
-    return JointTrajectory(t=t, q=q, qd=qd if has.get("velocities") else None,
-                           qdd=qdd if has.get("accelerations") else None)  # fmt: skip
+    return JointTrajectory(t=t, q=q, qd=qd if has.get("velocities") else None, qdd=qdd if has.get("accelerations") else None)
 
 
 __all__ = ["JointTrajectory", "read_joint_trajectory"]

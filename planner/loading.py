@@ -176,8 +176,9 @@ def _read_toml(path: Path) -> dict:
         raise ModelError(f"not valid TOML: {exc}", file=str(path)) from None
     except UnicodeDecodeError as exc:
         line = exc.object[: exc.start].count(b"\n") + 1
-        raise ModelError(f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} on line {line}); save the file as UTF-8",
-                         file=str(path)) from None  # fmt: skip
+        raise ModelError(
+            f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} on line {line}); save the file as UTF-8", file=str(path)
+        ) from None
     except OSError as exc:
         raise ModelError(f"cannot read: {exc.strerror}", file=str(path)) from None
 
@@ -198,8 +199,9 @@ def _pose(table: _Table, scale: float) -> Pose:
         try:
             rotation = quaternion_to_rotation(quat)
         except ValueError:
-            raise table.error("quat", f"a zero quaternion is no rotation: expected [x, y, z, w] of length > 0, got "
-                                      f"{table.get('quat')!r}") from None  # fmt: skip
+            raise table.error(
+                "quat", f"a zero quaternion is no rotation: expected [x, y, z, w] of length > 0, got {table.get('quat')!r}"
+            ) from None
         return Pose(xyz=xyz, rotation=tuple(rotation.ravel()))
     rpy = [v * scale for v in table.vector("rpy", 3, (0.0, 0.0, 0.0))]
     return Pose(xyz=xyz, rotation=tuple(rpy_to_rotation(rpy).ravel()))
@@ -208,9 +210,13 @@ def _pose(table: _Table, scale: float) -> Pose:
 _JOINT_KEYS = ("name", "type", "a", "alpha", "d", "theta", "range", "max_velocity", "max_acceleration", "max_jerk", "home")
 _SHAPE_KEYS = ("shape", "radius", "from", "to", "frame", "xyz", "rpy", "quat", "size", "points")
 _LINK_KEYS = ("name", *_SHAPE_KEYS, "shapes", "covers")
-_LINK_SHAPE_KEYS = {"capsule": ("radius", "from", "to"), "cylinder": ("radius", "from", "to"),
-                    "sphere": ("frame", "xyz", "radius"), "box": ("frame", "xyz", "rpy", "quat", "size"),
-                    "hull": ("frame", "xyz", "rpy", "quat", "points")}  # fmt: skip
+_LINK_SHAPE_KEYS = {
+    "capsule": ("radius", "from", "to"),
+    "cylinder": ("radius", "from", "to"),
+    "sphere": ("frame", "xyz", "radius"),
+    "box": ("frame", "xyz", "rpy", "quat", "size"),
+    "hull": ("frame", "xyz", "rpy", "quat", "points"),
+}
 _COVER_KEYS = ("mesh", "scale", "box", "cylinder", "sphere", "frame", "xyz", "rpy", "quat", "sha256")
 _COVER_KINDS = ("mesh", "box", "cylinder", "sphere")
 
@@ -225,21 +231,46 @@ def _limits(t: _Table, unit: float, span: tuple[float, float] | None = None) -> 
     home = t.number("home", 0.0)
     if not lo <= home <= hi:
         raise t.error("home", f"home {home} lies outside the range [{lo}, {hi}]")
-    return {"lower": lo * unit, "upper": hi * unit, "home": home * unit,
-            "max_velocity": t.number("max_velocity", positive=True) * unit,
-            "max_acceleration": t.number("max_acceleration", positive=True) * unit,
-            "max_jerk": t.number("max_jerk", positive=True) * unit}  # fmt: skip
+    return {
+        "lower": lo * unit,
+        "upper": hi * unit,
+        "home": home * unit,
+        "max_velocity": t.number("max_velocity", positive=True) * unit,
+        "max_acceleration": t.number("max_acceleration", positive=True) * unit,
+        "max_jerk": t.number("max_jerk", positive=True) * unit,
+    }
 
 
 def _joint(t: _Table, scale: float) -> Joint:
     kind = JointType[t.string("type", choices=("revolute", "prismatic")).upper()]
     unit = scale if kind == JointType.REVOLUTE else 1.0  # prismatic values are metres
-    return Joint(name=t.name("name"), type=kind, a=t.number("a"), alpha=t.number("alpha") * scale, d=t.number("d"),
-                 theta=t.number("theta", 0.0) * scale, **_limits(t, unit))  # fmt: skip
+    return Joint(
+        name=t.name("name"),
+        type=kind,
+        a=t.number("a"),
+        alpha=t.number("alpha") * scale,
+        d=t.number("d"),
+        theta=t.number("theta", 0.0) * scale,
+        **_limits(t, unit),
+    )
 
 
-_URDF_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy", "quat", "axis", "range", "max_velocity", "max_acceleration",
-                    "max_jerk", "home", "mimic")  # fmt: skip
+_URDF_JOINT_KEYS = (
+    "name",
+    "type",
+    "parent",
+    "child",
+    "xyz",
+    "rpy",
+    "quat",
+    "axis",
+    "range",
+    "max_velocity",
+    "max_acceleration",
+    "max_jerk",
+    "home",
+    "mimic",
+)
 _FIXED_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy", "quat")
 _MIMIC_JOINT_KEYS = ("name", "type", "parent", "child", "xyz", "rpy", "quat", "axis", "mimic")
 _FULL_TURNS = 2.0 * math.pi  # a continuous joint without a range: one turn each way
@@ -307,26 +338,46 @@ def _link_shape(t: _Table, name: str, part: int, scale: float, frames: _Frames) 
         if kind == ShapeKind.CYLINDER and ends[0] == ends[1]:
             raise t.error("to", "a cylinder's two ends must differ (its axis has no direction)")
         return ShapeSpec(
-            name=name, kind=kind, frame=ends[0][0], xyz=ends[0][1], frame_b=ends[1][0], xyz_b=ends[1][1],
-            radius=t.number("radius", positive=True), part=part,
-        )  # fmt: skip
+            name=name,
+            kind=kind,
+            frame=ends[0][0],
+            xyz=ends[0][1],
+            frame_b=ends[1][0],
+            xyz_b=ends[1][1],
+            radius=t.number("radius", positive=True),
+            part=part,
+        )
     frame, fold = frames.resolve(t, "frame")
     if kind == ShapeKind.SPHERE:
-        return ShapeSpec(name=name, kind=kind, frame=frame, xyz=_moved(fold, t.vector("xyz", 3, (0.0, 0.0, 0.0))),
-                         frame_b=frame, radius=t.number("radius", positive=True), part=part)  # fmt: skip
+        return ShapeSpec(
+            name=name,
+            kind=kind,
+            frame=frame,
+            xyz=_moved(fold, t.vector("xyz", 3, (0.0, 0.0, 0.0))),
+            frame_b=frame,
+            radius=t.number("radius", positive=True),
+            part=part,
+        )
     pose = _pose(t, scale)
     if kind == ShapeKind.HULL:
         points = np.asarray(_hull_points(t, pose))
         if fold is not None:
             points = points @ fold[:3, :3].T + fold[:3, 3]
-        return ShapeSpec(name=name, kind=kind, frame=frame, frame_b=frame, points=tuple(map(tuple, points.tolist())),
-                         part=part)  # fmt: skip
+        return ShapeSpec(name=name, kind=kind, frame=frame, frame_b=frame, points=tuple(map(tuple, points.tolist())), part=part)
     rotation = pose.rotation
     if fold is not None:
         rotation = tuple((fold[:3, :3] @ np.asarray(pose.rotation).reshape(3, 3)).ravel().tolist())
     half = tuple(0.5 * v for v in t.vector("size", 3, positive=True))
-    return ShapeSpec(name=name, kind=kind, frame=frame, xyz=_moved(fold, pose.xyz), frame_b=frame, rotation=rotation,
-                     half_extents=half, part=part)  # fmt: skip
+    return ShapeSpec(
+        name=name,
+        kind=kind,
+        frame=frame,
+        xyz=_moved(fold, pose.xyz),
+        frame_b=frame,
+        rotation=rotation,
+        half_extents=half,
+        part=part,
+    )
 
 
 def _covers(t: _Table, scale: float, frames: _Frames, file: str) -> tuple[Cover, ...]:
@@ -341,8 +392,9 @@ def _covers(t: _Table, scale: float, frames: _Frames, file: str) -> tuple[Cover,
     for c in t.tables("covers", _COVER_KEYS):
         kinds = [k for k in _COVER_KINDS if k in c.data]
         if len(kinds) != 1:
-            raise ModelError(f"expected exactly one of {', '.join(_COVER_KINDS)}, got {', '.join(kinds) or 'none'}",
-                             file=c.file, field=c.path)  # fmt: skip
+            raise ModelError(
+                f"expected exactly one of {', '.join(_COVER_KINDS)}, got {', '.join(kinds) or 'none'}", file=c.file, field=c.path
+            )
         kind = kinds[0]
         frame, fold = frames.resolve(c if "frame" in c.data else shape_frame, "frame")
         m = _pose(c, scale).matrix()
@@ -401,14 +453,19 @@ def _urdf_joints(top: _Table, head: _Table, scale: float) -> tuple[tuple[Joint, 
     for i, t in enumerate(tables):
         parent, child = t.string("parent"), t.string("child")
         if parent not in named:
-            raise t.error("parent", f"unknown frame {parent!r}: a joint's parent must be {root!r} (the root) or the "
-                                    "child of an earlier joint")  # fmt: skip
+            raise t.error(
+                "parent",
+                f"unknown frame {parent!r}: a joint's parent must be {root!r} (the root) or the child of an earlier joint",
+            )
         if child in named:
             why = "the root" if child == root else "already the child of another joint (a frame has one parent)"
             raise t.error("child", f"frame {child!r} is {why}")
         if i in state and behind_mimic[parent]:
-            raise t.error("parent", f"frame {parent!r} is moved by mimic joint {behind_mimic[parent]!r}: an independent "
-                                    "joint below a mimic joint is not supported")  # fmt: skip
+            raise t.error(
+                "parent",
+                f"frame {parent!r} is moved by mimic joint {behind_mimic[parent]!r}: an independent "
+                "joint below a mimic joint is not supported",
+            )
         frame, fold = named[parent]
         origin = fold @ _pose(t, scale).matrix()
         if kinds[i] == "fixed":
@@ -438,12 +495,30 @@ def _urdf_joint(t: _Table, kind: str, scale: float, origin: tuple[int, Pose]) ->
     jtype = JointType.PRISMATIC if kind == "prismatic" else JointType.REVOLUTE
     unit = scale if jtype == JointType.REVOLUTE else 1.0
     span = (-_FULL_TURNS / unit, _FULL_TURNS / unit) if kind == "continuous" else None  # a continuous joint's default
-    return Joint(name=t.string("name"), type=jtype, a=0.0, alpha=0.0, d=0.0, theta=0.0, parent=origin[0],
-                 origin=origin[1], axis=_axis(t), **_limits(t, unit, span))  # fmt: skip
+    return Joint(
+        name=t.string("name"),
+        type=jtype,
+        a=0.0,
+        alpha=0.0,
+        d=0.0,
+        theta=0.0,
+        parent=origin[0],
+        origin=origin[1],
+        axis=_axis(t),
+        **_limits(t, unit, span),
+    )
 
 
-def _urdf_mimic(tables: list[_Table], names: list[str], kinds: list[str], i: int, scale: float, origin: tuple[int, Pose],
-                state: list[int], joints: dict[int, Joint]) -> Joint:  # fmt: skip
+def _urdf_mimic(
+    tables: list[_Table],
+    names: list[str],
+    kinds: list[str],
+    i: int,
+    scale: float,
+    origin: tuple[int, Pose],
+    state: list[int],
+    joints: dict[int, Joint],
+) -> Joint:
     """A mimic joint, following its source through any chain of mimic joints to a state joint:
     value = multiplier * q + offset, in rad or m (the file's angle unit converted)."""
     t = tables[i]
@@ -471,10 +546,24 @@ def _urdf_mimic(tables: list[_Table], names: list[str], kinds: list[str], i: int
     if multiplier == 0.0:
         raise t.error("mimic", "the multiplier must not be zero (a joint that never moves is a fixed joint)")
     return Joint(
-        name=names[i], type=jtype, a=0.0, alpha=0.0, d=0.0, theta=0.0, lower=-math.inf, upper=math.inf,
-        max_velocity=math.inf, max_acceleration=math.inf, max_jerk=math.inf, parent=origin[0], origin=origin[1],
-        axis=_axis(t), mimic=state.index(s), multiplier=multiplier, offset=offset,
-    )  # fmt: skip
+        name=names[i],
+        type=jtype,
+        a=0.0,
+        alpha=0.0,
+        d=0.0,
+        theta=0.0,
+        lower=-math.inf,
+        upper=math.inf,
+        max_velocity=math.inf,
+        max_acceleration=math.inf,
+        max_jerk=math.inf,
+        parent=origin[0],
+        origin=origin[1],
+        axis=_axis(t),
+        mimic=state.index(s),
+        multiplier=multiplier,
+        offset=offset,
+    )
 
 
 def _urdf_adjacent(links: tuple[ShapeSpec, ...], joints: tuple[Joint, ...], mimics: tuple[Joint, ...]) -> frozenset:
@@ -553,8 +642,11 @@ def _robot_from_toml(robot_id: str, data: dict, path: str) -> Robot:
     allow = collision.name_pairs("allow")
     for name in flange_links + tuple(n for p in allow for n in p):
         if name not in link_names:
-            raise ModelError(f"unknown link {name!r}; links: {', '.join(link_names)}", file=path,
-                             field="flange.links" if name in flange_links else "collision.allow")  # fmt: skip
+            raise ModelError(
+                f"unknown link {name!r}; links: {', '.join(link_names)}",
+                file=path,
+                field="flange.links" if name in flange_links else "collision.allow",
+            )
     flange_frame, fold = frames.resolve(flange, "frame")
     flange_pose = _pose(flange, scale)
     if fold is not None:
@@ -562,8 +654,10 @@ def _robot_from_toml(robot_id: str, data: dict, path: str) -> Robot:
         flange_pose = Pose(xyz=tuple(m[:3, 3].tolist()), rotation=tuple(m[:3, :3].ravel().tolist()))
     named = ()
     if frames.named is not None:
-        named = tuple((n, f, Pose(xyz=tuple(m[:3, 3].tolist()), rotation=tuple(m[:3, :3].ravel().tolist())))
-                      for n, (f, m) in frames.named.items())  # fmt: skip
+        named = tuple(
+            (n, f, Pose(xyz=tuple(m[:3, 3].tolist()), rotation=tuple(m[:3, :3].ravel().tolist())))
+            for n, (f, m) in frames.named.items()
+        )
     return Robot(
         id=robot_id,
         name=head.string("name"),
@@ -611,8 +705,14 @@ def _load(t: _Table, scale: float, robot_names: tuple[str, ...]) -> Load:
     if kind == ShapeKind.SPHERE:
         return Load(name=name, robot=robot, kind=kind, offset=pose, radius=t.number("radius", positive=True))
     if kind == ShapeKind.CYLINDER:  # axis along the load's own z, centred at xyz
-        return Load(name=name, robot=robot, kind=kind, offset=pose, radius=t.number("radius", positive=True),
-                    length=t.number("length", positive=True))  # fmt: skip
+        return Load(
+            name=name,
+            robot=robot,
+            kind=kind,
+            offset=pose,
+            radius=t.number("radius", positive=True),
+            length=t.number("length", positive=True),
+        )
     half = tuple(0.5 * v for v in t.vector("size", 3, positive=True))
     return Load(name=name, robot=robot, kind=kind, offset=pose, half_extents=half)
 
@@ -641,9 +741,13 @@ def _check_load_names(loads: tuple[Load, ...], field: str, file: str) -> None:
 
 
 _OBSTACLE_KEYS = ("name", "shape", "xyz", "rpy", "quat", "size", "radius", "from", "to", "points")
-_OBSTACLE_SHAPE_KEYS = {"box": ("xyz", "rpy", "quat", "size"), "sphere": ("xyz", "rpy", "quat", "radius"),
-                        "capsule": ("from", "to", "radius"), "cylinder": ("from", "to", "radius"),
-                        "hull": ("xyz", "rpy", "quat", "points")}  # fmt: skip
+_OBSTACLE_SHAPE_KEYS = {
+    "box": ("xyz", "rpy", "quat", "size"),
+    "sphere": ("xyz", "rpy", "quat", "radius"),
+    "capsule": ("from", "to", "radius"),
+    "cylinder": ("from", "to", "radius"),
+    "hull": ("xyz", "rpy", "quat", "points"),
+}
 
 
 def _obstacle(t: _Table, scale: float) -> ShapeSpec:
@@ -665,8 +769,13 @@ def _obstacle(t: _Table, scale: float) -> ShapeSpec:
     if kind == ShapeKind.HULL:
         return ShapeSpec(name=name, kind=kind, points=_hull_points(t, pose))
     if kind == ShapeKind.BOX:
-        return ShapeSpec(name=name, kind=kind, xyz=pose.xyz, rotation=pose.rotation,
-                         half_extents=tuple(0.5 * v for v in t.vector("size", 3, positive=True)))  # fmt: skip
+        return ShapeSpec(
+            name=name,
+            kind=kind,
+            xyz=pose.xyz,
+            rotation=pose.rotation,
+            half_extents=tuple(0.5 * v for v in t.vector("size", 3, positive=True)),
+        )
     return ShapeSpec(name=name, kind=kind, xyz=pose.xyz, radius=t.number("radius", positive=True))
 
 
@@ -675,8 +784,9 @@ def _hull_points(t: _Table, pose: Pose) -> tuple[tuple[float, float, float], ...
     link's frame for a link shape): `points` ([x, y, z] each, m) placed by the pose."""
     raw = t.get("points")
     if not isinstance(raw, list) or not 4 <= len(raw) <= HULL_MAX_VERTICES:
-        raise t.error("points", f"expected 4..{HULL_MAX_VERTICES} points [x, y, z], got "
-                                f"{len(raw) if isinstance(raw, list) else repr(raw)}")  # fmt: skip
+        raise t.error(
+            "points", f"expected 4..{HULL_MAX_VERTICES} points [x, y, z], got {len(raw) if isinstance(raw, list) else repr(raw)}"
+        )
     rows = _Table({f"points[{i}]": p for i, p in enumerate(raw)}, t.path, t.file, tuple(f"points[{i}]" for i in range(len(raw))))
     local = np.array([rows.vector(f"points[{i}]", 3) for i in range(len(raw))])
     centred = local - local.mean(axis=0)
@@ -712,8 +822,11 @@ def _cell_id(head: _Table, path: str) -> str:
     rule = NAME_RULE
     if cell_id in RESERVED_CELL_IDS:
         rule = f"{cell_id!r} is reserved"
-    raise head.error("name", f"{cell_id!r}{given} is not a valid cell id ({rule}); the id names the cell in every "
-                             "command and service key (beatguard/<cell>/<op>)")  # fmt: skip
+    raise head.error(
+        "name",
+        f"{cell_id!r}{given} is not a valid cell id ({rule}); the id names the cell in every "
+        "command and service key (beatguard/<cell>/<op>)",
+    )
 
 
 @lru_cache(maxsize=64)
@@ -750,8 +863,7 @@ def _sent_robot(t: _Table, model: str, robot_files: dict[str, str], file: str) -
 def _cell_from_toml(data: dict, path: str, sent_robots: dict[str, str] | None = None) -> Cell:
     """The cell of a cell file's parsed TOML; `sent_robots` (a sent cell): the robot files' texts
     by model name, looked up there only."""
-    top = _Table(data, "", path,
-                 ("angle_unit", "cell", "platform", "robots", "loads", "obstacles", "collision", "poses"))  # fmt: skip
+    top = _Table(data, "", path, ("angle_unit", "cell", "platform", "robots", "loads", "obstacles", "collision", "poses"))
     scale = _angle_scale(top)
     head = top.table("cell", ("name", "description", "margin", "beat"))
     cell_id = _cell_id(head, path)
@@ -790,8 +902,13 @@ def _cell_from_toml(data: dict, path: str, sent_robots: dict[str, str] | None = 
         normal = np.asarray(plat.vector("normal", 3, (0.0, 0.0, 1.0)))
         if np.linalg.norm(normal) < 1e-9:
             raise plat.error("normal", "the normal must not be zero")
-        platform = ShapeSpec(name="platform", kind=ShapeKind.PLANE, xyz=plat.vector("point", 3, (0.0, 0.0, 0.0)),
-                             normal=tuple(normal / np.linalg.norm(normal)), rotation=IDENTITY3)  # fmt: skip
+        platform = ShapeSpec(
+            name="platform",
+            kind=ShapeKind.PLANE,
+            xyz=plat.vector("point", 3, (0.0, 0.0, 0.0)),
+            normal=tuple(normal / np.linalg.norm(normal)),
+            rotation=IDENTITY3,
+        )
     collision = top.table("collision", ("allow", "check"), {})
     margin = head.number("margin", 0.01, nonnegative=True)
     beat = head.number("beat", 0.004, positive=True)

@@ -451,13 +451,17 @@ def cell_notices(cell: Cell) -> tuple[str, ...]:
     out = []
     for model in dict.fromkeys(r.robot for r in cell.robots if r.robot.geometry == Geometry.PAPER):
         users = ", ".join(r.name for r in cell.robots if r.robot is model)
-        out.append(f"{users} ({model.id}): paper geometry, the paper's capsules, not verified against the real "
-                   "robot's meshes (docs/ROBOTS.md)")  # fmt: skip
+        out.append(
+            f"{users} ({model.id}): paper geometry, the paper's capsules, not verified against the real "
+            "robot's meshes (docs/ROBOTS.md)"
+        )
     for a, b, d in cell.static_pairs:
         if not d >= cell.margin:
             depth = f"overlap {-d * 1000:.1f} mm" if d < 0 else f"{d * 1000:.1f} mm apart, below the margin"
-            out.append(f"static pair {a} - {b}: {depth}; nothing moves them relative to each other, so the pair "
-                       "is not checked (a modelling fact, not a motion hazard)")  # fmt: skip
+            out.append(
+                f"static pair {a} - {b}: {depth}; nothing moves them relative to each other, so the pair "
+                "is not checked (a modelling fact, not a motion hazard)"
+            )
     return tuple(out)
 
 

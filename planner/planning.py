@@ -50,11 +50,33 @@ from .validation import validate_beat, validate_seed, validate_speed_scale, vali
 ou.setLogLevel(ou.LOG_WARN)  # OMPL's Info lines would land in the CLI's JSON on stdout
 
 # Planners by lower-case name; aliases in the notation users type.
-_PLANNER_NAMES = ("RRTConnect", "RRT", "RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC", "PRM",
-                  "PRMstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1")  # fmt: skip
+_PLANNER_NAMES = (
+    "RRTConnect",
+    "RRT",
+    "RRTstar",
+    "InformedRRTstar",
+    "SORRTstar",
+    "BITstar",
+    "AORRTC",
+    "PRM",
+    "PRMstar",
+    "FMT",
+    "BFMT",
+    "KPIECE1",
+    "BKPIECE1",
+    "LBKPIECE1",
+)
 PLANNERS = {name.lower(): getattr(og, name) for name in _PLANNER_NAMES if hasattr(og, name)}
-_ALIASES = {"rrt*": "rrtstar", "bit*": "bitstar", "prm*": "prmstar", "informedrrt*": "informedrrtstar",
-            "sorrt*": "sorrtstar", "fmt*": "fmt", "bfmt*": "bfmt", "kpiece": "kpiece1"}  # fmt: skip
+_ALIASES = {
+    "rrt*": "rrtstar",
+    "bit*": "bitstar",
+    "prm*": "prmstar",
+    "informedrrt*": "informedrrtstar",
+    "sorrt*": "sorrtstar",
+    "fmt*": "fmt",
+    "bfmt*": "bfmt",
+    "kpiece": "kpiece1",
+}
 DEFAULT_PLANNER = "RRTConnect"
 MOTION_BUDGET = 512  # subdivisions per motion check before the planner treats the motion as blocked
 PLANNING_PADDING = 0.005  # m: the planner keeps this much more than the margin, so approval has room to prove
@@ -383,10 +405,21 @@ def _endpoint_problem(verdict, which: str) -> dict | None:
     return {"kind": "collision", "at": which, "a": c.a, "b": c.b, "distance": c.distance}
 
 
-def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit: float = 1.0, simplify: bool = True,
-         seed: int | None = None, beat: float | None = None, speed_scale: float = 1.0,
-         padding: float = PLANNING_PADDING, deadline: Deadline | None = None,
-         stop_at_waypoints: bool = False) -> PlanResult:  # fmt: skip
+def plan(
+    cell: Cell,
+    start,
+    goal,
+    *,
+    planner: str = DEFAULT_PLANNER,
+    time_limit: float = 1.0,
+    simplify: bool = True,
+    seed: int | None = None,
+    beat: float | None = None,
+    speed_scale: float = 1.0,
+    padding: float = PLANNING_PADDING,
+    deadline: Deadline | None = None,
+    stop_at_waypoints: bool = False,
+) -> PlanResult:
     """Plan from `start` to `goal` (rad / m), time the path with ruckig, approve it at the beat.
 
     The path is timed through its interior waypoints (`blending.approve_blended`: the motion
@@ -424,8 +457,14 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
         problem = _endpoint_problem(verdict, which)
         if problem is not None:
             where = f"{problem['a']} - {problem['b']}" if "a" in problem else problem["joint"]
-            return PlanResult(PlanStatus.REJECTED, f"{which} state is invalid: {problem['kind']} ({where})", name, seed,
-                              timing_ms={"total": (time.perf_counter() - t_total) * 1e3}, violation=problem)  # fmt: skip
+            return PlanResult(
+                PlanStatus.REJECTED,
+                f"{which} state is invalid: {problem['kind']} ({where})",
+                name,
+                seed,
+                timing_ms={"total": (time.perf_counter() - t_total) * 1e3},
+                violation=problem,
+            )
 
     # Both ends must stay valid for the padded planner: pad at most half their spare clearance.
     padding = max(0.0, min(padding, 0.5 * (min(ends) - cell.margin)))
@@ -471,9 +510,16 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
     # PlannerStatus is truthy for approximate solutions too: only EXACT_SOLUTION counts.
     if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION or not ss.haveExactSolutionPath():
         timing["total"] = (time.perf_counter() - t_total) * 1e3
-        return PlanResult(PlanStatus.NO_PATH, f"{name}: {status.asString()} within {time_limit:g} s", name, seed,
-                          timing_ms=timing, checks=wired.checker.checks + wired.motion.configurations,
-                          motions=wired.motion.motions, motions_unproven=wired.motion.unproven)  # fmt: skip
+        return PlanResult(
+            PlanStatus.NO_PATH,
+            f"{name}: {status.asString()} within {time_limit:g} s",
+            name,
+            seed,
+            timing_ms=timing,
+            checks=wired.checker.checks + wired.motion.configurations,
+            motions=wired.motion.motions,
+            motions_unproven=wired.motion.unproven,
+        )
     t0 = time.perf_counter()
     solution = ss.getSolutionPath()
     if simplify:
@@ -501,9 +547,21 @@ def plan(cell: Cell, start, goal, *, planner: str = DEFAULT_PLANNER, time_limit:
     timing["total"] = (time.perf_counter() - t_total) * 1e3
     checks = wired.checker.checks + wired.motion.configurations
     status_ = PlanStatus.APPROVED if approval.approved else PlanStatus.REJECTED
-    return PlanResult(status_, approval.reason, name, seed, path, approval, timing, checks,
-                      approval.violation.as_dict() if approval.violation else None, timed, wired.motion.motions,
-                      wired.motion.unproven, motion)  # fmt: skip
+    return PlanResult(
+        status_,
+        approval.reason,
+        name,
+        seed,
+        path,
+        approval,
+        timing,
+        checks,
+        approval.violation.as_dict() if approval.violation else None,
+        timed,
+        wired.motion.motions,
+        wired.motion.unproven,
+        motion,
+    )
 
 
 def warm_up(cell: Cell) -> None:

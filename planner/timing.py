@@ -144,8 +144,13 @@ def profiles_readable() -> bool:
         table = _profile_table((traj,))
     except (AttributeError, IndexError, TypeError, ValueError):
         return False
-    probe = TimedPath(waypoints=np.array([[0.0], [1.0]]), starts=np.array([0.0, traj.duration]), segments=(traj,),
-                      speed_scale=1.0, profiles=table)  # fmt: skip
+    probe = TimedPath(
+        waypoints=np.array([[0.0], [1.0]]),
+        starts=np.array([0.0, traj.duration]),
+        segments=(traj,),
+        speed_scale=1.0,
+        profiles=table,
+    )
     times = np.concatenate([np.linspace(-0.1, traj.duration + 0.1, 101), table[0, :_PHASES]])
     seg = np.zeros(len(times), dtype=np.int64)
     fast = probe.sample(times)
@@ -191,5 +196,10 @@ def time_parametrize(cell: Cell, path: np.ndarray, speed_scale: float = 1.0) -> 
         segments.append(traj)
         starts.append(starts[-1] + traj.duration)
     segments = tuple(segments)
-    return TimedPath(waypoints=path, starts=np.array(starts), segments=segments, speed_scale=speed_scale,
-                     profiles=_profile_table(segments) if profiles_readable() else None)  # fmt: skip
+    return TimedPath(
+        waypoints=path,
+        starts=np.array(starts),
+        segments=segments,
+        speed_scale=speed_scale,
+        profiles=_profile_table(segments) if profiles_readable() else None,
+    )

@@ -25,8 +25,10 @@ def validate_state(cell: Cell, q, field: str = "q") -> np.ndarray:
         raise BadInput(f"{field}: expected {cell.n_joints} numbers, got {q!r}", field=field) from None
     if arr.shape != (cell.n_joints,):
         got = f"{arr.shape[0]} values" if arr.ndim == 1 else f"shape {arr.shape}"
-        raise BadInput(f"{field}: expected {cell.n_joints} joint values for cell {cell.id!r} "
-                       f"({', '.join(cell.joint_names)}), got {got}", field=field)  # fmt: skip
+        raise BadInput(
+            f"{field}: expected {cell.n_joints} joint values for cell {cell.id!r} ({', '.join(cell.joint_names)}), got {got}",
+            field=field,
+        )
     if not np.isfinite(arr).all():
         bad = [cell.joint_names[i] for i in np.flatnonzero(~np.isfinite(arr))]
         raise BadInput(f"{field}: non-finite value for joint(s) {', '.join(bad)}", field=field)
@@ -73,8 +75,7 @@ def validate_time_limit(time_limit) -> float:
     if (
         isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not 0.0 < time_limit <= MAX_TIME_LIMIT
     ):  # fmt: skip  (NaN fails the range too)
-        raise BadInput(f"time_limit: expected seconds in (0, {MAX_TIME_LIMIT:g}], got {time_limit!r}",
-                       field="time_limit")  # fmt: skip
+        raise BadInput(f"time_limit: expected seconds in (0, {MAX_TIME_LIMIT:g}], got {time_limit!r}", field="time_limit")
     return float(time_limit)
 
 

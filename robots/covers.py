@@ -35,9 +35,23 @@ def _poses(robot: Robot, q: np.ndarray) -> np.ndarray:
     from beatguard.model import CellSpec, RobotInstance
     from beatguard.model import Pose as _Pose
 
-    cell = compile_cell(CellSpec(id="frames", name="frames", description="", file="", margin=0.0, beat=1.0,
-                                 robots=(RobotInstance("r", robot, _Pose()),), loads=(), obstacles=(), platform=None,
-                                 platform_ignore=frozenset(), allow=frozenset(), check=frozenset()))  # fmt: skip
+    cell = compile_cell(
+        CellSpec(
+            id="frames",
+            name="frames",
+            description="",
+            file="",
+            margin=0.0,
+            beat=1.0,
+            robots=(RobotInstance("r", robot, _Pose()),),
+            loads=(),
+            obstacles=(),
+            platform=None,
+            platform_ignore=frozenset(),
+            allow=frozenset(),
+            check=frozenset(),
+        )
+    )
     from beatguard.detector import frame_poses
 
     return frame_poses(cell, q)[1:]
@@ -95,15 +109,21 @@ def dh_link_entries(urdf_file: str | Path, dh_file: str | Path) -> str:
             lines.append("[[links.shapes]]")
             lines.append(f'shape = "{s.kind.label}"')
             if s.kind in (ShapeKind.CAPSULE, ShapeKind.CYLINDER):
-                lines += [f"radius = {s.radius!r}", f"from = {{ frame = {s.frame}, xyz = {_vec(_moved(rel, s.frame, s.xyz))} }}",
-                          f"to = {{ frame = {s.frame_b}, xyz = {_vec(_moved(rel, s.frame_b, s.xyz_b))} }}"]  # fmt: skip
+                lines += [
+                    f"radius = {s.radius!r}",
+                    f"from = {{ frame = {s.frame}, xyz = {_vec(_moved(rel, s.frame, s.xyz))} }}",
+                    f"to = {{ frame = {s.frame_b}, xyz = {_vec(_moved(rel, s.frame_b, s.xyz_b))} }}",
+                ]
             elif s.kind == ShapeKind.SPHERE:
                 lines += [f"frame = {s.frame}", f"xyz = {_vec(_moved(rel, s.frame, s.xyz))}", f"radius = {s.radius!r}"]
             elif s.kind == ShapeKind.BOX:
                 rot = rel[s.frame][:3, :3] @ np.asarray(s.rotation).reshape(3, 3)
-                lines += [f"frame = {s.frame}", f"xyz = {_vec(_moved(rel, s.frame, s.xyz))}",
-                          f"rpy = {_vec(np.degrees(rotation_to_rpy(rot)))}",
-                          f"size = {_vec(2.0 * np.asarray(s.half_extents))}"]  # fmt: skip
+                lines += [
+                    f"frame = {s.frame}",
+                    f"xyz = {_vec(_moved(rel, s.frame, s.xyz))}",
+                    f"rpy = {_vec(np.degrees(rotation_to_rpy(rot)))}",
+                    f"size = {_vec(2.0 * np.asarray(s.half_extents))}",
+                ]
             else:
                 raise ValueError(f"link {name!r}: no DH form for a {s.kind.label}")
         lines.append("")

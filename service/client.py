@@ -78,19 +78,30 @@ def _agree(replies, cell: str, op: str) -> None:
         if r.ok is None:
             raise RemoteError(ErrorCode.CONFLICTING_REPLIES, f"{cell}/{op}: {len(replies)} replies, one of them an error")
         data = json.loads(r.ok.payload.to_bytes())
-        verdicts.append(json.dumps([data.get(k) if k != "results" else [x.get("valid") for x in data.get(k) or []]
-                                    for k in _VERDICT_KEYS]))  # fmt: skip
+        verdicts.append(
+            json.dumps([data.get(k) if k != "results" else [x.get("valid") for x in data.get(k) or []] for k in _VERDICT_KEYS])
+        )
     if len(set(verdicts)) > 1:
-        raise RemoteError(ErrorCode.CONFLICTING_REPLIES, f"{cell}/{op}: {len(replies)} replies that disagree; nothing is "
-                                                 "taken as a verdict (is something else answering on this key?)")  # fmt: skip
+        raise RemoteError(
+            ErrorCode.CONFLICTING_REPLIES,
+            f"{cell}/{op}: {len(replies)} replies that disagree; nothing is "
+            "taken as a verdict (is something else answering on this key?)",
+        )
 
 
 class Client:
     """A zenoh client session to beatguard. `balance=True` spreads requests round-robin over
     the live instances (discovered through their liveliness tokens) instead of the shared keys."""
 
-    def __init__(self, connect: str | list[str] = DEFAULT_LISTEN, *, timeout: float = 30.0,
-                 zenoh_config_file: str | None = None, mode: str = "client", balance: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        connect: str | list[str] = DEFAULT_LISTEN,
+        *,
+        timeout: float = 30.0,
+        zenoh_config_file: str | None = None,
+        mode: str = "client",
+        balance: bool = False,
+    ) -> None:
         endpoints = [connect] if isinstance(connect, str) else list(connect)
         where = ", ".join(endpoints) or "the configured endpoints"
         try:
@@ -108,9 +119,11 @@ class Client:
             self.session = zenoh.open(config)
         except zenoh.ZError:
             refused = f", or it refused the TLS or credentials of {zenoh_config_file}" if zenoh_config_file else ""
-            raise RemoteError(ErrorCode.UNREACHABLE, f"no beatguard service answered at {where}: nothing accepts connections "
-                                             f"there{refused} (is `beatguard serve` running and listening there?)"
-                              ) from None  # fmt: skip
+            raise RemoteError(
+                ErrorCode.UNREACHABLE,
+                f"no beatguard service answered at {where}: nothing accepts connections "
+                f"there{refused} (is `beatguard serve` running and listening there?)",
+            ) from None
         self.timeout = timeout
         self.balance = balance
         self._instances: list[str] = []
@@ -156,12 +169,16 @@ class Client:
         timeout = self.timeout if timeout is None else timeout
         payload = json.dumps(body or {}, allow_nan=True)
         # Consolidation off: every reply arrives, so that disagreeing ones are seen (`_agree`).
-        replies = list(self.session.get(self._key(cell, op), payload=payload, encoding=JSON, timeout=timeout,
-                                        consolidation=zenoh.ConsolidationMode.NONE))  # fmt: skip
+        replies = list(
+            self.session.get(
+                self._key(cell, op), payload=payload, encoding=JSON, timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE
+            )
+        )
         if not replies:
             self._discovered = -math.inf  # balancing: look for the live instances again
-            raise RemoteError(ErrorCode.NO_REPLY, f"no reply for {cell}/{op}: no beatguard serves it, access was denied, "
-                                          "or the server stopped")  # fmt: skip
+            raise RemoteError(
+                ErrorCode.NO_REPLY, f"no reply for {cell}/{op}: no beatguard serves it, access was denied, or the server stopped"
+            )
         reply = replies[0]
         if len(replies) > 1:
             _agree(replies, cell, op)
@@ -170,8 +187,12 @@ class Client:
         raw = reply.err.payload.to_bytes()
         try:
             err = json.loads(raw)
-            error = RemoteError(error_code(err.get("error", ErrorCode.INTERNAL)), err.get("message", ""), err.get("field"),
-                                err.get("retry_after_s"))  # fmt: skip
+            error = RemoteError(
+                error_code(err.get("error", ErrorCode.INTERNAL)),
+                err.get("message", ""),
+                err.get("field"),
+                err.get("retry_after_s"),
+            )
             error.digests = {k: err[k] for k in ("cell_digest", "caller_cell_digest") if k in err}
             raise error
         except (json.JSONDecodeError, AttributeError):
@@ -179,8 +200,18 @@ class Client:
             code = ErrorCode.TIMEOUT if "timeout" in text.lower() else ErrorCode.TRANSPORT
             raise RemoteError(code, text) from None
 
-    def check(self, cell: str, q=None, *, states=None, units: str = "rad", loads=None, explain: bool = False,
-              cell_digest: str | None = None, cell_definition: dict | None = None) -> dict:  # fmt: skip
+    def check(
+        self,
+        cell: str,
+        q=None,
+        *,
+        states=None,
+        units: str = "rad",
+        loads=None,
+        explain: bool = False,
+        cell_digest: str | None = None,
+        cell_definition: dict | None = None,
+    ) -> dict:
         body = _caller_cell({"units": units, "explain": explain}, cell_digest, cell_definition)
         if q is not None:
             body["q"] = list(map(float, q))
@@ -195,8 +226,7 @@ class Client:
         limit = plan_time_limit(options)  # the server's deadline; the server checks the value
         return self.request(cell, "plan", body, timeout=max(self.timeout, limit + 30.0))
 
-    def approve(self, cell: str, body: dict, *, cell_digest: str | None = None,
-                cell_definition: dict | None = None) -> dict:  # fmt: skip
+    def approve(self, cell: str, body: dict, *, cell_digest: str | None = None, cell_definition: dict | None = None) -> dict:
         return self.request(cell, "approve", _caller_cell(dict(body), cell_digest, cell_definition))
 
     def info(self, cell: str, *, cell_digest: str | None = None, cell_definition: dict | None = None) -> dict:

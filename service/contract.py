@@ -147,8 +147,20 @@ TrajectoryOrMessage = Annotated[
 ]
 
 
-PLAN_OUTPUT_FIELDS = ("status", "reason", "planner", "seed", "timing_ms", "min_distance", "min_distance_at", "certified",
-                      "approval_id", "violation", "checks", "configurations_checked")  # fmt: skip
+PLAN_OUTPUT_FIELDS = (
+    "status",
+    "reason",
+    "planner",
+    "seed",
+    "timing_ms",
+    "min_distance",
+    "min_distance_at",
+    "certified",
+    "approval_id",
+    "violation",
+    "checks",
+    "configurations_checked",
+)
 
 ApproveRequest = msgspec.defstruct(
     "ApproveRequest",
@@ -168,9 +180,11 @@ ApproveRequest = msgspec.defstruct(
     ],
     module=__name__,
     forbid_unknown_fields=True,
-    namespace={"__doc__": "`beatguard/<cell>/approve`: a path, a trajectory, or both as a plan's reply has them (its "
-                          "other keys, `PLAN_OUTPUT_FIELDS`, are accepted and ignored)."},
-)  # fmt: skip
+    namespace={
+        "__doc__": "`beatguard/<cell>/approve`: a path, a trajectory, or both as a plan's reply has them (its "
+        "other keys, `PLAN_OUTPUT_FIELDS`, are accepted and ignored)."
+    },
+)
 
 
 class InfoRequest(Struct, forbid_unknown_fields=True):
@@ -369,8 +383,10 @@ def schemas() -> dict:
     """`{"check": {"request": ..., "reply": ..., "error": ...}, "plan": ..., "approve": ...,
     "info": ...}`: the JSON Schema of every operation's request, its `ok` reply and its `err`
     reply (what `beatguard schema` prints)."""
-    return {op: {"request": _schema((request,)), "reply": _schema(replies), "error": _schema((ErrorReply,))}
-            for op, (request, replies) in OPERATIONS.items()}  # fmt: skip
+    return {
+        op: {"request": _schema((request,)), "reply": _schema(replies), "error": _schema((ErrorReply,))}
+        for op, (request, replies) in OPERATIONS.items()
+    }
 
 
 __all__ = [

@@ -37,8 +37,7 @@ def do_check(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
     explain = flag(data, "explain")
     cell = cell_for_request(cell, data, units)
     if sum(key in data for key in ("q", "states", "pose")) != 1:
-        raise BadInput('q: give exactly one of "q" (one state), "states" (a list of states) or "pose" (a name)',
-                       field="q")  # fmt: skip
+        raise BadInput('q: give exactly one of "q" (one state), "states" (a list of states) or "pose" (a name)', field="q")
     if "pose" in data:
         if not isinstance(data["pose"], str):
             raise BadInput(f"pose: expected a pose name, got {data['pose']!r}", field="pose")
@@ -48,17 +47,25 @@ def do_check(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
     else:
         states = joint_matrix(cell, data["states"], "states", units)
     if explain and len(states) > MAX_EXPLAIN_STATES:  # ~13 KB of reply per explained state
-        raise BadInput(f"explain: at most {MAX_EXPLAIN_STATES} states per request with explain, got {len(states)}",
-                       field="explain")  # fmt: skip
+        raise BadInput(
+            f"explain: at most {MAX_EXPLAIN_STATES} states per request with explain, got {len(states)}", field="explain"
+        )
     results, alarms = [], []
     for k, q in enumerate(states):
         verdict = check(cell, q, explain=explain)
         result = verdict_json(cell, verdict, world_shapes(cell, q) if explain else None)
         results.append(result)
         if not verdict.valid:
-            alarms.append({"op": "check", "state": k, "status": result["status"], "closest": result["closest"],
-                           "collisions": result["collisions"][:8],
-                           "joint_limit_violations": result["joint_limit_violations"][:8]})  # fmt: skip
+            alarms.append(
+                {
+                    "op": "check",
+                    "state": k,
+                    "status": result["status"],
+                    "closest": result["closest"],
+                    "collisions": result["collisions"][:8],
+                    "joint_limit_violations": result["joint_limit_violations"][:8],
+                }
+            )
     reply = {"cell": cell.id, "results": results} if "states" in data else results[0]
     return reply, alarms
 

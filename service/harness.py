@@ -93,13 +93,13 @@ class ChildProcess:
     """A child process (`argv`) with stdout and stderr in `log` (a temporary file when None),
     always stopped by `stop()`: SIGTERM, then SIGKILL."""
 
-    def __init__(self, argv: list[str], name: str, log: Path | None = None, cwd: Path | None = None,
-                 new_session: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self, argv: list[str], name: str, log: Path | None = None, cwd: Path | None = None, new_session: bool = False
+    ) -> None:
         self.name, self.argv = name, argv
         self.log_path = log
         self._log = open(log, "w+b") if log is not None else tempfile.TemporaryFile("w+b")
-        self.proc = subprocess.Popen(argv, cwd=cwd, stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=new_session)  # fmt: skip
+        self.proc = subprocess.Popen(argv, cwd=cwd, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=new_session)
 
     @property
     def pid(self) -> int:
@@ -174,15 +174,33 @@ class ServerProcess(ChildProcess):
     (a temporary file when `log_dir` is None) and `log_dir` its working directory; `argv`
     replaces the command (the same endpoint is waited on)."""
 
-    def __init__(self, port: int | None = None, log_dir: Path | None = None, cell: str = "dual-ur5",
-                 instance: str | None = None, extra: tuple[str, ...] = (), argv: list[str] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        port: int | None = None,
+        log_dir: Path | None = None,
+        cell: str = "dual-ur5",
+        instance: str | None = None,
+        extra: tuple[str, ...] = (),
+        argv: list[str] | None = None,
+    ) -> None:
         self.port = free_port() if port is None else port
         self.endpoint = loopback(self.port)
         self.cell = cell
         self.instance = instance or f"proc-{self.port}"
         if argv is None:
-            argv = [sys.executable, "-m", "beatguard.service.cli", "serve", "--listen", self.endpoint, "--cell", cell,
-                    "--instance", self.instance, *extra]  # fmt: skip
+            argv = [
+                sys.executable,
+                "-m",
+                "beatguard.service.cli",
+                "serve",
+                "--listen",
+                self.endpoint,
+                "--cell",
+                cell,
+                "--instance",
+                self.instance,
+                *extra,
+            ]
         log = Path(log_dir) / f"serve-{self.port}.log" if log_dir is not None else None
         super().__init__(argv, f"server {self.instance}", log=log, cwd=log_dir)
 
@@ -192,5 +210,15 @@ class ServerProcess(ChildProcess):
         super().wait_ready(endpoint or self.endpoint, probe, deadline)
 
 
-__all__ = ["LOOPBACK", "READY_DEADLINE", "ChildProcess", "ServerProcess", "answers_info", "free_port", "free_ports",
-           "loopback", "running", "wait_until"]  # fmt: skip
+__all__ = [
+    "LOOPBACK",
+    "READY_DEADLINE",
+    "ChildProcess",
+    "ServerProcess",
+    "answers_info",
+    "free_port",
+    "free_ports",
+    "loopback",
+    "running",
+    "wait_until",
+]

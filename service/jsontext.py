@@ -112,8 +112,9 @@ def parse_json(text: str | bytes, field: str, label: str | None = None, root: st
             text = text.decode(json.detect_encoding(text), "surrogatepass")
         value = _DECODER.decode(text.removeprefix("\ufeff"))
     except json.JSONDecodeError as exc:
-        raise BadInput(f"{label or field}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})",
-                       field=field) from None  # fmt: skip
+        raise BadInput(
+            f"{label or field}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})", field=field
+        ) from None
     except UnicodeDecodeError as exc:
         raise BadInput(f"{label or field}: not valid JSON (not {exc.encoding} text at byte {exc.start})", field=field) from None
     except RecursionError:  # deeper than Python's recursion limit, so deeper than MAX_DEPTH

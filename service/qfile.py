@@ -91,8 +91,10 @@ class StateFile:
                 first += n_lines
                 yield lines, states
         except _LongLine as exc:
-            raise BadInput(f"{self.path}:{first + exc.line}: line longer than {MAX_LINE_BYTES} bytes (the limit of "
-                           "one state's line)", field="q-file") from None  # fmt: skip
+            raise BadInput(
+                f"{self.path}:{first + exc.line}: line longer than {MAX_LINE_BYTES} bytes (the limit of one state's line)",
+                field="q-file",
+            ) from None
         except OSError as exc:
             raise BadInput(f"--q-file: cannot read {self.path}: {exc.strerror}", field="q-file") from None
 
@@ -194,8 +196,10 @@ class BatchReporter:
         self._joint_names = cell.joint_names
         self._out = self._text = None  # arrays reused from batch to batch
         d = json.dumps
-        heads = [f'{{"cell": {d(cell.id)}, "valid": {d(s == CheckStatus.VALID)}, "status": {d(s.label)}, "min_distance": '
-                 for s in sorted(CheckStatus)]  # fmt: skip
+        heads = [
+            f'{{"cell": {d(cell.id)}, "valid": {d(s == CheckStatus.VALID)}, "status": {d(s.label)}, "min_distance": '
+            for s in sorted(CheckStatus)
+        ]
         fixed = heads + [  # in F_* order; F_TAIL is set per batch
             f', "margin": {d(cell.margin)}, "closest": ',
             "null",
@@ -209,8 +213,9 @@ class BatchReporter:
         relation_tails = [f', "relation": {d(r.label)}}}' for r in Relation]
         self._fragments = [f.encode() for f in fixed + pair_heads + relation_tails]
         longest_pair = max(map(len, pair_heads + [""])) + max(map(len, relation_tails))
-        self._line_bound = (sum(map(len, self._fragments[: bk.F_PAIR])) + longest_pair + 2 * 25 + 100
-                            + len(self._digest) + 20)  # bytes; the tail's `cell_digest` too  # fmt: skip
+        self._line_bound = (
+            sum(map(len, self._fragments[: bk.F_PAIR])) + longest_pair + 2 * 25 + 100 + len(self._digest) + 20
+        )  # bytes; the tail's `cell_digest` too
         self._hit_bound = longest_pair + 25 + 2
 
     def reports(self, states: np.ndarray) -> Iterator[BatchReport]:
@@ -223,18 +228,26 @@ class BatchReporter:
         """The kernel's output arrays for n <= self.batch states (allocated once: no page faults per batch)."""
         if self._out is None:
             b, p = self.batch, self.n_pairs
-            self._out = dict(status=np.empty(b, dtype=np.int8), distance=np.empty(b), pair=np.empty(b, dtype=np.int64),
-                             relation=np.empty(b, dtype=np.int64), n_limit=np.empty(b, dtype=np.int64),
-                             n_hits=np.empty(b, dtype=np.int64), hits=np.empty((b, p), dtype=np.int64),
-                             hit_relation=np.empty((b, p), dtype=np.int64), hit_distance=np.empty((b, p)))  # fmt: skip
+            self._out = dict(
+                status=np.empty(b, dtype=np.int8),
+                distance=np.empty(b),
+                pair=np.empty(b, dtype=np.int64),
+                relation=np.empty(b, dtype=np.int64),
+                n_limit=np.empty(b, dtype=np.int64),
+                n_hits=np.empty(b, dtype=np.int64),
+                hits=np.empty((b, p), dtype=np.int64),
+                hit_relation=np.empty((b, p), dtype=np.int64),
+                hit_distance=np.empty((b, p)),
+            )
         return {key: value[:n] for key, value in self._out.items()}
 
     def _report(self, q: np.ndarray) -> BatchReport:
         a, n = self.cell.arrays, len(q)
         out = self._arrays(n)
         start = time.perf_counter()
-        report_batch_kernel(q, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, self.cell.margin,
-                            *out.values())  # fmt: skip
+        report_batch_kernel(
+            q, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, self.cell.margin, *out.values()
+        )
         elapsed = (time.perf_counter() - start) * 1e6 / n
         if (out["n_limit"] < 0).any():  # a non-finite value got past the parser: never a verdict
             raise RuntimeError("non-finite state in a checked batch")
@@ -242,8 +255,11 @@ class BatchReporter:
 
     def _limits(self, q: np.ndarray) -> list[JointLimitViolation]:
         lower, upper = self.cell.lower, self.cell.upper
-        return [JointLimitViolation(joint=self._joint_names[k], value=float(q[k]), lower=float(lower[k]), upper=float(upper[k]))
-                for k in range(len(q)) if not lower[k] <= q[k] <= upper[k]]  # fmt: skip
+        return [
+            JointLimitViolation(joint=self._joint_names[k], value=float(q[k]), lower=float(lower[k]), upper=float(upper[k]))
+            for k in range(len(q))
+            if not lower[k] <= q[k] <= upper[k]
+        ]
 
     def verdict(self, r: BatchReport, k: int) -> Verdict:
         """State k's `Verdict`, as `check` gives it (elapsed_us: the batch's share)."""
@@ -254,8 +270,9 @@ class BatchReporter:
 
         collisions, seen = [], set()  # hits come closest first: each pair of names once
         n_hits = int(r.n_hits[k])
-        for h, dist, rel in zip(r.hits[k, :n_hits].tolist(), r.hit_distance[k, :n_hits].tolist(),
-                                r.hit_relation[k, :n_hits].tolist()):  # fmt: skip
+        for h, dist, rel in zip(
+            r.hits[k, :n_hits].tolist(), r.hit_distance[k, :n_hits].tolist(), r.hit_relation[k, :n_hits].tolist()
+        ):
             if names[h] not in seen:
                 seen.add(names[h])
                 collisions.append(pair(h, dist, rel))
@@ -284,8 +301,10 @@ class BatchReporter:
         if self._several:
             return b"".join(json.dumps(self.state_dict(r, k)).encode() + b"\n" for k in range(n))
         frags = list(self._fragments)
-        frags[bk.F_TAIL] = (f', "pairs_checked": {self._pairs_checked}, "elapsed_us": {round(r.elapsed_us, 3)!r}, '
-                            f'"cell_digest": "{self._digest}"}}\n').encode()  # fmt: skip
+        frags[bk.F_TAIL] = (
+            f', "pairs_checked": {self._pairs_checked}, "elapsed_us": {round(r.elapsed_us, 3)!r}, '
+            f'"cell_digest": "{self._digest}"}}\n'
+        ).encode()
         frag_at = np.zeros(len(frags) + 1, dtype=np.int64)
         frag_at[1:] = np.cumsum([len(f) for f in frags])
         limited = np.flatnonzero(r.n_limit).tolist()
@@ -300,10 +319,24 @@ class BatchReporter:
             self._text = np.empty(max(slot_at[-1], 2 * (self._text.size if self._text is not None else 0)), dtype=np.uint8)
         out = self._text
         line_at = np.empty(n + 1, dtype=np.int64)
-        left = bk.report_json_kernel(r.status, r.distance, r.pair, r.relation, r.n_hits, r.hits, r.hit_relation,
-                                     r.hit_distance, np.frombuffer(b"".join(frags), dtype=np.uint8), frag_at,
-                                     self.n_pairs, np.frombuffer(b"".join(limit_text) or b" ", dtype=np.uint8),
-                                     limits_at, slot_at, out, line_at)  # fmt: skip
+        left = bk.report_json_kernel(
+            r.status,
+            r.distance,
+            r.pair,
+            r.relation,
+            r.n_hits,
+            r.hits,
+            r.hit_relation,
+            r.hit_distance,
+            np.frombuffer(b"".join(frags), dtype=np.uint8),
+            frag_at,
+            self.n_pairs,
+            np.frombuffer(b"".join(limit_text) or b" ", dtype=np.uint8),
+            limits_at,
+            slot_at,
+            out,
+            line_at,
+        )
         if left < 0:
             raise RuntimeError("a JSON line overran its bound")
         if not left:

@@ -383,8 +383,24 @@ def _put(frag, frag_at, f, out, pos):
 
 
 @njit(cache=True, nogil=True)
-def _report_line(k, status, distance, pair, relation, n_hits, hits, hit_relation, hit_distance, frag, frag_at, n_pairs,
-                 limits, limits_at, out, pos):  # fmt: skip
+def _report_line(
+    k,
+    status,
+    distance,
+    pair,
+    relation,
+    n_hits,
+    hits,
+    hit_relation,
+    hit_distance,
+    frag,
+    frag_at,
+    n_pairs,
+    limits,
+    limits_at,
+    out,
+    pos,
+):
     """Write state k's JSON line at out[pos:]; the end, or -1 where a number needs Python's repr."""
     pos = _put(frag, frag_at, F_HEAD + status[k], out, pos)
     d = distance[k]
@@ -425,8 +441,24 @@ def _report_line(k, status, distance, pair, relation, n_hits, hits, hit_relation
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def report_json_kernel(status, distance, pair, relation, n_hits, hits, hit_relation, hit_distance, frag, frag_at,
-                       n_pairs, limits, limits_at, slot_at, out, line_at):  # fmt: skip
+def report_json_kernel(
+    status,
+    distance,
+    pair,
+    relation,
+    n_hits,
+    hits,
+    hit_relation,
+    hit_distance,
+    frag,
+    frag_at,
+    n_pairs,
+    limits,
+    limits_at,
+    slot_at,
+    out,
+    line_at,
+):
     """The JSON lines of a `report_batch_kernel` result, one after the other in `out`.
 
     `frag`/`frag_at`: the text fragments (F_* indices); `limits[limits_at[k]:limits_at[k + 1]]`
@@ -439,8 +471,24 @@ def report_json_kernel(status, distance, pair, relation, n_hits, hits, hit_relat
     n = status.shape[0]
     ends = np.empty(n, dtype=np.int64)
     for k in prange(n):
-        ends[k] = _report_line(k, status, distance, pair, relation, n_hits, hits, hit_relation, hit_distance, frag,
-                               frag_at, n_pairs, limits, limits_at, out, slot_at[k])  # fmt: skip
+        ends[k] = _report_line(
+            k,
+            status,
+            distance,
+            pair,
+            relation,
+            n_hits,
+            hits,
+            hit_relation,
+            hit_distance,
+            frag,
+            frag_at,
+            n_pairs,
+            limits,
+            limits_at,
+            out,
+            slot_at[k],
+        )
     for k in range(n):
         if ends[k] > slot_at[k + 1]:
             return -1  # a slot was too small (never, by its bound): the caller fails
@@ -465,7 +513,21 @@ def warm_up(n_joints: int, n_pairs: int) -> None:
     parse_state_lines(buf, np.array([0, 2], dtype=i64), np.empty((1, n_joints)), np.empty(1, i8), True)
     write_repr(1.5, np.empty(32, dtype=np.uint8), 0)
     empty_text = np.frombuffer(b" ", dtype=np.uint8)
-    report_json_kernel(np.empty(0, i8), np.empty(0, f64), np.empty(0, i64), np.empty(0, i64), np.empty(0, i64),
-                       np.empty((0, n_pairs), i64), np.empty((0, n_pairs), i64), np.empty((0, n_pairs)), empty_text,
-                       np.zeros(1, i64), n_pairs, empty_text, np.zeros(1, i64), np.zeros(1, i64),
-                       np.empty(1, np.uint8), np.zeros(1, i64))  # fmt: skip
+    report_json_kernel(
+        np.empty(0, i8),
+        np.empty(0, f64),
+        np.empty(0, i64),
+        np.empty(0, i64),
+        np.empty(0, i64),
+        np.empty((0, n_pairs), i64),
+        np.empty((0, n_pairs), i64),
+        np.empty((0, n_pairs)),
+        empty_text,
+        np.zeros(1, i64),
+        n_pairs,
+        empty_text,
+        np.zeros(1, i64),
+        np.zeros(1, i64),
+        np.empty(1, np.uint8),
+        np.zeros(1, i64),
+    )

@@ -54,8 +54,11 @@ def joint_vector(cell: Cell, value, field: str, units: str) -> np.ndarray:
     if not isinstance(value, (list, tuple)):
         raise BadInput(f"{field}: expected a list of {cell.n_joints} numbers, got {type(value).__name__}", field=field)
     if len(value) != cell.n_joints:
-        raise BadInput(f"{field}: expected {cell.n_joints} joint values for cell {cell.id!r} "
-                       f"({', '.join(cell.joint_names)}), got {len(value)}", field=field)  # fmt: skip
+        raise BadInput(
+            f"{field}: expected {cell.n_joints} joint values for cell {cell.id!r} "
+            f"({', '.join(cell.joint_names)}), got {len(value)}",
+            field=field,
+        )
     bad = [cell.joint_names[k] for k, v in enumerate(value) if isinstance(v, float) and not math.isfinite(v)]
     if bad:
         raise BadInput(f"{field}: non-finite value for joint(s) {', '.join(bad)}", field=field)
@@ -187,12 +190,16 @@ def parse_approve(cell: Cell, data, extra_keys: tuple[str, ...] = ()) -> Approve
     interpolation = data.get("interpolation")
     given = data.get("trajectory").get("interpolation") if isinstance(data.get("trajectory"), dict) else None
     if interpolation is not None and given is not None and interpolation != given:
-        raise BadInput(f"interpolation: {interpolation!r}, but the trajectory says {given!r} (a plan's reply names the "
-                       "motion it approved): give one", field="interpolation")  # fmt: skip
+        raise BadInput(
+            f"interpolation: {interpolation!r}, but the trajectory says {given!r} (a plan's reply names the "
+            "motion it approved): give one",
+            field="interpolation",
+        )
     interpolation = interpolation or given or "linear"
     if interpolation not in INTERPOLATIONS:
-        raise BadInput(f"interpolation: expected one of {', '.join(INTERPOLATIONS)}, got {interpolation!r}",
-                       field="interpolation")  # fmt: skip
+        raise BadInput(
+            f"interpolation: expected one of {', '.join(INTERPOLATIONS)}, got {interpolation!r}", field="interpolation"
+        )
     trajectory = data.get("trajectory")
     if trajectory is None:
         if data.get("path") is None:
@@ -218,8 +225,9 @@ def parse_approve(cell: Cell, data, extra_keys: tuple[str, ...] = ()) -> Approve
     for key, rows in (("qd", qd), ("qdd", qdd)):
         if key in need and rows is None:
             what = "velocities" if key == "qd" else "accelerations"
-            raise BadInput(f"trajectory.{key}: interpolation {interpolation!r} needs the samples' {what}",
-                           field=f"trajectory.{key}")  # fmt: skip
+            raise BadInput(
+                f"trajectory.{key}: interpolation {interpolation!r} needs the samples' {what}", field=f"trajectory.{key}"
+            )
     if data.get("path") is not None:
         _same_path(cell, joint_matrix(cell, data["path"], "path", units, min_rows=2), q, trajectory.get("beat"))
     if interpolation == "linear":
@@ -233,8 +241,9 @@ def _rates(cell: Cell, trajectory: dict, key: str, units: str, rows: int) -> np.
         return None
     out = joint_matrix(cell, trajectory[key], f"trajectory.{key}", units, min_rows=2)
     if len(out) != rows:
-        raise BadInput(f"trajectory.{key}: expected {rows} rows (one per sample of trajectory.q), got {len(out)}",
-                       field=f"trajectory.{key}")  # fmt: skip
+        raise BadInput(
+            f"trajectory.{key}: expected {rows} rows (one per sample of trajectory.q), got {len(out)}", field=f"trajectory.{key}"
+        )
     return out
 
 
@@ -269,14 +278,20 @@ def _same_path(cell: Cell, path: np.ndarray, q: np.ndarray, beat) -> None:
     reach = np.array([j.max_velocity for j in cell.joints]) * step
     for end, k, i in (("first", 0, 0), ("last", -1, -1)):
         if not (np.abs(path[k] - q[i]) <= reach).all():
-            raise BadInput(f"path: its {end} waypoint is not the trajectory's {end} state: give either \"path\" or "
-                           "\"trajectory\", or both as a plan's output has them (the trajectory timing the path)",
-                           field="path")  # fmt: skip
+            raise BadInput(
+                f'path: its {end} waypoint is not the trajectory\'s {end} state: give either "path" or '
+                '"trajectory", or both as a plan\'s output has them (the trajectory timing the path)',
+                field="path",
+            )
     at = 0
     for k, waypoint in enumerate(path):
         near = np.flatnonzero((np.abs(q[at:] - waypoint) <= reach).all(axis=1))
         if not len(near):
-            raise BadInput(f"path[{k}]: the trajectory does not pass this waypoint (after the ones before it): give "
-                           "either \"path\" or \"trajectory\", or both as a plan's output has them",
-                           field="path", index=k, detail="the trajectory does not pass this waypoint")  # fmt: skip
+            raise BadInput(
+                f"path[{k}]: the trajectory does not pass this waypoint (after the ones before it): give "
+                'either "path" or "trajectory", or both as a plan\'s output has them',
+                field="path",
+                index=k,
+                detail="the trajectory does not pass this waypoint",
+            )
         at += int(near[0])

@@ -62,8 +62,10 @@ def verdict_from_json(data: dict) -> Verdict:
     """The `Verdict` a `verdict_json` object (a check reply's, one state) stands for: its
     status, pairs and violations (a null distance reads as NaN; `pairs` when it has them)."""
     minimum = math.nan if data["min_distance"] is None else float(data["min_distance"])
-    violations = tuple(JointLimitViolation(v["joint"], float(v["value"]), float(v["range"][0]), float(v["range"][1]))
-                       for v in data["joint_limit_violations"])  # fmt: skip
+    violations = tuple(
+        JointLimitViolation(v["joint"], float(v["value"]), float(v["range"][0]), float(v["range"][1]))
+        for v in data["joint_limit_violations"]
+    )
     return Verdict(
         status=CheckStatus[data["status"].upper()],
         min_distance=minimum,
@@ -111,28 +113,31 @@ def cell_info_json(cell: Cell) -> dict:
     """The `beatguard info --json` object: joints in state-vector order, shapes, loads, settings."""
     joints = []
     for name, j in zip(cell.joint_names, cell.joints):
-        joints.append({
-            "name": name,
-            "type": j.type.label,
-            "range": [j.lower, j.upper],
-            "max_velocity": j.max_velocity,
-            "max_acceleration": j.max_acceleration,
-            "max_jerk": j.max_jerk,
-            "home": j.home,
-            "unit": "rad" if j.type == JointType.REVOLUTE else "m",
-        })  # fmt: skip
+        joints.append(
+            {
+                "name": name,
+                "type": j.type.label,
+                "range": [j.lower, j.upper],
+                "max_velocity": j.max_velocity,
+                "max_acceleration": j.max_acceleration,
+                "max_jerk": j.max_jerk,
+                "home": j.home,
+                "unit": "rad" if j.type == JointType.REVOLUTE else "m",
+            }
+        )
     return {
         "cell": cell.id,
         "name": cell.name,
         "description": cell.description,
-        "robots": [{"name": r.name, "model": r.robot.id, "joints": r.robot.n_joints, "geometry": r.robot.geometry.value}
-                   for r in cell.robots],
+        "robots": [
+            {"name": r.name, "model": r.robot.id, "joints": r.robot.n_joints, "geometry": r.robot.geometry.value}
+            for r in cell.robots
+        ],
         "n_joints": cell.n_joints,
         "joints": joints,
         "shapes": shape_description(cell),
         "loads": [load.as_dict("rad") for load in cell.loads],
-        "platform": None if cell.platform is None else {
-            "point": list(cell.platform.xyz), "normal": list(cell.platform.normal)},
+        "platform": None if cell.platform is None else {"point": list(cell.platform.xyz), "normal": list(cell.platform.normal)},
         "margin": cell.margin,
         "beat": cell.beat,
         "pairs": len(cell.arrays.pairs),
@@ -140,22 +145,35 @@ def cell_info_json(cell: Cell) -> dict:
         "static_pairs": static_pairs_json(cell),
         "poses": {"home": [float(v) for v in cell.home], **{name: [float(v) for v in q] for name, q in cell.poses}},
         "digest": cell_digest(cell),
-    }  # fmt: skip
+    }
 
 
 def matrix_json(cell: Cell) -> dict:
     """The collision matrix: shape names, the checked pairs and the static pairs left out."""
-    return {"cell": cell.id, "shapes": list(dict.fromkeys(cell.shape_names)), "pairs": link_pairs(cell),
-            "static_pairs": static_pairs_json(cell)}  # fmt: skip
+    return {
+        "cell": cell.id,
+        "shapes": list(dict.fromkeys(cell.shape_names)),
+        "pairs": link_pairs(cell),
+        "static_pairs": static_pairs_json(cell),
+    }
 
 
 def _floats(a) -> list:
     return [[float(v) for v in row] for row in a] if getattr(a, "ndim", 1) == 2 else [float(v) for v in a]
 
 
-def approval_json(approval, *, planner: str | None = None, seed: int | None = None, timing_ms: dict | None = None,
-                  path=None, status: str | None = None, reason: str | None = None, violation: dict | None = None,
-                  checks: int | None = None) -> dict:  # fmt: skip
+def approval_json(
+    approval,
+    *,
+    planner: str | None = None,
+    seed: int | None = None,
+    timing_ms: dict | None = None,
+    path=None,
+    status: str | None = None,
+    reason: str | None = None,
+    violation: dict | None = None,
+    checks: int | None = None,
+) -> dict:
     """The `beatguard plan --json` / `beatguard approve --json` object (docs/OUTPUT.md)."""
     out = {
         "status": status or approval.status.value,
@@ -230,6 +248,14 @@ def violation_text(v: dict) -> str:
 
 def plan_json(result) -> dict:
     """JSON of a `planning.PlanResult`."""
-    return approval_json(result.approval, planner=result.planner, seed=result.seed, timing_ms=result.timing_ms,
-                         path=result.path, status=result.status.value, reason=result.reason,
-                         violation=result.violation, checks=result.checks)  # fmt: skip
+    return approval_json(
+        result.approval,
+        planner=result.planner,
+        seed=result.seed,
+        timing_ms=result.timing_ms,
+        path=result.path,
+        status=result.status.value,
+        reason=result.reason,
+        violation=result.violation,
+        checks=result.checks,
+    )

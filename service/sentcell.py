@@ -46,8 +46,9 @@ class CellRefused(Exception):
     """The request's cell is not one this service checks: `code` is `unknown_cell` or
     `cell_mismatch` (then `cell_digest` is the digest here and `caller_cell_digest` the request's)."""
 
-    def __init__(self, code: str, message: str, field: str, cell_digest: str | None = None,
-                 caller_cell_digest: str | None = None) -> None:  # fmt: skip
+    def __init__(
+        self, code: str, message: str, field: str, cell_digest: str | None = None, caller_cell_digest: str | None = None
+    ) -> None:
         super().__init__(message)
         self.code, self.field = code, field
         self.cell_digest, self.caller_cell_digest = cell_digest, caller_cell_digest
@@ -86,8 +87,11 @@ def caller_digest(request: dict) -> str | None:
     if value is None:
         return None
     if not isinstance(value, str) or len(value) != 64 or not set(value) <= _HEX:
-        raise BadInput(f"{DIGEST_FIELD}: expected the SHA-256 of the cell (64 lower-case hex digits, `beatguard info` "
-                       f"→ digest), got {value!r}"[:300], field=DIGEST_FIELD)  # fmt: skip
+        raise BadInput(
+            f"{DIGEST_FIELD}: expected the SHA-256 of the cell (64 lower-case hex digits, `beatguard info` "
+            f"→ digest), got {value!r}"[:300],
+            field=DIGEST_FIELD,
+        )
     return value
 
 
@@ -99,10 +103,16 @@ def compare_digest(cell: Cell, request: dict) -> tuple[str, dict]:
     if theirs is None:
         return digest, request
     if theirs != digest:
-        raise CellRefused(ErrorCode.CELL_MISMATCH, f"the cell {cell.id!r} here has the digest {digest}; the request's "
-                                           f"cell_digest is {theirs}: a different cell under the same id, so nothing "
-                                           "was checked (send the cell itself as cell_definition, or serve the "
-                                           "caller's cell)", DIGEST_FIELD, digest, theirs)  # fmt: skip
+        raise CellRefused(
+            ErrorCode.CELL_MISMATCH,
+            f"the cell {cell.id!r} here has the digest {digest}; the request's "
+            f"cell_digest is {theirs}: a different cell under the same id, so nothing "
+            "was checked (send the cell itself as cell_definition, or serve the "
+            "caller's cell)",
+            DIGEST_FIELD,
+            digest,
+            theirs,
+        )
     return digest, {k: v for k, v in request.items() if k != DIGEST_FIELD}
 
 
@@ -120,8 +130,11 @@ def definition_of(cell_path: str | Path) -> dict:
     for model, instance in zip(models, cell.robots):
         source = Path(instance.robot.file)
         if source.suffix.lower() != ".toml":
-            raise BadInput(f"--send-cell: the robot {model!r} of {path} was read from {source}, not a robot file "
-                           "(import it with `beatguard import urdf` and name the robot file)", field="send-cell")  # fmt: skip
+            raise BadInput(
+                f"--send-cell: the robot {model!r} of {path} was read from {source}, not a robot file "
+                "(import it with `beatguard import urdf` and name the robot file)",
+                field="send-cell",
+            )
         robot_files[model] = source.read_text(encoding="utf-8-sig")
     return {"cell_file": text, "robot_files": robot_files}
 
@@ -130,26 +143,33 @@ def _definition(value) -> tuple[str, dict[str, str]]:
     """The (cell file text, robot files) of a request's `cell_definition`; BadInput naming the field."""
     where = DEFINITION_FIELD
     if not isinstance(value, dict):
-        raise BadInput(f"{where}: expected an object {{\"cell_file\": TEXT, \"robot_files\": {{MODEL: TEXT}}}}, got "
-                       f"{type(value).__name__}", field=where)  # fmt: skip
+        raise BadInput(
+            f'{where}: expected an object {{"cell_file": TEXT, "robot_files": {{MODEL: TEXT}}}}, got {type(value).__name__}',
+            field=where,
+        )
     unknown = sorted(set(value) - set(_DEFINITION_KEYS))
     if unknown:
-        raise BadInput(f"{where}: unknown field(s) {', '.join(unknown)}; allowed: {', '.join(_DEFINITION_KEYS)}",
-                       field=f"{where}.{unknown[0]}")  # fmt: skip
+        raise BadInput(
+            f"{where}: unknown field(s) {', '.join(unknown)}; allowed: {', '.join(_DEFINITION_KEYS)}",
+            field=f"{where}.{unknown[0]}",
+        )
     for key in _DEFINITION_KEYS:
         if key not in value:
             raise BadInput(f"{where}.{key}: required field is missing", field=f"{where}.{key}")
     text, robots = value["cell_file"], value["robot_files"]
     if not isinstance(text, str):
-        raise BadInput(f"{where}.cell_file: expected the cell file's text, got {type(text).__name__}",
-                       field=f"{where}.cell_file")  # fmt: skip
+        raise BadInput(f"{where}.cell_file: expected the cell file's text, got {type(text).__name__}", field=f"{where}.cell_file")
     if not isinstance(robots, dict):
-        raise BadInput(f"{where}.robot_files: expected an object of model names to robot file texts, got "
-                       f"{type(robots).__name__}", field=f"{where}.robot_files")  # fmt: skip
+        raise BadInput(
+            f"{where}.robot_files: expected an object of model names to robot file texts, got {type(robots).__name__}",
+            field=f"{where}.robot_files",
+        )
     for model, robot_text in robots.items():
         if not isinstance(robot_text, str):
-            raise BadInput(f"{where}.robot_files[{model!r}]: expected the robot file's text, got "
-                           f"{type(robot_text).__name__}", field=f"{where}.robot_files")  # fmt: skip
+            raise BadInput(
+                f"{where}.robot_files[{model!r}]: expected the robot file's text, got {type(robot_text).__name__}",
+                field=f"{where}.robot_files",
+            )
     return text.removeprefix("\ufeff"), {m: t.removeprefix("\ufeff") for m, t in robots.items()}
 
 
@@ -167,20 +187,25 @@ def _compile(cell_id: str, text: str, robot_files: dict[str, str]) -> Cell:
     except RecursionError:
         raise BadInput(f"{where}.cell_file: nested too deeply", field=f"{where}.cell_file") from None
     if cell.id != cell_id:
-        raise BadInput(f"{where}.cell_file: the cell is {cell.id!r} ([cell] name), the request is for {cell_id!r} "
-                       f"(the key beatguard/{cell_id}/...)", field=f"{where}.cell_file")  # fmt: skip
+        raise BadInput(
+            f"{where}.cell_file: the cell is {cell.id!r} ([cell] name), the request is for {cell_id!r} "
+            f"(the key beatguard/{cell_id}/...)",
+            field=f"{where}.cell_file",
+        )
     named = {entry.get("model") for entry in tomllib.loads(text).get("robots", [])}
     unused = sorted(set(robot_files) - named)
     if unused:
-        raise BadInput(f"{where}.robot_files: {unused[0]!r} is not a model of the cell file (its models: "
-                       f"{', '.join(map(repr, sorted(named)))})", field=f"{where}.robot_files")  # fmt: skip
+        raise BadInput(
+            f"{where}.robot_files: {unused[0]!r} is not a model of the cell file (its models: "
+            f"{', '.join(map(repr, sorted(named)))})",
+            field=f"{where}.robot_files",
+        )
     return cell
 
 
 def _table_bytes(cell: Cell) -> int:
     a = cell.arrays
-    return sum(x.nbytes for x in (a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, a.reach,
-                                  a.pair_sweep))  # fmt: skip
+    return sum(x.nbytes for x in (a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, a.reach, a.pair_sweep))
 
 
 @dataclass(frozen=True, slots=True)
@@ -240,16 +265,20 @@ class SentCells:
 SENT = SentCells()  # the process's cache (every Server of the process shares it)
 
 
-def cell_for(cell_id: str, served: Cell | None, request, known: tuple[str, ...] = (), sent: SentCells = SENT
-             ) -> tuple[Cell, object]:  # fmt: skip
+def cell_for(
+    cell_id: str, served: Cell | None, request, known: tuple[str, ...] = (), sent: SentCells = SENT
+) -> tuple[Cell, object]:
     """The cell a request to `beatguard/<cell_id>/<op>` is checked against, and the request
     without `cell_definition`: the sent definition's cell when there is one (the served cell
     itself when their digests agree), else the served cell; CellRefused (`unknown_cell`) when
     neither. The request's `cell_digest` is compared later, by `handlers.handle`."""
     if not isinstance(request, dict) or DEFINITION_FIELD not in request:
         if served is None:
-            raise CellRefused(ErrorCode.UNKNOWN_CELL, f"unknown cell {cell_id!r}; cells: {', '.join(known)} (or send the cell "
-                                              "itself as cell_definition)", "cell")  # fmt: skip
+            raise CellRefused(
+                ErrorCode.UNKNOWN_CELL,
+                f"unknown cell {cell_id!r}; cells: {', '.join(known)} (or send the cell itself as cell_definition)",
+                "cell",
+            )
         return served, request
     cell, digest = sent.get(cell_id, request[DEFINITION_FIELD])
     rest = {k: v for k, v in request.items() if k != DEFINITION_FIELD}

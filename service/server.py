@@ -215,8 +215,12 @@ class Server:
         if stopping:
             _reply_error(query, ErrorCode.UNAVAILABLE, "the service is shutting down")
         elif full:
-            _reply_error(query, ErrorCode.BUSY, f"{self.config.plan_workers} plans are running, as many as this instance runs "
-                                        f"at once; retry in {retry:.2f} s", retry_after_s=round(retry, 3))  # fmt: skip
+            _reply_error(
+                query,
+                ErrorCode.BUSY,
+                f"{self.config.plan_workers} plans are running, as many as this instance runs at once; retry in {retry:.2f} s",
+                retry_after_s=round(retry, 3),
+            )
         else:
             self._plan_queue.put((query, ticket))
             return
@@ -298,8 +302,9 @@ class Server:
             raise _Refusal(ErrorCode.BAD_REQUEST, str(exc)[:500], exc.field) from None
         request_id = request.get("request_id") if isinstance(request, dict) else None
         if request_id is not None and (not isinstance(request_id, str) or len(request_id) > MAX_REQUEST_ID):
-            raise _Refusal(ErrorCode.BAD_REQUEST, f"request_id: expected a string of at most {MAX_REQUEST_ID} characters",
-                           "request_id")  # fmt: skip
+            raise _Refusal(
+                ErrorCode.BAD_REQUEST, f"request_id: expected a string of at most {MAX_REQUEST_ID} characters", "request_id"
+            )
         request_id = request_id or os.urandom(16).hex()
         try:
             # the served cell, or the one the request sent (sentcell); unknown_cell without either
@@ -329,12 +334,21 @@ class Server:
         except PlanStopped as exc:
             if exc.cancelled:
                 raise _Refusal(ErrorCode.UNAVAILABLE, "the service is shutting down: the plan was stopped") from None
-            raise _Refusal(ErrorCode.TIMEOUT, f"the plan did not finish within its time limit of {limit:g} s + {grace:g} s "
-                                      f"from its arrival, and was stopped ({exc})") from None  # fmt: skip
+            raise _Refusal(
+                ErrorCode.TIMEOUT,
+                f"the plan did not finish within its time limit of {limit:g} s + {grace:g} s "
+                f"from its arrival, and was stopped ({exc})",
+            ) from None
 
     def _alarm(self, cell_id: str, request_id: str, alarm: dict) -> None:
-        message = {"warn": 1, "cell": cell_id, "request_id": request_id, "instance": self.config.instance_id,
-                   "time": time.time(), **alarm}  # fmt: skip
+        message = {
+            "warn": 1,
+            "cell": cell_id,
+            "request_id": request_id,
+            "instance": self.config.instance_id,
+            "time": time.time(),
+            **alarm,
+        }
         try:
             self._publishers[cell_id].put(json.dumps(message, allow_nan=False))
         except Exception:
@@ -447,8 +461,10 @@ def serve(config: ServiceConfig, ready: threading.Event | None = None) -> int:
         try:
             announce_compile()  # on stderr, only when the kernels are not cached yet
             server.start()
-            print(f"beatguard serving {', '.join(server.cells)} as instance {config.instance_id}; "
-                  f"{endpoints(server.zenoh_config)}", flush=True)  # fmt: skip
+            print(
+                f"beatguard serving {', '.join(server.cells)} as instance {config.instance_id}; {endpoints(server.zenoh_config)}",
+                flush=True,
+            )
             if ready is not None:
                 ready.set()
             while not stop.wait(0.5):

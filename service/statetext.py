@@ -104,8 +104,9 @@ def parse_state_line(text: str, where: str, cell_id: str, joint_names: tuple[str
             raise BadInput(f"{where}:{column}: value {k} {part!r} {_not_a_number(part)}", field="q-file")
         values.append(value)
     if len(values) != len(joint_names):
-        raise BadInput(f"{where}: expected {len(joint_names)} joint values for cell {cell_id!r}, got {len(values)}",
-                       field="q-file")  # fmt: skip
+        raise BadInput(
+            f"{where}: expected {len(joint_names)} joint values for cell {cell_id!r}, got {len(values)}", field="q-file"
+        )
     bad = [name for name, v in zip(joint_names, values) if not math.isfinite(v)]
     if bad:
         raise BadInput(f"{where}: non-finite value for joint(s) {', '.join(bad)}", field="q-file")

@@ -28,9 +28,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
-         "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update",
-         "--disable-sync", "--remote-debugging-port=0")  # fmt: skip
+FLAGS = (
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--use-gl=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--remote-debugging-port=0",
+)
 START_TIMEOUT = 60.0  # s: until chromium prints its DevTools address (a loaded 2-core machine)
 CALL_TIMEOUT = 60.0  # s: one CDP call's answer
 LISTENING = re.compile(r"DevTools listening on (ws://\S+)")
@@ -40,8 +50,9 @@ def chromium_path() -> str:
     """Debian's chromium; the test fails, saying how to get it, when there is none."""
     found = shutil.which("chromium") or shutil.which("chromium-browser")
     if found is None:
-        pytest.fail("no chromium on PATH: the page is tested in a real browser (Debian: apt-get install chromium; "
-                    ".ci/run installs it)")  # fmt: skip
+        pytest.fail(
+            "no chromium on PATH: the page is tested in a real browser (Debian: apt-get install chromium; .ci/run installs it)"
+        )
     return found
 
 
@@ -91,13 +102,15 @@ class Page:
 
     def set_viewport(self, width: int, height: int) -> None:
         """The page's viewport size in CSS pixels (a screenshot's size)."""
-        self.call("Emulation.setDeviceMetricsOverride", {"width": width, "height": height, "deviceScaleFactor": 1,
-                                                          "mobile": False})  # fmt: skip
+        self.call(
+            "Emulation.setDeviceMetricsOverride", {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False}
+        )
 
     def text(self) -> str:
         """document.body.innerText ('' before the body exists)."""
-        result = self.call("Runtime.evaluate", {"expression": "document.body ? document.body.innerText : ''",
-                                                "returnByValue": True})  # fmt: skip
+        result = self.call(
+            "Runtime.evaluate", {"expression": "document.body ? document.body.innerText : ''", "returnByValue": True}
+        )
         return str(result.get("result", {}).get("value", ""))
 
     def wait_for_text(self, needles, timeout: float) -> str:
@@ -110,8 +123,10 @@ class Page:
             if all(n in text for n in needles):
                 return text
             if time.monotonic() > end:
-                raise CdpError(f"after {timeout:g} s the page's text lacks {[n for n in needles if n not in text]}: "
-                               f"{text[:1500]!r}{self.browser.log_tail()}")  # fmt: skip
+                raise CdpError(
+                    f"after {timeout:g} s the page's text lacks {[n for n in needles if n not in text]}: "
+                    f"{text[:1500]!r}{self.browser.log_tail()}"
+                )
             time.sleep(0.25)
 
     def screenshot_png(self) -> bytes:
@@ -150,10 +165,8 @@ class Chromium:
         self.out_path, self.err_path = directory / "chromium.out", directory / "chromium.err"
         self._out, self._err = self.out_path.open("wb"), self.err_path.open("wb")
         self.pages: list[Page] = []
-        argv = [executable, *FLAGS, f"--window-size={width},{height}", f"--user-data-dir={directory / 'profile'}",
-                "about:blank"]  # fmt: skip
-        self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err,
-                                     start_new_session=True)  # fmt: skip
+        argv = [executable, *FLAGS, f"--window-size={width},{height}", f"--user-data-dir={directory / 'profile'}", "about:blank"]
+        self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err, start_new_session=True)
         try:
             self.ws_url = self._wait_listening()
             self.http = "http://" + self.ws_url.split("/")[2]

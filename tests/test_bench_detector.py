@@ -16,8 +16,9 @@ BENCH = "from beatguard.service.cli import main; sys.exit(main(['bench', 'detect
 
 
 def bench_json(tmp_path, hide: str = "") -> dict:
-    proc = subprocess.run([sys.executable, "-c", f"import sys; {hide}{BENCH}"], capture_output=True, text=True, timeout=600,
-                          cwd=tmp_path)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", f"import sys; {hide}{BENCH}"], capture_output=True, text=True, timeout=600, cwd=tmp_path
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 

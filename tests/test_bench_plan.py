@@ -80,9 +80,27 @@ def tiny_benchmark(tmp_path_factory):
     log = tmp / "arena.log"
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        code = main(["bench", "plan", "--json", "--cell", "sr10c", "--untuned", "3", "--untuned-seed", "5",
-                     "--untuned-spread", "0.7", "--time-limit", "0.5", "--retry-time-limit", "0",
-                     "--ompl-log", str(log)])  # fmt: skip
+        code = main(
+            [
+                "bench",
+                "plan",
+                "--json",
+                "--cell",
+                "sr10c",
+                "--untuned",
+                "3",
+                "--untuned-seed",
+                "5",
+                "--untuned-spread",
+                "0.7",
+                "--time-limit",
+                "0.5",
+                "--retry-time-limit",
+                "0",
+                "--ompl-log",
+                str(log),
+            ]
+        )
     assert code == 0
     return json.loads(out.getvalue()), tmp
 
@@ -97,8 +115,10 @@ def test_ompl_log_parses_into_planner_arena_schema(tiny_benchmark):
     readBenchmarkLog(str(db), [str(confirmed_log), str(untuned_log)], False)
     con = sqlite3.connect(db)
     experiments = con.execute("SELECT id, name, cell, suite, suite_seed, spread, timelimit, runcount FROM experiments").fetchall()
-    assert [e[1:] for e in experiments] == [("beatguard-sr10c-confirmed", "sr10c", "confirmed", 2024, 1.5, 0.5, 30),
-                                            ("beatguard-sr10c-untuned", "sr10c", "untuned", 5, 0.7, 0.5, 3)]  # fmt: skip
+    assert [e[1:] for e in experiments] == [
+        ("beatguard-sr10c-confirmed", "sr10c", "confirmed", 2024, 1.5, 0.5, 30),
+        ("beatguard-sr10c-untuned", "sr10c", "untuned", 5, 0.7, 0.5, 3),
+    ]
     assert con.execute("SELECT name FROM plannerConfigs").fetchall() == [("geometric_RRTConnect",)]
     untuned_id = experiments[1][0]
     rows = con.execute(
@@ -131,30 +151,52 @@ def test_ompl_log_of_runs_that_found_nothing(tmp_path, capsys):
     timeout, not solved, not approved, with NULL where no path or approval exists."""
     from ompl._benchmark_statistics import readBenchmarkLog
 
-    code, out, _ = run(capsys, "bench", "plan", "--json", "--cell", "dual-ur5", "--untuned", "2",
-                       "--time-limit", "1e-6", "--retry-time-limit", "10", "--ompl-log", str(tmp_path / "none.log"))  # fmt: skip
+    code, out, _ = run(
+        capsys,
+        "bench",
+        "plan",
+        "--json",
+        "--cell",
+        "dual-ur5",
+        "--untuned",
+        "2",
+        "--time-limit",
+        "1e-6",
+        "--retry-time-limit",
+        "10",
+        "--ompl-log",
+        str(tmp_path / "none.log"),
+    )
     assert code == 0
     report = json.loads(out)
     untuned = report["cells"]["dual-ur5"]["untuned"]
     assert untuned["success_rate"] == 0.0 and untuned["total_ms"] == {"median": None, "p95": None}
     assert [(f["index"], f["planner_seed"], f["status"], f["ompl_status"]) for f in untuned["failures"]] == [
-        (0, 1, "no_path", "Timeout"), (1, 2, "no_path", "Timeout")]  # fmt: skip
+        (0, 1, "no_path", "Timeout"),
+        (1, 2, "no_path", "Timeout"),
+    ]
     assert [(f["retry"]["time_limit_s"], f["retry"]["status"]) for f in untuned["failures"]] == [(10.0, "approved")] * 2
     db = tmp_path / "none.db"
     readBenchmarkLog(str(db), [str(tmp_path / "none.dual-ur5.untuned.log")], False)
     con = sqlite3.connect(db)
-    rows = con.execute("SELECT r.problem, r.solved, r.approximate_solution, r.approved, r.certified, r.approve_time, "
-                       "r.simplified_solution_length, e.description FROM runs r JOIN enums e "
-                       "ON e.name = 'status' AND e.value = r.status ORDER BY r.problem").fetchall()  # fmt: skip
+    rows = con.execute(
+        "SELECT r.problem, r.solved, r.approximate_solution, r.approved, r.certified, r.approve_time, "
+        "r.simplified_solution_length, e.description FROM runs r JOIN enums e "
+        "ON e.name = 'status' AND e.value = r.status ORDER BY r.problem"
+    ).fetchall()
     assert rows == [(0, 0, 0, 0, None, None, None, "Timeout"), (1, 0, 0, 0, None, None, None, "Timeout")]
 
 
 def test_bench_plan_refuses_bad_options(capsys, tmp_path):
-    for argv, field in ((["--untuned", "-1"], "--untuned"), (["--untuned-seed", "-2"], "--untuned-seed"),
-                        (["--untuned-spread", "0"], "--untuned-spread"), (["--untuned-spread", "1e999"], "--untuned-spread"),
-                        (["--retry-time-limit", "-1"], "--retry-time-limit"),
-                        (["--cell", "nope"], "--cell"),
-                        (["--ompl-log", str(tmp_path / "missing" / "x.log")], "--ompl-log")):  # fmt: skip
+    for argv, field in (
+        (["--untuned", "-1"], "--untuned"),
+        (["--untuned-seed", "-2"], "--untuned-seed"),
+        (["--untuned-spread", "0"], "--untuned-spread"),
+        (["--untuned-spread", "1e999"], "--untuned-spread"),
+        (["--retry-time-limit", "-1"], "--retry-time-limit"),
+        (["--cell", "nope"], "--cell"),
+        (["--ompl-log", str(tmp_path / "missing" / "x.log")], "--ompl-log"),
+    ):
         code, _, err = run(capsys, "bench", "plan", *argv)
         assert code == 2 and field in err
 
@@ -170,8 +212,9 @@ def test_a_problem_with_an_invalid_end_is_a_logged_failure(tmp_path):
     assert (run_["status"], run_["ompl_status"], run_["solved"], run_["approved"]) == ("rejected", "Invalid goal", False, False)
     assert run_["plan_s"] is None and bench_plan.failures([problem], [run_])[0]["reason"].startswith("goal state is invalid")
     log = tmp_path / "one.log"
-    bench_plan.write_ompl_log(log, cell, "dual-ur5", "confirmed", [problem], [run_], 0.1, 2024, 1.5, 0.1,
-                              bench_plan.datetime.now(bench_plan.UTC))  # fmt: skip
+    bench_plan.write_ompl_log(
+        log, cell, "dual-ur5", "confirmed", [problem], [run_], 0.1, 2024, 1.5, 0.1, bench_plan.datetime.now(bench_plan.UTC)
+    )
     from ompl._benchmark_statistics import readBenchmarkLog
 
     readBenchmarkLog(str(tmp_path / "one.db"), [str(log)], False)
@@ -190,5 +233,10 @@ def test_cli_defaults_are_the_benchmarks():
     """`beatguard bench plan` without options runs the suite the module documents."""
     args = build_parser().parse_args(["bench", "plan"])
     assert (args.cell, args.untuned, args.untuned_seed, args.untuned_spread, args.retry_time_limit, args.ompl_log) == (
-        None, bench_plan.UNTUNED_PER_CELL, bench_plan.UNTUNED_SEED, bench_plan.UNTUNED_SPREAD_RAD,
-        bench_plan.RETRY_TIME_LIMIT, None)  # fmt: skip
+        None,
+        bench_plan.UNTUNED_PER_CELL,
+        bench_plan.UNTUNED_SEED,
+        bench_plan.UNTUNED_SPREAD_RAD,
+        bench_plan.RETRY_TIME_LIMIT,
+        None,
+    )

@@ -139,16 +139,16 @@ def test_a_plan_is_blended_by_default_and_its_reply_reapproves_to_the_same_id(tm
     detour = _detour()  # its straight line collides: a blend has waypoints
     start, goal = (",".join(repr(x) for x in detour[k]) for k in ("start", "goal"))
     out = tmp_path / "plan.json"
-    code, reply = _cli_json(capsys, "plan", CELL, "--start", start, "--goal", goal, "--seed", "1", "--json",
-                            "--out", str(out))  # fmt: skip
+    code, reply = _cli_json(capsys, "plan", CELL, "--start", start, "--goal", goal, "--seed", "1", "--json", "--out", str(out))
     assert code == 0 and reply["status"] == "approved" and reply["trajectory"]["interpolation"] == "quintic"
     code, again = _cli_json(capsys, "approve", CELL, str(out), "--json")
     assert code == 0 and again["trajectory"]["interpolation"] == "quintic"
     assert again["approval_id"] == reply["approval_id"]
     code, linear = _cli_json(capsys, "approve", CELL, str(out), "--json", "--interpolation", "linear")
     assert linear["trajectory"]["interpolation"] == "linear" and linear["approval_id"] != reply["approval_id"]
-    code, stopped = _cli_json(capsys, "plan", CELL, "--start", start, "--goal", goal, "--seed", "1", "--json",
-                              "--stop-at-waypoints")  # fmt: skip
+    code, stopped = _cli_json(
+        capsys, "plan", CELL, "--start", start, "--goal", goal, "--seed", "1", "--json", "--stop-at-waypoints"
+    )
     assert code == 0 and stopped["trajectory"]["interpolation"] == "linear"
     # the same search; the blended plan may drop waypoints its margin does not need
     assert all(q in stopped["path"] for q in reply["path"]) and len(reply["path"]) <= len(stopped["path"])
@@ -165,8 +165,9 @@ def test_a_plans_motion_is_the_spline_its_approval_certified(cell, plans):
         np.testing.assert_allclose(q, a.q, rtol=0, atol=1e-12)
         np.testing.assert_allclose(qd, a.qd, rtol=0, atol=1e-9)
         np.testing.assert_allclose(qdd, a.qdd, rtol=0, atol=1e-6)
-    p = [p for p in json.loads((resources.files("beatguard.bench") / "problems.json").read_text())["cells"][CELL]
-         if p["detour"]][0]  # fmt: skip
+    p = [p for p in json.loads((resources.files("beatguard.bench") / "problems.json").read_text())["cells"][CELL] if p["detour"]][
+        0
+    ]
     stopped = plan(cell, np.array(p["start"]), np.array(p["goal"]), seed=1, time_limit=2.0, stop_at_waypoints=True)
     assert stopped.motion is stopped.timed and stopped.approval.interpolation == "linear"
 

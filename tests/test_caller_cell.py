@@ -112,9 +112,11 @@ def test_the_two_files_differ_locally(capsys, cells):
 def test_remote_with_another_cell_file_is_cell_mismatch_exit_5(endpoint, capsys, server, client, cells, tmp_path, command):
     """The b.toml scenario: never a verdict, never exit 0; both digests named."""
     a, b = digest_of(load_cell(cells["a"])), digest_of(load_cell(cells["b"]))
-    args = {"check": ["--pose", "home"],
-            "plan": ["--start=" + ",".join(map(str, START)), "--goal=" + ",".join(map(str, GOAL)), "--seed", "3"],
-            "approve": [tmp_path / "path.json"]}[command]  # fmt: skip
+    args = {
+        "check": ["--pose", "home"],
+        "plan": ["--start=" + ",".join(map(str, START)), "--goal=" + ",".join(map(str, GOAL)), "--seed", "3"],
+        "approve": [tmp_path / "path.json"],
+    }[command]
     (tmp_path / "path.json").write_text(json.dumps({"path": [START, GOAL]}))
     for flags in ([], ["--json"]):
         code, out, err = cli(capsys, command, cells["b"], *args, *flags, "--remote", endpoint)
@@ -128,9 +130,11 @@ def test_remote_with_another_cell_file_is_cell_mismatch_exit_5(endpoint, capsys,
 @pytest.mark.parametrize("command", ["check", "plan", "approve"])
 def test_send_cell_gives_the_local_verdict(endpoint, capsys, server, client, cells, tmp_path, command):
     b = digest_of(load_cell(cells["b"]))
-    args = {"check": ["--pose", "home"],
-            "plan": ["--start=" + ",".join(map(str, START)), "--goal=" + ",".join(map(str, GOAL)), "--seed", "3"],
-            "approve": [tmp_path / "path.json"]}[command]  # fmt: skip
+    args = {
+        "check": ["--pose", "home"],
+        "plan": ["--start=" + ",".join(map(str, START)), "--goal=" + ",".join(map(str, GOAL)), "--seed", "3"],
+        "approve": [tmp_path / "path.json"],
+    }[command]
     (tmp_path / "path.json").write_text(json.dumps({"path": [START, GOAL]}))
     local = cli(capsys, command, cells["b"], *args, "--json")
     remote = cli(capsys, command, cells["b"], *args, "--json", "--remote", endpoint, "--send-cell")
@@ -163,13 +167,17 @@ def test_send_cell_needs_remote_and_a_file(endpoint, capsys, cells):
 # --------------------------------------------------------------------------- hand-made requests
 
 
-@pytest.mark.parametrize("op, body", [
-    ("check", {"pose": "home"}),  # small: answered on zenoh's callback thread
-    ("check", {"states": [START] * 200}),  # large: a worker
-    ("plan", {"start": START, "goal": GOAL, "seed": 3}),
-    ("approve", {"path": [START, GOAL]}),
-    ("info", {}),
-], ids=["check-inline", "check-queued", "plan", "approve", "info"])  # fmt: skip
+@pytest.mark.parametrize(
+    "op, body",
+    [
+        ("check", {"pose": "home"}),  # small: answered on zenoh's callback thread
+        ("check", {"states": [START] * 200}),  # large: a worker
+        ("plan", {"start": START, "goal": GOAL, "seed": 3}),
+        ("approve", {"path": [START, GOAL]}),
+        ("info", {}),
+    ],
+    ids=["check-inline", "check-queued", "plan", "approve", "info"],
+)
 def test_a_wrong_digest_is_cell_mismatch_naming_both(client, cells, op, body):
     served = digest_of(load_cell(cells["a"]))
     wrong = hashlib.sha256(b"not the cell").hexdigest()
@@ -250,8 +258,9 @@ def test_sent_cell_alarms_are_not_the_plants(endpoint, server, client, cells):
         subscriber = session.declare_subscriber(f"beatguard/{CELL_ID}/alarm", on_alarm)
         try:
             time.sleep(0.2)  # the subscription reaches the server (zenoh gives no event for it)
-            sent = client.request(CELL_ID, "check", {"pose": "home", "request_id": "sent-wall",
-                                                     "cell_definition": definition_of(cells["b"])})  # fmt: skip
+            sent = client.request(
+                CELL_ID, "check", {"pose": "home", "request_id": "sent-wall", "cell_definition": definition_of(cells["b"])}
+            )
             assert sent["valid"] is False
             served = client.request(CELL_ID, "check", {"q": colliding, "request_id": "served"})
             assert served["valid"] is False
@@ -283,28 +292,56 @@ def _defn(cells, **changes) -> dict:
     return definition
 
 
-@pytest.mark.parametrize("make, field, words", [
-    (lambda c: "text", "cell_definition", "expected an object"),
-    (lambda c: {"cell_file": "x"}, "cell_definition.robot_files", "required field is missing"),
-    (lambda c: _defn(c, extra=1), "cell_definition.extra", "unknown field(s) extra"),
-    (lambda c: _defn(c, cell_file=3), "cell_definition.cell_file", "expected the cell file's text"),
-    (lambda c: _defn(c, robot_files=[]), "cell_definition.robot_files", "expected an object"),
-    (lambda c: _defn(c, robot_files={"sr10c": 5}), "cell_definition.robot_files", "expected the robot file's text"),
-    (lambda c: _defn(c, cell_file="[cell\n"), "cell_definition.cell_file", "not valid TOML"),
-    (lambda c: _defn(c, cell_file=c["b"].read_text().replace("xyz = [0.0, 0.0, 0.0]\nrpy", "xyz = [0.0]\nrpy")),
-     "cell_definition.cell_file", "robots[0].xyz"),
-    (lambda c: _defn(c, robot_files={}), "cell_definition.cell_file", "'sr10c' is not among the robot files sent"),
-    (lambda c: _defn(c, robot_files={"sr10c": "[robot]\nname = 1\n"}), "cell_definition.robot_files",
-     "robot file 'sr10c'"),
-    (lambda c: _defn(c, robot_files={**definition_of(c["b"])["robot_files"], "ur5": "x"}), "cell_definition.robot_files",
-     "'ur5' is not a model of the cell file"),
-    (lambda c: _defn(c, cell_file=c["b"].read_text().replace(f'name = "{CELL_ID}"', 'name = "elsewhere"')),
-     "cell_definition.cell_file", "the request is for 'shop'"),
-    # a model that names a file on the service's machine: looked up among the texts sent only
-    (lambda c: _defn(c, cell_file=c["b"].read_text().replace('model = "sr10c"', f'model = "{ROBOTS / "sr10c.toml"}"')),
-     "cell_definition.cell_file", "is not among the robot files sent"),
-], ids=["not-object", "missing", "extra", "text-type", "robots-type", "robot-text-type", "toml", "cell-field",
-        "model-missing", "robot-field", "unused-robot", "other-id", "server-path"])  # fmt: skip
+@pytest.mark.parametrize(
+    "make, field, words",
+    [
+        (lambda c: "text", "cell_definition", "expected an object"),
+        (lambda c: {"cell_file": "x"}, "cell_definition.robot_files", "required field is missing"),
+        (lambda c: _defn(c, extra=1), "cell_definition.extra", "unknown field(s) extra"),
+        (lambda c: _defn(c, cell_file=3), "cell_definition.cell_file", "expected the cell file's text"),
+        (lambda c: _defn(c, robot_files=[]), "cell_definition.robot_files", "expected an object"),
+        (lambda c: _defn(c, robot_files={"sr10c": 5}), "cell_definition.robot_files", "expected the robot file's text"),
+        (lambda c: _defn(c, cell_file="[cell\n"), "cell_definition.cell_file", "not valid TOML"),
+        (
+            lambda c: _defn(c, cell_file=c["b"].read_text().replace("xyz = [0.0, 0.0, 0.0]\nrpy", "xyz = [0.0]\nrpy")),
+            "cell_definition.cell_file",
+            "robots[0].xyz",
+        ),
+        (lambda c: _defn(c, robot_files={}), "cell_definition.cell_file", "'sr10c' is not among the robot files sent"),
+        (lambda c: _defn(c, robot_files={"sr10c": "[robot]\nname = 1\n"}), "cell_definition.robot_files", "robot file 'sr10c'"),
+        (
+            lambda c: _defn(c, robot_files={**definition_of(c["b"])["robot_files"], "ur5": "x"}),
+            "cell_definition.robot_files",
+            "'ur5' is not a model of the cell file",
+        ),
+        (
+            lambda c: _defn(c, cell_file=c["b"].read_text().replace(f'name = "{CELL_ID}"', 'name = "elsewhere"')),
+            "cell_definition.cell_file",
+            "the request is for 'shop'",
+        ),
+        # a model that names a file on the service's machine: looked up among the texts sent only
+        (
+            lambda c: _defn(c, cell_file=c["b"].read_text().replace('model = "sr10c"', f'model = "{ROBOTS / "sr10c.toml"}"')),
+            "cell_definition.cell_file",
+            "is not among the robot files sent",
+        ),
+    ],
+    ids=[
+        "not-object",
+        "missing",
+        "extra",
+        "text-type",
+        "robots-type",
+        "robot-text-type",
+        "toml",
+        "cell-field",
+        "model-missing",
+        "robot-field",
+        "unused-robot",
+        "other-id",
+        "server-path",
+    ],
+)
 def test_malformed_sent_cells_are_bad_request_naming_the_field(client, cells, make, field, words):
     exc = error_of(client, "check", {"pose": "home", "cell_definition": make(cells)})
     assert exc.code == "bad_request" and exc.field == field, exc
@@ -351,8 +388,17 @@ def test_handle_compares_the_digest_locally(cells):
 def test_a_local_approve_of_a_plan_made_on_another_cell_rechecks_it(capsys, cells, tmp_path):
     """A plan's output names its cell's digest; `approve CELL FILE` checks FILE against CELL."""
     out = tmp_path / "plan.json"
-    code, _, _ = cli(capsys, "plan", cells["a"], "--start=" + ",".join(map(str, START)),
-                     "--goal=" + ",".join(map(str, GOAL)), "--seed", "3", "--out", out)  # fmt: skip
+    code, _, _ = cli(
+        capsys,
+        "plan",
+        cells["a"],
+        "--start=" + ",".join(map(str, START)),
+        "--goal=" + ",".join(map(str, GOAL)),
+        "--seed",
+        "3",
+        "--out",
+        out,
+    )
     assert code == 0 and json.loads(out.read_text())["cell_digest"] == digest_of(load_cell(cells["a"]))
     code, text, _ = cli(capsys, "approve", cells["b"], out, "--json")
     assert code == 1 and json.loads(text)["violation"]["b"] == "obstacle/wall"

@@ -145,8 +145,9 @@ BENCH = "from beatguard.service.cli import main; sys.exit(main(['bench', 'detect
 @pytest.mark.parametrize("coal_missing", [True, False], ids=["without-coal", "with-coal"])
 def test_bench_detector_without_coal_reports_its_own_figures(tmp_path, coal_missing):
     hide = "sys.modules['coal'] = None; " if coal_missing else ""  # importing coal then fails
-    proc = subprocess.run([sys.executable, "-c", f"import sys; {hide}{BENCH}"], capture_output=True, text=True, timeout=300,
-                          cwd=tmp_path)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", f"import sys; {hide}{BENCH}"], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
     assert proc.returncode == 0, proc.stderr
     figures = json.loads(proc.stdout)
     assert figures["single_state_us"] > 0 and figures["batch_full_per_s"] > 0 and figures["peer"] == "coal"
@@ -217,8 +218,10 @@ def test_plan_text_shows_a_readable_violation(capsys, tmp_path):
     code, out, _ = run(capsys, "approve", CELL, str(path))
     line = next(line.strip() for line in out.splitlines() if line.strip().startswith("violation:"))
     sample = f"sample {violation['sample']}" if violation["sample"] is not None else "between samples"
-    assert line == (f"violation: collision at t = {violation['t']:.4f} s ({sample}): {violation['a']} - {violation['b']}, "
-                    f"distance {violation['distance']:.4f} m")  # fmt: skip
+    assert line == (
+        f"violation: collision at t = {violation['t']:.4f} s ({sample}): {violation['a']} - {violation['b']}, "
+        f"distance {violation['distance']:.4f} m"
+    )
     assert out.startswith("planar-pair: REJECTED")
 
 
@@ -286,8 +289,10 @@ def test_demo_shows_every_paper_pose_beside_the_papers_pair(capsys):
 def test_plan_takes_pose_names_for_start_and_goal(capsys, tmp_path):
     """`plan --start home --goal ready` is the plan between those poses' values (as `check --pose`)."""
     cell = tmp_path / "cell.toml"
-    cell.write_text('angle_unit = "deg"\n[cell]\nname = "posed"\n[platform]\nenabled = false\n[[robots]]\nname = "arm"\n'
-                    'model = "ur5"\n[poses]\nready = [30.0, -20.0, 20.0, 0.0, 30.0, 0.0]\n')  # fmt: skip
+    cell.write_text(
+        'angle_unit = "deg"\n[cell]\nname = "posed"\n[platform]\nenabled = false\n[[robots]]\nname = "arm"\n'
+        'model = "ur5"\n[poses]\nready = [30.0, -20.0, 20.0, 0.0, 30.0, 0.0]\n'
+    )
     code, out, _ = run(capsys, "info", str(cell), "--json")
     poses = json.loads(out)["poses"]
     code, by_name, err = run(capsys, "plan", str(cell), "--start", "home", "--goal", "ready", "--seed", "5", "--json")

@@ -72,8 +72,12 @@ def test_negative_values_reach_the_validator(capsys, tmp_path, monkeypatch, argv
 
 @pytest.mark.integration
 def test_negative_values_from_the_shell():
-    proc = subprocess.run([sys.executable, "-m", "beatguard.service.cli", "check", CELL, "--deg", "--q", NEG, "--json"],
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "beatguard.service.cli", "check", CELL, "--deg", "--q", NEG, "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode in (0, 1) and json.loads(proc.stdout)["cell"] == "planar-pair", proc.stderr
 
 
@@ -159,8 +163,12 @@ def test_listening_on_an_address_in_use_is_bad_input():
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         endpoint = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
-        proc = subprocess.run([sys.executable, "-m", "beatguard.service.cli", "router", "--listen", endpoint],
-                              capture_output=True, text=True, timeout=60)  # fmt: skip
+        proc = subprocess.run(
+            [sys.executable, "-m", "beatguard.service.cli", "router", "--listen", endpoint],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
     assert proc.returncode == 2 and "--listen: cannot open the zenoh session" in proc.stderr
     assert "Address already in use" in proc.stderr and ".rs" not in proc.stderr
 
@@ -189,8 +197,12 @@ def test_remote_with_nothing_listening_is_exit_4(capsys):
 @pytest.mark.integration
 def test_remote_with_nothing_listening_from_the_shell():
     endpoint = loopback()
-    proc = subprocess.run([sys.executable, "-m", "beatguard.service.cli", "info", "sr10c", "--remote", endpoint],
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "beatguard.service.cli", "info", "sr10c", "--remote", endpoint],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 4 and proc.stdout == ""
     assert f"no beatguard service answered at {endpoint}" in proc.stderr and "orchestrator" not in proc.stderr
 
@@ -323,8 +335,20 @@ def test_the_cell_id_is_served_and_reachable_remotely(capsys, my_ur5):
             assert code == 0 and json.loads(out)["cell"] == "my-ur5", err
         code, out, _ = run(capsys, "info", "my-ur5", "--remote", endpoint)
         assert out.startswith("my-ur5: ")
-        code, out, _ = run(capsys, "plan", "my-ur5", "--start", "0,0,0,0,0,0", "--goal", "-10,0,0,0,0,0", "--deg",
-                           "--seed", "1", "--remote", endpoint)  # fmt: skip
+        code, out, _ = run(
+            capsys,
+            "plan",
+            "my-ur5",
+            "--start",
+            "0,0,0,0,0,0",
+            "--goal",
+            "-10,0,0,0,0,0",
+            "--deg",
+            "--seed",
+            "1",
+            "--remote",
+            endpoint,
+        )
         assert code == 0 and out.startswith("my-ur5: APPROVED")
         code, out, err = run(capsys, "check", "myur5", "--pose", "home", "--remote", endpoint)
         assert code == 4 and "unknown cell 'myur5'; cells: my-ur5" in err
@@ -377,19 +401,28 @@ def test_serving_two_cells_with_one_id_is_refused(my_ur5):
 SPHERE = '{"name": "ball", "shape": "sphere", "radius": 0.05}'
 
 
-@pytest.mark.parametrize("loads, message", [
-    ("[" * 5000 + "]" * 5000, "--loads: nested deeper than 32 arrays and objects"),
-    ("[" * 40 + "]" * 40, "--loads: loads[0][0]"),
-    ('[{"name": "ball", "shape": "sphere", "radius": 0.05, "radius": 5}]', "--loads: loads[0].radius: key 'radius' given twice"),
-    ('[{"name": "ball", "shape": "sphere", "radius": NaN}]', "--loads: loads[0].radius: NaN is not JSON"),
-    ('[{"name": "ball", "shape": "sphere", "radius": 0.05, "xyz": [0, Infinity, 0]}]', "loads[0].xyz[1]: Infinity is not JSON"),
-    ('[{"name": "ball", "shape": "sphere", "radius": 0x10}]', "--loads: not valid JSON"),
-    ('[{"name": "ball", "shape": "sphere", "radius": 1_0}]', "--loads: not valid JSON"),
-    ('[{"name": "ball", "shape": "sphere", "radius": \u0661}]', "--loads: not valid JSON"),
-    ('[{"name": "", "shape": "sphere", "radius": 0.05}]', "loads[0].name: a name may not be empty"),
-    ('[{"name": "a/b", "shape": "sphere", "radius": 0.05}]', "loads[0].name: 'a/b' is not a valid name"),
-    ('[{"name": "ball", "robot": "", "shape": "sphere", "radius": 0.05}]', "loads[0].robot: unknown robot ''"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "loads, message",
+    [
+        ("[" * 5000 + "]" * 5000, "--loads: nested deeper than 32 arrays and objects"),
+        ("[" * 40 + "]" * 40, "--loads: loads[0][0]"),
+        (
+            '[{"name": "ball", "shape": "sphere", "radius": 0.05, "radius": 5}]',
+            "--loads: loads[0].radius: key 'radius' given twice",
+        ),
+        ('[{"name": "ball", "shape": "sphere", "radius": NaN}]', "--loads: loads[0].radius: NaN is not JSON"),
+        (
+            '[{"name": "ball", "shape": "sphere", "radius": 0.05, "xyz": [0, Infinity, 0]}]',
+            "loads[0].xyz[1]: Infinity is not JSON",
+        ),
+        ('[{"name": "ball", "shape": "sphere", "radius": 0x10}]', "--loads: not valid JSON"),
+        ('[{"name": "ball", "shape": "sphere", "radius": 1_0}]', "--loads: not valid JSON"),
+        ('[{"name": "ball", "shape": "sphere", "radius": \u0661}]', "--loads: not valid JSON"),
+        ('[{"name": "", "shape": "sphere", "radius": 0.05}]', "loads[0].name: a name may not be empty"),
+        ('[{"name": "a/b", "shape": "sphere", "radius": 0.05}]', "loads[0].name: 'a/b' is not a valid name"),
+        ('[{"name": "ball", "robot": "", "shape": "sphere", "radius": 0.05}]', "loads[0].robot: unknown robot ''"),
+    ],
+)
 def test_loads_json_is_read_strictly(capsys, loads, message):
     code, out, err = run(capsys, "check", "sr10c", "--pose", "home", "--loads", loads)
     assert code == 2 and out == "" and message in err, err
@@ -407,18 +440,29 @@ def test_json_files_may_start_with_a_byte_order_mark(capsys, tmp_path):
     assert code in (0, 1) and "error" not in err and json.loads(out)["status"] in ("approved", "rejected")
 
 
-@pytest.mark.parametrize("text, message", [
-    ('{"path": ' + "[" * 40 + "]" * 40 + "}", "path.json: path[0]"),
-    ('{"path": ' + "[" * 5000 + "]" * 5000 + "}", "path.json: nested deeper than 32"),
-    ('{"path": [[0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]], "path": [[1, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]]}',
-     "path.json: path: key 'path' given twice"),
-    ('{"path": [[0, 0, 0, 0, 0, 0], [0, 0, NaN, 0, 0, 0]]}', "path.json: path[1][2]: NaN is not JSON"),
-    ('{"path": [[0, 0, 0, 0, 0, 0], [0, 0, 0x1, 0, 0, 0]]}', "path.json: not valid JSON"),
-    ('{"path": [[0.0, 0, 0, 0, 0, 0], [0.5, 0, 0, 0, 0, 0]], "trajectory": {"t": [0, 1], "q": [[0, 0, 0, 0, 0, 0], '
-     '[0.2, 0, 0, 0, 0, 0]]}}', "path: its last waypoint is not the trajectory's last state"),
-    ('{"path": [[0.0, 0, 0, 0, 0, 0], [0.5, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]], "trajectory": {"t": [0, 1], '
-     '"q": [[0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]]}}', "path[1]: the trajectory does not pass this waypoint"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ('{"path": ' + "[" * 40 + "]" * 40 + "}", "path.json: path[0]"),
+        ('{"path": ' + "[" * 5000 + "]" * 5000 + "}", "path.json: nested deeper than 32"),
+        (
+            '{"path": [[0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]], "path": [[1, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]]}',
+            "path.json: path: key 'path' given twice",
+        ),
+        ('{"path": [[0, 0, 0, 0, 0, 0], [0, 0, NaN, 0, 0, 0]]}', "path.json: path[1][2]: NaN is not JSON"),
+        ('{"path": [[0, 0, 0, 0, 0, 0], [0, 0, 0x1, 0, 0, 0]]}', "path.json: not valid JSON"),
+        (
+            '{"path": [[0.0, 0, 0, 0, 0, 0], [0.5, 0, 0, 0, 0, 0]], "trajectory": {"t": [0, 1], "q": [[0, 0, 0, 0, 0, 0], '
+            "[0.2, 0, 0, 0, 0, 0]]}}",
+            "path: its last waypoint is not the trajectory's last state",
+        ),
+        (
+            '{"path": [[0.0, 0, 0, 0, 0, 0], [0.5, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]], "trajectory": {"t": [0, 1], '
+            '"q": [[0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]]}}',
+            "path[1]: the trajectory does not pass this waypoint",
+        ),
+    ],
+)
 def test_approve_file_is_read_strictly(capsys, tmp_path, text, message):
     path = tmp_path / "path.json"
     path.write_text(text)
@@ -435,8 +479,20 @@ def test_a_plans_output_is_approved_back_with_its_path(capsys, tmp_path):
     problems = json.loads((resources.files("beatguard.bench") / "problems.json").read_text())["cells"]["dual-ur5"]
     easy = problems[1]
     out_file = tmp_path / "plan.json"
-    code, out, _ = run(capsys, "plan", "dual-ur5", "--start", ",".join(map(repr, easy["start"])), "--goal",
-                       ",".join(map(repr, easy["goal"])), "--seed", "2", "--json", "--out", str(out_file))  # fmt: skip
+    code, out, _ = run(
+        capsys,
+        "plan",
+        "dual-ur5",
+        "--start",
+        ",".join(map(repr, easy["start"])),
+        "--goal",
+        ",".join(map(repr, easy["goal"])),
+        "--seed",
+        "2",
+        "--json",
+        "--out",
+        str(out_file),
+    )
     plan = json.loads(out)
     assert plan["path"] and plan["trajectory"], plan["reason"]
     again, out, err = run(capsys, "approve", "dual-ur5", str(out_file), "--json")
@@ -451,16 +507,24 @@ def test_a_plans_output_is_approved_back_with_its_path(capsys, tmp_path):
 CELL_HEAD = '[cell]\nname = "names"\n[[robots]]\nname = "arm"\nmodel = "sr10c"\n'
 
 
-@pytest.mark.parametrize("extra, message", [
-    ('[[obstacles]]\nname = ""\nshape = "sphere"\nxyz = [2, 2, 2]\nradius = 0.1\n', "obstacles[0].name: a name may not be empty"),
-    ('[[obstacles]]\nname = "a/b"\nshape = "sphere"\nxyz = [2, 2, 2]\nradius = 0.1\n',
-     "obstacles[0].name: 'a/b' is not a valid name"),
-    ('[[obstacles]]\nname = "wall one"\nshape = "sphere"\nxyz = [2, 2, 2]\nradius = 0.1\n', "obstacles[0].name: 'wall one'"),
-    ('[[loads]]\nname = ""\nshape = "sphere"\nradius = 0.1\n', "loads[0].name: a name may not be empty"),
-    ('[[robots]]\nname = ""\nmodel = "sr10c"\n', "robots[1].name: a name may not be empty"),
-    ('[[robots]]\nname = "platform"\nmodel = "sr10c"\n', "robots[1].name: 'platform' is reserved"),
-    ('[poses]\n"r\u00e9ady" = [0, 0, 0, 0, 0, 0]\n', "poses.r\u00e9ady: 'r\u00e9ady' is not a valid name"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (
+            '[[obstacles]]\nname = ""\nshape = "sphere"\nxyz = [2, 2, 2]\nradius = 0.1\n',
+            "obstacles[0].name: a name may not be empty",
+        ),
+        (
+            '[[obstacles]]\nname = "a/b"\nshape = "sphere"\nxyz = [2, 2, 2]\nradius = 0.1\n',
+            "obstacles[0].name: 'a/b' is not a valid name",
+        ),
+        ('[[obstacles]]\nname = "wall one"\nshape = "sphere"\nxyz = [2, 2, 2]\nradius = 0.1\n', "obstacles[0].name: 'wall one'"),
+        ('[[loads]]\nname = ""\nshape = "sphere"\nradius = 0.1\n', "loads[0].name: a name may not be empty"),
+        ('[[robots]]\nname = ""\nmodel = "sr10c"\n', "robots[1].name: a name may not be empty"),
+        ('[[robots]]\nname = "platform"\nmodel = "sr10c"\n', "robots[1].name: 'platform' is reserved"),
+        ('[poses]\n"r\u00e9ady" = [0, 0, 0, 0, 0, 0]\n', "poses.r\u00e9ady: 'r\u00e9ady' is not a valid name"),
+    ],
+)
 def test_one_name_rule_for_every_name(capsys, tmp_path, extra, message):
     cell = tmp_path / "cell.toml"
     cell.write_text(CELL_HEAD + extra, encoding="utf-8")
@@ -503,17 +567,23 @@ def test_service_reads_json_as_strictly_as_the_cli():
     q = "[0, 0, 0, 0, 0, 0]"
     cases = [
         ('{"q": ' + q + ', "q": ' + q + "}", "q", "given twice"),
-        ('{"q": ' + q + ', "loads": [{"name": "b", "shape": "sphere", "radius": 0.05, "radius": 5}]}', "loads[0].radius",
-         "given twice"),
+        (
+            '{"q": ' + q + ', "loads": [{"name": "b", "shape": "sphere", "radius": 0.05, "radius": 5}]}',
+            "loads[0].radius",
+            "given twice",
+        ),
         ('{"q": [0, 0, NaN, 0, 0, 0]}', "q", "q[2]: NaN is not JSON"),
         ('{"q": ' + q + ', "loads": ' + "[" * 40 + "]" * 40 + "}", "loads[0][0][0]", "nested deeper than 32"),
         ('{"q": ' + q + ', "loads": ' + "[" * 100000 + "]" * 100000 + "}", "payload", "nested deeper than 32"),
         ('{"q": ' + q + ', "loads": [{"name": "", "shape": "sphere", "radius": 0.05}]}', "loads[0].name", "empty"),
-        ('{"path": [' + q + ", " + q + '], "trajectory": {"t": [0, 1], "q": [' + q + ", [1, 0, 0, 0, 0, 0]]}}", "path",
-         "last waypoint"),
+        (
+            '{"path": [' + q + ", " + q + '], "trajectory": {"t": [0, 1], "q": [' + q + ", [1, 0, 0, 0, 0, 0]]}}",
+            "path",
+            "last waypoint",
+        ),
         ('\ufeff{"q": ' + q + "}", None, None),
         ('{"start": "home", "goal": "nowhere"}', "goal", "has no pose 'nowhere'"),
-    ]  # fmt: skip
+    ]
     try:
         session = zenoh.open(zenoh_config("peer", [], [endpoint], None))
         try:

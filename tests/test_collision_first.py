@@ -48,8 +48,12 @@ def graze(cell, seed, target):
     closest = check(cell, qc).closest
     names = (closest.a, closest.b)
     h = 1e-6
-    grad = np.array([(pair_distance(cell, qc + h * e, names) - pair_distance(cell, qc - h * e, names)) / (2 * h)
-                     for e in np.eye(cell.n_joints)])  # fmt: skip
+    grad = np.array(
+        [
+            (pair_distance(cell, qc + h * e, names) - pair_distance(cell, qc - h * e, names)) / (2 * h)
+            for e in np.eye(cell.n_joints)
+        ]
+    )
     vmax = np.array([j.max_velocity for j in cell.joints])
     for _ in range(40):
         w = rng.normal(size=cell.n_joints)
@@ -89,12 +93,34 @@ def test_grazes_inside_the_margin_are_collisions_not_uncertified(ur5, cell_id, c
         assert result.reason.startswith("collision at t = ")
 
 
-A = [1.7274137308613167, 0.06033600709866516, -1.9198818561557107, -0.18508294769686673, 1.04883287896988,
-     -1.339083361325028, 2.9938757562696736, 0.4380270520493008, 1.696678127964649, 2.381882182727476,
-     -0.24256021409289508, 0.549617606346219]  # fmt: skip
-B = [-0.13544180256567095, 0.4526691068420283, 0.746693439459734, -2.733587367705864, -1.9135345458847406,
-     -2.0602723299378747, -2.346354123066228, -2.842611231222846, -0.9455925274459069, -0.7464219020145078,
-     -1.5364252616430567, -2.269988709934382]  # fmt: skip
+A = [
+    1.7274137308613167,
+    0.06033600709866516,
+    -1.9198818561557107,
+    -0.18508294769686673,
+    1.04883287896988,
+    -1.339083361325028,
+    2.9938757562696736,
+    0.4380270520493008,
+    1.696678127964649,
+    2.381882182727476,
+    -0.24256021409289508,
+    0.549617606346219,
+]
+B = [
+    -0.13544180256567095,
+    0.4526691068420283,
+    0.746693439459734,
+    -2.733587367705864,
+    -1.9135345458847406,
+    -2.0602723299378747,
+    -2.346354123066228,
+    -2.842611231222846,
+    -0.9455925274459069,
+    -0.7464219020145078,
+    -1.5364252616430567,
+    -2.269988709934382,
+]
 
 
 def first_contact(cell, path, n=200_001):
@@ -130,12 +156,34 @@ def test_path_through_a_deep_collision_is_rejected_as_that_collision(ur5):
     assert {v.a, v.b} == {"right/L3", "right/box"}
 
 
-START = [0.8065933265573324, -0.0736109813535182, 1.0467567384766803, -0.6252213040304515, 0.2575565057375517,
-         0.947608977363201, 0.22968932415592747, -1.8504275878039973, 1.1467032293921866, 0.20979228837256592,
-         -0.9829408324558423, 0.7755691052875356]  # fmt: skip
-GOAL = [1.1714992887073161, 2.743358038659432, 0.9519851249147226, -0.19965002278316357, -0.8876203934074587,
-        1.9481950174626879, -0.19586423119740282, -1.549564701905351, 2.407185125863679, 0.8850757862391249,
-        0.1214703036196344, 1.7181118493936922]  # fmt: skip
+START = [
+    0.8065933265573324,
+    -0.0736109813535182,
+    1.0467567384766803,
+    -0.6252213040304515,
+    0.2575565057375517,
+    0.947608977363201,
+    0.22968932415592747,
+    -1.8504275878039973,
+    1.1467032293921866,
+    0.20979228837256592,
+    -0.9829408324558423,
+    0.7755691052875356,
+]
+GOAL = [
+    1.1714992887073161,
+    2.743358038659432,
+    0.9519851249147226,
+    -0.19965002278316357,
+    -0.8876203934074587,
+    1.9481950174626879,
+    -0.19586423119740282,
+    -1.549564701905351,
+    2.407185125863679,
+    0.8850757862391249,
+    0.1214703036196344,
+    1.7181118493936922,
+]
 
 
 def test_a_graze_before_a_deep_collision_does_not_hide_it(ur5):
@@ -165,15 +213,42 @@ def certify(cell, knots, budget):
     a = cell.arrays
     knots = np.ascontiguousarray(knots, dtype=np.float64)
     knot_d = np.empty((len(knots), len(a.pairs)))
-    detection.check_batch_kernel(knots, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
-                               MODE_MINIMUM, cell.margin, np.empty(len(knots), np.int8), np.empty(len(knots)),
-                               np.empty(len(knots), np.int64), knot_d)  # fmt: skip
+    detection.check_batch_kernel(
+        knots,
+        a.joint_i,
+        a.joint_f,
+        a.fixed_frames,
+        a.shape_i,
+        a.shape_f,
+        a.pairs,
+        MODE_MINIMUM,
+        cell.margin,
+        np.empty(len(knots), np.int8),
+        np.empty(len(knots)),
+        np.empty(len(knots), np.int64),
+        knot_d,
+    )
     frames = a.fixed_frames.copy()
     world = np.zeros((len(a.shape_i), ROW_LENGTH))
     spheres = np.zeros((len(a.shape_i), SPHERE_WIDTH))
     scratch = certificate.certify_scratch(cell.n_joints, len(a.pairs), budget)
-    return certification(certificate.certify_polyline(knots, knot_d, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs,
-                                                  a.pair_sweep, frames, world, spheres, cell.margin, *scratch))  # fmt: skip
+    return certification(
+        certificate.certify_polyline(
+            knots,
+            knot_d,
+            a.joint_i,
+            a.joint_f,
+            a.shape_i,
+            a.shape_f,
+            a.pairs,
+            a.pair_sweep,
+            frames,
+            world,
+            spheres,
+            cell.margin,
+            *scratch,
+        )
+    )
 
 
 def test_a_contact_after_an_unproven_piece_wins(ur5):
@@ -194,8 +269,23 @@ def test_a_contact_after_an_unproven_piece_wins(ur5):
     frames = a.fixed_frames.copy()
     world = np.zeros((len(a.shape_i), ROW_LENGTH))
     spheres = np.zeros((len(a.shape_i), SPHERE_WIDTH))
-    quick = certification(certificate.segment_clear(qa, qb, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
-                                                frames, world, spheres, ur5.margin, *ws_scratch))  # fmt: skip
+    quick = certification(
+        certificate.segment_clear(
+            qa,
+            qb,
+            a.joint_i,
+            a.joint_f,
+            a.shape_i,
+            a.shape_f,
+            a.pairs,
+            a.pair_sweep,
+            frames,
+            world,
+            spheres,
+            ur5.margin,
+            *ws_scratch,
+        )
+    )
     assert quick.status == CertifyStatus.UNPROVEN and not quick.certified
     assert quick.configurations <= alone.configurations
 

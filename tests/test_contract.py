@@ -114,7 +114,7 @@ REQUESTS = [
     (
         "check",
         {"q": HOME, "loads": [{"name": "box", "robot": "right", "shape": "box", "size": [0.3, 0.2, 0.1], "xyz": [0, 0, 0.07]}]},
-    ),  # fmt: skip
+    ),
     ("info", {}),
     ("info", {"loads": [{"name": "ball", "robot": "left", "shape": "sphere", "radius": 0.05}]}),
     ("approve", {"path": [EASY["start"], EASY["goal"]]}),
@@ -236,9 +236,11 @@ def test_the_contracts_bounds_are_the_validators():
 
     cell = load_cell("sr5a")
     assert v.MAX_TIME_LIMIT == contract.MAX_TIME_LIMIT
-    for check, bound in ((lambda x: v.validate_beat(x, cell), contract.MAX_BEAT),
-                         (v.validate_speed_scale, contract.MAX_SPEED_SCALE),
-                         (v.validate_time_limit, contract.MAX_TIME_LIMIT)):  # fmt: skip
+    for check, bound in (
+        (lambda x: v.validate_beat(x, cell), contract.MAX_BEAT),
+        (v.validate_speed_scale, contract.MAX_SPEED_SCALE),
+        (v.validate_time_limit, contract.MAX_TIME_LIMIT),
+    ):
         assert check(bound) == bound
         for beyond in (math.nextafter(bound, math.inf), 0.0):
             with pytest.raises(BadInput):

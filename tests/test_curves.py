@@ -148,16 +148,31 @@ def _certify(cell, curve, linear=False):
     world = np.zeros(a.shape_f.shape)
     spheres = np.zeros((a.shape_i.shape[0], SPHERE_WIDTH))
     for i, q in enumerate(knots):
-        detection.check_kernel(q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres, pair_d[i],
-                             1, cell.margin)  # fmt: skip
+        detection.check_kernel(
+            q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres, pair_d[i], 1, cell.margin
+        )
     scratch = certificate.certify_scratch(cell.n_joints, a.pairs.shape[0], 200_000)
-    common = (knots, pair_d, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep, frames, world, spheres,
-              cell.margin, *scratch)  # fmt: skip
+    common = (
+        knots,
+        pair_d,
+        a.joint_i,
+        a.joint_f,
+        a.shape_i,
+        a.shape_f,
+        a.pairs,
+        a.pair_sweep,
+        frames,
+        world,
+        spheres,
+        cell.margin,
+        *scratch,
+    )
     if linear:
         return certification(certificate.certify_polyline(*common))
     piece = np.arange(m, dtype=np.int64)
-    return certification(certificate.certify_curve(*common, curve.coeffs, curvature_bounds(curve.coeffs), piece,
-                                               np.zeros(m), np.ones(m)))  # fmt: skip
+    return certification(
+        certificate.certify_curve(*common, curve.coeffs, curvature_bounds(curve.coeffs), piece, np.zeros(m), np.ones(m))
+    )
 
 
 def _dense_minimum(cell, curve, n=4000):

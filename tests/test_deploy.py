@@ -52,8 +52,9 @@ def procs():
 
 def start(started: list[ChildProcess], name: str, args: list[str], cwd: Path) -> ChildProcess:
     """A `beatguard` subprocess (python -m beatguard.service.cli ARGS), its output in NAME.log."""
-    proc = ChildProcess([sys.executable, "-m", "beatguard.service.cli", *args], name, log=cwd / f"{name}.log", cwd=cwd,
-                        new_session=True)  # fmt: skip
+    proc = ChildProcess(
+        [sys.executable, "-m", "beatguard.service.cli", *args], name, log=cwd / f"{name}.log", cwd=cwd, new_session=True
+    )
     started.append(proc)
     return proc
 
@@ -156,14 +157,16 @@ def test_router_and_two_instances_as_deployed(tmp_path, procs):
     router_port = free_port()  # the router of the plain example, here (deploy/router.json5 says 7447)
     router_ep = f"tcp/127.0.0.1:{router_port}"
     etc = {
-        "/etc/beatguard/router.json5": str(copy_with(DEPLOY / "router.json5", tmp_path / "router.json5",
-                                                     "tcp/0.0.0.0:7447", router_ep)),
-        "/etc/beatguard/service.json5": str(copy_with(DEPLOY / "service.json5", tmp_path / "service.json5",
-                                                      "tcp/127.0.0.1:7447", router_ep)),
+        "/etc/beatguard/router.json5": str(
+            copy_with(DEPLOY / "router.json5", tmp_path / "router.json5", "tcp/0.0.0.0:7447", router_ep)
+        ),
+        "/etc/beatguard/service.json5": str(
+            copy_with(DEPLOY / "service.json5", tmp_path / "service.json5", "tcp/127.0.0.1:7447", router_ep)
+        ),
         "/etc/beatguard/healthcheck.py": str(DEPLOY / "healthcheck.py"),
         "tcp/router:7447": f"tcp/localhost:{router_port}",  # a host name, as in compose
         "tcp/127.0.0.1:7447": router_ep,
-    }  # fmt: skip
+    }
     compose = (DEPLOY / "compose.yaml").read_text()
     commands = compose_lists(compose, "command")
     health = [t[1:] for t in compose_lists(compose, "test")]  # drop "CMD"
@@ -213,14 +216,20 @@ def test_router_and_two_instances_as_deployed(tmp_path, procs):
 def certs(tmp_path):
     if shutil.which("openssl") is None:
         pytest.skip("openssl is not installed: deploy/secure/make-certs.sh needs it")
-    run = subprocess.run(["sh", str(SECURE / "make-certs.sh"), "certs"], cwd=tmp_path, capture_output=True,
-                         text=True, timeout=120)  # fmt: skip
+    run = subprocess.run(
+        ["sh", str(SECURE / "make-certs.sh"), "certs"], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
     assert run.returncode == 0, run.stderr
     for name in ("ca", "server", "line-controller", "intruder"):
         assert (tmp_path / "certs" / f"{name}.pem").is_file() and (tmp_path / "certs" / f"{name}.key").is_file()
         assert (tmp_path / "certs" / f"{name}.key").stat().st_mode & 0o077 == 0  # keys are private
-    subject = subprocess.run(["openssl", "x509", "-in", "certs/line-controller.pem", "-noout", "-subject"],
-                             cwd=tmp_path, capture_output=True, text=True, check=True).stdout  # fmt: skip
+    subject = subprocess.run(
+        ["openssl", "x509", "-in", "certs/line-controller.pem", "-noout", "-subject"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "line-controller" in subject
     return tmp_path
 
@@ -241,8 +250,12 @@ def test_secure_example_tls_mtls_and_access_control(certs, procs, monkeypatch):
         (certs / name).write_text(text.replace(f"127.0.0.1:{SECURE_PORT}", f"127.0.0.1:{port}"))
         configs[name] = str(certs / name)
     listed, unlisted = configs["client-line-controller.json5"], configs["client-intruder.json5"]
-    server = start(procs, "secure-server", ["serve", "--config", configs["server.json5"], "--cell", "dual-ur5",
-                                            "--workers", "4", "--instance", "secure-1"], certs)  # fmt: skip
+    server = start(
+        procs,
+        "secure-server",
+        ["serve", "--config", configs["server.json5"], "--cell", "dual-ur5", "--workers", "4", "--instance", "secure-1"],
+        certs,
+    )
     monkeypatch.chdir(certs)  # the clients' configs name certs/... too
     wait_for("the secured instance", lambda: "secure-1" in instances(endpoint, listed), procs)
 
@@ -257,8 +270,10 @@ def test_secure_example_tls_mtls_and_access_control(certs, procs, monkeypatch):
         with Client(endpoint, timeout=10.0, zenoh_config_file=unlisted) as intruder:
             assert intruder.check("dual-ur5", q=HOME12)["valid"] is True  # check and info stay open
             assert intruder.info("dual-ur5")["cell"] == "dual-ur5"
-            for call in (lambda: intruder.plan("dual-ur5", HOME12, GOAL12, seed=3, time_limit=2.0),
-                         lambda: intruder.approve("dual-ur5", {"path": [HOME12, GOAL12]})):  # fmt: skip
+            for call in (
+                lambda: intruder.plan("dual-ur5", HOME12, GOAL12, seed=3, time_limit=2.0),
+                lambda: intruder.approve("dual-ur5", {"path": [HOME12, GOAL12]}),
+            ):
                 with pytest.raises(RemoteError) as denied:
                     call()
                 assert denied.value.code == "no_reply"
@@ -290,9 +305,11 @@ def test_secure_example_tls_mtls_and_access_control(certs, procs, monkeypatch):
                 impostor.undeclare()
 
     # Without a client certificate (or without TLS) there is no session at all.
-    (certs / "no-cert.json5").write_text('{ mode: "client", scouting: { multicast: { enabled: false } },'
-                                         ' transport: { link: { tls: { root_ca_certificate: "certs/ca.pem",'
-                                         ' enable_mtls: true } } } }')  # fmt: skip
+    (certs / "no-cert.json5").write_text(
+        '{ mode: "client", scouting: { multicast: { enabled: false } },'
+        ' transport: { link: { tls: { root_ca_certificate: "certs/ca.pem",'
+        " enable_mtls: true } } } }"
+    )
     for config, ep in ((str(certs / "no-cert.json5"), endpoint), (None, f"tcp/127.0.0.1:{port}")):
         with pytest.raises(RemoteError) as refused:
             Client(ep, timeout=5.0, zenoh_config_file=config).close()
@@ -301,12 +318,32 @@ def test_secure_example_tls_mtls_and_access_control(certs, procs, monkeypatch):
     # What a user of the command line sees for a denial: no service answered, exit 4, never a verdict.
     cli = [sys.executable, "-m", "beatguard.service.cli"]
     remote = ["--remote", endpoint]
-    run = subprocess.run([*cli, "plan", "dual-ur5", "--start", ",".join(["0"] * 12), "--goal", "0.3" + ",0" * 11,
-                          *remote, "--zenoh-config", unlisted], cwd=certs, capture_output=True, text=True,
-                         timeout=120)  # fmt: skip
+    run = subprocess.run(
+        [
+            *cli,
+            "plan",
+            "dual-ur5",
+            "--start",
+            ",".join(["0"] * 12),
+            "--goal",
+            "0.3" + ",0" * 11,
+            *remote,
+            "--zenoh-config",
+            unlisted,
+        ],
+        cwd=certs,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 4 and "no beatguard service answered" in run.stderr and "access was denied" in run.stderr, run.stderr
-    run = subprocess.run([*cli, "check", "dual-ur5", "--pose", "home", *remote, "--zenoh-config", listed],
-                         cwd=certs, capture_output=True, text=True, timeout=120)  # fmt: skip
+    run = subprocess.run(
+        [*cli, "check", "dual-ur5", "--pose", "home", *remote, "--zenoh-config", listed],
+        cwd=certs,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 0 and "VALID" in run.stdout, run.stderr
     assert server.alive()
 
@@ -362,8 +399,7 @@ def test_compose_file_and_containerfile():
         assert w.connect == ["tcp/router:7447"] and Path(w.config).name == "service.json5" and not w.listen
     assert len({w.instance for w in workers}) == len(workers) and None not in {w.instance for w in workers}
     tests = compose_lists(text, "test")
-    assert len(tests) == 1 + len(workers) and all(t[:3] == ["CMD", "python", "/etc/beatguard/healthcheck.py"]
-                                                  for t in tests)  # fmt: skip
+    assert len(tests) == 1 + len(workers) and all(t[:3] == ["CMD", "python", "/etc/beatguard/healthcheck.py"] for t in tests)
 
     data = load_yaml(DEPLOY / "compose.yaml")
     if data is not None:

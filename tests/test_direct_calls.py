@@ -110,13 +110,25 @@ def test_motion_sweep_is_the_minimum_sweep_with_sound_bounds(cell):
     n, p = states.shape[0], a.pairs.shape[0]
     exact = np.empty((n, p))
     st, d, pr = np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64)
-    detection.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL,
-                               cell.margin, st, d, pr, exact)  # fmt: skip
+    detection.check_batch_kernel(
+        states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL, cell.margin, st, d, pr, exact
+    )
     minimum = check_batch(cell, states, mode=CheckMode.MINIMUM)
     for chunks in (1, 3, 8):
         out = (np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, p)))
-        batch_kernels.sweep_motion_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
-                                          np.ascontiguousarray(a.pair_sweep.max(axis=1)), cell.margin, chunks, *out)  # fmt: skip
+        batch_kernels.sweep_motion_kernel(
+            states,
+            a.joint_i,
+            a.joint_f,
+            a.fixed_frames,
+            a.shape_i,
+            a.shape_f,
+            a.pairs,
+            np.ascontiguousarray(a.pair_sweep.max(axis=1)),
+            cell.margin,
+            chunks,
+            *out,
+        )
         status, distance, pair, pair_d = out
         assert np.array_equal(status, minimum.status) and np.array_equal(distance, minimum.distance)
         assert np.array_equal(exact[np.arange(n), pair], distance)  # the pair named has that distance
@@ -138,20 +150,37 @@ def test_batch_and_certificate_entries_are_their_kernels_alike(cell, states):
     knots = np.ascontiguousarray(states[:12])
     n, n_pairs = knots.shape[0], a.pairs.shape[0]
     raw = (np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, n_pairs)))
-    detection.check_batch_kernel(knots, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL,
-                                 cell.margin, *raw)  # fmt: skip
+    detection.check_batch_kernel(
+        knots, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL, cell.margin, *raw
+    )
     entry = (np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, n_pairs)))
     packed.batch_entry(knots, ws.packed_model, MODE_ALL, cell.margin, *entry)
     assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(raw, entry))
     knot_d = raw[3]
     curve = hermite(np.arange(float(n)), knots)
     curved = (curve.coeffs, curvature_bounds(curve.coeffs), np.arange(n - 1, dtype=np.int64), np.zeros(n - 1), np.ones(n - 1))
-    for kernel, entry_kernel, extra in ((certificate.certify_polyline, packed.polyline_entry, ()),
-                                        (certificate.certify_curve, packed.curve_entry, curved)):  # fmt: skip
+    for kernel, entry_kernel, extra in (
+        (certificate.certify_polyline, packed.polyline_entry, ()),
+        (certificate.certify_curve, packed.curve_entry, curved),
+    ):
         scratch = certificate.certify_scratch(cell.n_joints, n_pairs, 2000)
         frames, world, spheres = a.fixed_frames.copy(), np.zeros_like(ws.world), np.zeros_like(ws.spheres)
-        expected = kernel(knots, knot_d, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep, frames, world,
-                          spheres, cell.margin, *scratch, *extra)  # fmt: skip
+        expected = kernel(
+            knots,
+            knot_d,
+            a.joint_i,
+            a.joint_f,
+            a.shape_i,
+            a.shape_f,
+            a.pairs,
+            a.pair_sweep,
+            frames,
+            world,
+            spheres,
+            cell.margin,
+            *scratch,
+            *extra,
+        )
         pools = packed.pack_pools(*certificate.certify_scratch(cell.n_joints, n_pairs, 2000))
         got = entry_kernel(knots, knot_d, ws.packed_model, ws.packed_scratch, pools, cell.margin, *extra)
         assert packed._same(got, expected), kernel
@@ -188,8 +217,11 @@ def test_direct_calls_without_an_entry_point_are_the_dispatchers_alike(cell, sta
     ws = workspace_for(cell)
     m, s, p, margin = ws.packed_model, ws.packed_scratch, ws.packed_pools, float(cell.margin)
     home = _strided(cell.home)
-    examples = {packed.status_entry: (home, m, s, margin), packed.report_entry: (home, m, s, MODE_MINIMUM, margin),
-                packed.segment_entry: (home, home, m, s, p, 1, margin)}  # fmt: skip
+    examples = {
+        packed.status_entry: (home, m, s, margin),
+        packed.report_entry: (home, m, s, MODE_MINIMUM, margin),
+        packed.segment_entry: (home, home, m, s, p, 1, margin),
+    }
     fast = {kernel: packed.Direct(kernel, *example) for kernel, example in examples.items()}
     assert all(d.direct for d in fast.values())  # the fast path is the one in use here
     monkeypatch.setattr(packed, "entry_point", lambda kernel, example: None)  # numba without entry points
@@ -200,6 +232,9 @@ def test_direct_calls_without_an_entry_point_are_the_dispatchers_alike(cell, sta
     assert not packed.Direct(packed.status_entry, *examples[packed.status_entry]).direct
     for qa, qb in zip(states[:150], states[150:300]):
         qa, qb = _strided(qa), _strided(qb)
-        for kernel, args in ((packed.status_entry, (qa, m, s, margin)), (packed.report_entry, (qa, m, s, MODE_MINIMUM, margin)),
-                             (packed.segment_entry, (qa, qb, m, s, p, 64, margin))):  # fmt: skip
+        for kernel, args in (
+            (packed.status_entry, (qa, m, s, margin)),
+            (packed.report_entry, (qa, m, s, MODE_MINIMUM, margin)),
+            (packed.segment_entry, (qa, qb, m, s, p, 64, margin)),
+        ):
             assert packed._same(fast[kernel].call(*args), slow[kernel].call(*args)), kernel

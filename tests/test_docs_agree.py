@@ -37,8 +37,15 @@ def test_every_list_of_exit_statuses_is_the_same():
     help_codes = {int(c) for c in re.findall(r"^\s+(\d+)\s", cli.EXIT_STATUS_HELP, flags=re.M)}
     doc_codes = {int(c) for c in re.findall(r"^- (\d+):", cli.__doc__, flags=re.M)}
     assert readme_codes == output_codes == help_codes == doc_codes == STATUSES
-    assert {cli.EXIT_VALID, cli.EXIT_INVALID, cli.EXIT_BAD_INPUT, cli.EXIT_INTERNAL, cli.EXIT_NO_SERVICE,
-            cli.EXIT_CELL_MISMATCH, cli.EXIT_INTERRUPTED} == STATUSES - {141}  # fmt: skip
+    assert {
+        cli.EXIT_VALID,
+        cli.EXIT_INVALID,
+        cli.EXIT_BAD_INPUT,
+        cli.EXIT_INTERNAL,
+        cli.EXIT_NO_SERVICE,
+        cli.EXIT_CELL_MISMATCH,
+        cli.EXIT_INTERRUPTED,
+    } == STATUSES - {141}
 
 
 @pytest.mark.integration
@@ -47,9 +54,14 @@ def test_interrupted_is_130(tmp_path):
     reader, writer = os.pipe()
     # Ctrl-C's default action in the command, even when this test runs with SIGINT ignored (a
     # background job of a non-interactive shell, `nohup ... &`): Python keeps an ignored SIGINT.
-    proc = subprocess.Popen([sys.executable, "-m", "beatguard.service.cli", "check", "sr10c", "--q-file", "/dev/stdin"],
-                            stdin=reader, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "beatguard.service.cli", "check", "sr10c", "--q-file", "/dev/stdin"],
+        stdin=reader,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        cwd=tmp_path,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     os.close(reader)
     try:
         # Wait (bounded) until the process has opened the pipe as the --q-file (an fd beyond 0-2
@@ -117,14 +129,14 @@ def test_info_fields_are_the_documented_ones(capsys):
 def test_plan_and_approve_fields_are_the_documented_ones(capsys, tmp_path):
     documented = _documented_keys("## `beatguard plan CELL")
     out = tmp_path / "plan.json"
-    code, text, _ = run(capsys, "plan", "sr10c", "--start=0,0,0,0,0,0", "--goal=0.1,0,0,0,0,0", "--seed", "3", "--json",
-                        "--out", out)  # fmt: skip
+    code, text, _ = run(
+        capsys, "plan", "sr10c", "--start=0,0,0,0,0,0", "--goal=0.1,0,0,0,0,0", "--seed", "3", "--json", "--out", out
+    )
     assert code == 0 and set(json.loads(text)) == documented
     code, text, _ = run(capsys, "approve", "sr10c", out, "--json")
     assert code == 0 and set(json.loads(text)) == documented - {"checks"}  # approve: no planner, no `checks`
     # rejected: `violation` too (documented "rejected only")
-    code, text, _ = run(capsys, "plan", "sr10c", "--deg", "--start=10.2,-134,30,10.2,96,-21.8", "--goal=0,0,0,0,0,0",
-                        "--json")  # fmt: skip
+    code, text, _ = run(capsys, "plan", "sr10c", "--deg", "--start=10.2,-134,30,10.2,96,-21.8", "--goal=0,0,0,0,0,0", "--json")
     data = json.loads(text)
     assert code == 1 and data["status"] == "rejected" and set(data) - documented == {"violation"}
 
@@ -167,8 +179,9 @@ def test_the_protocol_s_error_codes_are_the_service_s():
 
     protocol = (ROOT / "docs" / "PROTOCOL.md").read_text()
     paragraph = protocol[protocol.index("Error codes:") : protocol.index("None of them is ever a verdict")]
-    assert set(re.findall(r"`([a-z_]+)`", paragraph)) - {"field", "cell_digest", "caller_cell_digest",
-                                                          "retry_after_s"} == set(SERVICE_CODES)  # fmt: skip
+    assert set(re.findall(r"`([a-z_]+)`", paragraph)) - {"field", "cell_digest", "caller_cell_digest", "retry_after_s"} == set(
+        SERVICE_CODES
+    )
     service = ROOT / "service"
     files = [service / f for f in ("server.py", "client.py", "sentcell.py")] + sorted((service / "cli").glob("*.py"))
     files += sorted((ROOT / "bench").glob("*.py"))

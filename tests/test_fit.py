@@ -200,8 +200,11 @@ def test_a_link_of_mixed_elements_is_covered_whole():
     shift[:3, 3] = (0.0, 0.0, 0.3)
     tilt = np.eye(4)
     tilt[:3, :3] = rotation_from_rpy((math.pi / 2, 0.0, 0.0))
-    elements = [Element("cylinder", np.eye(4), radius=0.06, length=0.25), Element("box", shift, size=(0.1, 0.1, 0.05)),
-                Element("sphere", tilt, radius=0.08)]  # fmt: skip
+    elements = [
+        Element("cylinder", np.eye(4), radius=0.06, length=0.25),
+        Element("box", shift, size=(0.1, 0.1, 0.05)),
+        Element("sphere", tilt, radius=0.08),
+    ]
     fit = fit_link(elements)
     assert_covers(fit, link_vertices(elements))
     angles = np.linspace(0.0, 2.0 * math.pi, 5000)
@@ -230,7 +233,7 @@ def robot_files(robot: str) -> tuple[Path, dict[str, Path]]:
         "panda": (share / "example-robot-data/robots/panda_description/urdf/panda.urdf", erd),
         "irb140": (rtb / "abb_irb140_description/urdf/irb140.urdf", {"abb_irb140_support": rtb / "abb_irb140_description"}),
         "kr16": (rtb / "kuka_description/kuka_kr16/urdf/kr16_2.urdf", {"kuka_kr16_support": rtb / "kuka_description/kuka_kr16"}),
-    }  # fmt: skip
+    }
     urdf, packages = table[robot]
     if not urdf.exists():
         pytest.fail(f"{urdf} is missing: install the test extra (example-robot-data, rtb-data)")
@@ -258,15 +261,40 @@ def link_fits(robot: str):
 # For the UR5's long links a principal-axis fit gives 2.6-2.9 and trimesh's minimum cylinder taken
 # as a capsule 1.9-2.0 (upper arm 1.86, forearm 2.26 measured here): these bounds catch either.
 RATIO_BOUNDS = {
-    "ur5": {"base_link": 5.8, "shoulder_link": 1.65, "upper_arm_link": 1.6, "forearm_link": 1.65, "wrist_1_link": 1.75,
-            "wrist_2_link": 1.8, "wrist_3_link": 2.0, "ee_link": 1.0},
-    "panda": {"panda_link0": 2.45, "panda_link1": 1.6, "panda_link2": 1.6, "panda_link3": 1.45, "panda_link4": 1.45,
-              "panda_link5": 1.5, "panda_link6": 2.1, "panda_link7": 2.15, "panda_hand": 2.25, "panda_leftfinger": 2.4,
-              "panda_rightfinger": 2.4},
+    "ur5": {
+        "base_link": 5.8,
+        "shoulder_link": 1.65,
+        "upper_arm_link": 1.6,
+        "forearm_link": 1.65,
+        "wrist_1_link": 1.75,
+        "wrist_2_link": 1.8,
+        "wrist_3_link": 2.0,
+        "ee_link": 1.0,
+    },
+    "panda": {
+        "panda_link0": 2.45,
+        "panda_link1": 1.6,
+        "panda_link2": 1.6,
+        "panda_link3": 1.45,
+        "panda_link4": 1.45,
+        "panda_link5": 1.5,
+        "panda_link6": 2.1,
+        "panda_link7": 2.15,
+        "panda_hand": 2.25,
+        "panda_leftfinger": 2.4,
+        "panda_rightfinger": 2.4,
+    },
     "irb140": {"base_link": 3.2, "link_1": 2.05, "link_2": 2.6, "link_3": 1.75, "link_4": 1.6, "link_5": 2.25, "link_6": 2.05},
-    "kr16": {"base_link": 2.1, "link_1": 2.35, "link_2": 1.8, "link_3": 2.25, "link_4": 1.45, "link_5": 2.1,
-             "link_6": 5.0},  # link_6: a flange disc, a capsule's worst case (a box fits it better)
-}  # fmt: skip
+    "kr16": {
+        "base_link": 2.1,
+        "link_1": 2.35,
+        "link_2": 1.8,
+        "link_3": 2.25,
+        "link_4": 1.45,
+        "link_5": 2.1,
+        "link_6": 5.0,
+    },  # link_6: a flange disc, a capsule's worst case (a box fits it better)
+}
 
 
 @pytest.fixture(scope="module", params=["ur5", "panda", "irb140", "kr16"])

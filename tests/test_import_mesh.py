@@ -41,8 +41,10 @@ def fixture_mesh(tmp_path_factory):
 
 
 def cell_with(tmp_path, entry: str, angle_unit: str = "deg"):
-    text = (f'angle_unit = "{angle_unit}"\n[cell]\nname = "fixture-cell"\n[[robots]]\nname = "a"\n'
-            f'model = "{DATA / "planar.toml"}"\n\n{entry}')  # fmt: skip
+    text = (
+        f'angle_unit = "{angle_unit}"\n[cell]\nname = "fixture-cell"\n[[robots]]\nname = "a"\n'
+        f'model = "{DATA / "planar.toml"}"\n\n{entry}'
+    )
     path = tmp_path / "cell.toml"
     path.write_text(text)
     return load_cell(path)
@@ -208,8 +210,24 @@ def test_render_draws_meshes_under_the_shapes_in_their_frames(capsys, tmp_path, 
     cell = str(DATA / "planar_cell.toml")
     plain, with_mesh = tmp_path / "plain.png", tmp_path / "mesh.png"
     plain_code = main(["render", cell, "--pose", "home", "-o", str(plain), "--views", "top"])  # home collides: 1
-    code = main(["render", cell, "--pose", "home", "-o", str(with_mesh), "--views", "top", "--mesh", str(path),
-                 "--mesh", f"a/1={path}", "--mesh-scale", "0.001"])  # fmt: skip
+    code = main(
+        [
+            "render",
+            cell,
+            "--pose",
+            "home",
+            "-o",
+            str(with_mesh),
+            "--views",
+            "top",
+            "--mesh",
+            str(path),
+            "--mesh",
+            f"a/1={path}",
+            "--mesh-scale",
+            "0.001",
+        ]
+    )
     assert code == plain_code == 1
     capsys.readouterr()
     a, b = imread(plain), imread(with_mesh)
@@ -230,14 +248,28 @@ def test_render_draws_meshes_under_the_shapes_in_their_frames(capsys, tmp_path, 
 
 @pytest.mark.parametrize(
     "spec, message",
-    [("nobody/1={mesh}", "no robot instance 'nobody'"), ("a/9={mesh}", "robot 'a' has frames 0..3"),
-     ("a={mesh}", "expected FILE or ROBOT/FRAME=FILE"), ("{missing}", "--mesh: {missing}: no such file")],
-)  # fmt: skip
+    [
+        ("nobody/1={mesh}", "no robot instance 'nobody'"),
+        ("a/9={mesh}", "robot 'a' has frames 0..3"),
+        ("a={mesh}", "expected FILE or ROBOT/FRAME=FILE"),
+        ("{missing}", "--mesh: {missing}: no such file"),
+    ],
+)
 def test_render_mesh_errors_are_exit_2(capsys, tmp_path, fixture_mesh, spec, message):
     pytest.importorskip("matplotlib", reason="pictures need the viz extra")
     values = {"mesh": fixture_mesh[0], "missing": tmp_path / "none.stl"}
-    code = main(["render", str(DATA / "planar_cell.toml"), "--pose", "home", "-o", str(tmp_path / "x.png"),
-                 "--mesh", spec.format(**values)])  # fmt: skip
+    code = main(
+        [
+            "render",
+            str(DATA / "planar_cell.toml"),
+            "--pose",
+            "home",
+            "-o",
+            str(tmp_path / "x.png"),
+            "--mesh",
+            spec.format(**values),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and message.format(**values) in err and "Traceback" not in err
 

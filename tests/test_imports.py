@@ -17,8 +17,15 @@ import pytest
 
 pytestmark = pytest.mark.integration  # imports in fresh interpreters
 
-CORE = ["beatguard", "beatguard.detector", "beatguard.model", "beatguard.loading", "beatguard.approval",
-        "beatguard.planning", "beatguard.timing"]  # fmt: skip
+CORE = [
+    "beatguard",
+    "beatguard.detector",
+    "beatguard.model",
+    "beatguard.loading",
+    "beatguard.approval",
+    "beatguard.planning",
+    "beatguard.timing",
+]
 FRONT_ENDS = ["beatguard.service", "beatguard.bench", "beatguard.viz", "beatguard.importer"]
 IMPORT_EXTRA = ["trimesh", "yourdfpy"]  # the optional `import` extra: only beatguard.importer needs them
 # The one lazy import of a front end the core may make: a cell whose robot is a URDF imports it
@@ -74,8 +81,12 @@ def test_core_sources_import_no_front_end_even_lazily():
     core = Path(beatguard.__file__).parent
     files = sorted(core.rglob("*.py"))  # the compiled core (`_core/`) too
     assert len(files) >= len(CORE) and core / "_core" / "detection.py" in files
-    found = {f.name: sorted(n for n in imports_of(f) if under(n, [*FRONT_ENDS, "zenoh", "matplotlib"])
-                            and not under(n, LAZY.get(f.name, []))) for f in files}  # fmt: skip
+    found = {
+        f.name: sorted(
+            n for n in imports_of(f) if under(n, [*FRONT_ENDS, "zenoh", "matplotlib"]) and not under(n, LAZY.get(f.name, []))
+        )
+        for f in files
+    }
     assert {name: hits for name, hits in found.items() if hits} == {}
 
 

@@ -32,8 +32,10 @@ def test_kernel_sources_are_the_kernel_modules_and_what_they_import(package_copy
     assert {"detection.py", "certificate.py", "geometry.py", "layout.py"} <= set(names)
     assert "planning.py" not in names and "approval.py" not in names  # no kernels, not imported by kernels
     # a new kernel module counts without an edit anywhere, and so do the modules it imports
-    (package_copy / "batch_kernels.py").write_text("from numba import njit\n\nfrom .transforms import rpy_to_rotation\n\n\n"
-                                                   "@njit(cache=True)\ndef twice(x):\n    return 2 * x\n")  # fmt: skip
+    (package_copy / "batch_kernels.py").write_text(
+        "from numba import njit\n\nfrom .transforms import rpy_to_rotation\n\n\n"
+        "@njit(cache=True)\ndef twice(x):\n    return 2 * x\n"
+    )
     names = [p.name for p in kernel_sources(package_copy)]
     assert "batch_kernels.py" in names and "transforms.py" in names
 

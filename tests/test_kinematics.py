@@ -304,8 +304,14 @@ def test_dual_ur5_paper_table2_left_p6_with_theta5_zero():
 def test_ur5_paper_is_the_stated_reading(tmp_path):
     # robots/ur5-paper.toml against a plain standard-DH product of the reading its header states:
     # Table 1's lengths (a3 = -0.392), UR's alphas, theta = q + (0, 0, 0, -90, 0, 0).
-    rows = [(0.0, np.pi / 2, 0.0891), (-0.425, 0.0, 0.0), (-0.392, 0.0, 0.0), (0.0, np.pi / 2, 0.1091),
-            (0.0, -np.pi / 2, 0.0946), (0.0, 0.0, 0.0823)]  # fmt: skip
+    rows = [
+        (0.0, np.pi / 2, 0.0891),
+        (-0.425, 0.0, 0.0),
+        (-0.392, 0.0, 0.0),
+        (0.0, np.pi / 2, 0.1091),
+        (0.0, -np.pi / 2, 0.0946),
+        (0.0, 0.0, 0.0823),
+    ]
     offsets = np.radians([0, 0, 0, -90, 0, 0])
     cell = solo_cell(tmp_path, "ur5-paper")
     rng = np.random.default_rng(8)

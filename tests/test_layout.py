@@ -22,8 +22,14 @@ from beatguard.model import (
 
 
 def test_kinds_and_codes_are_the_kernels_constants():
-    assert [int(k) for k in ShapeKind] == [layout.KIND_CAPSULE, layout.KIND_SPHERE, layout.KIND_BOX, layout.KIND_HALFSPACE,
-                                           layout.KIND_CYLINDER, layout.KIND_HULL]  # fmt: skip
+    assert [int(k) for k in ShapeKind] == [
+        layout.KIND_CAPSULE,
+        layout.KIND_SPHERE,
+        layout.KIND_BOX,
+        layout.KIND_HALFSPACE,
+        layout.KIND_CYLINDER,
+        layout.KIND_HULL,
+    ]
     # the distance kernels dispatch on the same objects, not on copies
     assert geometry.KIND_CAPSULE is layout.KIND_CAPSULE and geometry.KIND_BOX is layout.KIND_BOX
     assert geometry.KIND_SPHERE is layout.KIND_SPHERE and geometry.KIND_HALFSPACE is layout.KIND_HALFSPACE
@@ -49,22 +55,26 @@ def test_row_offsets_fit_the_row_and_do_not_overlap():
             (layout.BOX_AXIS_Y, 3),
             (layout.BOX_AXIS_Z, 3),
             (layout.BOX_HALF_EXTENTS, 3),
-        ],  # fmt: skip
+        ],
         "plane": [(layout.PLANE_POINT, 3), (layout.PLANE_NORMAL, 3)],
         "hull": [
             (layout.HULL_COUNT, 1),
             (layout.HULL_CENTER, 3),
             (layout.HULL_RADIUS, 1),
             (layout.HULL_VERTICES, 3 * layout.HULL_MAX_VERTICES),
-        ],  # fmt: skip
+        ],
     }
     for name, spans in fields.items():
         used = [i for start, width in spans for i in range(start, start + width)]
         assert len(used) == len(set(used)), name
         width = layout.hull_row_length(layout.HULL_MAX_VERTICES) if name == "hull" else layout.ROW_LENGTH
         assert max(used) < width - layout.GROUP_LOCAL, name  # the group's sphere and box end every row
-    group = [(layout.GROUP_BOX_CENTER, 3), (layout.GROUP_BOX_HALF, 3), (layout.GROUP_SPHERE_CENTER, 3),
-             (layout.GROUP_SPHERE_RADIUS, 1)]  # fmt: skip
+    group = [
+        (layout.GROUP_BOX_CENTER, 3),
+        (layout.GROUP_BOX_HALF, 3),
+        (layout.GROUP_SPHERE_CENTER, 3),
+        (layout.GROUP_SPHERE_RADIUS, 1),
+    ]
     assert sorted(i for start, width in group for i in range(start, start + width)) == list(range(-layout.GROUP_LOCAL, 0))
     assert layout.hull_row_length(3) == layout.ROW_LENGTH
     assert layout.hull_row_length(4) == layout.HULL_VERTICES + 12 + layout.GROUP_LOCAL
@@ -73,10 +83,22 @@ def test_row_offsets_fit_the_row_and_do_not_overlap():
     assert layout.GROUP_SPHERE + 4 == layout.AXIS_BOX and layout.AXIS_BOX + 3 == layout.GROUP_PLACED
     assert layout.GROUP_PLACED + 1 == layout.SPHERE_WIDTH
     joint_i = [layout.JOINT_CHILD, layout.JOINT_TYPE, layout.JOINT_CONVENTION, layout.JOINT_PARENT, layout.JOINT_SOURCE]
-    spans = [(layout.JOINT_A, 1), (layout.JOINT_COS_ALPHA, 1), (layout.JOINT_SIN_ALPHA, 1), (layout.JOINT_D, 1),
-             (layout.JOINT_THETA, 1), (layout.JOINT_LOWER, 1), (layout.JOINT_UPPER, 1), (layout.JOINT_ROT_COS, 9),
-             (layout.JOINT_ROT_SIN, 9), (layout.JOINT_ROT_VERS, 9), (layout.JOINT_ORIGIN_XYZ, 3), (layout.JOINT_AXIS, 3),
-             (layout.JOINT_MIMIC_MULTIPLIER, 1), (layout.JOINT_MIMIC_OFFSET, 1)]  # fmt: skip
+    spans = [
+        (layout.JOINT_A, 1),
+        (layout.JOINT_COS_ALPHA, 1),
+        (layout.JOINT_SIN_ALPHA, 1),
+        (layout.JOINT_D, 1),
+        (layout.JOINT_THETA, 1),
+        (layout.JOINT_LOWER, 1),
+        (layout.JOINT_UPPER, 1),
+        (layout.JOINT_ROT_COS, 9),
+        (layout.JOINT_ROT_SIN, 9),
+        (layout.JOINT_ROT_VERS, 9),
+        (layout.JOINT_ORIGIN_XYZ, 3),
+        (layout.JOINT_AXIS, 3),
+        (layout.JOINT_MIMIC_MULTIPLIER, 1),
+        (layout.JOINT_MIMIC_OFFSET, 1),
+    ]
     joint_f = [i for start, width in spans for i in range(start, start + width)]
     shape_i = [layout.SHAPE_KIND, layout.SHAPE_FRAME, layout.SHAPE_FRAME_B, layout.SHAPE_GROUP]
     for columns, width in ((joint_i, layout.JOINT_I_WIDTH), (joint_f, layout.JOINT_F_WIDTH), (shape_i, layout.SHAPE_I_WIDTH)):
@@ -85,13 +107,48 @@ def test_row_offsets_fit_the_row_and_do_not_overlap():
 
 def _one_joint_cell(shapes: tuple[ShapeSpec, ...]) -> Cell:
     """A prismatic joint along world z (standard DH, d = 0.5 + q) carrying `shapes` in frame 1."""
-    joint = Joint("j", JointType.PRISMATIC, a=0.0, alpha=0.0, d=0.5, theta=0.0, lower=-0.2, upper=0.3,
-                  max_velocity=1.0, max_acceleration=1.0, max_jerk=1.0)  # fmt: skip
-    robot = Robot(id="probe", name="probe", maker="", convention=Convention.STANDARD, source="", joints=(joint,),
-                  links=shapes, flange_frame=1, flange=Pose(), flange_links=(), allow=frozenset(), file="")  # fmt: skip
-    cell = CellSpec(id="probe", name="probe", description="", file="", margin=0.01, beat=0.1,
-                    robots=(RobotInstance("r", robot, Pose(xyz=(1.0, 0.0, 0.0))),), loads=(), obstacles=(),
-                    platform=None, platform_ignore=frozenset(), allow=frozenset(), check=frozenset())  # fmt: skip
+    joint = Joint(
+        "j",
+        JointType.PRISMATIC,
+        a=0.0,
+        alpha=0.0,
+        d=0.5,
+        theta=0.0,
+        lower=-0.2,
+        upper=0.3,
+        max_velocity=1.0,
+        max_acceleration=1.0,
+        max_jerk=1.0,
+    )
+    robot = Robot(
+        id="probe",
+        name="probe",
+        maker="",
+        convention=Convention.STANDARD,
+        source="",
+        joints=(joint,),
+        links=shapes,
+        flange_frame=1,
+        flange=Pose(),
+        flange_links=(),
+        allow=frozenset(),
+        file="",
+    )
+    cell = CellSpec(
+        id="probe",
+        name="probe",
+        description="",
+        file="",
+        margin=0.01,
+        beat=0.1,
+        robots=(RobotInstance("r", robot, Pose(xyz=(1.0, 0.0, 0.0))),),
+        loads=(),
+        obstacles=(),
+        platform=None,
+        platform_ignore=frozenset(),
+        allow=frozenset(),
+        check=frozenset(),
+    )
     return compile_cell(cell)
 
 
@@ -159,12 +216,30 @@ def test_certification_is_a_typed_record():
     spheres = np.zeros((len(a.shape_i), layout.SPHERE_WIDTH))
     scratch = certificate.certify_scratch(cell.n_joints, len(a.pairs), 16)
     q = cell.home
-    found = certification(certificate.segment_clear(q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
-                                                frames, world, spheres, cell.margin, *scratch))  # fmt: skip
+    found = certification(
+        certificate.segment_clear(
+            q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep, frames, world, spheres, cell.margin, *scratch
+        )
+    )
     assert found == Certification(CertifyStatus.CERTIFIED, -1, 0.0, -1, math.inf, 0) and found.certified
     bad = q.copy()
     bad[0] = cell.upper[0] + 0.1  # the end is outside the joint range
-    found = certification(certificate.segment_clear(q, bad, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep,
-                                                frames, world, spheres, cell.margin, *scratch))  # fmt: skip
+    found = certification(
+        certificate.segment_clear(
+            q,
+            bad,
+            a.joint_i,
+            a.joint_f,
+            a.shape_i,
+            a.shape_f,
+            a.pairs,
+            a.pair_sweep,
+            frames,
+            world,
+            spheres,
+            cell.margin,
+            *scratch,
+        )
+    )
     assert found.status == CertifyStatus.COLLISION and (found.segment, found.u) == (0, 1.0) and not found.certified
     assert isinstance(found.pair, int) and isinstance(found.configurations, int)

@@ -45,8 +45,9 @@ def _planar_with(l2: str) -> str:
 def _cell(tmp_path, robot_text: str, extra: str = "", platform: str = "point = [0.0, 0.0, 0.0]", xyz=(0.0, 0.0, 0.3)):
     (tmp_path / "arm.toml").write_text(robot_text)
     cell = tmp_path / "cell.toml"
-    cell.write_text(f'[cell]\nname = "t"\n[platform]\n{platform}\n[[robots]]\nname = "a"\nmodel = "arm.toml"\n'
-                    f"xyz = {list(xyz)}\n{extra}")  # fmt: skip
+    cell.write_text(
+        f'[cell]\nname = "t"\n[platform]\n{platform}\n[[robots]]\nname = "a"\nmodel = "arm.toml"\nxyz = {list(xyz)}\n{extra}'
+    )
     return cell
 
 
@@ -54,7 +55,11 @@ def test_a_link_of_several_shapes_is_one_link_checked_shape_by_shape(tmp_path):
     robot = load_robot(_cell(tmp_path, _planar_with(TWO_SHAPE_L2)).parent / "arm.toml")
     assert robot.link_names == ("L1", "L2", "L3")
     assert [(s.name, s.kind.label, s.part) for s in robot.links] == [
-        ("L1", "capsule", 0), ("L2", "capsule", 0), ("L2", "cylinder", 1), ("L3", "capsule", 0)]  # fmt: skip
+        ("L1", "capsule", 0),
+        ("L2", "capsule", 0),
+        ("L2", "cylinder", 1),
+        ("L3", "capsule", 0),
+    ]
     # stretched out along x: L2's capsule runs x = 0.5..0.75 (r 0.05), its cylinder x = 0.75..1.0;
     # a wall at x = 0.9..1.1 cuts the cylinder 0.1 deep and lies 0.1 beyond the capsule's cap
     wall = '[[obstacles]]\nname = "wall"\nshape = "box"\nxyz = [1.0, 0.0, 0.3]\nsize = [0.2, 1.0, 1.0]\n'
@@ -117,8 +122,10 @@ size = [0.5, 0.1, 0.08]
 def _hull_of_box_l2() -> str:
     """L2 as the hull of BOX_L2's eight corners (the same solid), points given in frame 1 about xyz."""
     corners = [[sx * 0.25, sy * 0.05, sz * 0.04] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
-    return ('\n[[links]]\nname = "L2"\nshape = "hull"\nframe = 1\nxyz = [0.25, 0.0, 0.0]\nrpy = [0.0, 0.0, 10.0]\n'
-            f"points = {corners}\n")  # fmt: skip
+    return (
+        '\n[[links]]\nname = "L2"\nshape = "hull"\nframe = 1\nxyz = [0.25, 0.0, 0.0]\nrpy = [0.0, 0.0, 10.0]\n'
+        f"points = {corners}\n"
+    )
 
 
 def test_a_hull_link_shape_rides_on_its_frame_and_measures_as_the_box_it_spans(tmp_path):
@@ -312,8 +319,20 @@ def test_bad_cylinder_and_hull_entries_name_the_field(tmp_path, entry, field, me
 
 def test_a_cylinder_load_rides_on_the_flange(tmp_path):
     cell = load_cell(_cell(tmp_path, PLANAR))
-    loads = parse_loads([{"name": "can", "robot": "a", "shape": "cylinder", "radius": 0.03, "length": 0.2,
-                          "xyz": [0.05, 0, 0], "rpy": [0, 90, 0]}], cell)  # fmt: skip
+    loads = parse_loads(
+        [
+            {
+                "name": "can",
+                "robot": "a",
+                "shape": "cylinder",
+                "radius": 0.03,
+                "length": 0.2,
+                "xyz": [0.05, 0, 0],
+                "rpy": [0, 90, 0],
+            }
+        ],
+        cell,
+    )
     carried = cell.with_loads(loads)
     shapes = {s.name: s for s in world_shapes(carried, np.zeros(3))}
     can = shapes["a/can"]
@@ -328,8 +347,7 @@ def test_a_cylinder_load_rides_on_the_flange(tmp_path):
     with pytest.raises(ModelError, match="length"):
         parse_loads([{"name": "can", "robot": "a", "shape": "cylinder", "radius": 0.03}], cell)
     with pytest.raises(ModelError, match="cylinder load takes"):
-        parse_loads([{"name": "can", "robot": "a", "shape": "cylinder", "radius": 0.03, "length": 0.1,
-                      "size": [1, 1, 1]}], cell)  # fmt: skip
+        parse_loads([{"name": "can", "robot": "a", "shape": "cylinder", "radius": 0.03, "length": 0.1, "size": [1, 1, 1]}], cell)
 
 
 def test_group_spheres_prune_without_changing_a_verdict_or_a_minimum():
@@ -402,15 +420,26 @@ def test_the_minimum_sweep_leaves_every_pair_a_lower_bound_and_every_run_that_ma
     out = {}
     for mode in (MODE_ALL, MODE_MINIMUM):
         st, d, pr, pair_d = np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, p))
-        detection.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, mode,
-                                   cell.margin, st, d, pr, pair_d)  # fmt: skip
+        detection.check_batch_kernel(
+            states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, mode, cell.margin, st, d, pr, pair_d
+        )
         out[mode] = d, pair_d
     (d_all, exact), (d_min, pruned) = out[MODE_ALL], out[MODE_MINIMUM]
     np.testing.assert_array_equal(d_min, d_all)
     wrong = np.argwhere(~(pruned <= exact + 1e-11))  # cylinders' iterative distances agree to GJK's tolerance
     kinds = a.shape_i[:, 0]
-    assert len(wrong) == 0, [(int(s), int(k), float(pruned[s, k]), float(exact[s, k]), a.pairs[k].tolist(),
-                              int(kinds[a.pairs[k, 0]]), int(kinds[a.pairs[k, 1]])) for s, k in wrong[:8]]  # fmt: skip
+    assert len(wrong) == 0, [
+        (
+            int(s),
+            int(k),
+            float(pruned[s, k]),
+            float(exact[s, k]),
+            a.pairs[k].tolist(),
+            int(kinds[a.pairs[k, 0]]),
+            int(kinds[a.pairs[k, 1]]),
+        )
+        for s, k in wrong[:8]
+    ]
     starts = np.flatnonzero(np.r_[True, a.pairs[1:, PAIR_RUN_END] != a.pairs[:-1, PAIR_RUN_END]])
     skipped_whole = 0
     for s in starts:

@@ -26,8 +26,12 @@ def random_loads(rng: np.random.Generator, cell, k: int) -> list[dict]:
     out = []
     for m in range(k):
         robot = cell.robots[int(rng.integers(len(cell.robots)))].name
-        load = {"name": f"load{m}", "robot": robot, "xyz": rng.uniform(-0.1, 0.2, 3).tolist(),
-                "rpy": rng.uniform(-math.pi, math.pi, 3).tolist()}  # fmt: skip
+        load = {
+            "name": f"load{m}",
+            "robot": robot,
+            "xyz": rng.uniform(-0.1, 0.2, 3).tolist(),
+            "rpy": rng.uniform(-math.pi, math.pi, 3).tolist(),
+        }
         if rng.random() < 0.5:
             load |= {"shape": "sphere", "radius": float(rng.uniform(0.01, 0.2))}
         else:
@@ -111,11 +115,13 @@ def test_request_loads_are_cached_by_digest_and_bounded():
 
 def _loads_request(cell, k: int) -> dict:
     """A check request whose loads differ from every other k's (sizes in tenths of a micrometre)."""
-    return {"q": [0.0] * cell.n_joints,
-            "loads": [{"name": "box", "robot": "right", "shape": "box", "size": [0.2 + 1e-7 * k, 0.15, 0.1],
-                       "xyz": [0.0, 0.0, 0.07]},
-                      {"name": "ball", "robot": "left", "shape": "sphere", "radius": 0.05 + 1e-7 * k,
-                       "xyz": [0.0, 0.0, 0.06]}]}  # fmt: skip
+    return {
+        "q": [0.0] * cell.n_joints,
+        "loads": [
+            {"name": "box", "robot": "right", "shape": "box", "size": [0.2 + 1e-7 * k, 0.15, 0.1], "xyz": [0.0, 0.0, 0.07]},
+            {"name": "ball", "robot": "left", "shape": "sphere", "radius": 0.05 + 1e-7 * k, "xyz": [0.0, 0.0, 0.06]},
+        ],
+    }
 
 
 @pytest.mark.integration  # slow: 10,000 requests under tracemalloc

@@ -22,8 +22,14 @@ import pytest
 pytestmark = pytest.mark.integration  # builds and installs the wheel
 
 ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = {"planner": "beatguard", "service": "beatguard/service", "robots": "beatguard/robots", "bench": "beatguard/bench",
-           "viz": "beatguard/viz", "importer": "beatguard/importer"}  # fmt: skip
+FOLDERS = {
+    "planner": "beatguard",
+    "service": "beatguard/service",
+    "robots": "beatguard/robots",
+    "bench": "beatguard/bench",
+    "viz": "beatguard/viz",
+    "importer": "beatguard/importer",
+}
 TOP_LEVEL = sorted(FOLDERS)  # the folder names, which are no import names
 SKIP = shutil.ignore_patterns(".*", "__pycache__", "*.egg-info", "build", "dist")
 
@@ -34,8 +40,12 @@ def wheel(tmp_path_factory) -> zipfile.ZipFile:
     tmp = tmp_path_factory.mktemp("wheel")
     src = tmp / "src"
     shutil.copytree(ROOT, src, ignore=SKIP)
-    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp / "dist"), str(src)],
-                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp / "dist"), str(src)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     (path,) = (tmp / "dist").glob("beatguard-*.whl")
     with zipfile.ZipFile(path) as whl:
@@ -56,8 +66,12 @@ def test_wheel_holds_one_package_beatguard(wheel):
 
 def test_wheel_holds_every_module_and_data_file(wheel):
     names = set(wheel.namelist())
-    expected = {f"{FOLDERS[folder]}/{path.relative_to(ROOT / folder)}" for folder in FOLDERS
-                for path in (ROOT / folder).rglob("*") if path.suffix in (".py", ".toml", ".json")}  # fmt: skip
+    expected = {
+        f"{FOLDERS[folder]}/{path.relative_to(ROOT / folder)}"
+        for folder in FOLDERS
+        for path in (ROOT / folder).rglob("*")
+        if path.suffix in (".py", ".toml", ".json")
+    }
     assert {n for n in expected if n.endswith(".toml")} >= {"beatguard/robots/ur5.toml", "beatguard/robots/cells/dual-ur5.toml"}
     assert "beatguard/bench/problems.json" in expected
     assert sorted(expected - names) == []
@@ -81,8 +95,14 @@ print(json.dumps({"file": beatguard.__file__, "cells": cells, "joints": [load_ce
 def test_the_wheel_alone_serves_the_built_in_cells(wheel, tmp_path):
     site = tmp_path / "site"
     wheel.extractall(site)
-    run = subprocess.run([sys.executable, "-c", WHEEL_ALONE], capture_output=True, text=True, timeout=300, cwd=tmp_path,
-                         env={**os.environ, "PYTHONPATH": str(site)})  # fmt: skip
+    run = subprocess.run(
+        [sys.executable, "-c", WHEEL_ALONE],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(site)},
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     out = json.loads(run.stdout.splitlines()[-1])
     assert Path(out["file"]).is_relative_to(site)  # imported from the wheel's files, not the checkout
@@ -108,8 +128,7 @@ print(json.dumps({"found": found, "files": files}))
 
 def fresh(tmp_path) -> dict:
     """A fresh interpreter started outside the checkout: where the installed package lives."""
-    run = subprocess.run([sys.executable, "-c", FRESH, *TOP_LEVEL], capture_output=True, text=True, timeout=300,
-                         cwd=tmp_path)  # fmt: skip
+    run = subprocess.run([sys.executable, "-c", FRESH, *TOP_LEVEL], capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     return json.loads(run.stdout.splitlines()[-1])
 
@@ -120,8 +139,13 @@ def test_tests_import_the_installed_package(tmp_path):
     direct = json.loads(metadata.distribution("beatguard").read_text("direct_url.json") or "{}")
     if direct.get("dir_info", {}).get("editable"):  # the editable mapping points into this checkout
         assert direct["url"] == ROOT.as_uri()
-        for name, folder in (("beatguard", "planner"), ("beatguard.service", "service"), ("beatguard.robots", "robots"),
-                             ("beatguard.bench", "bench"), ("beatguard.viz", "viz")):  # fmt: skip
+        for name, folder in (
+            ("beatguard", "planner"),
+            ("beatguard.service", "service"),
+            ("beatguard.robots", "robots"),
+            ("beatguard.bench", "bench"),
+            ("beatguard.viz", "viz"),
+        ):
             assert Path(installed[name]) == ROOT / folder / "__init__.py", (name, installed[name])
     # No module of this process is a second copy: every beatguard module is a file of the package,
     # and no folder of the checkout is imported under its own name.

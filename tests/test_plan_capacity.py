@@ -78,8 +78,7 @@ def test_default_capacity_is_half_the_cores():
 
 def test_plans_beyond_capacity_are_busy_at_once_and_checks_answer_while_plans_run(cell):
     capacity = loopback()
-    srv = started(ServiceConfig(cells=[CELL], listen=[capacity], workers=2, plan_workers=2,
-                                instance_id="capacity"))  # fmt: skip
+    srv = started(ServiceConfig(cells=[CELL], listen=[capacity], workers=2, plan_workers=2, instance_id="capacity"))
     calls: list[PlanCall] = []
     try:
         with Client(capacity, timeout=30.0) as c:
@@ -100,8 +99,9 @@ def test_plans_beyond_capacity_are_busy_at_once_and_checks_answer_while_plans_ru
             assert len(json.dumps(body)) > INLINE_PAYLOAD
             reply = c.request(CELL, "check", body)
             assert [r["valid"] for r in reply["results"]] == list(map(bool, _local_valid(cell, states)))
-            assert all(call.thread.is_alive() and call.outcome is None for call in calls), \
-                "a plan finished before the busy reply and the check: the test proves nothing"  # fmt: skip
+            assert all(call.thread.is_alive() and call.outcome is None for call in calls), (
+                "a plan finished before the busy reply and the check: the test proves nothing"
+            )
             assert srv.plans_active == 2
         for call in calls:
             call.join(30.0)
@@ -129,8 +129,9 @@ def test_plan_past_its_deadline_is_timeout_and_its_thread_stops():
     # No grace: a plan whose search uses its whole time limit (RRTstar) has no time left for
     # its approval, so its deadline passes before the answer is complete.
     deadline_endpoint = loopback()
-    srv = started(ServiceConfig(cells=[CELL], listen=[deadline_endpoint], workers=1, plan_workers=1,
-                                plan_grace=0.0, instance_id="deadline"))  # fmt: skip
+    srv = started(
+        ServiceConfig(cells=[CELL], listen=[deadline_endpoint], workers=1, plan_workers=1, plan_grace=0.0, instance_id="deadline")
+    )
     try:
         with Client(deadline_endpoint, timeout=30.0) as c:
             wait_until(lambda: answers(c), 10.0, "the server")
@@ -155,8 +156,7 @@ def test_sequential_plans_never_find_their_own_slot_taken():
     """The slot is given back before the reply goes out: a client that sends its next plan
     when the last is answered is never `busy`, even with one slot."""
     sequential = loopback()
-    srv = started(ServiceConfig(cells=[CELL], listen=[sequential], workers=1, plan_workers=1,
-                                instance_id="sequential"))  # fmt: skip
+    srv = started(ServiceConfig(cells=[CELL], listen=[sequential], workers=1, plan_workers=1, instance_id="sequential"))
     try:
         with Client(sequential, timeout=30.0) as c:
             wait_until(lambda: answers(c), 10.0, "the server")
@@ -186,8 +186,7 @@ def test_search_stops_at_a_deadline_counted_from_an_earlier_arrival(cell):
     limit = 5.0
     deadline = Deadline.after(time.monotonic() - 4.5, limit, 2.0)
     t0 = time.monotonic()
-    result = plan(cell, DETOUR["start"], DETOUR["goal"], planner="RRTstar", time_limit=limit, seed=3,
-                  deadline=deadline)  # fmt: skip
+    result = plan(cell, DETOUR["start"], DETOUR["goal"], planner="RRTstar", time_limit=limit, seed=3, deadline=deadline)
     elapsed = time.monotonic() - t0
     assert result.status in (PlanStatus.APPROVED, PlanStatus.NO_PATH)
     assert elapsed < 0.5 * limit, f"the search ran {elapsed:.2f} s of a deadline 0.5 s away"
@@ -203,8 +202,15 @@ def test_a_deadline_already_passed_or_a_cancellation_is_no_result(cell):
     timer.start()
     try:
         with pytest.raises(PlanStopped) as stopped:
-            plan(cell, DETOUR["start"], DETOUR["goal"], planner="RRTstar", time_limit=30.0, seed=3,
-                 deadline=Deadline.after(time.monotonic(), 30.0, 1.0, cancel))  # fmt: skip
+            plan(
+                cell,
+                DETOUR["start"],
+                DETOUR["goal"],
+                planner="RRTstar",
+                time_limit=30.0,
+                seed=3,
+                deadline=Deadline.after(time.monotonic(), 30.0, 1.0, cancel),
+            )
     finally:
         timer.cancel()
     assert stopped.value.cancelled
@@ -214,16 +220,30 @@ def test_a_deadline_already_passed_or_a_cancellation_is_no_result(cell):
 def test_the_search_of_any_planner_stops_at_the_deadline_or_a_cancellation(cell, planner):
     """PRM and PRM* search on threads of their own: their termination condition must not need
     Python (a Python one deadlocked PRM). Both optimizing planners use their whole time limit."""
-    result = plan(cell, EASY["start"], EASY["goal"], planner=planner, time_limit=0.5, seed=1,
-                  deadline=Deadline.after(time.monotonic(), 0.5, 5.0))  # fmt: skip
+    result = plan(
+        cell,
+        EASY["start"],
+        EASY["goal"],
+        planner=planner,
+        time_limit=0.5,
+        seed=1,
+        deadline=Deadline.after(time.monotonic(), 0.5, 5.0),
+    )
     assert result.status in (PlanStatus.APPROVED, PlanStatus.NO_PATH)
     cancel = Cancel()
     timer = threading.Timer(0.3, cancel.set)
     timer.start()
     try:
         with pytest.raises(PlanStopped) as stopped:
-            plan(cell, DETOUR["start"], DETOUR["goal"], planner=planner, time_limit=30.0, seed=3,
-                 deadline=Deadline.after(time.monotonic(), 30.0, 1.0, cancel))  # fmt: skip
+            plan(
+                cell,
+                DETOUR["start"],
+                DETOUR["goal"],
+                planner=planner,
+                time_limit=30.0,
+                seed=3,
+                deadline=Deadline.after(time.monotonic(), 30.0, 1.0, cancel),
+            )
     finally:
         timer.cancel()
     assert stopped.value.cancelled

@@ -103,8 +103,12 @@ def test_q_file_from_a_pipe(tmp_path):
     text = "0,0,0,0,0,0\n" * 3000
     writer = threading.Thread(target=lambda: fifo.write_text(text))
     writer.start()
-    proc = subprocess.run([sys.executable, "-m", "beatguard.service.cli", "check", "sr10c", "--q-file", str(fifo), "--json"],
-                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "beatguard.service.cli", "check", "sr10c", "--q-file", str(fifo), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     writer.join(timeout=60)
     assert proc.stderr == ""
     assert len(proc.stdout.splitlines()) == 3000
@@ -220,8 +224,9 @@ def test_one_huge_line_is_refused_in_bounded_memory(size):
     """The defect: a 20 MB line took 1.6 GB before it was refused (a 1 GB line ended the
     process). Now it is refused once MAX_LINE_BYTES are read: peak RSS that of any check
     (~170 MB with numba loaded), within 300 MB, for a 20 MB and a 1 GB line from a pipe."""
-    proc = subprocess.run([sys.executable, "-c", _PEAK, str(size)], capture_output=True, text=True, timeout=600,
-                          cwd=os.path.dirname(__file__))  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", _PEAK, str(size)], capture_output=True, text=True, timeout=600, cwd=os.path.dirname(__file__)
+    )
     code, peak_kb, message = proc.stdout.split(" ", 2)
     assert int(code) == 2 and f"/dev/stdin:2: line longer than {qfile.MAX_LINE_BYTES} bytes" in message, proc.stdout
     assert int(peak_kb) < 300 * 1024, f"peak RSS {int(peak_kb) / 1024:.0f} MB"

@@ -56,15 +56,26 @@ RUN = {
     "render dual-ur5 --pose paper-table3 -o pose.png": 1,
     "schema": 0,
 }
-NOT_RUN = {"plan dual-ur5 ... --report out/", "bench detector", "bench detector --unions", "bench plan", "bench loads",
-           "bench startup", "bench bound",
-           "serve --cell dual-ur5 --listen tcp/127.0.0.1:7447", "check dual-ur5 --pose home --remote",
-           "serve --cell my-cell.toml", *VIEW}  # fmt: skip
+NOT_RUN = {
+    "plan dual-ur5 ... --report out/",
+    "bench detector",
+    "bench detector --unions",
+    "bench plan",
+    "bench loads",
+    "bench startup",
+    "bench bound",
+    "serve --cell dual-ur5 --listen tcp/127.0.0.1:7447",
+    "check dual-ur5 --pose home --remote",
+    "serve --cell my-cell.toml",
+    *VIEW,
+}
 # "Your own robot": its block runs as a whole through bash (it sets shell variables), but its
 # `serve` (test_own_robot_block_runs_verbatim).
-OWN_ROBOT = {"import urdf '$UR/urdf/ur5_robot.urdf' --srdf '$UR/srdf/ur5.srdf' --package-dir '$ERD' -o my-ur5.toml": 0,
-             "check my-cell.toml --deg --q 0,-90,0,-90,0,0": 0,
-             "plan my-cell.toml --deg --start 0,-90,90,0,90,0 --goal 90,-90,90,-90,-90,0 --seed 1": 0}  # fmt: skip
+OWN_ROBOT = {
+    "import urdf '$UR/urdf/ur5_robot.urdf' --srdf '$UR/srdf/ur5.srdf' --package-dir '$ERD' -o my-ur5.toml": 0,
+    "check my-cell.toml --deg --q 0,-90,0,-90,0,0": 0,
+    "plan my-cell.toml --deg --start 0,-90,90,0,90,0 --goal 90,-90,90,-90,-90,0 --seed 1": 0,
+}
 
 
 def key(argv: list[str]) -> str:
@@ -121,8 +132,10 @@ def test_own_robot_block_runs_verbatim(tmp_path):
     and `beatguard` first on PATH (the block's `pip install` is the test extra's), but `serve`."""
     [block] = [b for b in blocks("sh") if "beatguard import urdf" in b]
     [install] = [b for b in blocks("sh") if "example-robot-data" in b and b.startswith("pip install")]
-    assert "'.[import]'" in install and "import" in tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
-        "optional-dependencies"]  # fmt: skip
+    assert (
+        "'.[import]'" in install
+        and "import" in tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    )
     lines = [line for line in block.splitlines() if line.strip() and not line.startswith("beatguard serve")]
     script = "set -e\n" + "\n".join(lines) + "\n"
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
@@ -141,8 +154,9 @@ def test_commands_run_with_their_exit_status(tmp_path):
     states = [sr10c.home, sr10c.pose("paper-table3")]  # valid, colliding (rad)
     (tmp_path / "states.txt").write_text("".join(",".join(map(repr, q.tolist())) + "\n" for q in states))
     protocol = (ROOT / "docs" / "PROTOCOL.md").read_text()
-    (tmp_path / "ros.json").write_text(next(b for b in re.findall(r"```json\n(.*?)```", protocol, flags=re.S)
-                                            if "joint_names" in b))  # fmt: skip
+    (tmp_path / "ros.json").write_text(
+        next(b for b in re.findall(r"```json\n(.*?)```", protocol, flags=re.S) if "joint_names" in b)
+    )
     for argv in (a for a in BEATGUARD if key(a) in RUN):
         proc = run([beatguard, *argv[1:]], tmp_path)
         assert proc.returncode == RUN[key(argv)], f"{key(argv)}: exit {proc.returncode}\n{proc.stderr[-2000:]}"
@@ -167,8 +181,9 @@ def _serves_until_interrupted(argv: list[str], cwd: Path) -> None:
     out_path, err_path = cwd / "view.out", cwd / "view.err"
     env = {**os.environ, "BROWSER": "true"}
     with out_path.open("w") as out, err_path.open("w") as err:
-        proc = subprocess.Popen(argv, cwd=cwd, stdout=out, stderr=err, env=env,
-                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
+        proc = subprocess.Popen(
+            argv, cwd=cwd, stdout=out, stderr=err, env=env, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)
+        )
     try:
         end = time.monotonic() + TIMEOUT
         while not (url := re.search(r"http://127\.0\.0\.1:\d+/", out_path.read_text())):

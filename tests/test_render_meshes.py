@@ -63,8 +63,10 @@ def _urdf_collisions(urdf: Path) -> dict[str, list[tuple[str, object, np.ndarray
 def ur5(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("ur5") / "ur5.toml"
     srdf = UR5.parent.parent / "srdf" / "ur5.srdf"  # its allowed pairs make the home pose valid
-    assert main(["import", "urdf", str(UR5), "--srdf", str(srdf), "--package-dir", str(SHARE), "--flange", "tool0",
-                 "-o", str(path)]) == 0  # fmt: skip
+    assert (
+        main(["import", "urdf", str(UR5), "--srdf", str(srdf), "--package-dir", str(SHARE), "--flange", "tool0", "-o", str(path)])
+        == 0
+    )
     return path
 
 
@@ -185,8 +187,11 @@ def _planar_with(tmp_path: Path, covers: str) -> Path:
 
 
 def test_covers_of_a_dh_robot_default_to_the_capsules_first_frame_in_the_files_angle_unit(tmp_path):
-    robot = load_robot(_planar_with(tmp_path, '[{ box = [0.4, 0.1, 0.1], xyz = [0.25, 0.0, 0.0], rpy = [0.0, 0.0, 30.0] }, '
-                                              '{ sphere = 0.06, frame = 2 }]'))  # fmt: skip
+    robot = load_robot(
+        _planar_with(
+            tmp_path, "[{ box = [0.4, 0.1, 0.1], xyz = [0.25, 0.0, 0.0], rpy = [0.0, 0.0, 30.0] }, { sphere = 0.06, frame = 2 }]"
+        )
+    )
     ((name, (box, sphere)),) = robot.covers
     assert name == "L2" and (box.kind, box.frame, box.size) == ("box", 1, (0.4, 0.1, 0.1))
     assert np.allclose(box.origin.matrix()[:3, :3], rpy_to_rotation([0.0, 0.0, math.radians(30.0)]))
@@ -212,7 +217,7 @@ def test_covers_of_a_dh_robot_default_to_the_capsules_first_frame_in_the_files_a
         ("[{ sphere = 0.1, xyz = [0, nan, 0] }]", "links[1].covers[0].xyz", "expected 3 finite numbers"),
         ("[{ sphere = 0.1, frame = 7 }]", "links[1].covers[0].frame", "frame 7 does not exist"),
     ],
-)  # fmt: skip
+)
 def test_bad_covers_are_errors_naming_the_field(capsys, tmp_path, covers, field, message):
     path = _planar_with(tmp_path, covers)
     with pytest.raises(BadInput) as exc:

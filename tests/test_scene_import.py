@@ -45,7 +45,7 @@ def scene() -> dict:
                 "child_frame_id": "shelf_frame",
                 "transform": {"translation": {"x": 0.0, "y": 0.2, "z": 0.3}, "rotation": IDENTITY},
             },
-        ],  # fmt: skip
+        ],
         "world": {
             "collision_objects": [
                 {
@@ -100,7 +100,7 @@ def scene() -> dict:
                     "primitive_poses": [pose()],
                 },
                 {"header": {"frame_id": "world"}, "id": "gone", "operation": 1},
-            ],  # fmt: skip
+            ],
             "octomap": {"header": {"frame_id": "world"}, "octomap": {"id": "OcTree", "resolution": 0.02, "data": [1, 2, 3]}},
         },
         "robot_state": {"attached_collision_objects": [{"link_name": "panda_hand", "object": {"id": "grasped"}}]},
@@ -170,8 +170,10 @@ def test_what_a_cell_cannot_take_is_reported_not_dropped():
 
 
 def test_names_that_are_not_beatguard_names_are_renamed_and_noted():
-    objects = [{"id": "Can 1", "primitives": [{"type": 2, "dimensions": [0.1]}], "primitive_poses": [pose()]},
-               {"id": "Can_1", "primitives": [{"type": 2, "dimensions": [0.1]}], "primitive_poses": [pose(1.0)]}]  # fmt: skip
+    objects = [
+        {"id": "Can 1", "primitives": [{"type": 2, "dimensions": [0.1]}], "primitive_poses": [pose()]},
+        {"id": "Can_1", "primitives": [{"type": 2, "dimensions": [0.1]}], "primitive_poses": [pose(1.0)]},
+    ]
     imported = scene_obstacles(objects)  # a bare list of CollisionObjects
     assert [o["name"] for o in imported.obstacles] == ["Can_1", "Can_1_2"]
     assert any("'Can 1'" in n for n in imported.notes) and any("Can_1_2" in n for n in imported.notes)
@@ -180,23 +182,40 @@ def test_names_that_are_not_beatguard_names_are_renamed_and_noted():
 @pytest.mark.parametrize(
     ("change", "field", "words"),
     [
-        (lambda s: s["world"]["collision_objects"][0]["primitives"][0].update(dimensions=[0.8, -1.2, 0.05]),
-         "world.collision_objects[0].primitives[0].dimensions[1]", "> 0"),
-        (lambda s: s["world"]["collision_objects"][0]["primitives"][0].update(dimensions=[0.8, float("nan"), 0.05]),
-         "world.collision_objects[0].primitives[0].dimensions[1]", "finite"),
-        (lambda s: s["world"]["collision_objects"][0]["primitives"][0].update(type=9),
-         "world.collision_objects[0].primitives[0].type", "BOX (1)"),
-        (lambda s: s["world"]["collision_objects"][0]["primitives"][0].update(dimensions=[0.8]),
-         "world.collision_objects[0].primitives[0].dimensions", "3 dimension"),
-        (lambda s: s["world"]["collision_objects"][1]["primitive_poses"].pop(),
-         "world.collision_objects[1].primitive_poses", "1 poses for 2 primitives"),
-        (lambda s: s["world"]["collision_objects"][0]["pose"]["position"].update(x="0.6"),
-         "world.collision_objects[0].pose.position.x", "number"),
-        (lambda s: s["world"]["collision_objects"][0].update(operation=7),
-         "world.collision_objects[0].operation", "ADD (0)"),
+        (
+            lambda s: s["world"]["collision_objects"][0]["primitives"][0].update(dimensions=[0.8, -1.2, 0.05]),
+            "world.collision_objects[0].primitives[0].dimensions[1]",
+            "> 0",
+        ),
+        (
+            lambda s: s["world"]["collision_objects"][0]["primitives"][0].update(dimensions=[0.8, float("nan"), 0.05]),
+            "world.collision_objects[0].primitives[0].dimensions[1]",
+            "finite",
+        ),
+        (
+            lambda s: s["world"]["collision_objects"][0]["primitives"][0].update(type=9),
+            "world.collision_objects[0].primitives[0].type",
+            "BOX (1)",
+        ),
+        (
+            lambda s: s["world"]["collision_objects"][0]["primitives"][0].update(dimensions=[0.8]),
+            "world.collision_objects[0].primitives[0].dimensions",
+            "3 dimension",
+        ),
+        (
+            lambda s: s["world"]["collision_objects"][1]["primitive_poses"].pop(),
+            "world.collision_objects[1].primitive_poses",
+            "1 poses for 2 primitives",
+        ),
+        (
+            lambda s: s["world"]["collision_objects"][0]["pose"]["position"].update(x="0.6"),
+            "world.collision_objects[0].pose.position.x",
+            "number",
+        ),
+        (lambda s: s["world"]["collision_objects"][0].update(operation=7), "world.collision_objects[0].operation", "ADD (0)"),
         (lambda s: s["world"]["collision_objects"][0].pop("id"), "world.collision_objects[0].id", "id"),
     ],
-)  # fmt: skip
+)
 def test_malformed_scenes_are_refused_naming_the_field(change, field, words):
     bad = scene()
     change(bad)
@@ -244,8 +263,19 @@ def test_a_cell_file_with_relative_robot_files_is_rebased_to_the_new_folder(tmp_
     base = tmp_path / "cells" / "base.toml"
     base.parent.mkdir()
     base.write_text('[cell]\nname = "base"\n[[robots]]\nname = "arm"\nmodel = "../robots/arm.toml"\n')
-    path = _write_scene(tmp_path, {"collision_objects": [{"id": "box", "primitives": [{"type": 1, "dimensions": [0.1, 0.1, 0.1]}],
-                                                          "primitive_poses": [pose(1.0, 1.0, 0.5)]}]}, "yaml")  # fmt: skip
+    path = _write_scene(
+        tmp_path,
+        {
+            "collision_objects": [
+                {
+                    "id": "box",
+                    "primitives": [{"type": 1, "dimensions": [0.1, 0.1, 0.1]}],
+                    "primitive_poses": [pose(1.0, 1.0, 0.5)],
+                }
+            ]
+        },
+        "yaml",
+    )
     out = tmp_path / "elsewhere" / "deep" / "new.toml"
     out.parent.mkdir(parents=True)
     assert main(["import", "scene", str(path), "--cell", str(base), "-o", str(out)]) == 0
@@ -255,11 +285,14 @@ def test_a_cell_file_with_relative_robot_files_is_rebased_to_the_new_folder(tmp_
 
 def test_the_command_refuses_a_name_clash_and_a_bad_scene_file_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "new.toml"
-    clash = _write_scene(tmp_path, [{"id": "fixture", "primitives": [{"type": 2, "dimensions": [0.1]}],
-                                     "primitive_poses": [pose(2.0)]}], "json")  # fmt: skip
+    clash = _write_scene(
+        tmp_path, [{"id": "fixture", "primitives": [{"type": 2, "dimensions": [0.1]}], "primitive_poses": [pose(2.0)]}], "json"
+    )
     base = tmp_path / "base.toml"
-    base.write_text('[cell]\nname = "base"\n[[robots]]\nname = "arm"\nmodel = "sr5a"\n[[obstacles]]\nname = "fixture"\n'
-                    'shape = "sphere"\nxyz = [3.0, 0.0, 0.0]\nradius = 0.1\n')  # fmt: skip
+    base.write_text(
+        '[cell]\nname = "base"\n[[robots]]\nname = "arm"\nmodel = "sr5a"\n[[obstacles]]\nname = "fixture"\n'
+        'shape = "sphere"\nxyz = [3.0, 0.0, 0.0]\nradius = 0.1\n'
+    )
     assert main(["import", "scene", str(clash), "--cell", str(base), "-o", str(out)]) == 2
     assert "'fixture'" in capsys.readouterr().err and not out.exists()
     broken = tmp_path / "broken.yaml"
@@ -315,8 +348,9 @@ def test_quaternion_and_rpy_poses_agree_to_1e_12(tmp_path):
     obstacle, load, base = [20.0, -35.0, 110.0], [90.0, 0.0, -45.0], [0.0, 0.0, 30.0]
     rpy_file, quat_file = tmp_path / "rpy.toml", tmp_path / "quat.toml"
     line = "rpy = [{}]".format
-    rpy_file.write_text(_cell_text(line(", ".join(map(str, obstacle))), line(", ".join(map(str, load))),
-                                   line(", ".join(map(str, base)))))  # fmt: skip
+    rpy_file.write_text(
+        _cell_text(line(", ".join(map(str, obstacle))), line(", ".join(map(str, load))), line(", ".join(map(str, base))))
+    )
     quat_file.write_text(_cell_text(_quat_line(obstacle), _quat_line(load), _quat_line(base)))
     a, b = load_cell(rpy_file), load_cell(quat_file)
     rng = np.random.default_rng(7)
@@ -339,9 +373,12 @@ def test_a_quaternion_is_normalised_and_a_zero_or_doubled_rotation_is_refused(tm
     sa = {s.name: s for s in world_shapes(load_cell(path), load_cell(path).home)}["obstacle/block"]
     sb = {s.name: s for s in world_shapes(load_cell(unit), load_cell(unit).home)}["obstacle/block"]
     assert np.allclose(sa.axes, sb.axes, atol=1e-12)
-    for rotation, words in [("quat = [0.0, 0.0, 0.0, 0.0]", "zero quaternion"), ("quat = [0.0, 0.0, 1.0]", "4 finite"),
-                            ("quat = [0.0, 0.0, nan, 1.0]", "4 finite"),
-                            ("quat = [0.0, 0.0, 0.0, 1.0]\nrpy = [0.0, 0.0, 0.0]", "not both")]:  # fmt: skip
+    for rotation, words in [
+        ("quat = [0.0, 0.0, 0.0, 0.0]", "zero quaternion"),
+        ("quat = [0.0, 0.0, 1.0]", "4 finite"),
+        ("quat = [0.0, 0.0, nan, 1.0]", "4 finite"),
+        ("quat = [0.0, 0.0, 0.0, 1.0]\nrpy = [0.0, 0.0, 0.0]", "not both"),
+    ]:
         path.write_text(_cell_text(rotation, "", ""))
         with pytest.raises(BadInput) as err:
             load_cell(path)
@@ -371,8 +408,12 @@ def test_the_toml_writer_round_trips_every_built_in_cell_file(cell_id):
 
 
 def test_the_toml_writer_round_trips_awkward_values():
-    data = {"a": 'quote " backslash \\ tab \t newline \n unicode é ✓', "n": [float("inf"), -float("inf"), 1e-300, -0.0, 3],
-            "odd key": True, "t": {"inner": {"x": [[1, 2], [3, 4]]}, "rows": [{"k": 1}, {"k": 2, "sub": {"v": "w"}}]},
-            "mixed": [{"a": 1}, 2]}  # fmt: skip
+    data = {
+        "a": 'quote " backslash \\ tab \t newline \n unicode é ✓',
+        "n": [float("inf"), -float("inf"), 1e-300, -0.0, 3],
+        "odd key": True,
+        "t": {"inner": {"x": [[1, 2], [3, 4]]}, "rows": [{"k": 1}, {"k": 2, "sub": {"v": "w"}}]},
+        "mixed": [{"a": 1}, 2],
+    }
     back = tomllib.loads(dumps(data))
     assert back == data

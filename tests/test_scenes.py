@@ -91,8 +91,9 @@ def test_self_pairs_follow_srdf(panda):
 
 
 def _small(robot_files=None, plans=1):
-    return scenes.measure(("panda",), scenes=4, states=10, plans=plans, seed=3, time_limit=1.0, robot_files=robot_files,
-                          agreement_states=2)  # fmt: skip
+    return scenes.measure(
+        ("panda",), scenes=4, states=10, plans=plans, seed=3, time_limit=1.0, robot_files=robot_files, agreement_states=2
+    )
 
 
 def test_soundness_small_run():
@@ -150,8 +151,7 @@ def test_the_imported_ur5_is_tight_against_the_table():
     margin of the table while the real arm stays 2.4 cm above it (the volume-only fit refused
     40 % of the truly clear states, most to the platform). With the shapes' reach beyond the
     link weighed, nine in ten truly clear states are valid, and none that is not."""
-    report = scenes.measure(("ur5",), scenes=2, states=40, plans=0, seed=3, families=("table", "shelf"),
-                            agreement_states=0)  # fmt: skip
+    report = scenes.measure(("ur5",), scenes=2, states=40, plans=0, seed=3, families=("table", "shelf"), agreement_states=0)
     m = report["robots"]["ur5"]["margins"]["0.01"]
     assert m["soundness_violations"] == 0, m["unsound_examples"]
     assert m["truly_clear"] >= 30 and m["tightness"] >= 0.9, m
@@ -162,8 +162,7 @@ def test_the_imported_panda_is_tight_against_itself_and_the_scene():
     thirteen on this run (92.6 %), most to its own links and the cans; convex hulls where they
     are much tighter than any primitive (`importer.union.HULL_COST`) keep 95.7 %, and no state
     called valid is in contact in truth."""
-    report = scenes.measure(("panda",), scenes=2, states=40, plans=0, seed=3, families=("table", "shelf"),
-                            agreement_states=0)  # fmt: skip
+    report = scenes.measure(("panda",), scenes=2, states=40, plans=0, seed=3, families=("table", "shelf"), agreement_states=0)
     m = report["robots"]["panda"]["margins"]["0.01"]
     assert m["soundness_violations"] == 0, m["unsound_examples"]
     assert m["truly_clear"] >= 60 and m["tightness"] >= 0.945, m

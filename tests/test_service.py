@@ -137,12 +137,24 @@ def one_reply(c: Client, key: str, payload: bytes | str, timeout: float = 10.0) 
 STATES = [HOME, TABLE2, EASY["start"], EASY["goal"], DETOUR["start"]]
 
 
-@pytest.mark.parametrize("body", [
-    {"q": HOME}, {"q": TABLE2}, {"q": EASY["goal"]}, {"q": [10.0] + HOME[1:]},  # valid, collision, valid, joint limit
-    {"states": STATES}, {"pose": "home"}, {"pose": "paper-table2"}, {"pose": "paper-table3"},
-    {"q": TABLE2, "explain": True}, {"states": STATES[:2], "explain": True},
-    {"q": np.degrees(TABLE2).tolist(), "units": "deg"}, {"q": HOME, "loads": []},
-], ids=lambda b: "-".join(f"{k}" for k in b))  # fmt: skip
+@pytest.mark.parametrize(
+    "body",
+    [
+        {"q": HOME},
+        {"q": TABLE2},
+        {"q": EASY["goal"]},
+        {"q": [10.0] + HOME[1:]},  # valid, collision, valid, joint limit
+        {"states": STATES},
+        {"pose": "home"},
+        {"pose": "paper-table2"},
+        {"pose": "paper-table3"},
+        {"q": TABLE2, "explain": True},
+        {"states": STATES[:2], "explain": True},
+        {"q": np.degrees(TABLE2).tolist(), "units": "deg"},
+        {"q": HOME, "loads": []},
+    ],
+    ids=lambda b: "-".join(f"{k}" for k in b),
+)
 def test_check_round_trip_matches_local(client, cell, body):
     remote = conforms("check", client.request(CELL, "check", body), "reply")
     assert isinstance(remote.pop("request_id"), str)
@@ -196,18 +208,28 @@ def _cli(capsys, argv: list[str]) -> tuple[int, list, str]:
     return code, lines, err
 
 
-@pytest.mark.parametrize("args", [
-    ["check", CELL, "--q", ",".join(map(str, HOME))],
-    ["check", CELL, "--q", ",".join(map(str, TABLE2)), "--explain"],
-    ["check", CELL, "--pose", "paper-table3"],
-    ["check", CELL, "--q", "54 25.2 -79.2 -46.8 0.2 3.7 54 -28.2 90 5 0 26.2", "--deg"],
-    ["check", CELL, "--q", "0,0,0"],  # bad input: exit 2, the same message
-    ["check", CELL, "--pose", "nowhere"],
-    ["check", CELL, "--q", ",".join(map(str, HOME)), "--loads", "[]"],
-    ["info", CELL],
-    ["plan", CELL, "--start=" + ",".join(map(str, EASY["start"])), "--goal=" + ",".join(map(str, EASY["goal"])),
-     "--seed", "5"],
-], ids=["valid", "collision-explain", "pose", "deg", "bad-count", "bad-pose", "loads", "info", "plan"])  # fmt: skip
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["check", CELL, "--q", ",".join(map(str, HOME))],
+        ["check", CELL, "--q", ",".join(map(str, TABLE2)), "--explain"],
+        ["check", CELL, "--pose", "paper-table3"],
+        ["check", CELL, "--q", "54 25.2 -79.2 -46.8 0.2 3.7 54 -28.2 90 5 0 26.2", "--deg"],
+        ["check", CELL, "--q", "0,0,0"],  # bad input: exit 2, the same message
+        ["check", CELL, "--pose", "nowhere"],
+        ["check", CELL, "--q", ",".join(map(str, HOME)), "--loads", "[]"],
+        ["info", CELL],
+        [
+            "plan",
+            CELL,
+            "--start=" + ",".join(map(str, EASY["start"])),
+            "--goal=" + ",".join(map(str, EASY["goal"])),
+            "--seed",
+            "5",
+        ],
+    ],
+    ids=["valid", "collision-explain", "pose", "deg", "bad-count", "bad-pose", "loads", "info", "plan"],
+)
 def test_cli_remote_matches_local(main_endpoint, server, capsys, args):
     local_code, local_out, local_err = _cli(capsys, [*args, "--json"])
     remote_code, remote_out, remote_err = _cli(capsys, [*args, "--json", "--remote", main_endpoint])
@@ -317,7 +339,7 @@ BAD = [
     ("approve", {"path": [HOME, HOME], "extra": 1}, "bad_request", "extra"),
     ("info", {"bogus": 1}, "bad_request", "bogus"),
     ("info", {"units": "turns"}, "bad_request", "units"),
-]  # fmt: skip
+]
 
 
 def _bad_id(case) -> str:
@@ -346,14 +368,17 @@ def test_bad_input_through_client_raises_remote_error(client):
     assert info.value.code == "bad_request" and info.value.field == "planner"
 
 
-@pytest.mark.parametrize("key, code, field", [
-    ("beatguard/nocell/check", "unknown_cell", "cell"),
-    ("beatguard/nocell/nope", "bad_request", "key"),
-    (f"beatguard/{CELL}/nope", "bad_request", "key"),
-    (f"beatguard/{CELL}/alarm", "bad_request", "key"),
-    ("beatguard/instance/main/nocell/info", "unknown_cell", "cell"),
-    ("beatguard/instance/main", "bad_request", "key"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "key, code, field",
+    [
+        ("beatguard/nocell/check", "unknown_cell", "cell"),
+        ("beatguard/nocell/nope", "bad_request", "key"),
+        (f"beatguard/{CELL}/nope", "bad_request", "key"),
+        (f"beatguard/{CELL}/alarm", "bad_request", "key"),
+        ("beatguard/instance/main/nocell/info", "unknown_cell", "cell"),
+        ("beatguard/instance/main", "bad_request", "key"),
+    ],
+)
 def test_bad_keys(client, key, code, field):
     ok, err = one_reply(client, key, json.dumps({"q": HOME}))
     assert ok is None and err["error"] == code and err["field"] == field, err
@@ -421,11 +446,25 @@ def _junk(rng: random.Random, depth: int = 0):
     if choice == 14:
         return {"t": _junk(rng, depth + 1), "q": _junk(rng, depth + 1)} if depth < 3 else {}
     if choice == 15:
-        return [{"name": _junk(rng, depth + 1) if depth < 3 else "b", "robot": "left", "shape": "sphere",
-                 "radius": rng.choice([0.05, -1, 1e308, 0]), "xyz": [0, 0, 0.1]}]  # fmt: skip
+        return [
+            {
+                "name": _junk(rng, depth + 1) if depth < 3 else "b",
+                "robot": "left",
+                "shape": "sphere",
+                "radius": rng.choice([0.05, -1, 1e308, 0]),
+                "xyz": [0, 0, 0.1],
+            }
+        ]
     if choice == 16:
-        return [{"name": "box", "robot": rng.choice(["left", "right", "middle"]), "shape": "box",
-                 "size": [rng.uniform(-1, 1) for _ in range(rng.choice([2, 3]))], "xyz": [0, 0, 0.07]}]  # fmt: skip
+        return [
+            {
+                "name": "box",
+                "robot": rng.choice(["left", "right", "middle"]),
+                "shape": "box",
+                "size": [rng.uniform(-1, 1) for _ in range(rng.choice([2, 3]))],
+                "xyz": [0, 0, 0.07],
+            }
+        ]
     if choice == 17:
         return rng.uniform(-1, 1) * 10 ** rng.randrange(-5, 300)
     if choice == 18:
@@ -438,16 +477,30 @@ def _junk(rng: random.Random, depth: int = 0):
 
 
 _FUZZ_BASES = {
-    "check": [{"q": HOME}, {"states": [HOME, TABLE2]}, {"pose": "home"}, {"q": TABLE2, "explain": True},
-              {"q": HOME, "units": "deg", "loads": []}],
-    "plan": [{"start": EASY["start"], "goal": EASY["goal"], "seed": 3, "time_limit": 1.0},
-             {"start": EASY["start"], "goal": EASY["goal"], "planner": "RRTConnect", "beat": 0.004, "speed_scale": 1}],
-    "approve": [{"path": [EASY["start"], EASY["goal"]]},
-                {"trajectory": {"t": [0.0, 1.0, 2.0], "q": [HOME, [0.01] * 12, HOME]}, "beat": 0.01}],
+    "check": [
+        {"q": HOME},
+        {"states": [HOME, TABLE2]},
+        {"pose": "home"},
+        {"q": TABLE2, "explain": True},
+        {"q": HOME, "units": "deg", "loads": []},
+    ],
+    "plan": [
+        {"start": EASY["start"], "goal": EASY["goal"], "seed": 3, "time_limit": 1.0},
+        {"start": EASY["start"], "goal": EASY["goal"], "planner": "RRTConnect", "beat": 0.004, "speed_scale": 1},
+    ],
+    "approve": [
+        {"path": [EASY["start"], EASY["goal"]]},
+        {"trajectory": {"t": [0.0, 1.0, 2.0], "q": [HOME, [0.01] * 12, HOME]}, "beat": 0.01},
+    ],
     "info": [{}, {"loads": []}],
-}  # fmt: skip
-_FUZZ_KEYS = ["beatguard/nocell/check", f"beatguard/{CELL}/nope", f"beatguard/{CELL}/alarm",
-              "beatguard/instance/fuzz/dual-ur5/check", "beatguard/instance/fuzz/dual-ur5/plan"]  # fmt: skip
+}
+_FUZZ_KEYS = [
+    "beatguard/nocell/check",
+    f"beatguard/{CELL}/nope",
+    f"beatguard/{CELL}/alarm",
+    "beatguard/instance/fuzz/dual-ur5/check",
+    "beatguard/instance/fuzz/dual-ur5/plan",
+]
 
 
 def _fuzz_request(rng: random.Random) -> tuple[str, bytes]:
@@ -631,8 +684,7 @@ def test_alarms_for_collision_and_rejection(main_endpoint, server, client, cell)
         tag = uuid.uuid4().hex[:8]
         valid = client.request(CELL, "check", {"q": HOME, "request_id": f"valid-{tag}"})
         colliding = client.request(CELL, "check", {"pose": "paper-table3", "request_id": f"check-{tag}"})
-        rejected = client.request(CELL, "approve", {"path": [DETOUR["start"], DETOUR["goal"]],
-                                                     "request_id": f"approve-{tag}"})  # fmt: skip
+        rejected = client.request(CELL, "approve", {"path": [DETOUR["start"], DETOUR["goal"]], "request_id": f"approve-{tag}"})
         with got:
             assert got.wait_for(lambda: {f"check-{tag}", f"approve-{tag}"} <= set(alarms), timeout=5.0), alarms.keys()
     assert valid["valid"] is True and f"valid-{tag}" not in alarms  # alarms arrive in order: none for it
@@ -661,8 +713,7 @@ def test_alarms_for_collision_and_rejection(main_endpoint, server, client, cell)
 def test_liveliness_and_balance_over_two_instances():
     live_a, live_b = (loopback(port) for port in free_ports(2))
     a = Server(ServiceConfig(cells=[CELL], listen=[live_a], instance_id="live-a"))
-    b = Server(ServiceConfig(cells=[CELL], listen=[live_b], connect=[live_a],
-                             instance_id="live-b"))  # fmt: skip
+    b = Server(ServiceConfig(cells=[CELL], listen=[live_b], connect=[live_a], instance_id="live-b"))
     c = Server(ServiceConfig(cells=[CELL], listen=[], connect=[live_a], instance_id="live-c"))
     events: list[tuple[str, str]] = []
     changed = threading.Condition()
@@ -679,8 +730,7 @@ def test_liveliness_and_balance_over_two_instances():
 
     try:
         a.start()
-        with Client(live_a, timeout=10.0) as watcher, \
-                Client(live_a, timeout=10.0, balance=True) as balanced:  # fmt: skip
+        with Client(live_a, timeout=10.0) as watcher, Client(live_a, timeout=10.0, balance=True) as balanced:
             watcher.session.liveliness().declare_subscriber("beatguard/instance/*", on_token, history=True)
             wait_event(("live-a", "PUT"))
             b.start()
@@ -712,8 +762,7 @@ def test_liveliness_and_balance_over_two_instances():
             # ... and a new instance gets its share once the client has refreshed its list (<= 1 s).
             c.start()
             wait_event(("live-c", "PUT"))
-            wait_until(lambda: balanced.check(CELL, HOME) and c.served > 0, 10.0, "a request on the new instance",
-                       interval=0.02)  # fmt: skip
+            wait_until(lambda: balanced.check(CELL, HOME) and c.served > 0, 10.0, "a request on the new instance", interval=0.02)
     finally:
         c.stop()
         b.stop()
@@ -725,8 +774,7 @@ def test_shared_keys_reach_one_instance_through_a_router():
     queryables are `complete`), and on the other once that one is gone."""
     router_endpoint = loopback()
     router = zenoh.open(zenoh_config("router", [router_endpoint], []))
-    servers = [Server(ServiceConfig(cells=[CELL], listen=[], connect=[router_endpoint], instance_id=f"r-{k}"))
-               for k in range(2)]  # fmt: skip
+    servers = [Server(ServiceConfig(cells=[CELL], listen=[], connect=[router_endpoint], instance_id=f"r-{k}")) for k in range(2)]
     try:
         for s in servers:
             s.start()
@@ -793,8 +841,7 @@ def test_checks_answer_while_a_plan_runs(server, client):
 
     def long_plan() -> None:
         try:
-            outcome["reply"] = client.plan(CELL, DETOUR["start"], DETOUR["goal"], planner="RRTstar", time_limit=3.0,
-                                           seed=4)  # fmt: skip
+            outcome["reply"] = client.plan(CELL, DETOUR["start"], DETOUR["goal"], planner="RRTstar", time_limit=3.0, seed=4)
         except RemoteError as exc:
             outcome["error"] = exc
 

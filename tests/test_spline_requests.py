@@ -51,8 +51,10 @@ def _ros(cell, trajectory: dict, order=None) -> dict:
     points = []
     for k, t in enumerate(trajectory["t"]):
         sec = int(t)
-        point = {"positions": [trajectory["q"][k][j] for j in order],
-                 "time_from_start": {"sec": sec, "nanosec": round((t - sec) * 1e9)}}  # fmt: skip
+        point = {
+            "positions": [trajectory["q"][k][j] for j in order],
+            "time_from_start": {"sec": sec, "nanosec": round((t - sec) * 1e9)},
+        }
         if "qd" in trajectory:
             point["velocities"] = [trajectory["qd"][k][j] for j in order]
         points.append(point)
@@ -87,8 +89,9 @@ def test_a_clear_spline_is_approved_with_an_id_of_its_own(client, cell):
     assert cubic["status"] == linear["status"] == "approved"
     assert cubic["approval_id"] != linear["approval_id"]  # the id covers the motion: a spline is not the polyline
     assert len(cubic["trajectory"]["qdd"]) == len(cubic["trajectory"]["t"])
-    quintic = client.approve(CELL, {"trajectory": {**body["trajectory"], "qdd": [[0.0] * cell.n_joints] * 2},
-                                    "interpolation": "quintic"})  # fmt: skip
+    quintic = client.approve(
+        CELL, {"trajectory": {**body["trajectory"], "qdd": [[0.0] * cell.n_joints] * 2}, "interpolation": "quintic"}
+    )
     assert quintic["status"] == "approved" and quintic["trajectory"]["interpolation"] == "quintic"
     assert quintic["approval_id"] not in (cubic["approval_id"], linear["approval_id"])
 

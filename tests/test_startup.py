@@ -26,8 +26,9 @@ def test_local_check_imports_no_service_or_planning_libraries():
 
 def _cut_off(argv: list[str]) -> tuple[int, str]:
     """Run the CLI with its output read through a pipe that the reader closes after 100 bytes."""
-    proc = subprocess.Popen([sys.executable, "-m", "beatguard.service.cli", *argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "beatguard.service.cli", *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
     head = proc.stdout.read(100)
     proc.stdout.close()
     err = proc.stderr.read().decode()
@@ -75,7 +76,8 @@ def test_cut_off_approvals_exit_141(tmp_path):
     from conftest import DATA
 
     path = tmp_path / "path.json"
-    path.write_text(json.dumps({"units": "deg", "path": [[90, 0, 0, -90, 0, 0], [60, 10, 0, -60, -10, 0]] * 2
-                                + [[90, 0, 0, -90, 0, 0]]}))  # fmt: skip
+    path.write_text(
+        json.dumps({"units": "deg", "path": [[90, 0, 0, -90, 0, 0], [60, 10, 0, -60, -10, 0]] * 2 + [[90, 0, 0, -90, 0, 0]]})
+    )
     code, err = _cut_off(["approve", str(DATA / "planar_cell.toml"), str(path), str(path), str(path), "--json"])
     assert code == 141 and err == ""

@@ -110,8 +110,17 @@ def _kernel_parse(text: str, n: int, convert: bool = True):
 def test_parse_kernel_accepts_only_plain_numbers_and_matches_float():
     rng = np.random.default_rng(7)
     x = np.concatenate([rng.uniform(-7, 7, 3000), rng.normal(0, 1e-9, 300), 10.0 ** rng.uniform(-320, 290, 300)])
-    tokens = [repr(v) for v in x.tolist()] + ["1e-320", "2.4703282292062328e-324", "1.7976931348623157e299", "+1.5",
-                                               ".5", "5.", "-0.0", "1E5", "0.1000000000000000055511151231257827"]  # fmt: skip
+    tokens = [repr(v) for v in x.tolist()] + [
+        "1e-320",
+        "2.4703282292062328e-324",
+        "1.7976931348623157e299",
+        "+1.5",
+        ".5",
+        "5.",
+        "-0.0",
+        "1E5",
+        "0.1000000000000000055511151231257827",
+    ]
     tokens += ["9" * 40, "0." + "3" * 60, "1e+0007"]
     rows = [tokens[k : k + 3] for k in range(0, len(tokens) - 2, 3)]
     text = "".join(" , ".join(r) + "\n" for r in rows)
@@ -149,18 +158,80 @@ def test_parse_kernel_accepts_only_plain_numbers_and_matches_float():
 # pieces: a line the kernel takes (LINE_OK) statetext takes with the same values, bit for bit; a
 # line the kernel calls blank statetext finds blank; the kernel takes nothing statetext refuses.
 GRAMMAR_CORPUS = [
-    b"1 2 3", b"-1 -2.5 -0.0", b"+1,+2,+3", b"1e5 1E-5 2e+2", b".5 5. 0.0", b"007 -007 1e0007",
-    b"1 , 2 , 3", b"1,2\t,3", b"\t1\t2\t3\t", b"1 2 3 # a comment", b"1,2,3#x", b"1 2 3\r",
-    b"", b"   ", b"\t", b"# only a comment", b"  # indented comment", b"\r",
-    b"nan 1 2", b"inf 1 2", b"-inf 1 2", b"Infinity 1 2", b"NaN 1 2", b"1e999 1 2", b"-1e999 1 2",
-    b"1,,2,3", b",1,2,3", b"1,2,3,", b"1 2", b"1 2 3 4", b"1_0 2 3", b"0x10 2 3", b"1e 2 3", b". 2 3",
-    b"+ 2 3", b"--1 2 3", b"1.2.3 2 3", b"e5 2 3", b"1\r2 3", b"1\x0b2 3", b"1\x0c2 3",
-    b"\xef\xbc\x91 2 3", b"\xd9\xa1 2 3", b"1 2 \xff", b"\xff\xfe 1 2 3", b"1 2 3 \x80",
-    b"0.001e301 0 0", b"1e299 0 0", b"1.7976931348623157e308 0 0", b"2.4703282292062328e-324 0 0",
-    b"9" * 40 + b" 0 0", b"0." + b"3" * 60 + b" 0 0",
-]  # fmt: skip
-_PIECES = [b"1", b"-2.5", b"+.5", b"5.", b"1e3", b"-0", b"1e-320", b"nan", b"1_0", b"e", b".", b"\xff", b"#", b",", b" ",
-           b"\t", b"\r", b"1e400", b"0.001e305"]  # fmt: skip
+    b"1 2 3",
+    b"-1 -2.5 -0.0",
+    b"+1,+2,+3",
+    b"1e5 1E-5 2e+2",
+    b".5 5. 0.0",
+    b"007 -007 1e0007",
+    b"1 , 2 , 3",
+    b"1,2\t,3",
+    b"\t1\t2\t3\t",
+    b"1 2 3 # a comment",
+    b"1,2,3#x",
+    b"1 2 3\r",
+    b"",
+    b"   ",
+    b"\t",
+    b"# only a comment",
+    b"  # indented comment",
+    b"\r",
+    b"nan 1 2",
+    b"inf 1 2",
+    b"-inf 1 2",
+    b"Infinity 1 2",
+    b"NaN 1 2",
+    b"1e999 1 2",
+    b"-1e999 1 2",
+    b"1,,2,3",
+    b",1,2,3",
+    b"1,2,3,",
+    b"1 2",
+    b"1 2 3 4",
+    b"1_0 2 3",
+    b"0x10 2 3",
+    b"1e 2 3",
+    b". 2 3",
+    b"+ 2 3",
+    b"--1 2 3",
+    b"1.2.3 2 3",
+    b"e5 2 3",
+    b"1\r2 3",
+    b"1\x0b2 3",
+    b"1\x0c2 3",
+    b"\xef\xbc\x91 2 3",
+    b"\xd9\xa1 2 3",
+    b"1 2 \xff",
+    b"\xff\xfe 1 2 3",
+    b"1 2 3 \x80",
+    b"0.001e301 0 0",
+    b"1e299 0 0",
+    b"1.7976931348623157e308 0 0",
+    b"2.4703282292062328e-324 0 0",
+    b"9" * 40 + b" 0 0",
+    b"0." + b"3" * 60 + b" 0 0",
+]
+_PIECES = [
+    b"1",
+    b"-2.5",
+    b"+.5",
+    b"5.",
+    b"1e3",
+    b"-0",
+    b"1e-320",
+    b"nan",
+    b"1_0",
+    b"e",
+    b".",
+    b"\xff",
+    b"#",
+    b",",
+    b" ",
+    b"\t",
+    b"\r",
+    b"1e400",
+    b"0.001e305",
+]
 
 
 def _statetext_outcome(line: bytes):
@@ -265,16 +336,19 @@ def test_q_file_may_start_with_a_byte_order_mark(capsys, tmp_path):
     assert code == 2 and out == "" and f"{marked}:2:1: value 1 '\\ufeff0' is not a number" in err
 
 
-@pytest.mark.parametrize("argv, flag, value", [
-    (["plan", "sr10c", "--start", "home", "--goal", "home", "--time-limit"], "--time-limit", "1_0"),
-    (["plan", "sr10c", "--start", "home", "--goal", "home", "--beat"], "--beat", "0x1"),
-    (["plan", "sr10c", "--start", "home", "--goal", "home", "--speed-scale"], "--speed-scale", "nan"),
-    (["plan", "sr10c", "--start", "home", "--goal", "home", "--seed"], "--seed", "\u0661"),
-    (["plan", "sr10c", "--start", "home", "--goal", "home", "--seed"], "--seed", "1_0"),
-    (["approve", "sr10c", "x.json", "--beat"], "--beat", "inf"),
-    (["serve", "--workers"], "--workers", "\uff18"),
-    (["bench", "detector", "--seconds"], "--seconds", "1_0"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "argv, flag, value",
+    [
+        (["plan", "sr10c", "--start", "home", "--goal", "home", "--time-limit"], "--time-limit", "1_0"),
+        (["plan", "sr10c", "--start", "home", "--goal", "home", "--beat"], "--beat", "0x1"),
+        (["plan", "sr10c", "--start", "home", "--goal", "home", "--speed-scale"], "--speed-scale", "nan"),
+        (["plan", "sr10c", "--start", "home", "--goal", "home", "--seed"], "--seed", "\u0661"),
+        (["plan", "sr10c", "--start", "home", "--goal", "home", "--seed"], "--seed", "1_0"),
+        (["approve", "sr10c", "x.json", "--beat"], "--beat", "inf"),
+        (["serve", "--workers"], "--workers", "\uff18"),
+        (["bench", "detector", "--seconds"], "--seconds", "1_0"),
+    ],
+)
 def test_number_options_are_ascii_decimal(capsys, argv, flag, value):
     with pytest.raises(SystemExit) as info:
         main(argv + [value])

@@ -31,9 +31,21 @@ def pair_distances(cell, states: np.ndarray) -> np.ndarray:
     a = cell.arrays
     n = len(states)
     out = np.empty((n, a.pairs.shape[0]))
-    detection.check_batch_kernel(np.ascontiguousarray(states), a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f,
-                               a.pairs, MODE_ALL, cell.margin, np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64),
-                               out)  # fmt: skip
+    detection.check_batch_kernel(
+        np.ascontiguousarray(states),
+        a.joint_i,
+        a.joint_f,
+        a.fixed_frames,
+        a.shape_i,
+        a.shape_f,
+        a.pairs,
+        MODE_ALL,
+        cell.margin,
+        np.empty(n, np.int8),
+        np.empty(n),
+        np.empty(n, np.int64),
+        out,
+    )
     return out
 
 

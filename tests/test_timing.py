@@ -31,8 +31,15 @@ def test_sampling_equals_ruckig_at_time_bit_for_bit(seed):
     timed = time_parametrize(cell, path, speed_scale=rng.uniform(0.2, 1.0))
     # random times, every segment boundary and phase boundary, before the start and past the end
     phase_ends = (timed.starts[:-1, None] + timed.profiles[:, :7]).ravel()
-    times = np.concatenate([rng.uniform(-0.5, timed.duration + 0.5, 3000), timed.starts, phase_ends[np.isfinite(phase_ends)],
-                            np.nextafter(timed.starts, -np.inf), np.nextafter(timed.starts, np.inf)])  # fmt: skip
+    times = np.concatenate(
+        [
+            rng.uniform(-0.5, timed.duration + 0.5, 3000),
+            timed.starts,
+            phase_ends[np.isfinite(phase_ends)],
+            np.nextafter(timed.starts, -np.inf),
+            np.nextafter(timed.starts, np.inf),
+        ]
+    )
     got = timed.sample(times)
     want = _ruckig_samples(timed, times)
     for g, w in zip(got, want):
@@ -75,8 +82,13 @@ def test_without_readable_profiles_sampling_asks_ruckig_and_gives_the_same_numbe
     slow = time_parametrize(cell, path, speed_scale=0.7)
     assert fast.profiles is not None and slow.profiles is None
     assert np.array_equal(slow.starts, fast.starts)
-    times = np.concatenate([np.random.default_rng(4).uniform(-0.5, fast.duration + 0.5, 2000), fast.starts,
-                            (fast.starts[:-1, None] + fast.profiles[:, :7]).ravel()])  # fmt: skip
+    times = np.concatenate(
+        [
+            np.random.default_rng(4).uniform(-0.5, fast.duration + 0.5, 2000),
+            fast.starts,
+            (fast.starts[:-1, None] + fast.profiles[:, :7]).ravel(),
+        ]
+    )
     for f, s in zip(fast.sample(times), slow.sample(times)):
         assert np.array_equal(f, s)
 
@@ -97,6 +109,9 @@ def test_without_readable_profiles_motions_are_approved_rest_to_rest_alike(monke
     timed = time_parametrize(cell, path)
     approval, motion, used = shortcut_for_time(cell, timed, beat)
     assert motion is timed and used is timed
-    assert (approval.status, approval.duration, approval.approval_id) == (expected.status, expected.duration,
-                                                                          expected.approval_id)  # fmt: skip
+    assert (approval.status, approval.duration, approval.approval_id) == (
+        expected.status,
+        expected.duration,
+        expected.approval_id,
+    )
     assert np.array_equal(approval.q, expected.q) and np.array_equal(approval.t, expected.t)

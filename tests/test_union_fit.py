@@ -31,9 +31,11 @@ SHARE = robot_data_share()
 ERD = SHARE / "example-robot-data" / "robots"
 ROBOTS = {
     "ur5": (ERD / "ur_description/urdf/ur5_robot.urdf", {"srdf": ERD / "ur_description/srdf/ur5.srdf", "flange": "tool0"}),
-    "panda": (ERD / "panda_description/urdf/panda.urdf",
-              {"srdf": ERD / "panda_description/srdf/panda.srdf", "flange": "panda_hand_tcp"}),
-}  # fmt: skip
+    "panda": (
+        ERD / "panda_description/urdf/panda.urdf",
+        {"srdf": ERD / "panda_description/srdf/panda.srdf", "flange": "panda_hand_tcp"},
+    ),
+}
 MEDIAN, WORST = 1.35, 2.5
 
 
@@ -111,8 +113,11 @@ def test_the_default_k_meets_the_volume_targets(imported, name):
     print(f"\n{name}, K = {result.max_shapes}\n{result.table()}")
     # the union's volume over the hull's: the Monte-Carlo estimate + 3 standard errors, at most
     # the shapes' total (which counts overlaps twice)
-    ratios = [min(u.volume, u.estimate[0] + 3.0 * u.estimate[1] if u.estimate else u.volume) / u.hull_volume
-              for _, u in result.fits if not u.exact]  # fmt: skip
+    ratios = [
+        min(u.volume, u.estimate[0] + 3.0 * u.estimate[1] if u.estimate else u.volume) / u.hull_volume
+        for _, u in result.fits
+        if not u.exact
+    ]
     assert all(len(u.shapes) <= union.DEFAULT_MAX_SHAPES for _, u in result.fits)
     assert float(np.median(ratios)) <= MEDIAN and max(ratios) <= WORST, (name, ratios)
     for link, u in result.fits:  # the sum of volumes bounds the union's: the estimate is not above it (5 sigma)
@@ -155,9 +160,13 @@ def test_the_file_has_the_multi_shape_form_and_loads(imported, name):
             assert "shape" not in entry and set(entry) == {"name", "covers", "shapes"}
             assert [s["shape"] for s in entry["shapes"]] == [s.kind for s in u.shapes]
         for s, fit in zip(link_shapes(entry), u.shapes, strict=True):
-            keys = {"capsule": {"radius", "from", "to"}, "cylinder": {"radius", "from", "to"},
-                    "sphere": {"frame", "xyz", "radius"}, "box": {"frame", "xyz", "rpy", "size"},
-                    "hull": {"frame", "points"}}[fit.kind]  # fmt: skip
+            keys = {
+                "capsule": {"radius", "from", "to"},
+                "cylinder": {"radius", "from", "to"},
+                "sphere": {"frame", "xyz", "radius"},
+                "box": {"frame", "xyz", "rpy", "size"},
+                "hull": {"frame", "points"},
+            }[fit.kind]
             assert set(s) - {"name", "covers", "shape"} == keys
         for cover in entry["covers"]:
             if "mesh" in cover:
@@ -248,8 +257,10 @@ def test_primitives_stay_exact_shapes():
     shift[:3, 3] = (0.0, 0.0, 0.3)
     tilt = np.eye(4)
     tilt[:3, :3] = Rotation.from_euler("xyz", [0.4, -0.2, 0.1]).as_matrix()
-    elements = [Element("cylinder", tilt, radius=0.06, length=0.25, label="c"),
-                Element("box", shift, size=(0.1, 0.1, 0.05), label="b")]  # fmt: skip
+    elements = [
+        Element("cylinder", tilt, radius=0.06, length=0.25, label="c"),
+        Element("box", shift, size=(0.1, 0.1, 0.05), label="b"),
+    ]
     fit = union.fit_union(elements, 4)
     assert [s.kind for s in fit.shapes] == ["cylinder", "box"] and all(s.exact for s in fit.shapes)
     assert fit.shapes[0].radius == 0.06 + TOLERANCE  # kept, grown by TOLERANCE as every shape of a union
@@ -360,8 +371,13 @@ def test_an_l_shaped_link_gets_several_shapes_and_shape_pins_one(tmp_path, capsy
     assert links["base"]["shape"] == "box" and "shapes" not in links["base"]  # a lone box: exact, flat
     shapes = links["arm"]["shapes"]
     assert 2 <= len(shapes) <= union.DEFAULT_MAX_SHAPES
-    volume = sum(np.prod(s["size"]) if s["shape"] == "box" else math.pi * s["radius"] ** 2 * np.linalg.norm(
-        np.subtract(s["to"]["xyz"], s["from"]["xyz"])) for s in shapes if s["shape"] in ("box", "cylinder"))  # fmt: skip
+    volume = sum(
+        np.prod(s["size"])
+        if s["shape"] == "box"
+        else math.pi * s["radius"] ** 2 * np.linalg.norm(np.subtract(s["to"]["xyz"], s["from"]["xyz"]))
+        for s in shapes
+        if s["shape"] in ("box", "cylinder")
+    )
     assert len([s for s in shapes if s["shape"] in ("box", "cylinder")]) == len(shapes)
     assert volume < 1.2 * (0.4 * 0.05 * 0.05 + 0.05 * 0.05 * 0.25)  # the L, not its 0.4 x 0.3 hull
     assert "all inside" in capsys.readouterr().out

@@ -46,8 +46,11 @@ def _urdf_entry(model: str, name: str = "arm", xyz=(0.0, 0.0, 0.0), **options) -
 
 def _ur5_options(cell_dir: Path) -> dict:
     """The import options of the UR5, paths relative to the cell file's folder."""
-    return {"srdf": json.dumps(os.path.relpath(UR5_SRDF, cell_dir)),
-            "package_dirs": json.dumps([os.path.relpath(SHARE, cell_dir)]), "flange": '"tool0"'}  # fmt: skip
+    return {
+        "srdf": json.dumps(os.path.relpath(UR5_SRDF, cell_dir)),
+        "package_dirs": json.dumps([os.path.relpath(SHARE, cell_dir)]),
+        "flange": '"tool0"',
+    }
 
 
 def _write_cell(path: Path, robots: str, extra: str = "") -> Path:
@@ -215,8 +218,10 @@ def test_without_the_import_extra_a_urdf_model_names_the_extra(tmp_path, cache_d
 
 
 def test_a_cell_of_robot_files_loads_no_importer(tmp_path):
-    code = "import sys, beatguard; beatguard.load_cell('dual-ur5'); print(sorted(m for m in sys.modules if " \
-           "m.startswith(('beatguard.importer', 'trimesh', 'yourdfpy', 'xacro'))))"  # fmt: skip
+    code = (
+        "import sys, beatguard; beatguard.load_cell('dual-ur5'); print(sorted(m for m in sys.modules if "
+        "m.startswith(('beatguard.importer', 'trimesh', 'yourdfpy', 'xacro'))))"
+    )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "[]"

@@ -98,8 +98,14 @@ def test_a_continuous_joint_without_a_range_gets_a_turn_each_way():
 def test_the_tree_collision_matrix_skips_links_joined_by_a_joint():
     cell = load_cell(TREE_CELL)
     pairs = {frozenset(p) for p in cell.pair_names}
-    for x, y in [("torso", "left_upper"), ("torso", "right_upper"), ("left_upper", "left_fore"),
-                 ("right_upper", "right_fore"), ("right_hand", "finger_a"), ("finger_a", "right_fore")]:  # fmt: skip
+    for x, y in [
+        ("torso", "left_upper"),
+        ("torso", "right_upper"),
+        ("left_upper", "left_fore"),
+        ("right_upper", "right_fore"),
+        ("right_hand", "finger_a"),
+        ("finger_a", "right_fore"),
+    ]:
         if (x, y) == ("finger_a", "right_fore"):
             assert frozenset((f"a/{x}", f"a/{y}")) in pairs  # two joints apart: checked
         else:
@@ -135,26 +141,34 @@ def _variant(tmp_path, old, new):
 @pytest.mark.parametrize(
     "old, new, field, words",
     [
-        ('parent = "chest"\nchild = "left_upper"', 'parent = "nowhere"\nchild = "left_upper"', "joints[2].parent",
-         "unknown frame 'nowhere'"),
+        (
+            'parent = "chest"\nchild = "left_upper"',
+            'parent = "nowhere"\nchild = "left_upper"',
+            "joints[2].parent",
+            "unknown frame 'nowhere'",
+        ),
         ('child = "right_upper"', 'child = "left_upper"', "joints[3].child", "already the child"),
         ('child = "torso_link"', 'child = "base"', "joints[0].child", "the root"),
         ('type = "continuous"', 'type = "ball"', "joints[7].type", "expected one of"),
         ("xyz = [0.0, 0.0, 0.3]", "xyz = [0.0, nan, 0.3]", "joints[0].xyz", "finite"),
         ("rpy = [0.0, 0.0, 10.0]", "rpy = [0.0, 0.0, inf]", "joints[0].rpy", "finite"),
         ("axis = [0.0, 0.6, 0.8]", "axis = [0.0, 0.0, 0.0]", "joints[2].axis", "zero"),
-        ('rpy = [5.0, 0.0, 0.0]', 'rpy = [5.0, 0.0, 0.0]\nrange = [0.0, 1.0]', "joints[1]", "unknown field"),
+        ("rpy = [5.0, 0.0, 0.0]", "rpy = [5.0, 0.0, 0.0]\nrange = [0.0, 1.0]", "joints[1]", "unknown field"),
         ('joint = "finger_a", multiplier = -1.0', 'joint = "finger_z"', "joints[10].mimic.joint", "unknown joint"),
         ('joint = "finger_a", multiplier = -1.0', 'joint = "finger_b"', "joints[10].mimic.joint", "loop"),
         ('joint = "finger_a", multiplier = -1.0', 'joint = "chest_mount"', "joints[10].mimic.joint", "fixed"),
-        ('axis = [0.0, 0.0, 1.0]\nmimic', 'range = [0.0, 1.0]\naxis = [0.0, 0.0, 1.0]\nmimic', "joints[5]", "unknown field"),
-        ('parent = "right_tool"\nchild = "finger_a_link"', 'parent = "left_fore_tip"\nchild = "finger_a_link"',
-         "joints[9].parent", "mimic joint 'left_elbow_follower'"),
+        ("axis = [0.0, 0.0, 1.0]\nmimic", "range = [0.0, 1.0]\naxis = [0.0, 0.0, 1.0]\nmimic", "joints[5]", "unknown field"),
+        (
+            'parent = "right_tool"\nchild = "finger_a_link"',
+            'parent = "left_fore_tip"\nchild = "finger_a_link"',
+            "joints[9].parent",
+            "mimic joint 'left_elbow_follower'",
+        ),
         ('frame = "right_upper"', 'frame = "right_upperarm"', "links[3].frame", "unknown frame"),
-        ('[flange]\nframe = "right_tool"', '[flange]\nframe = 3', "flange.frame", "expected a string"),
+        ('[flange]\nframe = "right_tool"', "[flange]\nframe = 3", "flange.frame", "expected a string"),
         ('root = "base"', "", "robot.root", "required"),
     ],
-)  # fmt: skip
+)
 def test_bad_urdf_form_files_name_file_and_field(tmp_path, old, new, field, words):
     with pytest.raises(ModelError) as info:
         load_cell(_variant(tmp_path, old, new))

@@ -27,17 +27,24 @@ SHARE = robot_data_share()
 ERD = SHARE / "example-robot-data" / "robots"
 RTB = Path(rtbdata.__file__).parent / "xacro"
 ROBOTS = {  # name: (URDF, import options)
-    "ur5": (ERD / "ur_description/urdf/ur5_robot.urdf",
-            ["--srdf", str(ERD / "ur_description/srdf/ur5.srdf"), "--package-dir", str(SHARE), "--flange", "tool0"]),
-    "panda": (ERD / "panda_description/urdf/panda.urdf",
-              ["--srdf", str(ERD / "panda_description/srdf/panda.srdf"), "--package-dir", str(SHARE),
-               "--flange", "panda_hand_tcp"]),
-    "irb140": (RTB / "abb_irb140_description/urdf/irb140.urdf",
-               ["--package", f"abb_irb140_support={RTB / 'abb_irb140_description'}"]),
-    "kr16": (RTB / "kuka_description/kuka_kr16/urdf/kr16_2.urdf",
-             ["--package", f"kuka_kr16_support={RTB / 'kuka_description/kuka_kr16'}"]),
+    "ur5": (
+        ERD / "ur_description/urdf/ur5_robot.urdf",
+        ["--srdf", str(ERD / "ur_description/srdf/ur5.srdf"), "--package-dir", str(SHARE), "--flange", "tool0"],
+    ),
+    "panda": (
+        ERD / "panda_description/urdf/panda.urdf",
+        ["--srdf", str(ERD / "panda_description/srdf/panda.srdf"), "--package-dir", str(SHARE), "--flange", "panda_hand_tcp"],
+    ),
+    "irb140": (
+        RTB / "abb_irb140_description/urdf/irb140.urdf",
+        ["--package", f"abb_irb140_support={RTB / 'abb_irb140_description'}"],
+    ),
+    "kr16": (
+        RTB / "kuka_description/kuka_kr16/urdf/kr16_2.urdf",
+        ["--package", f"kuka_kr16_support={RTB / 'kuka_description/kuka_kr16'}"],
+    ),
     "baxter": (ERD / "baxter_description/urdf/baxter.urdf", ["--package-dir", str(SHARE), "--flange", "right_gripper_base_link"]),
-}  # fmt: skip
+}
 STATES = 1000
 
 
@@ -230,8 +237,21 @@ def test_the_motion_bound_holds_on_an_imported_tree_with_a_mimic_joint(imported,
         states = np.ascontiguousarray(qa + np.linspace(0, 1, 201)[:, None] * dq)
         n = len(states)
         d = np.empty((n, a.pairs.shape[0]))
-        detection.check_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL,
-                                   cell.margin, np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), d)  # fmt: skip
+        detection.check_batch_kernel(
+            states,
+            a.joint_i,
+            a.joint_f,
+            a.fixed_frames,
+            a.shape_i,
+            a.shape_f,
+            a.pairs,
+            MODE_ALL,
+            cell.margin,
+            np.empty(n, np.int8),
+            np.empty(n),
+            np.empty(n, np.int64),
+            d,
+        )
         bound = a.pair_sweep @ np.abs(dq)
         assert (np.abs(np.diff(d, axis=0)) <= bound / (n - 1) + 1e-12).all()
 

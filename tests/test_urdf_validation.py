@@ -36,19 +36,39 @@ REAL = {
     "panda": (PANDA, None, {}, "panda_hand", 7),
     "panda+srdf": (PANDA, PANDA_SRDF, {}, "panda_hand_tcp", 7),
     "kinova": (ERD / "kinova_description/robots/kinova.urdf", None, {}, "j2s6s200_link_6", 6),
-    "kinova+srdf": (ERD / "kinova_description/robots/kinova.urdf", ERD / "kinova_description/srdf/kinova.srdf", {},
-                    "j2s6s200_end_effector", 6),
+    "kinova+srdf": (
+        ERD / "kinova_description/robots/kinova.urdf",
+        ERD / "kinova_description/srdf/kinova.srdf",
+        {},
+        "j2s6s200_end_effector",
+        6,
+    ),
     "xarm7": (ERD / "xarm_description/urdf/xarm7.urdf", ERD / "xarm_description/srdf/xarm7.srdf", {}, "link7", 7),
     "z1": (ERD / "z1_description/urdf/z1.urdf", None, {}, "gripperStator", 6),
     "z1+srdf": (ERD / "z1_description/urdf/z1.urdf", ERD / "z1_description/srdf/z1.srdf", {}, "gripperStator", 6),
     "so101": (ERD / "so_arm_description/urdf/so101.urdf", None, {}, "gripper_link", 5),
-    "irb140": (RTB / "abb_irb140_description/urdf/irb140.urdf", None,
-               {"abb_irb140_support": RTB / "abb_irb140_description"}, "link_6", 6),
-    "kr16": (RTB / "kuka_description/kuka_kr16/urdf/kr16_2.urdf", None,
-             {"kuka_kr16_support": RTB / "kuka_description/kuka_kr16"}, "link_6", 6),
-    "iiwa14": (RTB / "kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf", None,
-               {"kuka_lbr_iiwa_support": RTB / "kuka_description/kuka_lbr_iiwa"}, "link_7", 7),
-}  # fmt: skip
+    "irb140": (
+        RTB / "abb_irb140_description/urdf/irb140.urdf",
+        None,
+        {"abb_irb140_support": RTB / "abb_irb140_description"},
+        "link_6",
+        6,
+    ),
+    "kr16": (
+        RTB / "kuka_description/kuka_kr16/urdf/kr16_2.urdf",
+        None,
+        {"kuka_kr16_support": RTB / "kuka_description/kuka_kr16"},
+        "link_6",
+        6,
+    ),
+    "iiwa14": (
+        RTB / "kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf",
+        None,
+        {"kuka_lbr_iiwa_support": RTB / "kuka_description/kuka_lbr_iiwa"},
+        "link_7",
+        7,
+    ),
+}
 
 
 def _pin_joints_above(urdf: Path, link: str) -> list[tuple[str, str]]:
@@ -93,11 +113,14 @@ def test_an_explicit_flange_on_a_finger_is_kept_with_a_warning():
     "urdf, srdf, words",
     [
         (ERD / "baxter_description/urdf/baxter.urdf", None, ["3 ends", "'right_gripper_base_link'", "'left_gripper_base_link'"]),
-        (ERD / "pr2_description/urdf/pr2.urdf", ERD / "pr2_description/srdf/pr2.srdf",
-         ["2 end-effector links", "'r_wrist_roll_link'", "'l_wrist_roll_link'"]),
+        (
+            ERD / "pr2_description/urdf/pr2.urdf",
+            ERD / "pr2_description/srdf/pr2.srdf",
+            ["2 end-effector links", "'r_wrist_roll_link'", "'l_wrist_roll_link'"],
+        ),
         (ERD / "solo_description/robots/solo.urdf", None, ["4 ends", "'FL_LOWER_LEG'"]),
     ],
-)  # fmt: skip
+)
 def test_a_robot_with_several_ends_names_them_and_flange(urdf, srdf, words):
     with pytest.raises(BadInput) as exc:
         importer.validate_urdf(urdf, srdf=srdf, package_dirs=(SHARE,))
@@ -151,8 +174,12 @@ def _broken_panda(tmp_path: Path, joint: str, old: str, new: str) -> Path:
     "joint, old, new, words",
     [
         ("panda_joint7", r'\s*velocity="[^"]*"', "", "joint 'panda_joint7': needs <limit velocity> > 0 (got None)"),
-        ("panda_joint6", r'xyz="[^"]*"', 'xyz="0.088 nan 0"',
-         "joint 'panda_joint6': <origin xyz=\"0.088 nan 0\">: expected 3 finite numbers"),
+        (
+            "panda_joint6",
+            r'xyz="[^"]*"',
+            'xyz="0.088 nan 0"',
+            "joint 'panda_joint6': <origin xyz=\"0.088 nan 0\">: expected 3 finite numbers",
+        ),
         ("panda_joint6", r'xyz="[^"]*"', 'xyz="0.088 1_0 0"', "joint 'panda_joint6': <origin xyz=\"0.088 1_0 0\">"),
         ("panda_joint5", r'rpy="[^"]*"', 'rpy="0 0"', "joint 'panda_joint5': <origin rpy=\"0 0\">: expected 3 finite"),
         ("panda_joint2", r'velocity="[^"]*"', 'velocity="inf"', "joint 'panda_joint2': <limit velocity=\"inf\">"),
@@ -161,7 +188,7 @@ def _broken_panda(tmp_path: Path, joint: str, old: str, new: str) -> Path:
         ("panda_joint3", r'lower="[^"]*"', 'lower="5"', "joint 'panda_joint3': limit lower 5.0 must be below upper"),
         ("panda_finger_joint2", r'joint="panda_finger_joint1"', 'joint="no_such_joint"', "no_such_joint"),
     ],
-)  # fmt: skip
+)
 def test_a_broken_real_urdf_fails_before_any_mesh(tmp_path, capsys, no_mesh, joint, old, new, words):
     from beatguard.service.cli import main
 
@@ -242,8 +269,9 @@ def test_a_hand_s_flange_is_its_palm_and_a_partly_matching_srdf_warns_naming_the
 
 def test_an_srdf_naming_no_link_of_the_urdf_is_refused(tmp_path):
     (tmp_path / "hand.urdf").write_text(HAND)
-    (tmp_path / "other.srdf").write_text(SRDF.replace("palm", "hand_base").replace("left", "finger").replace('"arm"', '"x"')
-                                         .format(other="y"))  # fmt: skip
+    (tmp_path / "other.srdf").write_text(
+        SRDF.replace("palm", "hand_base").replace("left", "finger").replace('"arm"', '"x"').format(other="y")
+    )
     with pytest.raises(BadInput) as exc:
         importer.validate_urdf(tmp_path / "hand.urdf", srdf=tmp_path / "other.srdf")
     assert exc.value.field == "srdf" and "names none of the URDF's links" in str(exc.value)
@@ -267,8 +295,10 @@ def test_validation_runs_before_the_first_mesh_is_read(tmp_path, monkeypatch):
     monkeypatch.setattr(importer, "fit_links", lambda *a, **k: (events.append("fit"), fit(*a, **k))[1])
     monkeypatch.setattr(trimesh, "load", lambda *a, **k: (events.append("mesh"), load(*a, **k))[1])
     trimesh.creation.box(extents=(0.05, 0.05, 0.4)).export(tmp_path / "arm.stl")
-    text = HAND.replace('<origin xyz="0 0 0.2"/><geometry><box size="0.05 0.05 0.4"/>',
-                        '<origin xyz="0 0 0.2"/><geometry><mesh filename="arm.stl"/>')  # fmt: skip
+    text = HAND.replace(
+        '<origin xyz="0 0 0.2"/><geometry><box size="0.05 0.05 0.4"/>',
+        '<origin xyz="0 0 0.2"/><geometry><mesh filename="arm.stl"/>',
+    )
     (tmp_path / "hand.urdf").write_text(text)
     imported = importer.import_urdf(tmp_path / "hand.urdf", max_shapes=1)
     assert events[:2] == ["validate", "fit"] and "mesh" in events, events

@@ -30,9 +30,13 @@ def page(request):
 
 def _matrix(wxyz) -> np.ndarray:
     w, x, y, z = wxyz
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _node_world(view, s: int) -> tuple[np.ndarray, np.ndarray]:
@@ -80,8 +84,11 @@ def test_every_shape_is_drawn_where_beatguard_checks_it_and_the_verdict_is_check
     assert CheckStatus.COLLISION in statuses and CheckStatus.VALID in statuses
 
 
-COLLISION_WORD = {CheckStatus.VALID: "**VALID**", CheckStatus.COLLISION: "**COLLISION**",
-                  CheckStatus.JOINT_LIMIT: "**JOINT_LIMIT**"}  # fmt: skip
+COLLISION_WORD = {
+    CheckStatus.VALID: "**VALID**",
+    CheckStatus.COLLISION: "**COLLISION**",
+    CheckStatus.JOINT_LIMIT: "**JOINT_LIMIT**",
+}
 
 
 def test_a_joint_slider_moves_that_joint_in_its_display_unit(page):
@@ -256,8 +263,11 @@ def test_the_legend_names_every_robot_in_its_colour_and_the_loads_obstacles_and_
     for k, instance in enumerate(cell.robots):  # one entry per robot instance, in the colour its shapes are drawn in
         label = f"{instance.name} ({instance.robot.name})"
         assert (label, V.ROBOT_COLOURS[k]) in view.legend
-        shape = next(s for s, name in enumerate(cell.shape_names) if name.startswith(f"{instance.name}/")
-                     and cell.shape_roles[s] == Role.LINK)  # fmt: skip
+        shape = next(
+            s
+            for s, name in enumerate(cell.shape_names)
+            if name.startswith(f"{instance.name}/") and cell.shape_roles[s] == Role.LINK
+        )
         assert view._base[shape] == V.ROBOT_COLOURS[k]
     roles = list(cell.shape_roles)
     for role, word, colour in ((Role.LOAD, "loads: ", V.LOAD_COLOUR), (Role.OBSTACLE, "obstacles: ", V.OBSTACLE_COLOUR)):
@@ -290,8 +300,10 @@ def covered_cell(tmp_path):
     marker = 'name = "L2"\nshape = "capsule"\n'
     text = (DATA / "planar.toml").read_text()
     assert marker in text
-    covers = ('[{ mesh = "part.stl", scale = [0.001, 0.001, 0.001], xyz = [0.25, 0.0, 0.0] }, '
-              '{ box = [0.4, 0.08, 0.08], xyz = [0.25, 0.0, 0.0] }, { mesh = "gone.stl" }, { mesh = "bad.stl" }]')  # fmt: skip
+    covers = (
+        '[{ mesh = "part.stl", scale = [0.001, 0.001, 0.001], xyz = [0.25, 0.0, 0.0] }, '
+        '{ box = [0.4, 0.08, 0.08], xyz = [0.25, 0.0, 0.0] }, { mesh = "gone.stl" }, { mesh = "bad.stl" }]'
+    )
     (tmp_path / "planar.toml").write_text(text.replace(marker, marker + f"covers = {covers}\n"))
     (tmp_path / "cell.toml").write_text((DATA / "planar_cell.toml").read_text())
     return load_cell(tmp_path / "cell.toml")
@@ -325,8 +337,9 @@ def test_the_covers_toggle_adds_the_recorded_meshes_on_their_frames_and_removes_
         notes = view.covers_text.content
         assert view.covers_text.visible and notes.count("gone.stl") == 2 and notes.count("bad.stl") == 2
         assert "covers[2]: mesh file not found" in notes and "covers[3]: not drawn: " in notes  # bad.stl: no vertices read
-        assert all(node[0].opacity == V.COVERED_OPACITY for s, node in enumerate(view._nodes)
-                   if cell.shape_roles[s] != Role.PLATFORM)  # fmt: skip
+        assert all(
+            node[0].opacity == V.COVERED_OPACITY for s, node in enumerate(view._nodes) if cell.shape_roles[s] != Role.PLATFORM
+        )
         view.set_state(cell.home)  # the meshes move with their frames
         poses = frame_poses(cell, cell.home)
         for overlay in overlays:
@@ -386,8 +399,9 @@ def _remote_view(endpoint: str, cell_arg: str = REMOTE_CELL):
     cell = load_cell(cell_arg)
     verdict_of, seen = cli_view._remote_verdicts(args, backend, cell)
     verdict_of(cell.home)
-    server, view = V.serve(cell, port=free_port(), verdict_of=verdict_of, digest=seen["cell_digest"],
-                           source=f"the beatguard service at {endpoint}")  # fmt: skip
+    server, view = V.serve(
+        cell, port=free_port(), verdict_of=verdict_of, digest=seen["cell_digest"], source=f"the beatguard service at {endpoint}"
+    )
     return backend, server, view
 
 
@@ -507,9 +521,25 @@ def test_remote_view_from_the_command_line_in_a_browser(service, tmp_path):
     port = free_port()
     out_path = tmp_path / "view.out"
     with out_path.open("w") as out, (tmp_path / "view.err").open("w") as err:
-        proc = subprocess.Popen([sys.executable, "-m", "beatguard.service.cli", "view", REMOTE_CELL, "--remote", endpoint,
-                                 "--no-browser", "--port", str(port), "--seconds", "600"], stdout=out, stderr=err,
-                                start_new_session=True)  # fmt: skip
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "beatguard.service.cli",
+                "view",
+                REMOTE_CELL,
+                "--remote",
+                endpoint,
+                "--no-browser",
+                "--port",
+                str(port),
+                "--seconds",
+                "600",
+            ],
+            stdout=out,
+            stderr=err,
+            start_new_session=True,
+        )
     try:
         url = f"http://127.0.0.1:{port}/"
         line = wait_until(lambda: url in out_path.read_text() and out_path.read_text(), 180.0, "the view's URL line")
@@ -525,8 +555,9 @@ def test_remote_view_from_the_command_line_in_a_browser(service, tmp_path):
 
 
 def test_view_json_names_the_page_and_what_it_shows_first(capsys):
-    code, out, err = _run(capsys, "view", "dual-ur5", "--pose", "paper-table3", "--json", "--no-browser", "--port",
-                          free_port(), "--seconds", "0.5")  # fmt: skip
+    code, out, err = _run(
+        capsys, "view", "dual-ur5", "--pose", "paper-table3", "--json", "--no-browser", "--port", free_port(), "--seconds", "0.5"
+    )
     line = json.loads(out)  # stdout: that one line (viser's banner goes to stderr)
     truth = check(load_cell("dual-ur5"), load_cell("dual-ur5").pose("paper-table3"))
     assert code == 0 and line["cell"] == "dual-ur5" and line["url"].startswith("http://127.0.0.1:")

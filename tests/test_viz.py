@@ -124,11 +124,15 @@ def test_render_of_a_joint_outside_its_range_is_invalid(tmp_path, capsys):
 
 LONG_LOADS = json.dumps(
     [
-        {"name": "a-very-long-load-name-for-the-legend-that-goes-on-and-on-and-on", "shape": "box",
-         "size": [1.2, 0.6, 0.1], "xyz": [0, 0, 0.07]},
+        {
+            "name": "a-very-long-load-name-for-the-legend-that-goes-on-and-on-and-on",
+            "shape": "box",
+            "size": [1.2, 0.6, 0.1],
+            "xyz": [0, 0, 0.07],
+        },
         {"name": "second-load-with-quite-a-long-name-too", "shape": "sphere", "radius": 0.1, "xyz": [0, 0, 0.3]},
     ]
-)  # fmt: skip
+)
 VIEW_SETS = [("iso",), ("front", "iso"), ("front", "side", "top", "iso")]
 
 
@@ -158,15 +162,17 @@ def render_kept(figures, cell, q, path, **kw):
 
 
 def inside(inner, outer, tol=1.0):
-    return (inner.x0 >= outer.x0 - tol and inner.x1 <= outer.x1 + tol and inner.y0 >= outer.y0 - tol
-            and inner.y1 <= outer.y1 + tol)  # fmt: skip
+    return inner.x0 >= outer.x0 - tol and inner.x1 <= outer.x1 + tol and inner.y0 >= outer.y0 - tol and inner.y1 <= outer.y1 + tol
 
 
 def visible_tick_labels(axis):
     lo, hi = sorted(axis.get_view_interval())
     eps = 1e-9 * max(1.0, hi - lo)
-    return [t.label1 for t in axis.get_major_ticks()
-            if lo - eps <= t.get_loc() <= hi + eps and t.label1.get_visible() and t.label1.get_text()]  # fmt: skip
+    return [
+        t.label1
+        for t in axis.get_major_ticks()
+        if lo - eps <= t.get_loc() <= hi + eps and t.label1.get_visible() and t.label1.get_text()
+    ]
 
 
 @pytest.mark.parametrize("cell_id", ["dual-ur5", "sr10c"])
@@ -270,8 +276,9 @@ xyz = [0.0, 0.0, 0.3]
 """
 
 
-@pytest.mark.parametrize("tag, point, normal", [("below", [0.0, 0.0, -3.0], [0.0, 0.0, 1.0]),
-                                                ("tilted", [0.0, 0.0, 0.0], [0.6, 0.0, 1.0])])  # fmt: skip
+@pytest.mark.parametrize(
+    "tag, point, normal", [("below", [0.0, 0.0, -3.0], [0.0, 0.0, 1.0]), ("tilted", [0.0, 0.0, 0.0], [0.6, 0.0, 1.0])]
+)
 def test_platform_drawn_only_inside_the_view(tmp_path, figures, tag, point, normal):
     """mplot3d does not clip: a platform below the robots (or tilted) was drawn outside the axes."""
     path = tmp_path / "cell.toml"
@@ -296,9 +303,22 @@ def test_joint_axes_scaled_to_the_motion(tmp_path, figures, capsys):
     """On +-2 pi axes a UR5 motion of 1 rad was a flat line near zero; the axes now span the motion,
     with a small pad, and limits far from it are not drawn."""
     # rest-to-rest: its 2.6 rad/s peak lies near the velocity limit (the premise below)
-    code = main(["plan", "dual-ur5", "--deg", "--start", "0,0,0,0,0,0, 0,0,0,0,0,0", "--goal",
-                 "60,-20,40,0,30,0, -60,20,-40,0,-30,0", "--seed", "1", "--stop-at-waypoints",
-                 "--report", str(tmp_path / "r")])  # fmt: skip
+    code = main(
+        [
+            "plan",
+            "dual-ur5",
+            "--deg",
+            "--start",
+            "0,0,0,0,0,0, 0,0,0,0,0,0",
+            "--goal",
+            "60,-20,40,0,30,0, -60,20,-40,0,-30,0",
+            "--seed",
+            "1",
+            "--stop-at-waypoints",
+            "--report",
+            str(tmp_path / "r"),
+        ]
+    )
     assert code == 0
     fig = joints_figure(figures)
     for ax in fig.axes:

@@ -47,17 +47,26 @@ def primitive_mesh(kind: str, size) -> tuple[np.ndarray, np.ndarray]:
         rings = [np.column_stack([rho[r] * ring, np.full(n, z[r])]) for r in range(rows)]
         vertices = np.vstack(rings + [[0.0, 0.0, z[0]], [0.0, 0.0, z[-1]]])  # the two end centres last
         k = np.arange(n)
-        quads = np.vstack([np.column_stack([r * n + k, r * n + (k + 1) % n, (r + 1) * n + (k + 1) % n, (r + 1) * n + k])
-                           for r in range(rows - 1)])  # fmt: skip
+        quads = np.vstack(
+            [
+                np.column_stack([r * n + k, r * n + (k + 1) % n, (r + 1) * n + (k + 1) % n, (r + 1) * n + k])
+                for r in range(rows - 1)
+            ]
+        )
         bottom, top = rows * n, rows * n + 1
-        caps = np.vstack([np.column_stack([np.full(n, bottom), (k + 1) % n, k]),
-                          np.column_stack([np.full(n, top), (rows - 1) * n + k, (rows - 1) * n + (k + 1) % n])])  # fmt: skip
+        caps = np.vstack(
+            [
+                np.column_stack([np.full(n, bottom), (k + 1) % n, k]),
+                np.column_stack([np.full(n, top), (rows - 1) * n + k, (rows - 1) * n + (k + 1) % n]),
+            ]
+        )
         return vertices, np.vstack([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]], caps])
     return vertices, np.vstack([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
 
 
-def cover_overlays(cell: Cell, *, skip_missing: bool = False,
-                   skip_unreadable: bool = False) -> tuple[tuple[MeshOverlay, ...], tuple[str, ...]]:  # fmt: skip
+def cover_overlays(
+    cell: Cell, *, skip_missing: bool = False, skip_unreadable: bool = False
+) -> tuple[tuple[MeshOverlay, ...], tuple[str, ...]]:
     """Every link's recorded `covers` (docs/ROBOT_FORMAT.md), for every robot instance of `cell`,
     as overlays in their frames: meshes loaded and scaled (the import extra's trimesh),
     primitives tessellated, each placed by its origin. Returns (overlays, notes): a mesh file
@@ -75,8 +84,11 @@ def cover_overlays(cell: Cell, *, skip_missing: bool = False,
                         if skip_missing:
                             notes.append(f"{label}: mesh file not found, not drawn: {cover.mesh}")
                             continue
-                        raise BadInput(f"--meshes: {label}: mesh file not found: {cover.mesh} (recorded in {robot.file}; "
-                                       "--available-meshes draws the meshes that are found)", field="meshes")  # fmt: skip
+                        raise BadInput(
+                            f"--meshes: {label}: mesh file not found: {cover.mesh} (recorded in {robot.file}; "
+                            "--available-meshes draws the meshes that are found)",
+                            field="meshes",
+                        )
                     key = (cover.mesh, cover.scale)
                     if key not in loaded:
                         from beatguard.importer.mesh import load_mesh  # the import extra (trimesh)

@@ -74,8 +74,15 @@ def _frame(axis) -> np.ndarray:
 
 def _sphere(ax, centre, radius, colour, alpha) -> None:
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 18), np.linspace(0, np.pi, 10))
-    ax.plot_surface(centre[0] + radius * np.cos(u) * np.sin(v), centre[1] + radius * np.sin(u) * np.sin(v),
-                    centre[2] + radius * np.cos(v), color=colour, alpha=alpha, linewidth=0, shade=True)  # fmt: skip
+    ax.plot_surface(
+        centre[0] + radius * np.cos(u) * np.sin(v),
+        centre[1] + radius * np.sin(u) * np.sin(v),
+        centre[2] + radius * np.cos(v),
+        color=colour,
+        alpha=alpha,
+        linewidth=0,
+        shade=True,
+    )
 
 
 def _capsule(ax, a, b, radius, colour, alpha) -> None:
@@ -84,8 +91,11 @@ def _capsule(ax, a, b, radius, colour, alpha) -> None:
     if np.linalg.norm(axis) > 1e-9:
         u, w = _frame(axis)
         theta, s = np.meshgrid(np.linspace(0, 2 * np.pi, 18), np.linspace(0, 1, 2))
-        pts = (a[:, None, None] + axis[:, None, None] * s + radius * (u[:, None, None] * np.cos(theta)
-               + w[:, None, None] * np.sin(theta)))  # fmt: skip
+        pts = (
+            a[:, None, None]
+            + axis[:, None, None] * s
+            + radius * (u[:, None, None] * np.cos(theta) + w[:, None, None] * np.sin(theta))
+        )
         ax.plot_surface(pts[0], pts[1], pts[2], color=colour, alpha=alpha, linewidth=0, shade=True)
     _sphere(ax, a, radius, colour, alpha)
     _sphere(ax, b, radius, colour, alpha)
@@ -96,8 +106,11 @@ def _cylinder(ax, a, b, radius, colour, alpha) -> None:
     axis = b - a
     u, w = _frame(axis)
     theta, s = np.meshgrid(np.linspace(0, 2 * np.pi, 18), np.linspace(0, 1, 2))
-    pts = (a[:, None, None] + axis[:, None, None] * s + radius * (u[:, None, None] * np.cos(theta)
-           + w[:, None, None] * np.sin(theta)))  # fmt: skip
+    pts = (
+        a[:, None, None]
+        + axis[:, None, None] * s
+        + radius * (u[:, None, None] * np.cos(theta) + w[:, None, None] * np.sin(theta))
+    )
     ax.plot_surface(pts[0], pts[1], pts[2], color=colour, alpha=alpha, linewidth=0, shade=True)
     ring = radius * (np.outer(np.cos(theta[0]), u) + np.outer(np.sin(theta[0]), w))
     ax.add_collection3d(Poly3DCollection([a + ring, b + ring], facecolor=colour, alpha=alpha, edgecolor="none"))
@@ -112,8 +125,9 @@ def _hull(ax, points, colour, alpha) -> None:
     except Exception:  # a degenerate set: draw its points only
         ax.scatter(*points.T, color=colour, s=4)
         return
-    ax.add_collection3d(Poly3DCollection([points[f] for f in faces], facecolor=colour, alpha=alpha,
-                                         edgecolor="k", linewidths=0.2))  # fmt: skip
+    ax.add_collection3d(
+        Poly3DCollection([points[f] for f in faces], facecolor=colour, alpha=alpha, edgecolor="k", linewidths=0.2)
+    )
 
 
 def _box(ax, centre, axes, half, colour, alpha) -> None:
@@ -121,8 +135,9 @@ def _box(ax, centre, axes, half, colour, alpha) -> None:
     signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
     corners = centre + (signs * half) @ axes
     faces = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4], [1, 3, 7, 5]]
-    ax.add_collection3d(Poly3DCollection([corners[f] for f in faces], facecolor=colour, alpha=alpha,
-                                         edgecolor="k", linewidths=0.3))  # fmt: skip
+    ax.add_collection3d(
+        Poly3DCollection([corners[f] for f in faces], facecolor=colour, alpha=alpha, edgecolor="k", linewidths=0.3)
+    )
 
 
 def _placed_meshes(cell: Cell, q, meshes) -> list[tuple[str | None, np.ndarray]]:
@@ -149,8 +164,12 @@ def _extent(shapes) -> tuple[np.ndarray, float]:
     pts = []
     for s in shapes:
         if s.kind in ("capsule", "cylinder"):
-            pts += [np.asarray(s.a) - s.radius, np.asarray(s.a) + s.radius, np.asarray(s.b) - s.radius,
-                    np.asarray(s.b) + s.radius]  # fmt: skip
+            pts += [
+                np.asarray(s.a) - s.radius,
+                np.asarray(s.a) + s.radius,
+                np.asarray(s.b) - s.radius,
+                np.asarray(s.b) + s.radius,
+            ]
         elif s.kind == "hull":
             pts += list(np.asarray(s.points))
         elif s.kind == "sphere":
@@ -227,10 +246,23 @@ def _pair_label(ax, p, wa, wb, colour) -> None:
     to the middle of the closest points (projected with the view's final projection)."""
     x, y, _ = proj3d.proj_transform(*(0.5 * (wa + wb)), ax.get_proj())
     text = "\n".join(textwrap.wrap(f"{p.a} -", 40) + textwrap.wrap(p.b, 40) + [f"{p.distance * 1000:.1f} mm"])
-    ax.annotate(text, xy=(x, y), xycoords="data", xytext=(0.02, 0.98), textcoords="axes fraction", ha="left",
-                va="top", color=colour, fontsize=9, fontweight="bold", zorder=ON_TOP, annotation_clip=False,
-                bbox={"boxstyle": "round,pad=0.3", "facecolor": "white", "edgecolor": colour, "alpha": 0.9},
-                arrowprops={"arrowstyle": "->", "color": colour, "linewidth": 1.2}, gid="pair-label")  # fmt: skip
+    ax.annotate(
+        text,
+        xy=(x, y),
+        xycoords="data",
+        xytext=(0.02, 0.98),
+        textcoords="axes fraction",
+        ha="left",
+        va="top",
+        color=colour,
+        fontsize=9,
+        fontweight="bold",
+        zorder=ON_TOP,
+        annotation_clip=False,
+        bbox={"boxstyle": "round,pad=0.3", "facecolor": "white", "edgecolor": colour, "alpha": 0.9},
+        arrowprops={"arrowstyle": "->", "color": colour, "linewidth": 1.2},
+        gid="pair-label",
+    )
 
 
 def _fitted_legend(fig, handles, renderer):
@@ -242,8 +274,9 @@ def _fitted_legend(fig, handles, renderer):
     while True:
         shown = ["\n".join(textwrap.wrap(text, chars)) for text in labels]
         for ncol in range(min(4, len(handles)), 0, -1):
-            legend = fig.legend(handles=handles, labels=shown, loc="lower center", bbox_to_anchor=(0.5, 0.0),
-                                ncol=ncol, fontsize=8, frameon=False)  # fmt: skip
+            legend = fig.legend(
+                handles=handles, labels=shown, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=ncol, fontsize=8, frameon=False
+            )
             extent = legend.get_window_extent(renderer)
             if extent.width <= width or (ncol == 1 and chars <= 12):
                 return legend
@@ -265,12 +298,14 @@ def _layout(fig, suptitle, axes, legend, renderer, rows: int, axes_height: float
     height = header + rows * axes_height + (rows - 1) * between + footer
     fig.set_size_inches(fig.get_figwidth(), height)
     suptitle.set_y(1.0 - margin / height)
-    fig.subplots_adjust(left=0.0, right=1.0, bottom=footer / height, top=1.0 - header / height, wspace=0.0,
-                        hspace=between / axes_height)  # fmt: skip
+    fig.subplots_adjust(
+        left=0.0, right=1.0, bottom=footer / height, top=1.0 - header / height, wspace=0.0, hspace=between / axes_height
+    )
 
 
-def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("front", "side", "top", "iso"),
-                dpi: int = 110, meshes=()) -> RenderInfo:  # fmt: skip
+def render_pose(
+    cell: Cell, q, path: str, *, title: str | None = None, views=("front", "side", "top", "iso"), dpi: int = 110, meshes=()
+) -> RenderInfo:
     """Draw `cell` at state `q` (rad / m) into the picture file `path` (PNG, or the format its
     suffix names: svg, pdf, ...), with the `meshes` (MeshOverlay) faintly under the shapes; see
     the module docstring. BadInput for unknown views or formats, or a malformed mesh."""
@@ -281,8 +316,7 @@ def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("f
     fmt = Path(path).suffix.lstrip(".").lower() or "png"
     formats = FigureCanvasAgg.get_supported_filetypes()
     if fmt not in formats:
-        raise BadInput(f"output: {path}: unknown picture format {fmt!r}; formats: {', '.join(sorted(formats))}",
-                       field="output")  # fmt: skip
+        raise BadInput(f"output: {path}: unknown picture format {fmt!r}; formats: {', '.join(sorted(formats))}", field="output")
     verdict = check(cell, q)
     shapes = world_shapes(cell, q)
     pairs = list(verdict.collisions) or ([verdict.closest] if verdict.closest else [])
@@ -307,8 +341,11 @@ def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("f
         axes.append(ax)
         for robot, triangles in placed:
             colour = OBSTACLE if robot is None else ROBOT_COLOURS[robot_index[robot] % len(ROBOT_COLOURS)]
-            ax.add_collection3d(Poly3DCollection(triangles, facecolor=matplotlib.colors.to_rgba(colour, 0.12),
-                                                 edgecolor=(0.1, 0.1, 0.1, 0.3), linewidths=0.2))  # fmt: skip
+            ax.add_collection3d(
+                Poly3DCollection(
+                    triangles, facecolor=matplotlib.colors.to_rgba(colour, 0.12), edgecolor=(0.1, 0.1, 0.1, 0.3), linewidths=0.2
+                )
+            )
         for s in shapes:
             owner = s.name.split("/", 1)[0]
             role = cell.shape_roles[cell.shape_names.index(s.name)].name  # every shape of a link has its role
@@ -349,26 +386,39 @@ def render_pose(cell: Cell, q, path: str, *, title: str | None = None, views=("f
         if witnesses and view == labelled:  # the worst pair is labelled in the picture, all in the legend
             _pair_label(ax, *witnesses[0], mark)
 
-    legend = [Patch(color=ROBOT_COLOURS[k % len(ROBOT_COLOURS)], label=f"{r.name} ({r.robot.name})")
-              for k, r in enumerate(cell.robots)]  # fmt: skip
-    legend += [Patch(color=LOAD_COLOURS[robot_index[ld.robot] % len(LOAD_COLOURS)], label=f"{ld.robot}/{ld.name} (load)")
-               for ld in cell.loads]  # fmt: skip
+    legend = [
+        Patch(color=ROBOT_COLOURS[k % len(ROBOT_COLOURS)], label=f"{r.name} ({r.robot.name})") for k, r in enumerate(cell.robots)
+    ]
+    legend += [
+        Patch(color=LOAD_COLOURS[robot_index[ld.robot] % len(LOAD_COLOURS)], label=f"{ld.robot}/{ld.name} (load)")
+        for ld in cell.loads
+    ]
     if cell.obstacles:
         legend.append(Patch(color=OBSTACLE, label="obstacles"))
     highlighted = tuple((p.a, p.b, p.distance) for p in pairs)
     if verdict.collisions:
         legend += [Patch(color=HIT, label=f"collision: {a} - {b}, {d * 1000:.1f} mm") for a, b, d in highlighted[:6]]
     else:
-        legend += [Patch(color=CLOSEST, label=f"closest: {a} - {b}, {d * 1000:.1f} mm (no collision)")
-                   for a, b, d in highlighted[:1]]  # fmt: skip
+        legend += [
+            Patch(color=CLOSEST, label=f"closest: {a} - {b}, {d * 1000:.1f} mm (no collision)") for a, b, d in highlighted[:1]
+        ]
     status = verdict.status.label.upper().replace("_", " ")
-    suptitle = fig.suptitle(title or f"{cell.id}: {status}, min distance {verdict.min_distance * 1000:.1f} mm "
-                          f"(margin {cell.margin * 1000:.0f} mm)", fontsize=12, va="top")  # fmt: skip
+    suptitle = fig.suptitle(
+        title or f"{cell.id}: {status}, min distance {verdict.min_distance * 1000:.1f} mm (margin {cell.margin * 1000:.0f} mm)",
+        fontsize=12,
+        va="top",
+    )
     renderer = fig.canvas.get_renderer()
     _layout(fig, suptitle, axes, _fitted_legend(fig, legend, renderer), renderer, rows, axes_height)
     try:
         fig.savefig(path, dpi=dpi, format=fmt)  # the file is `path` as given, with or without a suffix
     finally:
         plt.close(fig)
-    return RenderInfo(path=str(path), highlighted=highlighted, colliding=bool(verdict.collisions),
-                      legend=tuple(h.get_label() for h in legend), valid=verdict.valid, meshes=len(placed))  # fmt: skip
+    return RenderInfo(
+        path=str(path),
+        highlighted=highlighted,
+        colliding=bool(verdict.collisions),
+        legend=tuple(h.get_label() for h in legend),
+        valid=verdict.valid,
+        meshes=len(placed),
+    )

@@ -50,8 +50,7 @@ def write_report(cell: Cell, data: dict, out_dir: str | Path) -> dict:
         files["clearance"] = _clearance_png(cell, t, clearance, k_worst, violation, out / "clearance.png")
         files["joints"] = _joints_png(cell, t, q, qd, violation, out / "joints.png")
         q_worst = _state_at(t, q, t_worst)
-        files["worst"] = str(render_pose(cell, q_worst, out / "worst.png",
-                                         title=f"{cell.id} at t = {t_worst:.3f} s").path)  # fmt: skip
+        files["worst"] = str(render_pose(cell, q_worst, out / "worst.png", title=f"{cell.id} at t = {t_worst:.3f} s").path)
     files["report"] = _html(cell, data, files, out / "report.html")
     return files
 
@@ -61,11 +60,16 @@ def _clearance_png(cell, t, clearance, k_worst, violation, path) -> str:
     ax.plot(t, clearance * 1000, color="#1f77b4", linewidth=1.2, label="minimum clearance")
     ax.plot(t, clearance * 1000, ".", color="#1f77b4", markersize=2, label=f"beat samples ({len(t)})")
     ax.axhline(cell.margin * 1000, color=HIT, linestyle="--", linewidth=1, label=f"margin {cell.margin * 1000:.0f} mm")
-    ax.plot([t[k_worst]], [clearance[k_worst] * 1000], "v", color="black", markersize=9,
-            label=f"worst: {clearance[k_worst] * 1000:.1f} mm at {t[k_worst]:.3f} s")  # fmt: skip
+    ax.plot(
+        [t[k_worst]],
+        [clearance[k_worst] * 1000],
+        "v",
+        color="black",
+        markersize=9,
+        label=f"worst: {clearance[k_worst] * 1000:.1f} mm at {t[k_worst]:.3f} s",
+    )
     if violation.get("t") is not None:
-        ax.axvline(violation["t"], color=HIT, linewidth=2,
-                   label=f"{violation['kind']} at {violation['t']:.3f} s")  # fmt: skip
+        ax.axvline(violation["t"], color=HIT, linewidth=2, label=f"{violation['kind']} at {violation['t']:.3f} s")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("clearance (mm)")
     ax.set_title(f"{cell.id}: minimum clearance along the trajectory")
@@ -130,16 +134,21 @@ def _html(cell: Cell, data: dict, files: dict, path: Path) -> str:
     traj = data.get("trajectory") or {}
     at = data.get("min_distance_at")
     violation = data.get("violation")
-    rows = [("status", status), ("reason", data.get("reason")), ("planner", data.get("planner")),
-            ("seed", data.get("seed")), ("min distance", _metres(data.get("min_distance"))),
-            ("at", f"t = {at['t']:.4f} s: {at['a']} - {at['b']}" if at else None),
-            ("certified", data.get("certified")), ("approval_id", data.get("approval_id")),
-            ("violation", violation_text(violation) if violation else None),
-            ("duration", f"{traj['duration']:.3f} s" if traj.get("duration") is not None else None),
-            ("samples", f"{len(traj['t'])} at a beat of {traj['beat']} s" if traj.get("t") else None),
-            ("timing", ", ".join(f"{k} {v:.1f} ms" for k, v in (data.get("timing_ms") or {}).items()) or None)]  # fmt: skip
-    table = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows
-                      if v is not None)  # fmt: skip
+    rows = [
+        ("status", status),
+        ("reason", data.get("reason")),
+        ("planner", data.get("planner")),
+        ("seed", data.get("seed")),
+        ("min distance", _metres(data.get("min_distance"))),
+        ("at", f"t = {at['t']:.4f} s: {at['a']} - {at['b']}" if at else None),
+        ("certified", data.get("certified")),
+        ("approval_id", data.get("approval_id")),
+        ("violation", violation_text(violation) if violation else None),
+        ("duration", f"{traj['duration']:.3f} s" if traj.get("duration") is not None else None),
+        ("samples", f"{len(traj['t'])} at a beat of {traj['beat']} s" if traj.get("t") else None),
+        ("timing", ", ".join(f"{k} {v:.1f} ms" for k, v in (data.get("timing_ms") or {}).items()) or None),
+    ]
+    table = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows if v is not None)
     images = "\n".join(f'<h2>{name}</h2><img src="{Path(p).name}" alt="{name}">' for name, p in files.items())
     path.write_text(f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>beatguard: {html.escape(cell.id)} {html.escape(status)}</title>

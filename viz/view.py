@@ -219,8 +219,17 @@ class CellView:
     --remote asks a service), and `source` says on the page where they come from. Thread-safe:
     updates are serialized."""
 
-    def __init__(self, server, cell: Cell, q=None, *, digest: str | None = None, geometry: str | None = None,
-                 verdict_of=None, source: str | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        server,
+        cell: Cell,
+        q=None,
+        *,
+        digest: str | None = None,
+        geometry: str | None = None,
+        verdict_of=None,
+        source: str | None = None,
+    ) -> None:
         self.server = server
         self.cell = cell
         self._verdict_of = verdict_of if verdict_of is not None else (lambda state: check(cell, state))
@@ -236,8 +245,7 @@ class CellView:
         server.scene.set_up_direction("+z")
         # lights, no environment map: an HDRI stalls software WebGL (headless chromium, for minutes)
         server.scene.configure_environment_map(None)
-        server.scene.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255), ground_color=(120, 120, 120),
-                                          intensity=2.0)  # fmt: skip
+        server.scene.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255), ground_color=(120, 120, 120), intensity=2.0)
         server.scene.add_light_directional("/lights/sun", intensity=1.5, position=(2.0, -3.0, 5.0))
         self._build_scene(q0)
         self._aim_camera([q0, *(pose for _, pose in cell.poses)])
@@ -260,10 +268,13 @@ class CellView:
             self.legend_html = gui.add_html(legend_html(self.legend))
             has_covers = any(instance.robot.covers for instance in cell.robots)
             self.covers_box = gui.add_checkbox(
-                "Recorded meshes (covers)", False, disabled=not has_covers,
+                "Recorded meshes (covers)",
+                False,
+                disabled=not has_covers,
                 hint="the meshes the robot files' link shapes were fitted to, inside the shapes made translucent"
-                if has_covers else "no link of this cell's robot files records covers",
-            )  # fmt: skip
+                if has_covers
+                else "no link of this cell's robot files records covers",
+            )
             self.covers_box.on_update(lambda _event: self.show_covers(self.covers_box.value))
             self.covers_text = gui.add_markdown("", visible=False)
         self.sliders = []
@@ -275,8 +286,7 @@ class CellView:
                 self.sliders.append((slider, scale))
         names = [name for name, _ in cell.poses]
         if names:
-            self.pose_menu = gui.add_dropdown("Pose", options=["(current)", *names], initial_value="(current)",
-                                              order=ORDER_POSE)  # fmt: skip
+            self.pose_menu = gui.add_dropdown("Pose", options=["(current)", *names], initial_value="(current)", order=ORDER_POSE)
 
             @self.pose_menu.on_update
             def _(_event) -> None:
@@ -307,8 +317,9 @@ class CellView:
                         self._place_frames(frames)
                     vertices = np.asarray(overlay.vertices, dtype=np.float32)
                     faces = np.asarray(overlay.faces, dtype=np.uint32)
-                    self._cover_nodes.append(scene.add_mesh_simple(f"/frames/{f}/cover{k}", vertices, faces,
-                                                                   color=COVER_COLOUR, side="double"))  # fmt: skip
+                    self._cover_nodes.append(
+                        scene.add_mesh_simple(f"/frames/{f}/cover{k}", vertices, faces, color=COVER_COLOUR, side="double")
+                    )
                 self.covers_text.content = "\n\n".join(f"- {note}" for note in notes)
                 self.covers_text.visible = bool(notes)
             elif not on:
@@ -503,11 +514,18 @@ class CellView:
         gui = self.server.gui
         with gui.add_folder("Motion", order=ORDER_MOTION):
             word = "APPROVED" if approval.approved else "REJECTED"
-            gui.add_markdown(f"**{word}**: {approval.reason}; {approval.duration:.3f} s, {len(t)} samples at "
-                             f"{approval.beat * 1e3:g} ms, interpolation {approval.interpolation}")  # fmt: skip
+            gui.add_markdown(
+                f"**{word}**: {approval.reason}; {approval.duration:.3f} s, {len(t)} samples at "
+                f"{approval.beat * 1e3:g} ms, interpolation {approval.interpolation}"
+            )
             step = float(np.min(np.diff(t))) if len(t) > 1 else 1.0
-            self.time_slider = gui.add_slider("t (s)", min=float(t[0]), max=float(t[-1]) if len(t) > 1 else float(t[0]) + 1.0,
-                                              step=step, initial_value=float(t[0]))  # fmt: skip
+            self.time_slider = gui.add_slider(
+                "t (s)",
+                min=float(t[0]),
+                max=float(t[-1]) if len(t) > 1 else float(t[0]) + 1.0,
+                step=step,
+                initial_value=float(t[0]),
+            )
             self.time_slider.on_update(lambda _event: self._from_time())
             self.play_button = gui.add_button("Play / pause")
             self.play_button.on_click(lambda _event: self.toggle_play())
@@ -522,13 +540,17 @@ class CellView:
             marker = "rgb({},{},{})".format(*(COLLISION_COLOUR if v is not None else CLOSEST_COLOUR))
             self.plot = gui.add_uplot(
                 (t, self.clearance * 1e3, margin, mark),
-                ({"label": "t (s)"}, {"label": "clearance (mm)", "stroke": "rgb(70,130,200)", "width": 2},
-                 {"label": "margin (mm)", "stroke": "rgb(220,30,30)", "dash": [6, 4]},
-                 {"label": what, "stroke": marker, "width": 0, "points": {"show": True, "size": 9, "fill": marker}}),
+                (
+                    {"label": "t (s)"},
+                    {"label": "clearance (mm)", "stroke": "rgb(70,130,200)", "width": 2},
+                    {"label": "margin (mm)", "stroke": "rgb(220,30,30)", "dash": [6, 4]},
+                    {"label": what, "stroke": marker, "width": 0, "points": {"show": True, "size": 9, "fill": marker}},
+                ),
                 # a fixed y range: uPlot's own would be NaN, from the marker's NaN (not drawn) samples
                 scales={"x": {"time": False}, "y": {"auto": False, "range": self._clearance_range()}},
-                title=f"clearance over time; {what} at t = {self.worst_t:.3f} s", aspect=1.6,
-            )  # fmt: skip
+                title=f"clearance over time; {what} at t = {self.worst_t:.3f} s",
+                aspect=1.6,
+            )
         self._playing = threading.Event()
         self._player = None
         self.set_time(float(t[0]))
@@ -619,8 +641,19 @@ class CellView:
             self._playing.clear()
 
 
-def serve(cell: Cell, q=None, *, approval=None, host: str = "127.0.0.1", port: int = 8080, digest: str | None = None,
-          geometry: str | None = None, verdict_of=None, source: str | None = None, verbose: bool = False):  # fmt: skip
+def serve(
+    cell: Cell,
+    q=None,
+    *,
+    approval=None,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    digest: str | None = None,
+    geometry: str | None = None,
+    verdict_of=None,
+    source: str | None = None,
+    verbose: bool = False,
+):
     """Start a viser server on host:port with the cell's page (and the controls of a motion,
     an `Approval`; `verdict_of` and `source` as `CellView` takes them); returns (server, view).
     The caller stops it with `server.stop()`."""
@@ -637,5 +670,14 @@ def serve(cell: Cell, q=None, *, approval=None, host: str = "127.0.0.1", port: i
     return server, view
 
 
-__all__ = ["CellView", "Shown", "capsule_mesh", "hull_faces", "joint_display", "legend_entries", "legend_html", "serve",
-           "verdict_markdown"]  # fmt: skip
+__all__ = [
+    "CellView",
+    "Shown",
+    "capsule_mesh",
+    "hull_faces",
+    "joint_display",
+    "legend_entries",
+    "legend_html",
+    "serve",
+    "verdict_markdown",
+]

@@ -52,8 +52,9 @@ def _shoot(page, path: Path, needles) -> None:
     page.wait_for_text(needles, 180.0)
     time.sleep(SETTLE)
     # the renderer's "software WebGL" notice is about this headless browser, not the page
-    page.call("Runtime.evaluate", {"expression": "document.querySelectorAll('.mantine-Notification-root')"
-                                                 ".forEach(e => e.remove())"})  # fmt: skip
+    page.call(
+        "Runtime.evaluate", {"expression": "document.querySelectorAll('.mantine-Notification-root').forEach(e => e.remove())"}
+    )
     time.sleep(0.5)
     png = page.screenshot_png()
     Image.open(io.BytesIO(png)).convert("RGB").save(path, optimize=True)

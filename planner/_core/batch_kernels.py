@@ -16,9 +16,25 @@ from .layout import CHECK_COLLISION, CHECK_JOINT_LIMIT, CHECK_VALID, MODE_MINIMU
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def report_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f, pairs, margin, out_status,
-                        out_distance, out_pair, out_relation, out_n_limit, out_n_hits, out_hits, out_hit_relation,
-                        out_hit_distance):  # fmt: skip
+def report_batch_kernel(
+    states,
+    joint_i,
+    joint_f,
+    fixed_frames,
+    shape_i,
+    shape_f,
+    pairs,
+    margin,
+    out_status,
+    out_distance,
+    out_pair,
+    out_relation,
+    out_n_limit,
+    out_n_hits,
+    out_hits,
+    out_hit_relation,
+    out_hit_distance,
+):
     """Report of every state of `states` (N, n), valid and finite (checked by the caller).
 
     Per state k: out_status (CheckStatus code: a joint-limit violation wins over a collision),
@@ -44,8 +60,22 @@ def report_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f
         hit_distance = np.zeros(n_pairs)
         for k in range(start, stop):
             d, p, n_limit, n_hits, closest = kernels.report_kernel(
-                states[k], joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, MODE_MINIMUM,
-                margin, hits, hit_relation, hit_distance)  # fmt: skip
+                states[k],
+                joint_i,
+                joint_f,
+                shape_i,
+                shape_f,
+                pairs,
+                frames,
+                world,
+                spheres,
+                pair_d,
+                MODE_MINIMUM,
+                margin,
+                hits,
+                hit_relation,
+                hit_distance,
+            )
             out_distance[k] = d
             out_pair[k] = p
             out_relation[k] = closest
@@ -64,8 +94,22 @@ def report_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def sweep_motion_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f, pairs, pair_sweep_max, margin,
-                        n_chunks, out_status, out_distance, out_pair, out_pair_d):  # fmt: skip
+def sweep_motion_kernel(
+    states,
+    joint_i,
+    joint_f,
+    fixed_frames,
+    shape_i,
+    shape_f,
+    pairs,
+    pair_sweep_max,
+    margin,
+    n_chunks,
+    out_status,
+    out_distance,
+    out_pair,
+    out_pair_d,
+):
     """The MODE_MINIMUM sweep (`kernels.sweep_pairs`) of the consecutive states of one motion
     (N, n), valid and finite (checked by the caller), in `n_chunks` parallel runs of
     consecutive states: the same out_status, out_distance (exact minimum, m), out_pair as
@@ -126,10 +170,38 @@ def warm_up(cell) -> None:
     n_pairs = a.pairs.shape[0]
     i8, i64 = np.int8, np.int64
     states = np.ascontiguousarray(cell.home[None, :])
-    report_batch_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, cell.margin,
-                        np.empty(1, i8), np.empty(1), np.empty(1, i64), np.empty(1, i64), np.empty(1, i64),
-                        np.empty(1, i64), np.empty((1, n_pairs), i64), np.empty((1, n_pairs), i64),
-                        np.empty((1, n_pairs)))  # fmt: skip
-    sweep_motion_kernel(states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs,
-                        np.ascontiguousarray(a.pair_sweep.max(axis=1)), cell.margin, 1, np.empty(1, i8), np.empty(1),
-                        np.empty(1, i64), np.empty((1, n_pairs)))  # fmt: skip
+    report_batch_kernel(
+        states,
+        a.joint_i,
+        a.joint_f,
+        a.fixed_frames,
+        a.shape_i,
+        a.shape_f,
+        a.pairs,
+        cell.margin,
+        np.empty(1, i8),
+        np.empty(1),
+        np.empty(1, i64),
+        np.empty(1, i64),
+        np.empty(1, i64),
+        np.empty(1, i64),
+        np.empty((1, n_pairs), i64),
+        np.empty((1, n_pairs), i64),
+        np.empty((1, n_pairs)),
+    )
+    sweep_motion_kernel(
+        states,
+        a.joint_i,
+        a.joint_f,
+        a.fixed_frames,
+        a.shape_i,
+        a.shape_f,
+        a.pairs,
+        np.ascontiguousarray(a.pair_sweep.max(axis=1)),
+        cell.margin,
+        1,
+        np.empty(1, i8),
+        np.empty(1),
+        np.empty(1, i64),
+        np.empty((1, n_pairs)),
+    )

@@ -85,8 +85,7 @@ def _largest_1d(a):
 def _no_curve(pool_q, pool_u, stack):
     """`_certify`'s curve arguments for a polyline (coeffs, curvature, piece, u_lo, u_hi), all
     empty: views of the scratch, so that a motion check allocates nothing."""
-    return (pool_q[:0].reshape((0, pool_q.shape[1], 6)), pool_q[:0], stack[:0].reshape((0,)), pool_u[:0],
-            pool_u[:0])  # fmt: skip
+    return (pool_q[:0].reshape((0, pool_q.shape[1], 6)), pool_q[:0], stack[:0].reshape((0,)), pool_u[:0], pool_u[:0])
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -114,13 +113,41 @@ def certify_scratch(n_joints: int, n_pairs: int, budget: int) -> tuple:
     per call: (pool_q (POOL_ROWS, n), pool_d (POOL_ROWS, P), pool_u (POOL_ROWS,),
     stack (POOL_ROWS, 2) int64, budget (1,) int64). Its size does not depend on the budget.
     Made once per workspace (or per approval) and passed to every call."""
-    return (np.empty((POOL_ROWS, n_joints)), np.empty((POOL_ROWS, n_pairs)), np.empty(POOL_ROWS),
-            np.empty((POOL_ROWS, 2), dtype=np.int64), np.array([budget], dtype=np.int64))  # fmt: skip
+    return (
+        np.empty((POOL_ROWS, n_joints)),
+        np.empty((POOL_ROWS, n_pairs)),
+        np.empty(POOL_ROWS),
+        np.empty((POOL_ROWS, 2), dtype=np.int64),
+        np.array([budget], dtype=np.int64),
+    )
 
 
 @njit(cache=True, nogil=True)
-def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
-             pool_q, pool_d, pool_u, stack, budget, stop_unproven, coeffs, curvature, piece, u_lo, u_hi):  # fmt: skip
+def _certify(
+    knots,
+    knot_d,
+    joint_i,
+    joint_f,
+    shape_i,
+    shape_f,
+    pairs,
+    pair_sweep,
+    frames,
+    world,
+    spheres,
+    margin,
+    pool_q,
+    pool_d,
+    pool_u,
+    stack,
+    budget,
+    stop_unproven,
+    coeffs,
+    curvature,
+    piece,
+    u_lo,
+    u_hi,
+):
     """`certify_polyline`; with `stop_unproven`, the first piece unproven down to RESOLUTION ends
     the search (UNPROVEN) instead of being remembered while the rest is searched.
 
@@ -225,8 +252,25 @@ def _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_swee
 
 
 @njit(cache=True, nogil=True)
-def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres,
-                     margin, pool_q, pool_d, pool_u, stack, budget):  # fmt: skip
+def certify_polyline(
+    knots,
+    knot_d,
+    joint_i,
+    joint_f,
+    shape_i,
+    shape_f,
+    pairs,
+    pair_sweep,
+    frames,
+    world,
+    spheres,
+    margin,
+    pool_q,
+    pool_d,
+    pool_u,
+    stack,
+    budget,
+):
     """Prove that the joint-space polyline through `knots` (M, n) keeps every pair >= margin,
     or find its first contact in time.
 
@@ -246,13 +290,54 @@ def certify_polyline(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, p
     pair and the smaller of its ends' distances. BUDGET: the piece u..u_end being bisected when
     the budget ran out. CERTIFIED: segment -1, u 0, pair -1, distance inf, u_end 0.
     """
-    return _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
-                    pool_q, pool_d, pool_u, stack, budget, False, *_no_curve(pool_q, pool_u, stack))  # fmt: skip
+    return _certify(
+        knots,
+        knot_d,
+        joint_i,
+        joint_f,
+        shape_i,
+        shape_f,
+        pairs,
+        pair_sweep,
+        frames,
+        world,
+        spheres,
+        margin,
+        pool_q,
+        pool_d,
+        pool_u,
+        stack,
+        budget,
+        False,
+        *_no_curve(pool_q, pool_u, stack),
+    )
 
 
 @njit(cache=True, nogil=True)
-def certify_curve(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
-                  pool_q, pool_d, pool_u, stack, budget, coeffs, curvature, piece, u_lo, u_hi):  # fmt: skip
+def certify_curve(
+    knots,
+    knot_d,
+    joint_i,
+    joint_f,
+    shape_i,
+    shape_f,
+    pairs,
+    pair_sweep,
+    frames,
+    world,
+    spheres,
+    margin,
+    pool_q,
+    pool_d,
+    pool_u,
+    stack,
+    budget,
+    coeffs,
+    curvature,
+    piece,
+    u_lo,
+    u_hi,
+):
     """`certify_polyline` for a curved motion: segment k from knot k to knot k + 1 is the part
     u_lo[k]..u_hi[k] of polynomial piece piece[k] of `coeffs` (M, n, 6) (`curves.Curve`;
     -1: the straight segment), `curvature` (M, n) its bounds (`curves.curvature_bounds`). The
@@ -260,13 +345,53 @@ def certify_curve(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair
     piece is proven when both ends clear the margin by more than the sweep of its chord step
     plus that of its deviation from the chord (A h^2 / 8 per joint); bisection evaluates the
     curve. The same returns."""
-    return _certify(knots, knot_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
-                    pool_q, pool_d, pool_u, stack, budget, False, coeffs, curvature, piece, u_lo, u_hi)  # fmt: skip
+    return _certify(
+        knots,
+        knot_d,
+        joint_i,
+        joint_f,
+        shape_i,
+        shape_f,
+        pairs,
+        pair_sweep,
+        frames,
+        world,
+        spheres,
+        margin,
+        pool_q,
+        pool_d,
+        pool_u,
+        stack,
+        budget,
+        False,
+        coeffs,
+        curvature,
+        piece,
+        u_lo,
+        u_hi,
+    )
 
 
 @njit(cache=True, nogil=True)
-def segment_clear(qa, qb, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
-                  pool_q, pool_d, pool_u, stack, budget):  # fmt: skip
+def segment_clear(
+    qa,
+    qb,
+    joint_i,
+    joint_f,
+    shape_i,
+    shape_f,
+    pairs,
+    pair_sweep,
+    frames,
+    world,
+    spheres,
+    margin,
+    pool_q,
+    pool_d,
+    pool_u,
+    stack,
+    budget,
+):
     """Certify the straight joint-space motion qa -> qb (both ends included): returns what
     `certify_polyline` does, COLLISION also when an end is below the margin or outside the
     joint ranges or not finite (segment 0, u 0 or 1 for the end; pair -1 and distance NaN for
@@ -279,11 +404,31 @@ def segment_clear(qa, qb, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep,
         for j in range(q.shape[0]):
             if not math.isfinite(q[j]):
                 return CERTIFY_COLLISION, 0, float(e), -1, np.nan, 0, float(e)
-        d, p, n_limit = check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres,
-                                     ends_d[e], MODE_MINIMUM, margin)  # fmt: skip
+        d, p, n_limit = check_kernel(
+            q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, ends_d[e], MODE_MINIMUM, margin
+        )
         if n_limit > 0 or not d >= margin:
             return CERTIFY_COLLISION, 0, float(e), p, d, 0, float(e)
         for j in range(q.shape[0]):
             knots[e, j] = q[j]
-    return _certify(knots, ends_d, joint_i, joint_f, shape_i, shape_f, pairs, pair_sweep, frames, world, spheres, margin,
-                    pool_q, pool_d, pool_u, stack, budget, True, *_no_curve(pool_q, pool_u, stack))  # fmt: skip
+    return _certify(
+        knots,
+        ends_d,
+        joint_i,
+        joint_f,
+        shape_i,
+        shape_f,
+        pairs,
+        pair_sweep,
+        frames,
+        world,
+        spheres,
+        margin,
+        pool_q,
+        pool_d,
+        pool_u,
+        stack,
+        budget,
+        True,
+        *_no_curve(pool_q, pool_u, stack),
+    )

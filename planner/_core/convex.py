@@ -467,8 +467,7 @@ def _link(adj, f, e, g, eg):
 
 
 @njit(cache=True, nogil=True)
-def _insert(vw, va, vb, fv, fn, fd, adj, alive, visible, mark, edges, first, stamp, nfaces, nverts, seed, w, pa,
-            pb, see):  # fmt: skip
+def _insert(vw, va, vb, fv, fn, fd, adj, alive, visible, mark, edges, first, stamp, nfaces, nverts, seed, w, pa, pb, see):
     """Add vertex w (= pa - pb) to the polytope: remove the faces that see it, connected to face
     seed (which does), and join the horizon to it. Returns (done, faces, vertices).
 
@@ -624,9 +623,11 @@ def _epa(ka, sa, kb, sb, n, W, A, B):
         if not found:  # M is flat (or a segment, a point) around the origin: depth ~ 0
             return hi, hi, hn, ha, hb
     # --- the tetrahedron's faces, counter-clockwise from outside
-    g = (0.25 * (vw[0, 0] + vw[1, 0] + vw[2, 0] + vw[3, 0]),
-         0.25 * (vw[0, 1] + vw[1, 1] + vw[2, 1] + vw[3, 1]),
-         0.25 * (vw[0, 2] + vw[1, 2] + vw[2, 2] + vw[3, 2]))  # fmt: skip
+    g = (
+        0.25 * (vw[0, 0] + vw[1, 0] + vw[2, 0] + vw[3, 0]),
+        0.25 * (vw[0, 1] + vw[1, 1] + vw[2, 1] + vw[3, 1]),
+        0.25 * (vw[0, 2] + vw[1, 2] + vw[2, 2] + vw[3, 2]),
+    )
     nfaces = 0
     for f in range(4):
         i, j, k = (0, 1, 2) if f == 0 else ((0, 3, 1) if f == 1 else ((0, 2, 3) if f == 2 else (1, 3, 2)))
@@ -675,8 +676,9 @@ def _epa(ka, sa, kb, sb, n, W, A, B):
                     seed = f
         if seed >= 0:
             stamp += 1
-            ok, nfaces, nverts = _insert(vw, va, vb, fv, fn, fd, adj, alive, visible, mark, edges, first, stamp,
-                                         nfaces, nverts, seed, w, pa, pb, see)  # fmt: skip
+            ok, nfaces, nverts = _insert(
+                vw, va, vb, fv, fn, fd, adj, alive, visible, mark, edges, first, stamp, nfaces, nverts, seed, w, pa, pb, see
+            )
             if not ok:
                 break
     best = 0
@@ -707,8 +709,9 @@ def _epa(ka, sa, kb, sb, n, W, A, B):
         if hi - lo <= tol or nverts >= nv_cap:
             break
         stamp += 1
-        ok, nfaces, nverts = _insert(vw, va, vb, fv, fn, fd, adj, alive, visible, mark, edges, first, stamp,
-                                     nfaces, nverts, best, w, pa, pb, see)  # fmt: skip
+        ok, nfaces, nverts = _insert(
+            vw, va, vb, fv, fn, fd, adj, alive, visible, mark, edges, first, stamp, nfaces, nverts, best, w, pa, pb, see
+        )
         if not ok:
             break
     # witnesses: the foot of the origin on the nearest face, in its barycentric coordinates;

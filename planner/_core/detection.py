@@ -206,8 +206,9 @@ def _place(frames, shape_i, shape_f, world, spheres, s):
         spheres[s, 2] = w[C + 2]
         spheres[s, 3] = math.sqrt(loc[H] * loc[H] + loc[H + 1] * loc[H + 1] + loc[H + 2] * loc[H + 2])
         for k in range(3):
-            spheres[s, AXIS_BOX + k] = (loc[H] * abs(w[BOX_AXIS_X + k]) + loc[H + 1] * abs(w[BOX_AXIS_Y + k])
-                                        + loc[H + 2] * abs(w[BOX_AXIS_Z + k]))  # fmt: skip
+            spheres[s, AXIS_BOX + k] = (
+                loc[H] * abs(w[BOX_AXIS_X + k]) + loc[H + 1] * abs(w[BOX_AXIS_Y + k]) + loc[H + 2] * abs(w[BOX_AXIS_Z + k])
+            )
     elif kind == KIND_HULL:
         n = int(loc[HULL_COUNT])
         w[HULL_COUNT] = loc[HULL_COUNT]
@@ -344,8 +345,12 @@ def _above_plane(spheres, col, i, h):
     """Lower bound of the distance of the sphere in columns col.. of row i to the half-space h
     (its point in columns 0..2, its normal in GROUP_SPHERE..): the centre's height minus the radius."""
     G = GROUP_SPHERE
-    return ((spheres[i, col] - spheres[h, 0]) * spheres[h, G] + (spheres[i, col + 1] - spheres[h, 1]) * spheres[h, G + 1]
-            + (spheres[i, col + 2] - spheres[h, 2]) * spheres[h, G + 2] - spheres[i, col + 3])  # fmt: skip
+    return (
+        (spheres[i, col] - spheres[h, 0]) * spheres[h, G]
+        + (spheres[i, col + 1] - spheres[h, 1]) * spheres[h, G + 1]
+        + (spheres[i, col + 2] - spheres[h, 2]) * spheres[h, G + 2]
+        - spheres[i, col + 3]
+    )
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -368,18 +373,22 @@ def _group_lower_bound(spheres, i, j):
 def _box_centre(f, loc, w):
     """World centre of the compiled group box of row `loc` (in frame f; m)."""
     c = w + GROUP_BOX_CENTER
-    return (f[0, 0] * loc[c] + f[0, 1] * loc[c + 1] + f[0, 2] * loc[c + 2] + f[0, 3],
-            f[1, 0] * loc[c] + f[1, 1] * loc[c + 1] + f[1, 2] * loc[c + 2] + f[1, 3],
-            f[2, 0] * loc[c] + f[2, 1] * loc[c + 1] + f[2, 2] * loc[c + 2] + f[2, 3])  # fmt: skip
+    return (
+        f[0, 0] * loc[c] + f[0, 1] * loc[c + 1] + f[0, 2] * loc[c + 2] + f[0, 3],
+        f[1, 0] * loc[c] + f[1, 1] * loc[c + 1] + f[1, 2] * loc[c + 2] + f[1, 3],
+        f[2, 0] * loc[c] + f[2, 1] * loc[c + 1] + f[2, 2] * loc[c + 2] + f[2, 3],
+    )
 
 
 @njit(cache=True, nogil=True, inline="always")
 def _box_half(f, loc, w, ux, uy, uz):
     """Half width of the compiled group box of row `loc` (axes frame f's) projected on the unit axis u (m)."""
     h = w + GROUP_BOX_HALF
-    return (loc[h] * abs(f[0, 0] * ux + f[1, 0] * uy + f[2, 0] * uz)
-            + loc[h + 1] * abs(f[0, 1] * ux + f[1, 1] * uy + f[2, 1] * uz)
-            + loc[h + 2] * abs(f[0, 2] * ux + f[1, 2] * uy + f[2, 2] * uz))  # fmt: skip
+    return (
+        loc[h] * abs(f[0, 0] * ux + f[1, 0] * uy + f[2, 0] * uz)
+        + loc[h + 1] * abs(f[0, 1] * ux + f[1, 1] * uy + f[2, 1] * uz)
+        + loc[h + 2] * abs(f[0, 2] * ux + f[1, 2] * uy + f[2, 2] * uz)
+    )
 
 
 @njit(cache=True, nogil=True)
@@ -535,8 +544,7 @@ def minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, prune, ma
         if p == first:
             continue
         if prune:
-            run_best, best, arg = _settle(shape_i, pairs, world, spheres, pair_d, p, pair_d[p], run_best, best, arg,
-                                          margin)  # fmt: skip
+            run_best, best, arg = _settle(shape_i, pairs, world, spheres, pair_d, p, pair_d[p], run_best, best, arg, margin)
             continue
         run_best, best, arg = _record(pair_d, p, _exact(shape_i, pairs, world, pair_d, p), run_best, best, arg)
     return best, arg
@@ -774,8 +782,9 @@ def check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, sp
 
 
 @njit(cache=True, nogil=True)
-def report_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margin,
-                  hits, hit_relation, hit_distance):  # fmt: skip
+def report_kernel(
+    q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margin, hits, hit_relation, hit_distance
+):
     """`check_kernel` plus what a report needs, in one call: returns (distance, pair, joint-limit
     count, number of pairs below the margin (of a run, its closest shape pair only: one per
     link pair), relation code of the closest pair); `hits[:n]`
@@ -785,8 +794,7 @@ def report_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, s
     for j in range(q.shape[0]):
         if not math.isfinite(q[j]):
             return np.nan, -1, -1, 0, -1
-    d, p, n_limit = check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d,
-                                 mode, margin)  # fmt: skip
+    d, p, n_limit = check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margin)
     n = 0
     k = 0 if not d >= margin else pairs.shape[0]  # a state clear of the margin has no pair below it
     while k < pairs.shape[0]:
@@ -819,8 +827,9 @@ def report_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, s
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def check_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f, pairs, mode, margin,
-                       out_status, out_distance, out_pair, out_pair_d):  # fmt: skip
+def check_batch_kernel(
+    states, joint_i, joint_f, fixed_frames, shape_i, shape_f, pairs, mode, margin, out_status, out_distance, out_pair, out_pair_d
+):
     """Many states in parallel chunks, one workspace per chunk.
 
     out_status[k]: CHECK_VALID / CHECK_COLLISION / CHECK_JOINT_LIMIT (a joint-limit
@@ -842,8 +851,9 @@ def check_batch_kernel(states, joint_i, joint_f, fixed_frames, shape_i, shape_f,
         scratch = np.empty(pairs.shape[0])
         for k in range(start, stop):
             pair_d = out_pair_d[k] if keep else scratch
-            d, p, n_limit = check_kernel(states[k], joint_i, joint_f, shape_i, shape_f, pairs,
-                                         frames, world, spheres, pair_d, mode, margin)  # fmt: skip
+            d, p, n_limit = check_kernel(
+                states[k], joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margin
+            )
             out_distance[k] = d
             out_pair[k] = p
             out_status[k] = status_code(n_limit, d, margin)

@@ -273,8 +273,11 @@ def announce_compile(stream=None) -> bool:
     if not _announced:
         _announced = True
         where = cache_directory()
-        print(f"beatguard: compiling the collision kernels ({COMPILE_SECONDS}, once; cached in {where})",
-              file=stream if stream is not None else sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"beatguard: compiling the collision kernels ({COMPILE_SECONDS}, once; cached in {where})",
+            file=stream if stream is not None else sys.stderr,
+            flush=True,
+        )
     return True
 
 

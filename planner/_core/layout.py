@@ -221,5 +221,4 @@ def certification(result: tuple) -> Certification:
     """The `Certification` of a certification kernel's result tuple
     (status, segment, u, pair, distance, configurations, u_end)."""
     code, segment, u, pair, distance, configurations, u_end = result
-    return Certification(_STATUSES[code], int(segment), float(u), int(pair), float(distance), int(configurations),
-                         float(u_end))  # fmt: skip
+    return Certification(_STATUSES[code], int(segment), float(u), int(pair), float(distance), int(configurations), float(u_end))

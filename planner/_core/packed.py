@@ -74,10 +74,24 @@ class PackedPools(structref.StructRefProxy):
     """The certification scratch of a workspace as one kernel argument (`certificate.certify_scratch`)."""
 
 
-_MODEL_FIELDS = (("joint_i", _RO_I2), ("joint_f", _RO_F2), ("shape_i", _RO_I2), ("shape_f", _RO_F2),
-                 ("pairs", _RO_I2), ("pair_sweep", _RO_F2), ("fixed_frames", _RO_F3))  # fmt: skip
-_SCRATCH_FIELDS = (("frames", _F3), ("world", _F2), ("spheres", _F2), ("pair_d", _F1), ("hits", _I1),
-                   ("hit_relation", _I1), ("hit_distance", _F1))  # fmt: skip
+_MODEL_FIELDS = (
+    ("joint_i", _RO_I2),
+    ("joint_f", _RO_F2),
+    ("shape_i", _RO_I2),
+    ("shape_f", _RO_F2),
+    ("pairs", _RO_I2),
+    ("pair_sweep", _RO_F2),
+    ("fixed_frames", _RO_F3),
+)
+_SCRATCH_FIELDS = (
+    ("frames", _F3),
+    ("world", _F2),
+    ("spheres", _F2),
+    ("pair_d", _F1),
+    ("hits", _I1),
+    ("hit_relation", _I1),
+    ("hit_distance", _F1),
+)
 _POOL_FIELDS = (("pool_q", _F2), ("pool_d", _F2), ("pool_u", _F1), ("stack", _I2), ("budget", _I1))
 _MODEL = _ModelType(list(_MODEL_FIELDS))
 _SCRATCH = _ScratchType(list(_SCRATCH_FIELDS))
@@ -136,9 +150,15 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 def pack_model(arrays) -> PackedModel:
     """The packed tables of a compiled cell (`model.CellArrays`)."""
-    return _new_model(_read_only(arrays.joint_i), _read_only(arrays.joint_f), _read_only(arrays.shape_i),
-                      _read_only(arrays.shape_f), _read_only(arrays.pairs), _read_only(arrays.pair_sweep),
-                      _read_only(arrays.fixed_frames))  # fmt: skip
+    return _new_model(
+        _read_only(arrays.joint_i),
+        _read_only(arrays.joint_f),
+        _read_only(arrays.shape_i),
+        _read_only(arrays.shape_f),
+        _read_only(arrays.pairs),
+        _read_only(arrays.pair_sweep),
+        _read_only(arrays.fixed_frames),
+    )
 
 
 def pack_scratch(frames, world, spheres, pair_d, hits, hit_relation, hit_distance) -> PackedScratch:
@@ -158,49 +178,133 @@ def status_entry(q, m, s, margin):
     for j in range(q.shape[0]):
         if not math.isfinite(q[j]):
             return np.nan, 1
-    d, _, n_limit = check_kernel(q, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, s.frames, s.world, s.spheres,
-                                 s.pair_d, MODE_VERDICT, margin)  # fmt: skip
+    d, _, n_limit = check_kernel(
+        q, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, s.frames, s.world, s.spheres, s.pair_d, MODE_VERDICT, margin
+    )
     return d, n_limit
 
 
 @njit(cache=True, nogil=True)
 def report_entry(q, m, s, mode, margin):
     """`detection.report_kernel`: the same returns, the same scratch outputs (in `s`)."""
-    return report_kernel(q, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, s.frames, s.world, s.spheres, s.pair_d,
-                         mode, margin, s.hits, s.hit_relation, s.hit_distance)  # fmt: skip
+    return report_kernel(
+        q,
+        m.joint_i,
+        m.joint_f,
+        m.shape_i,
+        m.shape_f,
+        m.pairs,
+        s.frames,
+        s.world,
+        s.spheres,
+        s.pair_d,
+        mode,
+        margin,
+        s.hits,
+        s.hit_relation,
+        s.hit_distance,
+    )
 
 
 @njit(cache=True, nogil=True)
 def segment_entry(qa, qb, m, s, p, budget, margin):
     """`certificate.segment_clear` with a work budget of `budget` configurations: the same returns."""
     p.budget[0] = budget
-    return segment_clear(qa, qb, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, m.pair_sweep, s.frames, s.world,
-                         s.spheres, margin, p.pool_q, p.pool_d, p.pool_u, p.stack, p.budget)  # fmt: skip
+    return segment_clear(
+        qa,
+        qb,
+        m.joint_i,
+        m.joint_f,
+        m.shape_i,
+        m.shape_f,
+        m.pairs,
+        m.pair_sweep,
+        s.frames,
+        s.world,
+        s.spheres,
+        margin,
+        p.pool_q,
+        p.pool_d,
+        p.pool_u,
+        p.stack,
+        p.budget,
+    )
 
 
 @njit(cache=True, nogil=True)
 def batch_entry(states, m, mode, margin, out_status, out_distance, out_pair, out_pair_d):
     """`detection.check_batch_kernel` of `states` (N, n) in `mode`, into the caller's outputs
     (status (N,) int8, distance (N,), pair (N,) int64, pair_d (N, P) or (0, P)), in parallel."""
-    check_batch_kernel(states, m.joint_i, m.joint_f, m.fixed_frames, m.shape_i, m.shape_f, m.pairs, mode, margin,
-                       out_status, out_distance, out_pair, out_pair_d)  # fmt: skip
+    check_batch_kernel(
+        states,
+        m.joint_i,
+        m.joint_f,
+        m.fixed_frames,
+        m.shape_i,
+        m.shape_f,
+        m.pairs,
+        mode,
+        margin,
+        out_status,
+        out_distance,
+        out_pair,
+        out_pair_d,
+    )
 
 
 @njit(cache=True, nogil=True)
 def polyline_entry(knots, knot_d, m, s, p, margin):
     """`certificate.certify_polyline` of `knots` (M, n) with their pair distances `knot_d` (M, P),
     the budget in `p`: the same returns."""
-    return certify_polyline(knots, knot_d, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, m.pair_sweep, s.frames,
-                            s.world, s.spheres, margin, p.pool_q, p.pool_d, p.pool_u, p.stack, p.budget)  # fmt: skip
+    return certify_polyline(
+        knots,
+        knot_d,
+        m.joint_i,
+        m.joint_f,
+        m.shape_i,
+        m.shape_f,
+        m.pairs,
+        m.pair_sweep,
+        s.frames,
+        s.world,
+        s.spheres,
+        margin,
+        p.pool_q,
+        p.pool_d,
+        p.pool_u,
+        p.stack,
+        p.budget,
+    )
 
 
 @njit(cache=True, nogil=True)
 def curve_entry(knots, knot_d, m, s, p, margin, coeffs, curvature, piece, u_lo, u_hi):
     """`certificate.certify_curve` (the curve's `coeffs`, its `curvature` bounds, each segment's
     piece and parameter range), the budget in `p`: the same returns."""
-    return certify_curve(knots, knot_d, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, m.pair_sweep, s.frames,
-                         s.world, s.spheres, margin, p.pool_q, p.pool_d, p.pool_u, p.stack, p.budget, coeffs, curvature,
-                         piece, u_lo, u_hi)  # fmt: skip
+    return certify_curve(
+        knots,
+        knot_d,
+        m.joint_i,
+        m.joint_f,
+        m.shape_i,
+        m.shape_f,
+        m.pairs,
+        m.pair_sweep,
+        s.frames,
+        s.world,
+        s.spheres,
+        margin,
+        p.pool_q,
+        p.pool_d,
+        p.pool_u,
+        p.stack,
+        p.budget,
+        coeffs,
+        curvature,
+        piece,
+        u_lo,
+        u_hi,
+    )
 
 
 def entry_point(kernel, example: tuple):
@@ -236,5 +340,19 @@ class Direct:
         self.call = entry if self.direct else kernel
 
 
-__all__ = ["Direct", "PackedModel", "PackedPools", "PackedScratch", "batch_entry", "curve_entry", "entry_point", "pack_model",
-           "pack_pools", "pack_scratch", "polyline_entry", "report_entry", "segment_entry", "status_entry"]  # fmt: skip
+__all__ = [
+    "Direct",
+    "PackedModel",
+    "PackedPools",
+    "PackedScratch",
+    "batch_entry",
+    "curve_entry",
+    "entry_point",
+    "pack_model",
+    "pack_pools",
+    "pack_scratch",
+    "polyline_entry",
+    "report_entry",
+    "segment_entry",
+    "status_entry",
+]

@@ -9,9 +9,22 @@ def _load(row):
     """The first 15 entries of a row as a tuple. The kernels below take rows as tuples: an array
     passed to a function that is not inlined costs reference counting (~35 ns a call here)."""
     return (
-        row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7],
-        row[8], row[9], row[10], row[11], row[12], row[13], row[14],
-    )  # fmt: skip
+        row[0],
+        row[1],
+        row[2],
+        row[3],
+        row[4],
+        row[5],
+        row[6],
+        row[7],
+        row[8],
+        row[9],
+        row[10],
+        row[11],
+        row[12],
+        row[13],
+        row[14],
+    )
 
 
 @njit(cache=True, nogil=True)

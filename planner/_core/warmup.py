@@ -40,8 +40,11 @@ def direct_calls(home: np.ndarray, m, s, p, margin: float) -> tuple:
     # The direct calls take q of any layout (a strided float64 vector too), so the example is one.
     q = np.repeat(np.asarray(home, dtype=np.float64), 2)[::2]
     margin = float(margin)
-    return (Direct(status_entry, q, m, s, margin).call, Direct(report_entry, q, m, s, MODE_MINIMUM, margin).call,
-            Direct(segment_entry, q, q, m, s, p, 1, margin).call)  # fmt: skip
+    return (
+        Direct(status_entry, q, m, s, margin).call,
+        Direct(report_entry, q, m, s, MODE_MINIMUM, margin).call,
+        Direct(segment_entry, q, q, m, s, p, 1, margin).call,
+    )
 
 
 def warm_up(arrays, home: np.ndarray, margin: float, m) -> None:
@@ -55,8 +58,7 @@ def warm_up(arrays, home: np.ndarray, margin: float, m) -> None:
     world = np.zeros((n_shapes, arrays.shape_f.shape[1]))
     spheres = np.zeros((n_shapes, SPHERE_WIDTH))
     i8, i64 = np.int8, np.int64
-    s = pack_scratch(frames, world, spheres, np.zeros(n_pairs), np.zeros(n_pairs, i64), np.zeros(n_pairs, i64),
-                     np.zeros(n_pairs))  # fmt: skip
+    s = pack_scratch(frames, world, spheres, np.zeros(n_pairs), np.zeros(n_pairs, i64), np.zeros(n_pairs, i64), np.zeros(n_pairs))
     p = pack_pools(*certify_scratch(n_joints, n_pairs, 1))
     direct_calls(q, m, s, p, margin)  # the hot paths' entries
     states = np.ascontiguousarray(q[None, :])
@@ -66,8 +68,7 @@ def warm_up(arrays, home: np.ndarray, margin: float, m) -> None:
     polyline_entry(knots, knot_d, m, s, p, margin)
     coeffs = np.zeros((1, n_joints, 6))
     coeffs[0, :, 0] = q  # the constant curve through the knots
-    curve_entry(knots, knot_d, m, s, p, margin, coeffs, curvature_bounds(coeffs), np.zeros(1, i64), np.zeros(1),
-                np.ones(1))  # fmt: skip
+    curve_entry(knots, knot_d, m, s, p, margin, coeffs, curvature_bounds(coeffs), np.zeros(1, i64), np.zeros(1), np.ones(1))
     # frame poses, world shapes, witness points
     forward_kinematics(q, arrays.joint_i, arrays.joint_f, frames)
     world_shapes_kernel(frames, arrays.shape_i, arrays.shape_f, world, spheres)
@@ -75,10 +76,38 @@ def warm_up(arrays, home: np.ndarray, margin: float, m) -> None:
     relation(kind, world[0], kind, world[0])
     closest_points(kind, world[0], kind, world[0], np.zeros(6))
     # the batch paths of the command line (`beatguard.service.qfile`) and the approval's sweep
-    report_batch_kernel(states, arrays.joint_i, arrays.joint_f, arrays.fixed_frames, arrays.shape_i, arrays.shape_f,
-                        arrays.pairs, margin, np.empty(1, i8), np.empty(1), np.empty(1, i64), np.empty(1, i64),
-                        np.empty(1, i64), np.empty(1, i64), np.empty((1, n_pairs), i64), np.empty((1, n_pairs), i64),
-                        np.empty((1, n_pairs)))  # fmt: skip
-    sweep_motion_kernel(states, arrays.joint_i, arrays.joint_f, arrays.fixed_frames, arrays.shape_i, arrays.shape_f,
-                        arrays.pairs, np.ascontiguousarray(arrays.pair_sweep.max(axis=1)), margin, 1, np.empty(1, i8),
-                        np.empty(1), np.empty(1, i64), np.empty((1, n_pairs)))  # fmt: skip
+    report_batch_kernel(
+        states,
+        arrays.joint_i,
+        arrays.joint_f,
+        arrays.fixed_frames,
+        arrays.shape_i,
+        arrays.shape_f,
+        arrays.pairs,
+        margin,
+        np.empty(1, i8),
+        np.empty(1),
+        np.empty(1, i64),
+        np.empty(1, i64),
+        np.empty(1, i64),
+        np.empty(1, i64),
+        np.empty((1, n_pairs), i64),
+        np.empty((1, n_pairs), i64),
+        np.empty((1, n_pairs)),
+    )
+    sweep_motion_kernel(
+        states,
+        arrays.joint_i,
+        arrays.joint_f,
+        arrays.fixed_frames,
+        arrays.shape_i,
+        arrays.shape_f,
+        arrays.pairs,
+        np.ascontiguousarray(arrays.pair_sweep.max(axis=1)),
+        margin,
+        1,
+        np.empty(1, i8),
+        np.empty(1),
+        np.empty(1, i64),
+        np.empty((1, n_pairs)),
+    )

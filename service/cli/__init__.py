@@ -44,8 +44,12 @@ from .common import (
 from .parser import build_parser, join_negative_values
 
 # what a failure prints after "beatguard: ", and its exit status
-_FAILURES = ((BadInput, "error: ", EXIT_BAD_INPUT), (ServiceFailure, "service error: ", EXIT_INTERNAL),
-             (NoService, "", EXIT_NO_SERVICE), (CellMismatch, "cell mismatch: ", EXIT_CELL_MISMATCH))  # fmt: skip
+_FAILURES = (
+    (BadInput, "error: ", EXIT_BAD_INPUT),
+    (ServiceFailure, "service error: ", EXIT_INTERNAL),
+    (NoService, "", EXIT_NO_SERVICE),
+    (CellMismatch, "cell mismatch: ", EXIT_CELL_MISMATCH),
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -95,5 +99,17 @@ def run() -> None:
     os._exit(code)
 
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_CELL_MISMATCH", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_INVALID", "EXIT_NO_SERVICE",
-           "EXIT_STATUS_HELP", "EXIT_VALID", "Backend", "build_parser", "main", "run"]  # fmt: skip
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_CELL_MISMATCH",
+    "EXIT_INTERNAL",
+    "EXIT_INTERRUPTED",
+    "EXIT_INVALID",
+    "EXIT_NO_SERVICE",
+    "EXIT_STATUS_HELP",
+    "EXIT_VALID",
+    "Backend",
+    "build_parser",
+    "main",
+    "run",
+]

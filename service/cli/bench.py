@@ -20,10 +20,18 @@ def cmd_bench(args, backend: Backend) -> int:
     if args.what == "plan":
         from beatguard.bench.plan import main as bench_main
 
-        return bench_main(json_out=args.json, time_limit=args.time_limit, regenerate=args.regenerate, cell_id=args.cell,
-                          untuned=args.untuned, untuned_seed=args.untuned_seed,
-                          untuned_spread=args.untuned_spread, ompl_log=args.ompl_log,
-                          retry_time_limit=args.retry_time_limit, detours=args.detours)  # fmt: skip
+        return bench_main(
+            json_out=args.json,
+            time_limit=args.time_limit,
+            regenerate=args.regenerate,
+            cell_id=args.cell,
+            untuned=args.untuned,
+            untuned_seed=args.untuned_seed,
+            untuned_spread=args.untuned_spread,
+            ompl_log=args.ompl_log,
+            retry_time_limit=args.retry_time_limit,
+            detours=args.detours,
+        )
     if args.what == "bound":
         from beatguard.bench.bound import main as bench_main
 
@@ -45,9 +53,26 @@ def cmd_bench(args, backend: Backend) -> int:
     if args.what == "scenes":
         from beatguard.bench.scenes import main as bench_main
 
-        argv = ["--robots", args.robots, "--scenes", str(args.scenes), "--states", str(args.states), "--plans",
-                str(args.plans), "--seed", str(args.seed), "--margin", str(args.margin), "--time-limit",
-                str(args.time_limit), "--mount", str(args.mount), "--table-top", str(args.table_top)]  # fmt: skip
+        argv = [
+            "--robots",
+            args.robots,
+            "--scenes",
+            str(args.scenes),
+            "--states",
+            str(args.states),
+            "--plans",
+            str(args.plans),
+            "--seed",
+            str(args.seed),
+            "--margin",
+            str(args.margin),
+            "--time-limit",
+            str(args.time_limit),
+            "--mount",
+            str(args.mount),
+            "--table-top",
+            str(args.table_top),
+        ]
         return bench_main(argv + (["--json"] if args.json else []))
     if args.what == "service":
         from beatguard.bench.service import main as bench_main

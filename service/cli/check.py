@@ -51,8 +51,10 @@ def _print_verdict(data: dict, explain: bool, all_pairs: bool = False, line: str
     head = data["status"].upper().replace("_", " ")
     closest = data["closest"]
     where = f" ({closest['a']} - {closest['b']}, {closest['relation']})" if closest else ""
-    print(f"{line + ': ' if line else ''}{data['cell']}: {head}  min distance {fmt_m(data['min_distance'])}{where}  "
-          f"margin {data['margin']} m, {data['pairs_checked']} pairs, {data['elapsed_us']:.0f} us")  # fmt: skip
+    print(
+        f"{line + ': ' if line else ''}{data['cell']}: {head}  min distance {fmt_m(data['min_distance'])}{where}  "
+        f"margin {data['margin']} m, {data['pairs_checked']} pairs, {data['elapsed_us']:.0f} us"
+    )
     for c in data["collisions"]:
         print(f"  collision: {c['a']} and {c['b']}: {c['relation']}, distance {c['distance']:.4f} m")
     for v in data["joint_limit_violations"]:
@@ -120,8 +122,9 @@ def _check_q_file(args, backend: Backend, body: dict) -> int:
                     reply = backend.request(args.cell, "check", {**body, "states": chunk.tolist()})
                 except BadInput as exc:
                     if exc.index is None:
-                        raise BadInput(f"{args.q_file}: lines {lines[first]}-{lines[first + len(chunk) - 1]}: {exc}",
-                                       field="q-file") from None  # fmt: skip
+                        raise BadInput(
+                            f"{args.q_file}: lines {lines[first]}-{lines[first + len(chunk) - 1]}: {exc}", field="q-file"
+                        ) from None
                     raise BadInput(f"{args.q_file}:{lines[first + exc.index]}: {exc.detail}", field="q-file") from None
                 for k, data in enumerate(reply["results"]):
                     data = {**data, "cell_digest": reply["cell_digest"]}  # per state, as checked here

@@ -61,8 +61,9 @@ class Backend:
         if getattr(args, "zenoh_config", None) is not None and not self.remote:
             raise BadInput("--zenoh-config: only with --remote (without it, nothing goes over zenoh)", field="zenoh-config")
         if self.send_cell and not (self.remote and is_path(args.cell)):
-            raise BadInput("--send-cell: only with --remote and a cell file (it sends that file's cell to be checked)",
-                           field="send-cell")  # fmt: skip
+            raise BadInput(
+                "--send-cell: only with --remote and a cell file (it sends that file's cell to be checked)", field="send-cell"
+            )
         if self.remote:
             from ..client import Client, RemoteError
 
@@ -128,16 +129,21 @@ class Backend:
             if exc.code in (ErrorCode.BAD_REQUEST, ErrorCode.TOO_LARGE):
                 raise BadInput(exc.message, field=exc.field) from None
             if exc.code == ErrorCode.UNKNOWN_CELL:
-                raise NoService(f"the beatguard service at {self.remote} does not serve the cell {cell_id!r}: "
-                                f"{exc.message}") from None  # fmt: skip
+                raise NoService(
+                    f"the beatguard service at {self.remote} does not serve the cell {cell_id!r}: {exc.message}"
+                ) from None
             if exc.code == ErrorCode.CELL_MISMATCH:
-                raise CellMismatch(f"the beatguard service at {self.remote} serves another cell {cell_id!r} than "
-                                   f"{cell_arg}: its digest is {exc.digests.get('cell_digest')}, the file's "
-                                   f"{exc.digests.get('caller_cell_digest')}; nothing was checked (--send-cell has "
-                                   "the file's cell checked)") from None  # fmt: skip
+                raise CellMismatch(
+                    f"the beatguard service at {self.remote} serves another cell {cell_id!r} than "
+                    f"{cell_arg}: its digest is {exc.digests.get('cell_digest')}, the file's "
+                    f"{exc.digests.get('caller_cell_digest')}; nothing was checked (--send-cell has "
+                    "the file's cell checked)"
+                ) from None
             if exc.code == ErrorCode.NO_REPLY:
-                raise NoService(f"no beatguard service answered at {self.remote} for {cell_id}/{op}: nothing there "
-                                f"serves the cell {cell_id!r}, access was denied, or the service stopped") from None  # fmt: skip
+                raise NoService(
+                    f"no beatguard service answered at {self.remote} for {cell_id}/{op}: nothing there "
+                    f"serves the cell {cell_id!r}, access was denied, or the service stopped"
+                ) from None
             raise ServiceFailure(str(exc)) from None
 
     def close(self) -> None:

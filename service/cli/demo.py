@@ -55,9 +55,11 @@ def cmd_demo(args, backend: Backend) -> int:
             closest = data["closest"]
             pair = f"{closest['a']} - {closest['b']} ({closest['relation']})" if closest else "no pairs"
             loads = " (no loads)" if "loads" in body else ""
-            print(f"{cell_id:<14} {name + loads:<24} {data['status'].upper():<12} "
-                  f"min {fmt_m(data['min_distance']):>10}  {pair}, {len(data['collisions'])} pair(s) below "
-                  f"{data['margin']} m, {data['elapsed_us']:.0f} us")  # fmt: skip
+            print(
+                f"{cell_id:<14} {name + loads:<24} {data['status'].upper():<12} "
+                f"min {fmt_m(data['min_distance']):>10}  {pair}, {len(data['collisions'])} pair(s) below "
+                f"{data['margin']} m, {data['elapsed_us']:.0f} us"
+            )
             if paper is not None:
                 verdict = "among the pairs found" if found else "NOT among the pairs found"
                 print(f"{'':<14} {'':<24} paper: {paper[0]} - {paper[1]}: {verdict}")

@@ -35,8 +35,9 @@ def cmd_import_mesh(args, backend: Backend) -> int:
         summary = f"hull {name!r}"
     else:
         fit = mesh.fit_vertices(vertices, args.shape)
-        text = mesh.obstacle_entry(fit, name=name, source=Path(args.mesh).name, digest=digest, scale=args.scale,
-                                   angle_unit=args.angle_unit)  # fmt: skip
+        text = mesh.obstacle_entry(
+            fit, name=name, source=Path(args.mesh).name, digest=digest, scale=args.scale, angle_unit=args.angle_unit
+        )
         summary = f"{fit.kind} {name!r}, volume {fit.volume_ratio:.3f} x the convex hull's"
     if args.output is None:
         print(text, end="")
@@ -62,19 +63,35 @@ def cmd_import_urdf(args, backend: Backend) -> int:
     text = args.max_shapes.strip()
     if not (text.isascii() and text.isdigit() and int(text) >= 1):
         raise BadInput(f"--max-shapes: expected a whole number >= 1, got {args.max_shapes!r}", field="max_shapes")
-    imported = urdf.import_urdf(args.urdf, srdf=args.srdf, package_dirs=args.package_dir, packages=packages, shapes=shapes,
-                                flange=args.flange, name=args.name, output=args.output, max_shapes=int(text), workers=None,
-                                on_warning=lambda m: print(f"{args.urdf}: warning: {m}", file=sys.stderr))  # fmt: skip
+    imported = urdf.import_urdf(
+        args.urdf,
+        srdf=args.srdf,
+        package_dirs=args.package_dir,
+        packages=packages,
+        shapes=shapes,
+        flange=args.flange,
+        name=args.name,
+        output=args.output,
+        max_shapes=int(text),
+        workers=None,
+        on_warning=lambda m: print(f"{args.urdf}: warning: {m}", file=sys.stderr),
+    )
     output = Path(args.output)
     _write_if_it_loads(output, imported.text, load_robot, f"the robot file made from {args.urdf}", "urdf")
     print(imported.table())
-    print(f"{args.output}: {imported.n_shapes} shapes on {len(imported.fits)} links (at most {imported.max_shapes} per link), "
-          f"root {imported.root!r}, flange {imported.flange!r} ({imported.flange_reason})", file=sys.stderr)  # fmt: skip
+    print(
+        f"{args.output}: {imported.n_shapes} shapes on {len(imported.fits)} links (at most {imported.max_shapes} per link), "
+        f"root {imported.root!r}, flange {imported.flange!r} ({imported.flange_reason})",
+        file=sys.stderr,
+    )
     touching = _self_collisions_at_home(output)
     if touching:
-        print(f"{args.output}: note: at its home pose the robot collides with itself: {'; '.join(touching)}. Links that "
-              "touch by construction are left out by the robot's MoveIt SRDF (--srdf, its disable_collisions) or by "
-              "[collision] allow in the robot file", file=sys.stderr)  # fmt: skip
+        print(
+            f"{args.output}: note: at its home pose the robot collides with itself: {'; '.join(touching)}. Links that "
+            "touch by construction are left out by the robot's MoveIt SRDF (--srdf, its disable_collisions) or by "
+            "[collision] allow in the robot file",
+            file=sys.stderr,
+        )
     return EXIT_VALID
 
 
@@ -121,19 +138,21 @@ def cmd_import_scene(args, backend: Backend) -> int:
         raise BadInput(f"--name: {name!r}{given} is not a cell id ({NAME_RULE})", field="name")
     load_cell(args.cell)  # the base cell loads, or nothing is done
     data, folder = cell_file_data(args.cell)
-    imported = scene.import_scene(args.scene, world_frame=args.world_frame, max_vertices=args.max_vertices,
-                                  packages=_packages(args.package))  # fmt: skip
+    imported = scene.import_scene(
+        args.scene, world_frame=args.world_frame, max_vertices=args.max_vertices, packages=_packages(args.package)
+    )
     obstacles = list(data.get("obstacles", []))
     taken = {o.get("name") for o in obstacles}
     for o in imported.obstacles:
         if o["name"] in taken:
-            raise BadInput(f"scene: object {o['name']!r}: the base cell {args.cell} has an obstacle of that name",
-                           field="scene")  # fmt: skip
+            raise BadInput(f"scene: object {o['name']!r}: the base cell {args.cell} has an obstacle of that name", field="scene")
     data["obstacles"] = obstacles + imported.obstacles
     data.setdefault("cell", {})["name"] = name
     _rebase_paths(data, folder, output.absolute().parent)
-    header = [f"beatguard import scene {Path(args.scene).name} --cell {args.cell}: {len(imported.obstacles)} obstacles "
-              f"from the scene after the base cell's {len(obstacles)}"]  # fmt: skip
+    header = [
+        f"beatguard import scene {Path(args.scene).name} --cell {args.cell}: {len(imported.obstacles)} obstacles "
+        f"from the scene after the base cell's {len(obstacles)}"
+    ]
     header += [f"not taken: {line}" for line in imported.skipped] + [f"note: {line}" for line in imported.notes]
     text = dumps(data, header="\n".join(header))
     _write_if_it_loads(output, text, load_cell, f"the cell made from {args.scene}", "scene")
@@ -141,8 +160,11 @@ def cmd_import_scene(args, backend: Backend) -> int:
         print(f"{args.scene}: not taken: {line}", file=sys.stderr)
     for line in imported.notes:
         print(f"{args.scene}: note: {line}", file=sys.stderr)
-    print(f"{args.output}: cell {name!r}: {len(imported.obstacles)} obstacles from the scene, {len(imported.skipped)} "
-          "things not taken", file=sys.stderr)  # fmt: skip
+    print(
+        f"{args.output}: cell {name!r}: {len(imported.obstacles)} obstacles from the scene, {len(imported.skipped)} "
+        "things not taken",
+        file=sys.stderr,
+    )
     return EXIT_VALID
 
 
@@ -180,8 +202,10 @@ def _self_collisions_at_home(robot_file: Path) -> list[str]:
 
     with tempfile.TemporaryDirectory() as folder:
         cell_file = Path(folder) / "alone.toml"
-        cell_file.write_text('[cell]\nname = "alone"\n[platform]\nenabled = false\n[[robots]]\nname = "robot"\n'
-                             f"model = {json.dumps(str(robot_file.resolve()))}\n")  # fmt: skip
+        cell_file.write_text(
+            '[cell]\nname = "alone"\n[platform]\nenabled = false\n[[robots]]\nname = "robot"\n'
+            f"model = {json.dumps(str(robot_file.resolve()))}\n"
+        )
         cell = load_cell(cell_file)
         verdict = check(cell, cell.home)
     return [f"{p.a.split('/', 1)[1]} - {p.b.split('/', 1)[1]} ({p.distance:.4f} m)" for p in verdict.collisions]

@@ -17,13 +17,27 @@ def cmd_robots(args, backend: Backend) -> int:
     out = {"robots": [], "cells": []}
     for rid in robot_files.robot_ids():
         r = load_robot(rid)
-        out["robots"].append({"id": rid, "name": r.name, "maker": r.maker, "joints": r.n_joints,
-                              "convention": r.convention.label, "geometry": r.geometry.value})  # fmt: skip
+        out["robots"].append(
+            {
+                "id": rid,
+                "name": r.name,
+                "maker": r.maker,
+                "joints": r.n_joints,
+                "convention": r.convention.label,
+                "geometry": r.geometry.value,
+            }
+        )
     for cid in robot_files.cell_ids():
         c = load_cell(cid)
-        out["cells"].append({"id": cid, "description": c.description, "joints": c.n_joints,
-                             "robots": [f"{r.name}:{r.robot.id}" for r in c.robots],
-                             "loads": [f"{ld.robot}/{ld.name}" for ld in c.loads]})  # fmt: skip
+        out["cells"].append(
+            {
+                "id": cid,
+                "description": c.description,
+                "joints": c.n_joints,
+                "robots": [f"{r.name}:{r.robot.id}" for r in c.robots],
+                "loads": [f"{ld.robot}/{ld.name}" for ld in c.loads],
+            }
+        )
     if args.json:
         print(json.dumps(out))
         return EXIT_VALID
@@ -89,8 +103,7 @@ def cmd_matrix(args, backend: Backend) -> int:
     print(f"{cell.id}: {len(checked)} pairs checked of {len(names) * (len(names) - 1) // 2} ('x' = checked)")
     print(" " * (width + 1) + "".join(f"{k % 100:>3}" for k in range(len(names))))
     for i, a in enumerate(names):
-        row = "".join("  x" if frozenset((a, b)) in checked else ("  ." if i != k else "  -")
-                      for k, b in enumerate(names))  # fmt: skip
+        row = "".join("  x" if frozenset((a, b)) in checked else ("  ." if i != k else "  -") for k, b in enumerate(names))
         print(f"{a:<{width}} {row}   {i}")
     static = data["static_pairs"]
     if static:

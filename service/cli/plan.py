@@ -36,9 +36,11 @@ def _print_plan_human(data: dict, cell_id: str) -> None:
         at = data.get("min_distance_at") or {}
         where = f" at t = {at['t']:.3f} s ({at['a']} - {at['b']})" if at else ""
         waypoints = f"{len(data['path'])} waypoints, " if data.get("path") else ""
-        print(f"  {waypoints}{traj['duration']:.3f} s, {len(traj['t'])} samples at {traj['beat']} s; "
-              f"min distance {fmt_m(data['min_distance'])}{where}; certified: {data['certified']}"
-              f"{_MOTION.get(traj.get('interpolation'), '')}")  # fmt: skip
+        print(
+            f"  {waypoints}{traj['duration']:.3f} s, {len(traj['t'])} samples at {traj['beat']} s; "
+            f"min distance {fmt_m(data['min_distance'])}{where}; certified: {data['certified']}"
+            f"{_MOTION.get(traj.get('interpolation'), '')}"
+        )
     if data.get("approval_id"):
         print(f"  approval_id {data['approval_id']}")
     if data.get("violation"):
@@ -75,9 +77,16 @@ def _check_plan_outputs(args) -> None:
 
 def cmd_plan(args, backend: Backend) -> int:
     _check_plan_outputs(args)
-    body = {**base_request(args), "start": state_or_pose(args.start, "--start"),
-            "goal": state_or_pose(args.goal, "--goal"), "planner": args.planner, "time_limit": args.time_limit,
-            "beat": args.beat, "speed_scale": args.speed_scale, "seed": args.seed}  # fmt: skip
+    body = {
+        **base_request(args),
+        "start": state_or_pose(args.start, "--start"),
+        "goal": state_or_pose(args.goal, "--goal"),
+        "planner": args.planner,
+        "time_limit": args.time_limit,
+        "beat": args.beat,
+        "speed_scale": args.speed_scale,
+        "seed": args.seed,
+    }
     if args.stop_at_waypoints:
         body["stop_at_waypoints"] = True
     return _emit(args, backend.request(args.cell, "plan", body), backend.cell_id(args.cell))
@@ -89,8 +98,12 @@ def approve_body(args, path: str) -> dict:
         raise BadInput(f'{path}: expected a JSON object with "path" or "trajectory"', field="file")
     body = dict(data)
     body.pop("cell_digest", None)  # a plan's output names the cell it was made on: CELL decides here
-    for key, value in (("beat", args.beat), ("speed_scale", args.speed_scale), ("loads", loads_arg(args)),
-                       ("interpolation", args.interpolation)):  # fmt: skip
+    for key, value in (
+        ("beat", args.beat),
+        ("speed_scale", args.speed_scale),
+        ("loads", loads_arg(args)),
+        ("interpolation", args.interpolation),
+    ):
         if value is not None:
             body[key] = value
     if args.interpolation is not None and isinstance(body.get("trajectory"), dict):

@@ -55,8 +55,11 @@ def _cover_overlays(args, cell, viz) -> tuple:
     for note in notes:
         print(f"beatguard: {note}", file=sys.stderr)
     if not overlays and not notes:
-        print(f"beatguard: no link of cell {cell.id!r} records covers (robot files written by `beatguard import urdf` "
-              "do): no meshes drawn", file=sys.stderr)  # fmt: skip
+        print(
+            f"beatguard: no link of cell {cell.id!r} records covers (robot files written by `beatguard import urdf` "
+            "do): no meshes drawn",
+            file=sys.stderr,
+        )
     return overlays
 
 

@@ -19,8 +19,13 @@ def cmd_serve(args, backend: Backend) -> int:
         tell_notices(cell)
     if args.workers < 1:
         raise BadInput("--workers: expected at least 1", field="workers")
-    config = ServiceConfig(cells=args.cells or [], listen=args.listen or ([] if args.config else [DEFAULT_LISTEN]),
-                           connect=args.connect, zenoh_config=args.config, workers=args.workers)  # fmt: skip
+    config = ServiceConfig(
+        cells=args.cells or [],
+        listen=args.listen or ([] if args.config else [DEFAULT_LISTEN]),
+        connect=args.connect,
+        zenoh_config=args.config,
+        workers=args.workers,
+    )
     _check_zenoh_args(config.listen, config.connect, args.config)
     if args.instance:
         config.instance_id = args.instance
@@ -51,8 +56,9 @@ def _check_zenoh_args(listen: list[str], connect: list[str], config_file: str | 
     try:
         zenoh_config("peer", [], [], config_file)
     except zenoh.ZError as exc:
-        raise BadInput(f"--config: {config_file}: not a usable zenoh configuration ({zenoh_message(exc)})",
-                       field="config") from None  # fmt: skip
+        raise BadInput(
+            f"--config: {config_file}: not a usable zenoh configuration ({zenoh_message(exc)})", field="config"
+        ) from None
     for flag, endpoints in (("--listen", listen), ("--connect", connect)):
         for endpoint in endpoints:
             problem = endpoint_problem(endpoint)

@@ -60,8 +60,9 @@ def cmd_view(args, backend: Backend) -> int:
     except BadInput as exc:
         if not remote:
             raise
-        raise BadInput(f"{exc} (with --remote the cell is drawn here: give a built-in cell id or the cell's file)",
-                       field=exc.field) from None  # fmt: skip
+        raise BadInput(
+            f"{exc} (with --remote the cell is drawn here: give a built-in cell id or the cell's file)", field=exc.field
+        ) from None
     if args.pose is not None:
         q = cell.pose(args.pose)
     elif args.q is not None:
@@ -92,8 +93,17 @@ def cmd_view(args, backend: Backend) -> int:
     geometry = ", ".join(f"{r.name}: {r.robot.geometry.value}" for r in cell.robots)
     try:
         with contextlib.redirect_stdout(sys.stderr):  # viser's banner: stdout is this command's one line
-            server, page = view.serve(cell, q, approval=approval, host=args.host, port=args.port, digest=digest,
-                                      geometry=geometry, verdict_of=verdict_of, source=source)  # fmt: skip
+            server, page = view.serve(
+                cell,
+                q,
+                approval=approval,
+                host=args.host,
+                port=args.port,
+                digest=digest,
+                geometry=geometry,
+                verdict_of=verdict_of,
+                source=source,
+            )
     except OSError as exc:
         raise BadInput(f"--host/--port: cannot serve on {args.host}:{args.port}: {exc.strerror or exc}", field="port") from None
     try:
@@ -103,14 +113,23 @@ def cmd_view(args, backend: Backend) -> int:
         if args.host not in ("127.0.0.1", "localhost", "::1"):
             print(f"beatguard view: serving on {args.host}: the page is reachable from other machines", file=sys.stderr)
         shown = page.shown.verdict if not remote else first
-        what = (f"{shown.status.name.lower()}, minimum {shown.min_distance * 1e3:.1f} mm" if approval is None else
-                f"motion {approval.status.value}, {approval.duration:.3f} s")  # fmt: skip
+        what = (
+            f"{shown.status.name.lower()}, minimum {shown.min_distance * 1e3:.1f} mm"
+            if approval is None
+            else f"motion {approval.status.value}, {approval.duration:.3f} s"
+        )
         if remote:
             what += f"; verdicts from {source}, cell digest {digest}"
         if args.json:  # one object: where the page is and what it shows first
-            line = {"cell": cell.id, "url": url, "cell_digest": digest, "remote": backend.remote, "status": shown.status.label,
-                    "min_distance": shown.min_distance if math.isfinite(shown.min_distance) else None,
-                    "motion": None if approval is None else approval.status.value}  # fmt: skip
+            line = {
+                "cell": cell.id,
+                "url": url,
+                "cell_digest": digest,
+                "remote": backend.remote,
+                "status": shown.status.label,
+                "min_distance": shown.min_distance if math.isfinite(shown.min_distance) else None,
+                "motion": None if approval is None else approval.status.value,
+            }
             print(json.dumps(line), flush=True)
         else:
             print(f"{cell.id}: {url} ({what}); Ctrl-C stops", flush=True)
