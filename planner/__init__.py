@@ -55,7 +55,7 @@ from .detector import (
     world_shapes,
 )
 from .errors import BadInput, ModelError, UnknownName
-from .loading import load_cell, load_robot, parse_loads
+from .loading import cell_from_dict, load_cell, load_robot, parse_loads
 from .model import Cell, CellSpec, JointType, Load, Robot, ShapeKind, cell_digest
 from .options import QueryOptions
 from .validation import validate_state, validate_states
@@ -120,6 +120,7 @@ __all__ = [
     "approve_timed_path",
     "approve_trajectory",
     "cell_digest",
+    "cell_from_dict",
     "check",
     "check_batch",
     "compile_cell",

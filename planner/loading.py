@@ -6,6 +6,7 @@ Every value is checked here, once, with errors naming the file and the field
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 import tomllib
@@ -844,6 +845,23 @@ def cell_from_text(text: str, robot_files: dict[str, str], file: str) -> Cell:
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"not valid TOML: {exc}", file=file) from None
     return _cell_from_toml(data, file, robot_files)
+
+
+def cell_from_dict(data: Any, *, base_dir: str | Path | None = None) -> Cell:
+    """Compile a cell from plain data: the mapping a cell file's TOML reads as (the same tables
+    and keys, docs/ROBOT_FORMAT.md: `cell`, `robots`, `loads`, `obstacles`, `platform`,
+    `collision`, `poses`, `angle_unit`), validated as a file is (ModelError naming the field,
+    e.g. `obstacles[0].radius`). Its id is `data["cell"]["name"]`, which it needs (no file name
+    to default to). Relative robot file names are taken from `base_dir` (default: the working
+    directory). The data is copied: changing it afterwards changes no cell. A cell built from
+    the data of a file equals the file's cell (same tables, same `cell_digest`)."""
+    if not isinstance(data, dict):
+        raise ModelError(f"expected a mapping of a cell file's tables, got {type(data).__name__}", field="cell")
+    head = data.get("cell")
+    if not isinstance(head, dict) or "name" not in head:
+        raise ModelError("a cell built from data needs its id as cell.name", field="cell.name")
+    folder = Path.cwd() if base_dir is None else Path(base_dir)
+    return _cell_from_toml(copy.deepcopy(data), str(folder / "<cell data>"))
 
 
 def _sent_robot(t: _Table, model: str, robot_files: dict[str, str], file: str) -> Robot:

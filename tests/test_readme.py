@@ -87,7 +87,7 @@ def run(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
 
 
 # What each block prints first on its status lines: meanings, not codes (str of the status enums).
-PRINTED_STATUS = [["valid", "collision"], ["approved", "approved", "approved", "approved"]]
+PRINTED_STATUS = [["valid", "collision"], ["valid"], ["approved", "approved", "approved", "approved"]]
 STATUS_WORDS = {"valid", "collision", "joint_limit", "approved", "rejected", "no_path"}
 
 
@@ -101,7 +101,7 @@ def test_python_block_runs(tmp_path, k):
 
 
 def test_python_blocks_are_all_checked():
-    assert len(PYTHON) == len(PRINTED_STATUS) == 2
+    assert len(PYTHON) == len(PRINTED_STATUS) == 3
 
 
 NAMES_EXIST = """

@@ -94,14 +94,20 @@ FRONT_END_KERNELS = ("beatguard.service.qfile_kernels",)
 
 @lru_cache(maxsize=1)
 def _front_end_kernel_files() -> tuple[Path, ...]:
+    """The files of FRONT_END_KERNELS, found without importing their packages (the core never
+    imports a front end): the package's folder from its spec, the module's file in it."""
     files = []
     for name in FRONT_END_KERNELS:
+        package, _, module = name.rpartition(".")
         try:
-            spec = importlib.util.find_spec(name)
+            spec = importlib.util.find_spec(package)  # imports `beatguard` only, not the package
         except ModuleNotFoundError:  # a copy of the core without its front ends
             spec = None
-        if spec is not None and spec.origin:
-            files.append(Path(spec.origin).resolve())
+        for folder in (spec.submodule_search_locations or []) if spec is not None else []:
+            path = Path(folder) / f"{module}.py"
+            if path.is_file():
+                files.append(path.resolve())
+                break
     return tuple(files)
 
 
