@@ -56,7 +56,8 @@ from .detector import (
 )
 from .errors import BadInput, ModelError, UnknownName
 from .loading import cell_from_dict, load_cell, load_robot, parse_loads
-from .model import Cell, CellSpec, JointType, Load, Robot, ShapeKind, cell_digest
+from .margins import PairMargin
+from .model import Cell, CellSpec, JointType, Load, MarginRule, Padding, Robot, ShapeKind, cell_digest
 from .options import QueryOptions
 from .validation import validate_state, validate_states
 
@@ -101,7 +102,10 @@ __all__ = [
     "JointLimitViolation",
     "JointType",
     "Load",
+    "MarginRule",
     "ModelError",
+    "Padding",
+    "PairMargin",
     "PairResult",
     "PlanResult",
     "PlanStatus",

@@ -42,7 +42,9 @@ from ._core.layout import CertifyStatus, certification
 from .curves import Curve, curvature_bounds, hermite
 from .detector import Workspace, checked_workspace
 from .errors import BadInput
+from .margins import margin_table
 from .model import Cell, cell_digest
+from .options import QueryOptions
 from .timing import TimedPath, time_parametrize
 from .validation import validate_beat, validate_path, validate_states
 
@@ -123,18 +125,22 @@ class Approval:
         return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
 
 
-def approval_id(cell: Cell, t: np.ndarray, q: np.ndarray, curve: Curve | None = None) -> str:
+def approval_id(cell: Cell, t: np.ndarray, q: np.ndarray, curve: Curve | None = None, margins: tuple = ()) -> str:
     """SHA-256 (hex) of the motion approved, so that a controller gateway recomputes it from what
     it is about to execute. Linear between beat samples: over "beatguard-approval-v1", the
     cell digest, the loads (JSON, rad) and the samples as little-endian float64 bytes (t, then
     q row-major). A curve (`curves.Curve`: a spline through a caller's samples, as
     `curves.hermite` builds it from them): over "beatguard-approval-v2", the same digest and
     loads, the curve's model (`cubic`, `quintic`, ...), its knot times and its coefficients
-    (M, n, 6) as little-endian float64 bytes."""
+    (M, n, 6) as little-endian float64 bytes. A query's own pair margins (`margins`:
+    `QueryOptions.margins`) follow the loads, as JSON `[[a, b, margin], ...]` in their order
+    (nothing without them)."""
     h = hashlib.sha256()
     h.update(b"beatguard-approval-v1\n" if curve is None else b"beatguard-approval-v2\n")
     h.update(cell_digest(cell).encode() + b"\n")
     h.update(json.dumps([ld.as_dict("rad") for ld in cell.loads], sort_keys=True).encode() + b"\n")
+    if margins:
+        h.update(b"margins " + json.dumps([[m.a, m.b, m.margin] for m in margins]).encode() + b"\n")
     if curve is not None:
         h.update(curve.model.encode() + b"\n")
         t, q = curve.times, curve.coeffs
@@ -159,9 +165,10 @@ def beat_times(t0: float, t1: float, beat: float) -> np.ndarray:
     return times
 
 
-def _sweep(cell: Cell, states: np.ndarray):
+def _sweep(cell: Cell, states: np.ndarray, margins: np.ndarray):
     """The MINIMUM sweep of the knots (consecutive states of one motion), each thread taking a
-    run of consecutive knots (`batch_kernels.sweep_motion_kernel`)."""
+    run of consecutive knots (`batch_kernels.sweep_motion_kernel`), at the margin table
+    `margins` (`beatguard.margins`: distances are clearance distances)."""
     a = cell.arrays
     n = states.shape[0]
     status = np.empty(n, dtype=np.int8)
@@ -180,7 +187,7 @@ def _sweep(cell: Cell, states: np.ndarray):
             a.shape_f,
             a.pairs,
             np.ascontiguousarray(a.pair_sweep.max(axis=1)),
-            cell.margin,
+            margins,
             n_chunks,
             status,
             distance,
@@ -213,15 +220,18 @@ def approve_motion(
     violations=(),
     curve: Curve | None = None,
     workspace: Workspace | None = None,
+    options: QueryOptions | None = None,
 ) -> Approval:
     """Approve beat samples (t, q, qd, qdd) whose continuous motion is the polyline through the
     samples and the `corners` (waypoints or given samples, at times `corners_t`), in time order,
     or, with `curve`, that curve (`curves.Curve`; the beat samples on it, its knots as the
     corners). `violations` found by the caller count as well: the earliest of all is reported.
     The certification places the shapes in `workspace` (this thread's without one; another
-    cell's is BadInput)."""
+    cell's is BadInput). `options`: the query's margins (`QueryOptions.margin`, `padding`,
+    `margins`; the cell's without)."""
     start = time.perf_counter()
     ws = checked_workspace(cell, workspace)
+    margins = margin_table(cell, options)
     knots_t = np.concatenate([t, corners_t])
     order = np.argsort(knots_t, kind="stable")
     knots_t = knots_t[order]
@@ -253,14 +263,14 @@ def approve_motion(
         if v is not None:
             found.append(v)
 
-    status, distance, pair, pair_d = _sweep(cell, knots_q)
+    status, distance, pair, pair_d = _sweep(cell, knots_q, margins)
     names = cell.pair_names
-    hit = np.flatnonzero(distance < cell.margin)
+    hit = np.flatnonzero(distance < margins[0])
     # Certify the motion up to the first colliding knot (all of it when none collides): a
     # contact between that knot and the one before is located by bisection.
     end = int(hit[0]) + 1 if hit.size else len(knots_q)
     pools = packed.pack_pools(*certificate.certify_scratch(cell.n_joints, cell.arrays.pairs.shape[0], APPROVAL_BUDGET))
-    common = (knots_q[:end], pair_d[:end], ws.packed_model, ws.packed_scratch, pools, cell.margin)
+    common = (knots_q[:end], pair_d[:end], ws.packed_model, ws.packed_scratch, pools, margins)
     if where is None:
         proof = certification(packed.polyline_entry(*common))
     else:
@@ -268,7 +278,9 @@ def approve_motion(
         proof = certification(packed.curve_entry(*common, curve.coeffs, curvature_bounds(curve.coeffs), piece, u_lo, u_hi))
     checked = len(knots_q) + proof.configurations
     certified = proof.certified and not hit.size
-    mine, why = _motion_violation(cell, proof, hit, knots_t, t, distance, pair)
+    if (margins[1:] != 0.0).any():  # each knot's deciding pair's own distance, not its clearance distance
+        distance = distance + np.where(pair >= 0, margins[1:][np.maximum(pair, 0)], 0.0)
+    mine, why = _motion_violation(cell, proof, hit, knots_t, t, distance, pair, margins)
     if mine is not None:
         found.append(mine)
 
@@ -313,7 +325,7 @@ def approve_motion(
         min_distance,
         min_at,
         True,
-        approval_id(cell, t, q, curve),
+        approval_id(cell, t, q, curve, () if options is None else options.margins),
         None,
         checked,
         (time.perf_counter() - start) * 1e3,
@@ -332,7 +344,7 @@ def _curve_parts(curve: Curve, knots_t: np.ndarray):
     return piece, np.ascontiguousarray((knots_t[:-1] - t0) / h), np.ascontiguousarray((knots_t[1:] - t0) / h)
 
 
-def _motion_violation(cell: Cell, proof, hit, knots_t, t, distance, pair) -> tuple[Violation | None, str | None]:
+def _motion_violation(cell: Cell, proof, hit, knots_t, t, distance, pair, margins) -> tuple[Violation | None, str | None]:
     """The violation of the motion (from the certification of the knots up to the first colliding
     knot `hit[0]`, and the knots' sweep) and, when it needs one, the reason's text that says why."""
     names = cell.pair_names
@@ -351,9 +363,10 @@ def _motion_violation(cell: Cell, proof, hit, knots_t, t, distance, pair) -> tup
         return (knot_collision(int(hit[0])), None) if hit.size else (None, None)
     tt = at(proof.segment, proof.u)
     a, b = names[proof.pair]
+    d = float(proof.distance + margins[1 + proof.pair])  # the pair's distance, not its clearance distance
     if proof.status == CertifyStatus.COLLISION:
-        return Violation(ViolationKind.COLLISION, tt, _sample_index(t, tt), a=a, b=b, distance=proof.distance), None
-    uncertified = Violation(ViolationKind.UNCERTIFIED, tt, _sample_index(t, tt), a=a, b=b, distance=proof.distance)
+        return Violation(ViolationKind.COLLISION, tt, _sample_index(t, tt), a=a, b=b, distance=d), None
+    uncertified = Violation(ViolationKind.UNCERTIFIED, tt, _sample_index(t, tt), a=a, b=b, distance=d)
     if proof.status == CertifyStatus.UNPROVEN:
         return uncertified, (
             f"uncertified: clearance of {a} - {b} not proven between t = {tt:.7f} and "
@@ -379,7 +392,12 @@ def _sample_index(t: np.ndarray, tt: float) -> int | None:
 
 
 def approve_timed_path(
-    cell: Cell, timed: TimedPath, beat: float | None = None, *, workspace: Workspace | None = None
+    cell: Cell,
+    timed: TimedPath,
+    beat: float | None = None,
+    *,
+    workspace: Workspace | None = None,
+    options: QueryOptions | None = None,
 ) -> Approval:
     """Sample a ruckig-timed path at the beat and approve it (see the module docstring; `workspace`:
     see `approve_motion`)."""
@@ -387,20 +405,32 @@ def approve_timed_path(
     t = beat_times(0.0, timed.duration, beat)
     q, qd, qdd = timed.sample(t)
     # The motion is the straight line between consecutive waypoints: the waypoints are its corners.
-    return approve_motion(cell, t, q, qd, qdd, beat, timed.starts, timed.waypoints, workspace=workspace)
+    return approve_motion(cell, t, q, qd, qdd, beat, timed.starts, timed.waypoints, workspace=workspace, options=options)
 
 
 def approve_path(
-    cell: Cell, path, *, beat: float | None = None, speed_scale: float = 1.0, workspace: Workspace | None = None
+    cell: Cell,
+    path,
+    *,
+    beat: float | None = None,
+    speed_scale: float = 1.0,
+    workspace: Workspace | None = None,
+    options: QueryOptions | None = None,
 ) -> Approval:
     """Time-parametrize a waypoint path (K, n) with ruckig, then approve it at the beat
     (`workspace`: see `approve_motion`)."""
     path = validate_path(cell, path)
-    return approve_timed_path(cell, time_parametrize(cell, path, speed_scale), beat, workspace=workspace)
+    return approve_timed_path(cell, time_parametrize(cell, path, speed_scale), beat, workspace=workspace, options=options)
 
 
 def approve_request(
-    cell: Cell, request, *, beat: float | None = None, speed_scale: float = 1.0, workspace: Workspace | None = None
+    cell: Cell,
+    request,
+    *,
+    beat: float | None = None,
+    speed_scale: float = 1.0,
+    workspace: Workspace | None = None,
+    options: QueryOptions | None = None,
 ) -> tuple[Approval, dict]:
     """Approve a `requests.ApproveRequest`: time its path with ruckig, or take its trajectory as
     given (`workspace`: see `approve_motion`). Returns the approval and the timings (ms:
@@ -409,17 +439,29 @@ def approve_request(
     if request.path is not None:
         timed = time_parametrize(cell, validate_path(cell, request.path), speed_scale)
         t_param = (time.perf_counter() - start) * 1e3
-        approval = approve_timed_path(cell, timed, beat, workspace=workspace)
+        approval = approve_timed_path(cell, timed, beat, workspace=workspace, options=options)
     else:
         t_param = 0.0
         if request.interpolation == "linear":
-            approval = approve_trajectory(cell, request.t, request.q, beat=beat, workspace=workspace)
+            approval = approve_trajectory(cell, request.t, request.q, beat=beat, workspace=workspace, options=options)
         else:
-            approval = approve_spline(cell, request.t, request.q, request.qd, request.qdd, beat=beat, workspace=workspace)
+            approval = approve_spline(
+                cell, request.t, request.q, request.qd, request.qdd, beat=beat, workspace=workspace, options=options
+            )
     return approval, {"parametrize": t_param, "approve": approval.elapsed_ms, "total": (time.perf_counter() - start) * 1e3}
 
 
-def approve_spline(cell: Cell, t, q, qd, qdd=None, *, beat: float | None = None, workspace: Workspace | None = None) -> Approval:
+def approve_spline(
+    cell: Cell,
+    t,
+    q,
+    qd,
+    qdd=None,
+    *,
+    beat: float | None = None,
+    workspace: Workspace | None = None,
+    options: QueryOptions | None = None,
+) -> Approval:
     """Approve a trajectory as a controller executes a spline through its samples: `t` (K,) s
     strictly increasing, positions `q` (K, n), velocities `qd` (K, n) (cubic Hermite) and
     optionally accelerations `qdd` (K, n) (quintic). The beat samples are taken on the spline
@@ -437,10 +479,20 @@ def approve_spline(cell: Cell, t, q, qd, qdd=None, *, beat: float | None = None,
         raise BadInput(f"trajectory.{exc}", field=f"trajectory.{exc.field}") from None
     tb = beat_times(float(curve.times[0]), float(curve.times[-1]), beat)
     qb, qdb, qddb = curve.sample(tb)
-    return approve_motion(cell, tb, qb, qdb, qddb, beat, curve.times, curve.knots, curve=curve, workspace=workspace)
+    return approve_motion(
+        cell, tb, qb, qdb, qddb, beat, curve.times, curve.knots, curve=curve, workspace=workspace, options=options
+    )
 
 
-def approve_trajectory(cell: Cell, t, q, *, beat: float | None = None, workspace: Workspace | None = None) -> Approval:
+def approve_trajectory(
+    cell: Cell,
+    t,
+    q,
+    *,
+    beat: float | None = None,
+    workspace: Workspace | None = None,
+    options: QueryOptions | None = None,
+) -> Approval:
     """Approve a timed trajectory given as samples (`t` (K,) s strictly increasing, `q` (K, n)),
     assuming linear interpolation between them; it is resampled at the beat, velocities and
     accelerations are finite differences of the beat samples. `workspace`: see `approve_motion`."""
@@ -470,4 +522,4 @@ def approve_trajectory(cell: Cell, t, q, *, beat: float | None = None, workspace
     if seg is not None:  # indexed by the given samples: re-index by the beat samples
         extra = (Violation(seg.kind, seg.t, _sample_index(tb, seg.t), joint=seg.joint, value=seg.value, limit=seg.limit),)
     # The controller interpolates linearly between the given samples: they are the corners.
-    return approve_motion(cell, tb, qb, qd, qdd, beat, t, q, extra, workspace=workspace)
+    return approve_motion(cell, tb, qb, qd, qdd, beat, t, q, extra, workspace=workspace, options=options)

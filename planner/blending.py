@@ -31,6 +31,7 @@ from ._core.layout import certification
 from .approval import Approval, approve_motion, approve_timed_path, beat_times
 from .curves import WIDTH, Curve, hermite
 from .model import Cell
+from .options import QueryOptions
 from .timing import _A, _J, _P, _PHASES, _START, _V, TimedPath, profiles_readable, time_parametrize
 
 STOP_RESOLUTION = 1e-12  # rad/s, m/s: a waypoint velocity below this is a stop
@@ -256,7 +257,12 @@ def time_blended(cell: Cell, timed: TimedPath, stops: np.ndarray | None = None) 
 
 
 def approve_blended(
-    cell: Cell, timed: TimedPath, beat: float, *, workspace: detector.Workspace | None = None
+    cell: Cell,
+    timed: TimedPath,
+    beat: float,
+    *,
+    workspace: detector.Workspace | None = None,
+    options: QueryOptions | None = None,
 ) -> tuple[Approval, BlendedPath | TimedPath]:
     """Time the path of `timed` through its waypoints and approve the motion produced; where
     the approval finds a violation, stop at the two waypoints of the segment it lies in and try
@@ -267,7 +273,7 @@ def approve_blended(
     certified as that spline (`approve_motion` with the curve), with interpolation 'quintic'
     and an approval id over that spline, so that `approve` of the samples with
     `interpolation` quintic gives back the same id. Returns the approval and the motion timed
-    (a `BlendedPath`, or `timed`). `workspace`: see `approval.approve_motion`."""
+    (a `BlendedPath`, or `timed`). `workspace`, `options`: see `approval.approve_motion`."""
     k = len(timed.waypoints)
     stops = np.zeros(k, dtype=bool)
     for _ in range(k if timed.profiles is not None else 0):  # no phase table: `timing.profiles_readable`
@@ -279,7 +285,9 @@ def approve_blended(
         qd[[0, -1]] = 0.0  # at rest at both ends (ruckig's ends, to rounding)
         qdd[[0, -1]] = 0.0
         spline = hermite(t, q, qd, qdd)
-        approval = approve_motion(cell, t, q, qd, qdd, beat, spline.times, spline.knots, curve=spline, workspace=workspace)
+        approval = approve_motion(
+            cell, t, q, qd, qdd, beat, spline.times, spline.knots, curve=spline, workspace=workspace, options=options
+        )
         if approval.approved:
             return approval, blended
         at = approval.violation.t if approval.violation is not None and approval.violation.t is not None else None
@@ -289,7 +297,7 @@ def approve_blended(
         if stops[seg] and stops[seg + 1]:  # a straight-line segment: blending is not what failed
             break
         stops[seg] = stops[seg + 1] = True
-    return approve_timed_path(cell, timed, beat, workspace=workspace), timed
+    return approve_timed_path(cell, timed, beat, workspace=workspace, options=options), timed
 
 
 # Configurations one chord of `drop_waypoints` may bisect into (the planner's motion budget).
@@ -297,7 +305,12 @@ CHORD_BUDGET = 512
 
 
 def drop_waypoints(
-    cell: Cell, path: np.ndarray, budget: int = CHORD_BUDGET, *, workspace: detector.Workspace | None = None
+    cell: Cell,
+    path: np.ndarray,
+    budget: int = CHORD_BUDGET,
+    *,
+    workspace: detector.Workspace | None = None,
+    options: QueryOptions | None = None,
 ) -> np.ndarray:
     """`path` (K, n) without the interior waypoints it can do without: in order, a waypoint is
     dropped when the straight motion from the last waypoint kept to the next one is certified
@@ -305,10 +318,10 @@ def drop_waypoints(
     configurations; unproven keeps the waypoint). The planner's simplifier shortcuts at its
     padded margin, so a plan often keeps waypoints whose neighbours see each other at the
     cell's margin: each corner dropped is a slow-down the blend no longer makes. `workspace`: this
-    thread's without one."""
+    thread's without one; `options`: the query's margins (the cell's without)."""
     kept = [path[0]]
     for i in range(1, len(path) - 1):
-        chord = certification(detector.segment_certificate(cell, kept[-1], path[i + 1], budget, workspace))
+        chord = certification(detector.segment_certificate(cell, kept[-1], path[i + 1], budget, workspace, options))
         if not chord.certified:
             kept.append(path[i])
     kept.append(path[-1])
@@ -316,7 +329,12 @@ def drop_waypoints(
 
 
 def shortcut_for_time(
-    cell: Cell, timed: TimedPath, beat: float, *, workspace: detector.Workspace | None = None
+    cell: Cell,
+    timed: TimedPath,
+    beat: float,
+    *,
+    workspace: detector.Workspace | None = None,
+    options: QueryOptions | None = None,
 ) -> tuple[Approval, BlendedPath | TimedPath, TimedPath]:
     """`approve_blended` of the faster of two paths: `timed`'s, and the same path with the
     waypoints `drop_waypoints` finds needless (timed rest-to-rest at the same speed scale).
@@ -324,18 +342,19 @@ def shortcut_for_time(
     before approval (which approval can only keep or slow down by stopping); else `timed`'s
     path is approved as without the shortcut, and when that is rejected the shorter path's
     approval stands (an approved motion is never given up for a rejection). Returns (approval,
-    motion, the rest-to-rest timing of the path approved). `workspace`: see `approval.approve_motion`."""
+    motion, the rest-to-rest timing of the path approved). `workspace`, `options`: see
+    `approval.approve_motion`."""
     fallback = None
     if len(timed.waypoints) > 2 and timed.profiles is not None:
-        reduced = drop_waypoints(cell, timed.waypoints, workspace=workspace)
+        reduced = drop_waypoints(cell, timed.waypoints, workspace=workspace, options=options)
         if len(reduced) < len(timed.waypoints):
             shorter = time_parametrize(cell, reduced, timed.speed_scale)
-            approval, motion = approve_blended(cell, shorter, beat, workspace=workspace)
+            approval, motion = approve_blended(cell, shorter, beat, workspace=workspace, options=options)
             if approval.approved:
                 if approval.duration <= time_blended(cell, timed)[0].duration:
                     return approval, motion, shorter
                 fallback = (approval, motion, shorter)
-    approval, motion = approve_blended(cell, timed, beat, workspace=workspace)
+    approval, motion = approve_blended(cell, timed, beat, workspace=workspace, options=options)
     if not approval.approved and fallback is not None:
         return fallback
     return approval, motion, timed

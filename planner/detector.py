@@ -15,11 +15,15 @@ callers outside the hot paths.
 
 States are joint vectors in the cell's state-vector order: radians for revolute joints,
 metres for prismatic ones. Distances are signed surface distances in metres (negative =
-penetration depth); a pair collides when its distance is below `cell.margin`.
+penetration depth); a pair collides when its distance is below its margin: `cell.margin`, or
+the pair's own (`[[collision.margin]]`, padding, a query's `margins`: `beatguard.margins`). A
+report's `min_distance` and `margin` are then the deciding pair's: the pair least clear of its
+own margin (without margins of their own, the closest pair and the cell's margin).
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 import weakref
@@ -56,6 +60,7 @@ from ._core.layout import (
     ShapeKind,
 )
 from .errors import BadInput
+from .margins import margin_table
 from .model import Cell
 from .options import CheckMode, QueryOptions
 from .validation import validate_state, validate_states
@@ -80,7 +85,9 @@ class PairResult(NamedTuple):
     """One checked pair: shape names, signed surface distance (m), the axes' relation class
     (the paper's classes for two capsules; other pairs name a kind), and for a link with
     several shapes the index of the shape that gave the distance (`a_shape`, `b_shape`; -1
-    for a link, load or obstacle of one shape)."""
+    for a link, load or obstacle of one shape). `margin` (m): the pair's own margin where it
+    has one (`[[collision.margin]]`, padding, a query's `margins`: `beatguard.margins`), NaN
+    where it is the query's margin."""
 
     a: str
     b: str
@@ -88,6 +95,7 @@ class PairResult(NamedTuple):
     relation: Relation
     a_shape: int = -1
     b_shape: int = -1
+    margin: float = math.nan
 
     def as_dict(self) -> dict:
         out = {"a": self.a, "b": self.b, "distance": self.distance, "relation": self.relation.label}
@@ -95,6 +103,8 @@ class PairResult(NamedTuple):
             out["a_shape"] = self.a_shape
         if self.b_shape >= 0:
             out["b_shape"] = self.b_shape
+        if self.margin == self.margin:
+            out["margin"] = self.margin
         return out
 
 
@@ -176,6 +186,10 @@ class Workspace:
         "packed_model",
         "packed_scratch",
         "_packed_pools",
+        "margins",
+        "_last_options",
+        "_last_margin",
+        "_last_margins",
     )
 
     def __init__(self, cell: Cell) -> None:
@@ -197,6 +211,8 @@ class Workspace:
             self.frames, self.world, self.spheres, self.pair_d, self.hits, self.hit_relation, self.hit_distance
         )
         self._packed_pools = None
+        self.margins = margin_table(cell)  # the cell's own (`beatguard.margins`); a query's: `_margins`
+        self._last_options = self._last_margin = self._last_margins = None
         _compile_all(cell, self)  # the process's first workspace loads (or compiles) the kernels
 
     def belongs_to(self, cell: Cell) -> bool:
@@ -241,11 +257,11 @@ def _compile_all(cell: Cell, ws: Workspace) -> None:
         return
     a = cell.arrays
     _Direct.status, _Direct.report, _Direct.segment = warmup.direct_calls(
-        cell.home, ws.packed_model, ws.packed_scratch, ws.packed_pools, cell.margin
+        cell.home, ws.packed_model, ws.packed_scratch, ws.packed_pools, ws.margins
     )
     relation(a.shape_i[0, SHAPE_KIND], ws.world[0], a.shape_i[0, SHAPE_KIND], ws.world[0])  # a verdict's relations
     if not kernel_cache.kernels_cached():
-        warmup.warm_up(a, cell.home, cell.margin, ws.packed_model)
+        warmup.warm_up(a, cell.home, ws.margins, ws.packed_model)
     _all_compiled = True
 
 
@@ -283,11 +299,11 @@ def state_status(
         raise _foreign(cell)
     if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != ws.q_shape:
         q = _as_vector(cell, q)
-    margin = cell.margin if options is None else options.margin_for(cell)
-    d, n_limit = _Direct.status(q, ws.packed_model, ws.packed_scratch, margin)
+    margins = ws.margins if options is None and ws.margins[0] == cell.margin else _margins(cell, ws, options)
+    d, n_limit = _Direct.status(q, ws.packed_model, ws.packed_scratch, margins)
     if n_limit:
         return CheckStatus.JOINT_LIMIT
-    return CheckStatus.COLLISION if d < margin else CheckStatus.VALID
+    return CheckStatus.COLLISION if d < margins[0] else CheckStatus.VALID
 
 
 def segment_certificate(
@@ -309,14 +325,42 @@ def segment_certificate(
         qa = validate_state(cell, qa, "qa")
     if qb.__class__ is not np.ndarray or qb.dtype is not _F64 or qb.shape != ws.q_shape:
         qb = validate_state(cell, qb, "qb")
-    margin = cell.margin if options is None else options.margin_for(cell)
-    return _Direct.segment(qa, qb, ws.packed_model, ws.packed_scratch, ws.packed_pools, budget, margin)
+    margins = ws.margins if options is None and ws.margins[0] == cell.margin else _margins(cell, ws, options)
+    out = _Direct.segment(qa, qb, ws.packed_model, ws.packed_scratch, ws.packed_pools, budget, margins)
+    if out[3] >= 0 and margins[1 + out[3]] != 0.0:  # the pair's distance, not its clearance distance
+        out = (*out[:4], out[4] + float(margins[1 + out[3]]), *out[5:])
+    return out
 
 
-def _pair_result(cell: Cell, ws: Workspace, p: int, distance: float) -> PairResult:
+def _margins(cell: Cell, ws: Workspace, options: QueryOptions) -> np.ndarray:
+    """The margin table of `options` on `cell` (`margins.margin_table`), the last one kept by the
+    workspace (a planner passes the same options on every call). Without options: the cell's
+    (a copy of a cell with another `margin`, `dataclasses.replace`, shares its workspace)."""
+    if options is None:
+        return margin_table(cell)
+    if options is ws._last_options and cell.margin == ws._last_margin:
+        return ws._last_margins
+    table = margin_table(cell, options)
+    ws._last_options, ws._last_margin, ws._last_margins = options, cell.margin, table
+    return table
+
+
+def _own(margins: np.ndarray, p: int) -> float:
+    """Pair p's own margin for `PairResult.margin`: NaN where it is the query's."""
+    return math.nan if p < 0 or margins[1 + p] == 0.0 else float(margins[0] + margins[1 + p])
+
+
+def _pair_result(cell: Cell, ws: Workspace, p: int, clearance: float, margins: np.ndarray) -> PairResult:
     i, j = cell.arrays.pairs[p, :2]
     rel = relation(cell.arrays.shape_i[i, SHAPE_KIND], ws.world[i], cell.arrays.shape_i[j, SHAPE_KIND], ws.world[j])
-    return PairResult(cell.shape_names[i], cell.shape_names[j], float(distance), _RELATIONS[rel], *cell.pair_parts[p])
+    return PairResult(
+        cell.shape_names[i],
+        cell.shape_names[j],
+        float(clearance + margins[1 + p]),
+        _RELATIONS[rel],
+        *cell.pair_parts[p],
+        _own(margins, p),
+    )
 
 
 def _as_vector(cell: Cell, q, field: str = "q") -> np.ndarray:
@@ -332,16 +376,17 @@ def _as_vector(cell: Cell, q, field: str = "q") -> np.ndarray:
     return arr
 
 
-def _collisions(names, parts, hits: list, distances: list, relations: list) -> tuple[PairResult, ...]:
-    """The pairs below the margin, closest first, each pair of names once: for links of several
-    shapes, the closest of their shape pairs (hits come sorted by distance)."""
+def _collisions(names, parts, hits: list, distances: list, relations: list, margins: np.ndarray) -> tuple[PairResult, ...]:
+    """The pairs below their margin, least clearance first, each pair of names once: for links of
+    several shapes, the closest of their shape pairs (hits come sorted by clearance distance)."""
     out, seen = [], set()
     for k, dist, r in zip(hits, distances, relations):
         key = names[k]
         if key in seen:
             continue
         seen.add(key)
-        out.append(_new(PairResult, (*key, dist, _RELATIONS[r], *parts[k])))
+        off = float(margins[1 + k])
+        out.append(_new(PairResult, (*key, dist + off, _RELATIONS[r], *parts[k], _own(margins, k))))
     return tuple(out)
 
 
@@ -358,27 +403,38 @@ def check(
     """
     ws = workspace if workspace is not None else workspace_for(cell)
     start = time.perf_counter()
-    margin = cell.margin
-    if options is not None:
-        margin = options.margin_for(cell)
-        explain = explain or options.explain
     a = cell.arrays
     if ws._arrays() is not a:
         raise _foreign(cell)
+    margins = ws.margins if options is None and ws.margins[0] == cell.margin else _margins(cell, ws, options)
+    if options is not None:
+        explain = explain or options.explain
     if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != ws.q_shape:
         q = _as_vector(cell, q)
     d, p, n_limit, n_hits, closest_rel = _Direct.report(
-        q, ws.packed_model, ws.packed_scratch, MODE_ALL if explain else MODE_MINIMUM, margin
+        q, ws.packed_model, ws.packed_scratch, MODE_ALL if explain else MODE_MINIMUM, margins
     )
     if n_limit < 0:
         validate_state(cell, q)  # raises, naming the non-finite joints
     names, parts = cell.pair_names, cell.pair_parts
     # tuple.__new__ builds the named tuples without their Python-level __new__ (hot path).
-    closest = _new(PairResult, (*names[p], d, _RELATIONS[closest_rel], *parts[p])) if p >= 0 else None
+    margin = float(margins[0])
+    closest = None
+    if p >= 0:
+        off = float(margins[1 + p])
+        if off != 0.0:  # the deciding pair's own distance and margin (`beatguard.margins`)
+            d += off
+            margin += off
+        closest = _new(PairResult, (*names[p], d, _RELATIONS[closest_rel], *parts[p], _own(margins, p)))
     collisions = ()
     if n_hits:
         collisions = _collisions(
-            names, parts, ws.hits[:n_hits].tolist(), ws.hit_distance[:n_hits].tolist(), ws.hit_relation[:n_hits].tolist()
+            names,
+            parts,
+            ws.hits[:n_hits].tolist(),
+            ws.hit_distance[:n_hits].tolist(),
+            ws.hit_relation[:n_hits].tolist(),
+            margins,
         )
     violations = ()
     if n_limit:
@@ -390,7 +446,7 @@ def check(
         )
     pairs = None
     if explain:
-        pairs = tuple(_pair_result(cell, ws, k, ws.pair_d[k]) for k in range(len(ws.pair_d)))
+        pairs = tuple(_pair_result(cell, ws, k, ws.pair_d[k], margins) for k in range(len(ws.pair_d)))
     if violations:
         status = CheckStatus.JOINT_LIMIT
     elif collisions:
@@ -406,7 +462,7 @@ def check_batch(cell: Cell, states, *, mode: CheckMode | None = None, options: Q
     """Check many states (N, n_joints) in parallel on all cores, each thread on scratch of its
     own. See `BatchResult`. `mode` (else `options.mode`; VERDICT without either); the margin
     is `options.margin_for(cell)` (the cell's without options)."""
-    margin = cell.margin if options is None else options.margin_for(cell)
+    margins = margin_table(cell, options)
     if mode is None:
         mode = CheckMode.VERDICT if options is None else options.mode
     states = validate_states(cell, states)
@@ -419,12 +475,15 @@ def check_batch(cell: Cell, states, *, mode: CheckMode | None = None, options: Q
             states,
             workspace_for(cell).packed_model,
             int(mode),
-            margin,
+            margins,
             status,
             distance,
             pair,
             np.empty((0, cell.arrays.pairs.shape[0])),
         )
+        hit = pair >= 0
+        if hit.any():  # each pair's own distance (the kernels give clearance distances)
+            distance[hit] += margins[1 + pair[hit]]
     return BatchResult(status=status, distance=distance, pair=pair, mode=CheckMode(mode))
 
 

@@ -21,6 +21,7 @@ from beatguard import robots as robot_files
 from ._core.layout import HULL_MAX_VERTICES
 from .compilation import compile_cell
 from .errors import BadInput, ModelError, UnknownName
+from .margins import check_rule_names
 from .model import (
     IDENTITY3,
     Cell,
@@ -31,6 +32,8 @@ from .model import (
     Joint,
     JointType,
     Load,
+    MarginRule,
+    Padding,
     Pose,
     Robot,
     RobotInstance,
@@ -927,8 +930,10 @@ def _cell_from_toml(data: dict, path: str, sent_robots: dict[str, str] | None = 
             normal=tuple(normal / np.linalg.norm(normal)),
             rotation=IDENTITY3,
         )
-    collision = top.table("collision", ("allow", "check"), {})
+    collision = top.table("collision", ("allow", "check", "margin", "padding"), {})
     margin = head.number("margin", 0.01, nonnegative=True)
+    margin_rules = _margin_rules(collision)
+    padding = _padding(collision)
     beat = head.number("beat", 0.004, positive=True)
     spec = CellSpec(
         id=cell_id,
@@ -944,8 +949,36 @@ def _cell_from_toml(data: dict, path: str, sent_robots: dict[str, str] | None = 
         platform_ignore=frozenset(plat.strings("ignore", ())),
         allow=collision.name_pairs("allow"),
         check=collision.name_pairs("check"),
+        margins=margin_rules,
+        padding=padding,
     )
-    return compile_cell(replace(spec, poses=_poses(top, spec, scale)))
+    cell = compile_cell(replace(spec, poses=_poses(top, spec, scale)))
+    check_rule_names(cell.shape_names, margin_rules, padding, path)
+    return cell
+
+
+def _margin_rules(collision: _Table) -> tuple[MarginRule, ...]:
+    """`[[collision.margin]]`: pairs with a margin of their own (`model.MarginRule`)."""
+    rules = []
+    for t in collision.tables("margin", ("pair", "margin", "lowest"), []):
+        pair = t.get("pair")
+        if not isinstance(pair, list) or len(pair) != 2 or not all(isinstance(x, str) and x for x in pair):
+            raise t.error("pair", f"expected [name, name]: two shape names or patterns, got {pair!r}")
+        value = t.number("margin", nonnegative=True)
+        lowest = t.number("lowest", value, nonnegative=True)
+        if lowest > value:
+            raise t.error("lowest", f"must be <= the pair's margin {value:g} m, got {lowest!r}")
+        rules.append(MarginRule(pair[0], pair[1], value, lowest))
+    return tuple(rules)
+
+
+def _padding(collision: _Table) -> tuple[Padding, ...]:
+    """`[collision.padding]`: NAME_OR_PATTERN = padding (m) of those shapes (`model.Padding`)."""
+    table = collision.get("padding", {})
+    if not isinstance(table, dict):
+        raise collision.error("padding", f"expected a table of shape names (or patterns) to paddings (m), got {table!r}")
+    t = _Table(table, collision.where("padding"), collision.file, tuple(table))
+    return tuple(Padding(name, t.number(name, nonnegative=True)) for name in table)
 
 
 def _poses(top: _Table, cell: CellSpec, scale: float) -> tuple[tuple[str, tuple[float, ...]], ...]:

@@ -285,12 +285,39 @@ def _state_joints(robots: tuple[RobotInstance, ...]) -> tuple[Joint, ...]:
 
 
 @dataclass(frozen=True, slots=True)
+class MarginRule:
+    """A margin of its own for the pairs of `a` and `b` (`[[collision.margin]]`, docs/ROBOT_FORMAT.md).
+
+    `a`, `b`: shape names (`"right/finger_left"`, `"obstacle/target"`, `"platform"`) or
+    patterns over them (`fnmatch`: `*`, `?`, `[...]`); `margin` (m, >= 0) replaces the cell's
+    margin for every collision-matrix pair of a shape matching `a` with one matching `b`;
+    `lowest` (m, 0 <= lowest <= margin): what a query may lower it to (`QueryOptions.margins`;
+    the margin itself: not lowered). A later rule wins over an earlier one on a pair both name."""
+
+    a: str
+    b: str
+    margin: float
+    lowest: float
+
+
+@dataclass(frozen=True, slots=True)
+class Padding:
+    """Padding (m, >= 0) of the shapes named by `link` (a shape name or a pattern, as
+    `MarginRule`): every pair of such a shape needs `padding` more clearance, as if the shape
+    grew by it (MoveIt's link padding). Two padded shapes add up; a later entry wins."""
+
+    link: str
+    padding: float
+
+
+@dataclass(frozen=True, slots=True)
 class CellSpec:
     """A robot cell as its file states it: robots with base poses, loads, obstacles, platform,
     collision overrides and settings. Frozen; `compile()` gives the `Cell`.
 
-    `margin` (m): a pair whose surface distance is below it collides. `beat` (s): the
-    working-beat interval at which trajectories are checked.
+    `margin` (m): a pair whose surface distance is below it collides, unless `margins` gives
+    the pair one of its own; `padding` adds to a padded shape's pairs (`beatguard.margins`).
+    `beat` (s): the working-beat interval at which trajectories are checked.
     """
 
     id: str
@@ -307,6 +334,8 @@ class CellSpec:
     allow: frozenset[frozenset[str]]
     check: frozenset[frozenset[str]]
     poses: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    margins: tuple[MarginRule, ...] = ()  # pairs with a margin of their own
+    padding: tuple[Padding, ...] = ()  # shapes padded
 
     @property
     def joints(self) -> tuple[Joint, ...]:
@@ -480,4 +509,8 @@ def cell_digest(cell: Cell) -> str:
     h.update(np.array(limits + [(cell.beat, 0.0, 0.0, 0.0)], dtype="<f8").tobytes())
     for name, q in cell.poses:
         h.update(b"\npose " + name.encode() + b" " + np.array(q, dtype="<f8").tobytes())
+    if cell.spec.margins or cell.spec.padding:  # (a cell without either keeps its digest)
+        from beatguard.margins import pair_margins  # absolute: see `_KERNEL_KEY`
+
+        h.update(b"\nmargins " + pair_margins(cell).table.astype("<f8").tobytes())
     return h.hexdigest()

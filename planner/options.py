@@ -4,6 +4,7 @@ margin in its `CollisionRequest`, not in the geometry).
     options = QueryOptions(padding=0.005)     # check at the cell's margin + 5 mm
     state_status(cell, q, ws, options)
     check_batch(cell, states, options=QueryOptions(margin=0.0, mode=CheckMode.MINIMUM))
+    QueryOptions(margins=(PairMargin("right/finger_*", "obstacle/target", 0.002),))  # one pair lower
 
 A cell is never copied to change its margin: every function that checks takes the options.
 """
@@ -36,13 +37,16 @@ class QueryOptions:
     `margin` (m): the margin to check at instead of the cell's (None: the cell's); `padding`
     (m): added to that margin (the planner keeps this much more clearance than it approves
     at); `mode`: how much `check_batch` computes exactly; `explain`: `check` reports every
-    pair's exact distance and relation.
+    pair's exact distance and relation; `margins`: margins of named pairs for this query
+    (`beatguard.margins.PairMargin`: up always, down only as far as the cell's
+    `[[collision.margin]]` `lowest` lets them; `margin_table` refuses the rest).
     """
 
     margin: float | None = None
     padding: float = 0.0
     mode: CheckMode = CheckMode.VERDICT
     explain: bool = False
+    margins: tuple = ()
 
     def __post_init__(self) -> None:
         if self.margin is not None and not self.margin >= 0.0:  # NaN too
@@ -50,9 +54,17 @@ class QueryOptions:
         if not self.padding >= 0.0:
             raise BadInput(f"padding: expected a number >= 0 (m), got {self.padding!r}", field="padding")
         object.__setattr__(self, "mode", CheckMode(self.mode))
+        from .margins import PairMargin
+
+        margins = tuple(self.margins)
+        for i, m in enumerate(margins):
+            if not isinstance(m, PairMargin):
+                raise BadInput(f"margins[{i}]: expected a PairMargin(a, b, margin), got {m!r}", field=f"margins[{i}]")
+        object.__setattr__(self, "margins", margins)
 
     def margin_for(self, cell: Cell) -> float:
-        """The margin (m) this query checks `cell` at: its own (or `margin`) plus `padding`."""
+        """The margin (m) this query checks `cell` at: its own (or `margin`) plus `padding` (a
+        pair with a margin of its own, or padded shapes, adds its offset: `beatguard.margins`)."""
         base = cell.margin if self.margin is None else self.margin
         return base + self.padding if self.padding else base
 

@@ -26,7 +26,7 @@ import ctypes
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import numpy as np
@@ -419,6 +419,7 @@ def plan(
     padding: float = PLANNING_PADDING,
     deadline: Deadline | None = None,
     stop_at_waypoints: bool = False,
+    options: QueryOptions | None = None,
 ) -> PlanResult:
     """Plan from `start` to `goal` (rad / m), time the path with ruckig, approve it at the beat.
 
@@ -433,6 +434,8 @@ def plan(
     that path.
 
     The planner keeps `padding` (m) beyond the cell's margin; the approval checks the margin.
+    `options`: the query's margins (`QueryOptions.margin`, `.margins`; its padding adds to
+    `padding` in the search only), for the end checks, the search and the approval alike.
     With a `deadline`, the search gets `time_limit` s or until `deadline.solve_by`, whichever
     comes first, and the plan raises `PlanStopped` when the deadline passes (or it is
     cancelled) before the answer is complete (checked before each step; see the module).
@@ -450,10 +453,13 @@ def plan(
     seed = validate_seed(seed)
     name = cls.__name__
     ws = workspace_for(cell)  # this thread's: the end checks and the approval (the planner's threads take theirs)
+    extra_padding = 0.0
+    if options is not None and options.padding:  # the query's padding is the search's only
+        extra_padding, options = options.padding, replace(options, padding=0.0)
     ends = []
     for q, which in ((start, "start"), (goal, "goal")):
-        verdict = check(cell, q, workspace=ws)
-        ends.append(verdict.min_distance)
+        verdict = check(cell, q, workspace=ws, options=options)
+        ends.append(verdict.min_distance - verdict.margin)  # the deciding pair's clearance over its margin
         problem = _endpoint_problem(verdict, which)
         if problem is not None:
             where = f"{problem['a']} - {problem['b']}" if "a" in problem else problem["joint"]
@@ -467,7 +473,8 @@ def plan(
             )
 
     # Both ends must stay valid for the padded planner: pad at most half their spare clearance.
-    padding = max(0.0, min(padding, 0.5 * (min(ends) - cell.margin)))
+    padding = max(0.0, min(padding, 0.5 * min(ends))) + extra_padding
+    search = QueryOptions(padding=padding) if options is None else replace(options, padding=padding)
     with _seed_lock:
         # A seed set before the setup and planner create their random generators gives the same
         # path for the same seed (OMPL logs a spurious error when it is not the process's first).
@@ -475,7 +482,7 @@ def plan(
         ou.RNG.setSeed(seed)
         ou.setLogLevel(ou.LOG_WARN)
         stop = None if deadline is None else deadline.passed
-        wired = setup_ompl(cell, stop, QueryOptions(padding=padding))  # the planner's margin: the cell's + padding
+        wired = setup_ompl(cell, stop, search)  # the planner's margin: the query's + padding
         wired.motion.configurations = 0
         ss, space = wired.setup, wired.space
         s_start, s_goal = space.allocState(), space.allocState()
@@ -535,9 +542,9 @@ def plan(
         deadline.check("the approval")
     t0 = time.perf_counter()
     if stop_at_waypoints:
-        approval, motion = approve_timed_path(cell, timed, beat, workspace=ws), timed
+        approval, motion = approve_timed_path(cell, timed, beat, workspace=ws, options=options), timed
     else:
-        approval, motion, timed = shortcut_for_time(cell, timed, beat, workspace=ws)
+        approval, motion, timed = shortcut_for_time(cell, timed, beat, workspace=ws, options=options)
         path = timed.waypoints
         if approval.interpolation == "quintic":  # what was certified, and what its id covers
             motion = hermite(approval.t, approval.q, approval.qd, approval.qdd)
@@ -567,6 +574,7 @@ def plan(
 def warm_up(cell: Cell) -> None:
     """Load (or, on a first run, compile) every kernel (`_core.warmup.warm_up`) and set OMPL up
     for `cell`, so that no request pays for it."""
-    core_warm_up(cell.arrays, cell.home, cell.margin, workspace_for(cell).packed_model)
+    ws = workspace_for(cell)
+    core_warm_up(cell.arrays, cell.home, ws.margins, ws.packed_model)
     check(cell, cell.home)
     setup_ompl(cell)

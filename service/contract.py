@@ -67,6 +67,23 @@ class Load(Struct, forbid_unknown_fields=True):
 
 Loads = Annotated[list[Load], Meta(description="replaces the cell's loads for this request ([] removes them)")]
 
+MAX_MARGINS = 64  # entries of a request's `margins`
+
+
+class PairMarginEntry(Struct, forbid_unknown_fields=True):
+    """A margin of this request's own (m) for the pairs of two shapes, each a shape name or a
+    pattern (`*`, `?`, `[...]`): up always, down only as far as the cell's `[[collision.margin]]`
+    `lowest` lets that pair go (docs/PROTOCOL.md "Margins per pair")."""
+
+    pair: Annotated[list[str], Meta(min_length=2, max_length=2)]
+    margin: Annotated[float, Meta(ge=0.0, description="m")]
+
+
+Margins = Annotated[
+    list[PairMarginEntry],
+    Meta(max_length=MAX_MARGINS, description="margins of named pairs for this request, bounded by the cell"),
+]
+
 
 # --------------------------------------------------------------------------- requests
 # Field order is the order the messages list them in ("allowed: ..."); the caller's cell
@@ -83,6 +100,7 @@ class CheckRequest(Struct, forbid_unknown_fields=True):
     pose: str | msgspec.UnsetType = msgspec.UNSET
     units: Units = "rad"
     loads: Loads | None = None
+    margins: Margins | None = None
     explain: bool = False
     request_id: RequestId | None = None
     cell_digest: Digest | None = None
@@ -101,6 +119,7 @@ class PlanRequest(Struct, forbid_unknown_fields=True):
     speed_scale: SpeedScale | None = DEFAULT_SPEED_SCALE
     seed: Annotated[int, Meta(ge=1, lt=SEED_END)] | None = None
     loads: Loads | None = None
+    margins: Margins | None = None
     stop_at_waypoints: bool = False
     request_id: RequestId | None = None
     cell_digest: Digest | None = None
@@ -169,6 +188,7 @@ ApproveRequest = msgspec.defstruct(
         ("trajectory", TrajectoryOrMessage | None, None),
         ("units", Units, "rad"),
         ("loads", Loads | None, None),
+        ("margins", Margins | None, None),
         ("beat", Beat | None, None),
         ("speed_scale", SpeedScale | None, DEFAULT_SPEED_SCALE),
         ("interpolation", Interpolation | None, None),
@@ -233,6 +253,7 @@ class Pair(Struct):
     relation: str
     a_shape: int | msgspec.UnsetType = msgspec.UNSET
     b_shape: int | msgspec.UnsetType = msgspec.UNSET
+    margin: Annotated[float, Meta(description="m: the pair's own margin, where it has one")] | msgspec.UnsetType = msgspec.UNSET
 
 
 class JointLimitViolation(Struct):
@@ -340,6 +361,7 @@ class InfoReply(Reply):
     beat: float
     pairs: int
     checked_pairs: list[list[str]]
+    pair_margins: list[dict[str, Any]]
     static_pairs: list[dict[str, Any]]
     poses: dict[str, list[float]]
     digest: Digest
@@ -391,6 +413,7 @@ def schemas() -> dict:
 
 __all__ = [
     "MAX_EXPLAIN_STATES",
+    "MAX_MARGINS",
     "MAX_STATES",
     "OPERATIONS",
     "ApproveRequest",

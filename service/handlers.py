@@ -17,6 +17,7 @@ from beatguard.service.requests import (
     joint_vector,
     optional_number,
     parse_approve,
+    query_options,
     reject_unknown,
     require_object,
     state_or_pose,
@@ -36,6 +37,7 @@ def do_check(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
     units = units_scale(data)
     explain = flag(data, "explain")
     cell = cell_for_request(cell, data, units)
+    options = query_options(cell, data)
     if sum(key in data for key in ("q", "states", "pose")) != 1:
         raise BadInput('q: give exactly one of "q" (one state), "states" (a list of states) or "pose" (a name)', field="q")
     if "pose" in data:
@@ -52,7 +54,7 @@ def do_check(cell: Cell, data: dict) -> tuple[dict, list[dict]]:
         )
     results, alarms = [], []
     for k, q in enumerate(states):
-        verdict = check(cell, q, explain=explain)
+        verdict = check(cell, q, explain=explain, options=options)
         result = verdict_json(cell, verdict, world_shapes(cell, q) if explain else None)
         results.append(result)
         if not verdict.valid:
@@ -78,6 +80,7 @@ def do_plan(cell: Cell, data: dict, deadline=None) -> tuple[dict, list[dict]]:
     stop = flag(data, "stop_at_waypoints")
     units = units_scale(data)
     cell = cell_for_request(cell, data, units)
+    options = query_options(cell, data)
     for key in ("start", "goal"):
         if key not in data:
             raise BadInput(f"{key}: required field is missing", field=key)
@@ -93,6 +96,7 @@ def do_plan(cell: Cell, data: dict, deadline=None) -> tuple[dict, list[dict]]:
         speed_scale=optional_number(data, "speed_scale", contract.DEFAULT_SPEED_SCALE),
         deadline=deadline,
         stop_at_waypoints=stop,
+        options=options,
     )
     reply = plan_json(result)
     return reply, _approval_alarms("plan", reply)
@@ -106,8 +110,9 @@ def approval_of(cell: Cell, data: dict):
     units = units_scale(data)
     cell = cell_for_request(cell, data, units)
     request = parse_approve(cell, data, extra_keys=("request_id",))
+    options = query_options(cell, data)
     speed_scale = optional_number(data, "speed_scale", contract.DEFAULT_SPEED_SCALE)
-    approval, timing = approve_request(cell, request, beat=data.get("beat"), speed_scale=speed_scale)
+    approval, timing = approve_request(cell, request, beat=data.get("beat"), speed_scale=speed_scale, options=options)
     return cell, request, approval, timing
 
 

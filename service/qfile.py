@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from beatguard import BadInput, Cell, CheckStatus, JointLimitViolation, PairResult, Relation, Verdict
 from beatguard._core.batch_kernels import report_batch_kernel
+from beatguard.margins import margin_table
 
 from . import qfile_kernels as bk
 from .qfile_kernels import LINE_BLANK, LINE_OK, LINE_OTHER, parse_state_lines
@@ -183,7 +184,7 @@ class BatchReport:
 class BatchReporter:
     """Full reports of many states of `cell` (rad / m, finite), and their JSON lines."""
 
-    def __init__(self, cell: Cell) -> None:
+    def __init__(self, cell: Cell, options=None) -> None:
         self.cell = cell
         a = cell.arrays
         self.n_pairs = a.pairs.shape[0]
@@ -192,7 +193,10 @@ class BatchReporter:
         self._digest = digest_of(cell)  # each state's `cell_digest`, as `handlers.handle` names it
         # Links of several shapes: a pair of links is reported once, by its closest shapes, with
         # their indices; the compiled line writer knows neither, so such cells take Python's.
-        self._several = any(part >= 0 for part in cell.shape_parts)
+        # So do cells whose pairs have margins of their own (`beatguard.margins`): each report
+        # names its deciding pair's margin.
+        self._margins = margin_table(cell, options)  # `options`: a request's margins (`requests.query_options`)
+        self._several = any(part >= 0 for part in cell.shape_parts) or bool((self._margins[1:] != 0.0).any())
         self._joint_names = cell.joint_names
         self._out = self._text = None  # arrays reused from batch to batch
         d = json.dumps
@@ -245,9 +249,7 @@ class BatchReporter:
         a, n = self.cell.arrays, len(q)
         out = self._arrays(n)
         start = time.perf_counter()
-        report_batch_kernel(
-            q, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, self.cell.margin, *out.values()
-        )
+        report_batch_kernel(q, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, self._margins, *out.values())
         elapsed = (time.perf_counter() - start) * 1e6 / n
         if (out["n_limit"] < 0).any():  # a non-finite value got past the parser: never a verdict
             raise RuntimeError("non-finite state in a checked batch")
@@ -263,10 +265,12 @@ class BatchReporter:
 
     def verdict(self, r: BatchReport, k: int) -> Verdict:
         """State k's `Verdict`, as `check` gives it (elapsed_us: the batch's share)."""
-        names, parts = self.cell.pair_names, self.cell.pair_parts
+        names, parts, margins = self.cell.pair_names, self.cell.pair_parts, self._margins
 
-        def pair(p: int, d: float, rel: int) -> PairResult:
-            return PairResult(names[p][0], names[p][1], d, _RELATIONS[rel], parts[p][0], parts[p][1])
+        def pair(p: int, d: float, rel: int) -> PairResult:  # d: a clearance distance (`beatguard.margins`)
+            off = float(margins[1 + p])
+            own = float(margins[0]) + off if off != 0.0 else float("nan")
+            return PairResult(names[p][0], names[p][1], d + off, _RELATIONS[rel], parts[p][0], parts[p][1], own)
 
         collisions, seen = [], set()  # hits come closest first: each pair of names once
         n_hits = int(r.n_hits[k])
@@ -277,10 +281,11 @@ class BatchReporter:
                 seen.add(names[h])
                 collisions.append(pair(h, dist, rel))
         d, p = float(r.distance[k]), int(r.pair[k])
+        off = float(margins[1 + p]) if p >= 0 else 0.0  # the deciding pair's own distance and margin
         return Verdict(
             status=CheckStatus(int(r.status[k])),
-            min_distance=d,
-            margin=self.cell.margin,
+            min_distance=d + off,
+            margin=float(margins[0]) + off,
             closest=pair(p, d, int(r.relation[k])) if p >= 0 else None,
             collisions=tuple(collisions),
             joint_limit_violations=tuple(self._limits(r.states[k])) if r.n_limit[k] else (),

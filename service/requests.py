@@ -14,7 +14,8 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-from beatguard import BadInput, Cell, parse_loads
+from beatguard import BadInput, Cell, QueryOptions, parse_loads
+from beatguard.margins import PairMargin, margin_table
 from beatguard.validation import validate_beat
 
 from . import contract
@@ -295,3 +296,38 @@ def _same_path(cell: Cell, path: np.ndarray, q: np.ndarray, beat) -> None:
                 detail="the trajectory does not pass this waypoint",
             )
         at += int(near[0])
+
+
+def query_options(cell: Cell, data: dict) -> QueryOptions | None:
+    """The request's `margins` (`[{"pair": [a, b], "margin": m}, ...]`, m) as query options,
+    checked against what `cell` lets a request lower (`beatguard.margins.margin_table`); None
+    without them. BadInput naming `margins[i]` and its field."""
+    entries = data.get("margins")
+    if entries is None:
+        return None
+    if not isinstance(entries, list):
+        raise BadInput(f'margins: expected a list of {{"pair": [a, b], "margin": m}}, got {entries!r}'[:300], field="margins")
+    if len(entries) > contract.MAX_MARGINS:
+        raise BadInput(f"margins: at most {contract.MAX_MARGINS} entries, got {len(entries)}", field="margins")
+    out = []
+    for i, entry in enumerate(entries):
+        where = f"margins[{i}]"
+        if not isinstance(entry, dict):
+            raise BadInput(f'{where}: expected {{"pair": [a, b], "margin": m}}, got {entry!r}'[:300], field=where)
+        unknown = sorted(set(entry) - {"pair", "margin"})
+        if unknown:
+            raise BadInput(
+                f"{where}: unknown field(s) {', '.join(unknown)}; allowed: pair, margin", field=f"{where}.{unknown[0]}"
+            )
+        pair = entry.get("pair")
+        if not isinstance(pair, list) or len(pair) != 2 or not all(isinstance(x, str) and x for x in pair):
+            raise BadInput(
+                f"{where}.pair: expected [name, name] (shape names or patterns), got {pair!r}"[:300], field=f"{where}.pair"
+            )
+        value = entry.get("margin")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value < math.inf:
+            raise BadInput(f"{where}.margin: expected a number >= 0 (m), got {value!r}"[:300], field=f"{where}.margin")
+        out.append(PairMargin(pair[0], pair[1], float(value)))
+    options = QueryOptions(margins=tuple(out))
+    margin_table(cell, options)  # refused here, before anything is checked
+    return options

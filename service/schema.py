@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from beatguard import (
     Cell,
     CheckStatus,
@@ -20,6 +21,7 @@ from beatguard import (
     cell_digest,
 )
 from beatguard._core.layout import BOX_HALF_EXTENTS, HULL_COUNT, ROUND_RADIUS
+from beatguard.margins import margin_table, pair_margins
 
 
 def _num(x: float) -> float | None:
@@ -55,7 +57,15 @@ def verdict_json(cell: Cell, verdict: Verdict, shapes: list[WorldShape] | None =
 
 def _pair_of(d: dict) -> PairResult:
     distance = math.nan if d["distance"] is None else float(d["distance"])
-    return PairResult(d["a"], d["b"], distance, Relation[d["relation"].upper()], d.get("a_shape", -1), d.get("b_shape", -1))
+    return PairResult(
+        d["a"],
+        d["b"],
+        distance,
+        Relation[d["relation"].upper()],
+        d.get("a_shape", -1),
+        d.get("b_shape", -1),
+        float(d.get("margin", math.nan)),
+    )
 
 
 def verdict_from_json(data: dict) -> Verdict:
@@ -104,6 +114,25 @@ def link_pairs(cell: Cell) -> list[list[str]]:
     return [list(p) for p in dict.fromkeys(cell.pair_names)]
 
 
+def pair_margins_json(cell: Cell) -> list[dict]:
+    """The link pairs with a margin of their own (`[[collision.margin]]`, padding): `a`, `b`,
+    `margin` (m, with padding), and `lowest` (m) where a request may lower it that far."""
+    pm = pair_margins(cell)
+    if not pm.ruled and not (~np.isnan(pm.lowest)).any():
+        return []
+    table = margin_table(cell)
+    out = {}
+    for p, (a, b) in enumerate(cell.pair_names):
+        own, lowest = float(table[0] + table[1 + p]), pm.lowest[p]
+        if (a, b) in out or (own == cell.margin and np.isnan(lowest)):
+            continue
+        entry = {"a": a, "b": b, "margin": own}
+        if not np.isnan(lowest):
+            entry["lowest"] = float(lowest + pm.pad[p])
+        out[(a, b)] = entry
+    return list(out.values())
+
+
 def static_pairs_json(cell: Cell) -> list[dict]:
     """The pairs left out of the matrix because nothing moves them relative to each other."""
     return [{"a": a, "b": b, "distance": _num(d)} for a, b, d in cell.static_pairs]
@@ -142,6 +171,7 @@ def cell_info_json(cell: Cell) -> dict:
         "beat": cell.beat,
         "pairs": len(cell.arrays.pairs),
         "checked_pairs": link_pairs(cell),
+        "pair_margins": pair_margins_json(cell),
         "static_pairs": static_pairs_json(cell),
         "poses": {"home": [float(v) for v in cell.home], **{name: [float(v) for v in q] for name, q in cell.poses}},
         "digest": cell_digest(cell),
@@ -154,6 +184,7 @@ def matrix_json(cell: Cell) -> dict:
         "cell": cell.id,
         "shapes": list(dict.fromkeys(cell.shape_names)),
         "pairs": link_pairs(cell),
+        "pair_margins": pair_margins_json(cell),
         "static_pairs": static_pairs_json(cell),
     }
 

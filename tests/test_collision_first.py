@@ -7,6 +7,7 @@ from beatguard import CheckMode, approval, check, check_batch, load_cell
 from beatguard._core import certificate, detection
 from beatguard._core.layout import MODE_MINIMUM, ROW_LENGTH, SPHERE_WIDTH, CertifyStatus, certification
 from beatguard.approval import ViolationKind, approve_path, approve_trajectory
+from beatguard.margins import margin_table
 from beatguard.timing import time_parametrize
 from conftest import DATA
 
@@ -222,7 +223,7 @@ def certify(cell, knots, budget):
         a.shape_f,
         a.pairs,
         MODE_MINIMUM,
-        cell.margin,
+        margin_table(cell),
         np.empty(len(knots), np.int8),
         np.empty(len(knots)),
         np.empty(len(knots), np.int64),
@@ -245,7 +246,7 @@ def certify(cell, knots, budget):
             frames,
             world,
             spheres,
-            cell.margin,
+            margin_table(cell),
             *scratch,
         )
     )
@@ -282,7 +283,7 @@ def test_a_contact_after_an_unproven_piece_wins(ur5):
             frames,
             world,
             spheres,
-            ur5.margin,
+            margin_table(ur5),
             *ws_scratch,
         )
     )

@@ -6,6 +6,7 @@ import pytest
 from beatguard import load_cell
 from beatguard.curves import curvature_bounds, deviation, evaluate, from_timed_path, hermite
 from beatguard.errors import BadInput
+from beatguard.margins import margin_table
 from beatguard.timing import time_parametrize
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -149,7 +150,7 @@ def _certify(cell, curve, linear=False):
     spheres = np.zeros((a.shape_i.shape[0], SPHERE_WIDTH))
     for i, q in enumerate(knots):
         detection.check_kernel(
-            q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres, pair_d[i], 1, cell.margin
+            q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres, pair_d[i], 1, margin_table(cell)
         )
     scratch = certificate.certify_scratch(cell.n_joints, a.pairs.shape[0], 200_000)
     common = (
@@ -164,7 +165,7 @@ def _certify(cell, curve, linear=False):
         frames,
         world,
         spheres,
-        cell.margin,
+        margin_table(cell),
         *scratch,
     )
     if linear:

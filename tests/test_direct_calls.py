@@ -9,6 +9,7 @@ from beatguard import BadInput, CheckMode, CheckStatus, check, check_batch, load
 from beatguard._core import batch_kernels, detection
 from beatguard._core.layout import MODE_ALL, certification
 from beatguard.detector import segment_certificate, workspace_for
+from beatguard.margins import margin_table
 from beatguard.planning import StateReader, _state_array, setup_ompl
 
 
@@ -111,7 +112,19 @@ def test_motion_sweep_is_the_minimum_sweep_with_sound_bounds(cell):
     exact = np.empty((n, p))
     st, d, pr = np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64)
     detection.check_batch_kernel(
-        states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL, cell.margin, st, d, pr, exact
+        states,
+        a.joint_i,
+        a.joint_f,
+        a.fixed_frames,
+        a.shape_i,
+        a.shape_f,
+        a.pairs,
+        MODE_ALL,
+        margin_table(cell),
+        st,
+        d,
+        pr,
+        exact,
     )
     minimum = check_batch(cell, states, mode=CheckMode.MINIMUM)
     for chunks in (1, 3, 8):
@@ -125,7 +138,7 @@ def test_motion_sweep_is_the_minimum_sweep_with_sound_bounds(cell):
             a.shape_f,
             a.pairs,
             np.ascontiguousarray(a.pair_sweep.max(axis=1)),
-            cell.margin,
+            margin_table(cell),
             chunks,
             *out,
         )
@@ -151,10 +164,10 @@ def test_batch_and_certificate_entries_are_their_kernels_alike(cell, states):
     n, n_pairs = knots.shape[0], a.pairs.shape[0]
     raw = (np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, n_pairs)))
     detection.check_batch_kernel(
-        knots, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL, cell.margin, *raw
+        knots, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, MODE_ALL, margin_table(cell), *raw
     )
     entry = (np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, n_pairs)))
-    packed.batch_entry(knots, ws.packed_model, MODE_ALL, cell.margin, *entry)
+    packed.batch_entry(knots, ws.packed_model, MODE_ALL, margin_table(cell), *entry)
     assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(raw, entry))
     knot_d = raw[3]
     curve = hermite(np.arange(float(n)), knots)
@@ -177,12 +190,12 @@ def test_batch_and_certificate_entries_are_their_kernels_alike(cell, states):
             frames,
             world,
             spheres,
-            cell.margin,
+            margin_table(cell),
             *scratch,
             *extra,
         )
         pools = packed.pack_pools(*certificate.certify_scratch(cell.n_joints, n_pairs, 2000))
-        got = entry_kernel(knots, knot_d, ws.packed_model, ws.packed_scratch, pools, cell.margin, *extra)
+        got = entry_kernel(knots, knot_d, ws.packed_model, ws.packed_scratch, pools, margin_table(cell), *extra)
         assert packed._same(got, expected), kernel
 
 
@@ -215,7 +228,7 @@ def test_direct_calls_without_an_entry_point_are_the_dispatchers_alike(cell, sta
     from beatguard._core.layout import MODE_MINIMUM
 
     ws = workspace_for(cell)
-    m, s, p, margin = ws.packed_model, ws.packed_scratch, ws.packed_pools, float(cell.margin)
+    m, s, p, margin = ws.packed_model, ws.packed_scratch, ws.packed_pools, margin_table(cell)
     home = _strided(cell.home)
     examples = {
         packed.status_entry: (home, m, s, margin),

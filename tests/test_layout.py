@@ -10,6 +10,7 @@ from beatguard._core import certificate, detection, geometry, layout
 from beatguard._core.layout import Certification, CertifyStatus, Convention, JointType, ShapeKind, certification
 from beatguard.compilation import compile_cell
 from beatguard.detector import CheckMode, CheckStatus, world_shapes
+from beatguard.margins import margin_table
 from beatguard.model import (
     Cell,
     CellSpec,
@@ -218,7 +219,19 @@ def test_certification_is_a_typed_record():
     q = cell.home
     found = certification(
         certificate.segment_clear(
-            q, q, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, a.pair_sweep, frames, world, spheres, cell.margin, *scratch
+            q,
+            q,
+            a.joint_i,
+            a.joint_f,
+            a.shape_i,
+            a.shape_f,
+            a.pairs,
+            a.pair_sweep,
+            frames,
+            world,
+            spheres,
+            margin_table(cell),
+            *scratch,
         )
     )
     assert found == Certification(CertifyStatus.CERTIFIED, -1, 0.0, -1, math.inf, 0) and found.certified
@@ -237,7 +250,7 @@ def test_certification_is_a_typed_record():
             frames,
             world,
             spheres,
-            cell.margin,
+            margin_table(cell),
             *scratch,
         )
     )

@@ -13,6 +13,7 @@ import re
 import numpy as np
 import pytest
 from beatguard import CheckStatus, ModelError, check, check_batch, load_cell, load_robot, parse_loads, world_shapes
+from beatguard.margins import margin_table
 from beatguard.model import Geometry, cell_notices
 from beatguard.service.cli import main
 from conftest import DATA
@@ -421,7 +422,19 @@ def test_the_minimum_sweep_leaves_every_pair_a_lower_bound_and_every_run_that_ma
     for mode in (MODE_ALL, MODE_MINIMUM):
         st, d, pr, pair_d = np.empty(n, np.int8), np.empty(n), np.empty(n, np.int64), np.empty((n, p))
         detection.check_batch_kernel(
-            states, a.joint_i, a.joint_f, a.fixed_frames, a.shape_i, a.shape_f, a.pairs, mode, cell.margin, st, d, pr, pair_d
+            states,
+            a.joint_i,
+            a.joint_f,
+            a.fixed_frames,
+            a.shape_i,
+            a.shape_f,
+            a.pairs,
+            mode,
+            margin_table(cell),
+            st,
+            d,
+            pr,
+            pair_d,
         )
         out[mode] = d, pair_d
     (d_all, exact), (d_min, pruned) = out[MODE_ALL], out[MODE_MINIMUM]

@@ -13,6 +13,7 @@ from beatguard import load_cell
 from beatguard import robots as robot_files
 from beatguard._core import detection
 from beatguard._core.layout import JOINT_CHILD, JOINT_PARENT, JOINT_SOURCE, MODE_ALL, SHAPE_FRAME, SHAPE_FRAME_B
+from beatguard.margins import margin_table
 from conftest import DATA
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -40,7 +41,7 @@ def pair_distances(cell, states: np.ndarray) -> np.ndarray:
         a.shape_f,
         a.pairs,
         MODE_ALL,
-        cell.margin,
+        margin_table(cell),
         np.empty(n, np.int8),
         np.empty(n),
         np.empty(n, np.int64),

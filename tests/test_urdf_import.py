@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from beatguard import check, frame_poses, load_cell, load_robot, world_shapes
 from beatguard._core.layout import MODE_ALL
+from beatguard.margins import margin_table
 from beatguard.service.cli import main
 from conftest import robot_data_share
 
@@ -246,7 +247,7 @@ def test_the_motion_bound_holds_on_an_imported_tree_with_a_mimic_joint(imported,
             a.shape_f,
             a.pairs,
             MODE_ALL,
-            cell.margin,
+            margin_table(cell),
             np.empty(n, np.int8),
             np.empty(n),
             np.empty(n, np.int64),

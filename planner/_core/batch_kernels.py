@@ -24,7 +24,7 @@ def report_batch_kernel(
     shape_i,
     shape_f,
     pairs,
-    margin,
+    margins,
     out_status,
     out_distance,
     out_pair,
@@ -71,7 +71,7 @@ def report_batch_kernel(
                 spheres,
                 pair_d,
                 MODE_MINIMUM,
-                margin,
+                margins,
                 hits,
                 hit_relation,
                 hit_distance,
@@ -103,7 +103,7 @@ def sweep_motion_kernel(
     shape_f,
     pairs,
     pair_sweep_max,
-    margin,
+    margins,
     n_chunks,
     out_status,
     out_distance,
@@ -149,59 +149,14 @@ def sweep_motion_kernel(
             first = arg
             lb_min = np.inf
             for p in range(n_pairs):
-                lb = kernels._lower_bound(spheres, pairs[p, 0], pairs[p, 1])
+                lb = kernels._lower_bound(spheres, pairs[p, 0], pairs[p, 1]) - margins[1 + p]  # a clearance distance
                 if k > start:
                     lb = max(lb, out_pair_d[k - 1, p] - pair_sweep_max[p] * step)
                 pair_d[p] = lb
                 if arg < 0 and -np.inf < lb < lb_min:
                     lb_min = lb
                     first = p
-            best, arg = kernels.minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, True, margin)
+            best, arg = kernels.minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, True, margins)
             out_distance[k] = best
             out_pair[k] = arg
-            out_status[k] = kernels.status_code(n_limit, best, margin)
-
-
-def warm_up(cell) -> None:
-    """Compile (or load) this module's kernels for the argument types the command line passes
-    (`beatguard.service.qfile`), on empty inputs: `detector`'s first workspace calls it when the
-    kernels are not cached yet, so that one run leaves every kernel cached."""
-    a = cell.arrays
-    n_pairs = a.pairs.shape[0]
-    i8, i64 = np.int8, np.int64
-    states = np.ascontiguousarray(cell.home[None, :])
-    report_batch_kernel(
-        states,
-        a.joint_i,
-        a.joint_f,
-        a.fixed_frames,
-        a.shape_i,
-        a.shape_f,
-        a.pairs,
-        cell.margin,
-        np.empty(1, i8),
-        np.empty(1),
-        np.empty(1, i64),
-        np.empty(1, i64),
-        np.empty(1, i64),
-        np.empty(1, i64),
-        np.empty((1, n_pairs), i64),
-        np.empty((1, n_pairs), i64),
-        np.empty((1, n_pairs)),
-    )
-    sweep_motion_kernel(
-        states,
-        a.joint_i,
-        a.joint_f,
-        a.fixed_frames,
-        a.shape_i,
-        a.shape_f,
-        a.pairs,
-        np.ascontiguousarray(a.pair_sweep.max(axis=1)),
-        cell.margin,
-        1,
-        np.empty(1, i8),
-        np.empty(1),
-        np.empty(1, i64),
-        np.empty((1, n_pairs)),
-    )
+            out_status[k] = kernels.status_code(n_limit, best, margins[0])

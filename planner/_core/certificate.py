@@ -135,7 +135,7 @@ def _certify(
     frames,
     world,
     spheres,
-    margin,
+    margins,
     pool_q,
     pool_d,
     pool_u,
@@ -157,6 +157,7 @@ def _certify(
     evaluates the curve, and every piece's sweep includes its deviation from its chord."""
     n = knots.shape[1]
     n_pairs = pairs.shape[0]
+    margin = margins[0]  # on clearance distances (`detection.sweep_pairs`)
     limit = budget[0]
     checked = 0
     sweep_max = _largest(pair_sweep)
@@ -241,7 +242,7 @@ def _certify(
                     pool_q[m, j] = 0.5 * (pool_q[a, j] + pool_q[b, j])
             forward_kinematics(pool_q[m], joint_i, joint_f, frames)
             world_shapes_kernel(frames, shape_i, shape_f, world, spheres)
-            sweep_pairs(frames, shape_i, shape_f, pairs, world, spheres, pool_d[m], MODE_MINIMUM, margin)
+            sweep_pairs(frames, shape_i, shape_f, pairs, world, spheres, pool_d[m], MODE_MINIMUM, margins)
             checked += 1
             stack[top - 1, 0] = m  # the chain ... b, m, a: the left half (a, m) comes next
             stack[top, 0] = a
@@ -264,7 +265,7 @@ def certify_polyline(
     frames,
     world,
     spheres,
-    margin,
+    margins,
     pool_q,
     pool_d,
     pool_u,
@@ -302,7 +303,7 @@ def certify_polyline(
         frames,
         world,
         spheres,
-        margin,
+        margins,
         pool_q,
         pool_d,
         pool_u,
@@ -326,7 +327,7 @@ def certify_curve(
     frames,
     world,
     spheres,
-    margin,
+    margins,
     pool_q,
     pool_d,
     pool_u,
@@ -357,7 +358,7 @@ def certify_curve(
         frames,
         world,
         spheres,
-        margin,
+        margins,
         pool_q,
         pool_d,
         pool_u,
@@ -385,7 +386,7 @@ def segment_clear(
     frames,
     world,
     spheres,
-    margin,
+    margins,
     pool_q,
     pool_d,
     pool_u,
@@ -405,9 +406,9 @@ def segment_clear(
             if not math.isfinite(q[j]):
                 return CERTIFY_COLLISION, 0, float(e), -1, np.nan, 0, float(e)
         d, p, n_limit = check_kernel(
-            q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, ends_d[e], MODE_MINIMUM, margin
+            q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, ends_d[e], MODE_MINIMUM, margins
         )
-        if n_limit > 0 or not d >= margin:
+        if n_limit > 0 or not d >= margins[0]:
             return CERTIFY_COLLISION, 0, float(e), p, d, 0, float(e)
         for j in range(q.shape[0]):
             knots[e, j] = q[j]
@@ -423,7 +424,7 @@ def segment_clear(
         frames,
         world,
         spheres,
-        margin,
+        margins,
         pool_q,
         pool_d,
         pool_u,

@@ -468,29 +468,38 @@ def joint_limit_count(q, joint_f):
 
 
 @njit(cache=True, nogil=True)
-def sweep_pairs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, mode, margin):
+def sweep_pairs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, mode, margins):
     """Distances of the collision-matrix pairs, the group spheres computed (`place_groups` or
     `world_shapes_kernel`; in MODE_ALL every shape placed): the shapes of a group left unplaced
     are placed (`_ensure_placed`) the first time a pair of theirs gets past its run's bound.
 
-    Returns (distance, pair index): in MODE_VERDICT the first pair below `margin` (or
-    (inf, -1)) with its `pair_distance_below`, and `pair_d` is not written; otherwise the exact
-    minimum. In MODE_MINIMUM
-    `pair_d[p]` is the exact signed distance of every link pair that could be below the margin
+    `margins` (P + 1,) m (`layout` MARGIN_*): margins[0] the margin, margins[1 + p] pair p's
+    offset: pair p collides when its distance is below margins[0] + margins[1 + p] (its own
+    margin and its links' padding; constant over a run). Every distance here and in `pair_d`
+    is a pair's *clearance distance*, its distance less its offset, so that one margin
+    decides for every pair (without offsets: the distance itself).
+
+    Returns (clearance distance, pair index): in MODE_VERDICT the first pair below the margin
+    (or (inf, -1)) with its `pair_distance_below`, and `pair_d` is not written; otherwise the
+    exact minimum. In MODE_MINIMUM
+    `pair_d[p]` is the exact clearance distance of every link pair that could be below the margin
     or the minimum (of a run of shape pairs, its smallest: `_minimum_by_runs`), and a lower
     bound for the pairs skipped; in MODE_ALL it is exact.
     """
     n_pairs = pairs.shape[0]
     if mode == MODE_VERDICT:
+        margin = margins[0]
         p = 0
         while p < n_pairs:
             end = pairs[p, PAIR_RUN_END]
             ga = pairs[p, PAIR_GROUP_A]
             gb = pairs[p, PAIR_GROUP_B]
-            if _group_lower_bound(spheres, ga, gb) >= margin:  # the run's groups' spheres first,
+            off = margins[1 + p]  # the run's offset
+            limit = margin + off  # its pairs' own margin, on their distances
+            if _group_lower_bound(spheres, ga, gb) >= limit:  # the run's groups' spheres first,
                 p = end
                 continue
-            if _group_box_gap(frames, shape_i, shape_f, world, ga, gb) >= margin:  # then their boxes
+            if _group_box_gap(frames, shape_i, shape_f, world, ga, gb) >= limit:  # then their boxes
                 p = end
                 continue
             _ensure_placed(frames, shape_i, shape_f, world, spheres, ga)
@@ -498,26 +507,26 @@ def sweep_pairs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, mode, m
             for k in range(p, end):
                 i = pairs[k, 0]
                 j = pairs[k, 1]
-                if _lower_bound(spheres, i, j) >= margin:
+                if _lower_bound(spheres, i, j) >= limit:
                     continue
                 ki = shape_i[i, SHAPE_KIND]
                 kj = shape_i[j, SHAPE_KIND]
-                if _cheap_bound(ki, kj, i, j, world, spheres, margin) >= margin:
+                if _cheap_bound(ki, kj, i, j, world, spheres, limit) >= limit:
                     continue
-                d = pair_distance_below(ki, world[i], kj, world[j], margin)
-                if d < margin:
-                    return d, k
+                d = pair_distance_below(ki, world[i], kj, world[j], limit)
+                if d < limit:
+                    return d - off, k
             p = end
         return np.inf, -1
     if mode == MODE_MINIMUM:
-        return _minimum_by_runs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, margin)
-    return minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, -1, False, margin)
+        return _minimum_by_runs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, margins)
+    return minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, -1, False, margins)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, prune, margin):
-    """The exact minimum distance and its pair (inf, -1 without pairs), from `pair_d` holding a
-    lower bound of every pair's distance (with `prune`; without, every pair is computed):
+def minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, prune, margins):
+    """The exact minimum clearance distance (`sweep_pairs`) and its pair (inf, -1 without pairs),
+    from `pair_d` holding a lower bound of every pair's clearance distance (with `prune`; without, every pair is computed):
     `first` (or -1) is computed first, then every pair whose bound is below the margin or the
     running minimum. `pair_d[p]` becomes exact for those and keeps its bound (>= both) for
     the others.
@@ -533,7 +542,7 @@ def minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, prune, ma
     best = np.inf
     arg = -1
     if first >= 0:
-        best = _exact(shape_i, pairs, world, pair_d, first)
+        best = _exact(shape_i, pairs, world, pair_d, first, margins)
         arg = first
     run_end = 0
     run_best = np.inf
@@ -544,18 +553,19 @@ def minimum_from_bounds(shape_i, pairs, world, spheres, pair_d, first, prune, ma
         if p == first:
             continue
         if prune:
-            run_best, best, arg = _settle(shape_i, pairs, world, spheres, pair_d, p, pair_d[p], run_best, best, arg, margin)
+            run_best, best, arg = _settle(shape_i, pairs, world, spheres, pair_d, p, pair_d[p], run_best, best, arg, margins)
             continue
-        run_best, best, arg = _record(pair_d, p, _exact(shape_i, pairs, world, pair_d, p), run_best, best, arg)
+        run_best, best, arg = _record(pair_d, p, _exact(shape_i, pairs, world, pair_d, p, margins), run_best, best, arg)
     return best, arg
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _exact(shape_i, pairs, world, pair_d, p):
-    """Pair p's exact signed distance (m), also into `pair_d[p]`."""
+def _exact(shape_i, pairs, world, pair_d, p, margins):
+    """Pair p's exact signed clearance distance (m: its distance less its offset `margins[1 + p]`),
+    also into `pair_d[p]`."""
     i = pairs[p, 0]
     j = pairs[p, 1]
-    d = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j])
+    d = pair_distance(shape_i[i, SHAPE_KIND], world[i], shape_i[j, SHAPE_KIND], world[j]) - margins[1 + p]
     pair_d[p] = d
     return d
 
@@ -571,28 +581,30 @@ def _record(pair_d, p, d, run_best, best, arg):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _settle(shape_i, pairs, world, spheres, pair_d, p, lb, run_best, best, arg, margin):
-    """One pair of a pruned sweep, `lb` (m) a lower bound of its distance: nothing when `lb`
-    cannot lower its run's smallest distance `run_best` nor the minimum `best` below the
-    margin; else a cheap bound (`_cheap_bound`) or the exact distance below what is needed,
+def _settle(shape_i, pairs, world, spheres, pair_d, p, lb, run_best, best, arg, margins):
+    """One pair of a pruned sweep, `lb` (m) a lower bound of its clearance distance: nothing when
+    `lb` cannot lower its run's smallest `run_best` nor the minimum `best` below the margin;
+    else a cheap bound (`_cheap_bound`) or the exact clearance distance below what is needed,
     into `pair_d[p]`. Returns the new (run_best, best, arg)."""
+    margin = margins[0]
     if lb >= run_best or (lb >= best and lb >= margin):
         return run_best, best, arg  # pair_d[p] keeps a lower bound
     i = pairs[p, 0]
     j = pairs[p, 1]
     ki = shape_i[i, SHAPE_KIND]
     kj = shape_i[j, SHAPE_KIND]
+    off = margins[1 + p]
     need = min(max(best, margin), run_best)  # exact below this; above it, a bound will do
-    cheap = _cheap_bound(ki, kj, i, j, world, spheres, need)
+    cheap = _cheap_bound(ki, kj, i, j, world, spheres, need + off) - off
     if cheap >= need:
         pair_d[p] = max(cheap, lb)
         return run_best, best, arg
-    d = pair_distance_until(ki, world[i], kj, world[j], need)  # exact below `need`, else a bound above it
+    d = pair_distance_until(ki, world[i], kj, world[j], need + off) - off  # exact below `need`, else a bound above it
     return _record(pair_d, p, d, run_best, best, arg)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _minimum_by_runs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, margin):
+def _minimum_by_runs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, margins):
     """MODE_MINIMUM's sweep, run by run (`PAIR_RUN_END`): the same results and `pair_d` contract
     as `minimum_from_bounds` with `prune` (the same exact minimum), at one bound per
     run for the runs that cannot matter.
@@ -604,14 +616,16 @@ def _minimum_by_runs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, ma
     minimum so far is skipped whole (each of its pairs keeps the run's bound, its shapes need not
     be placed), and so is one whose groups' boxes (`_group_box_gap`) raise its bound that far;
     in the others each pair gets the larger of the run's and its own spheres' bound and is
-    settled (`_settle`)."""
+    settled (`_settle`). Every bound and distance is a clearance distance (`sweep_pairs`): the
+    run's offset `margins[1 + p]` is taken off each."""
+    margin = margins[0]
     n_pairs = pairs.shape[0]
     first = -1
     lb_min = np.inf
     p = 0
     while p < n_pairs:
         end = pairs[p, PAIR_RUN_END]
-        lb = _group_lower_bound(spheres, pairs[p, PAIR_GROUP_A], pairs[p, PAIR_GROUP_B])
+        lb = _group_lower_bound(spheres, pairs[p, PAIR_GROUP_A], pairs[p, PAIR_GROUP_B]) - margins[1 + p]
         pair_d[p] = lb
         if -np.inf < lb < lb_min:
             lb_min = lb
@@ -629,13 +643,13 @@ def _minimum_by_runs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, ma
             low = np.inf
             arg = first  # the run's first pair unless another's bound is lower
             for k in range(first, first_end):
-                lb = max(run_lb, _lower_bound(spheres, pairs[k, 0], pairs[k, 1]))
+                lb = max(run_lb, _lower_bound(spheres, pairs[k, 0], pairs[k, 1]) - margins[1 + k])
                 pair_d[k] = lb
                 if lb < low:
                     low = lb
                     arg = k
             first = arg
-        best = _exact(shape_i, pairs, world, pair_d, first)
+        best = _exact(shape_i, pairs, world, pair_d, first, margins)
         arg = first
     p = 0
     while p < n_pairs:
@@ -649,7 +663,7 @@ def _minimum_by_runs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, ma
             ga = pairs[p, PAIR_GROUP_A]
             gb = pairs[p, PAIR_GROUP_B]
             if not (run_lb >= best and run_lb >= margin):  # the groups' boxes before their shapes
-                box = _group_box_gap(frames, shape_i, shape_f, world, ga, gb)
+                box = _group_box_gap(frames, shape_i, shape_f, world, ga, gb) - margins[1 + p]
                 if box > run_lb:
                     run_lb = box
                     pair_d[p] = box
@@ -666,9 +680,9 @@ def _minimum_by_runs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, ma
                 continue
             lb = pair_d[k]
             if own:
-                lb = max(run_lb, _lower_bound(spheres, pairs[k, 0], pairs[k, 1]))
+                lb = max(run_lb, _lower_bound(spheres, pairs[k, 0], pairs[k, 1]) - margins[1 + k])
                 pair_d[k] = lb
-            run_best, best, arg = _settle(shape_i, pairs, world, spheres, pair_d, k, lb, run_best, best, arg, margin)
+            run_best, best, arg = _settle(shape_i, pairs, world, spheres, pair_d, k, lb, run_best, best, arg, margins)
         p = end
     return best, arg
 
@@ -764,8 +778,9 @@ def _cheap_bound(ki, kj, i, j, world, spheres, need):
 
 
 @njit(cache=True, nogil=True)
-def check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margin):
-    """One state: kinematics, shapes, pair sweep. Returns (distance, pair index, joint-limit count).
+def check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margins):
+    """One state: kinematics, shapes, pair sweep. Returns (clearance distance (`sweep_pairs`: the
+    distance less the pair's offset in `margins`), pair index, joint-limit count).
 
     In MODE_VERDICT a joint-limit violation ends the check early (distance NaN, pair -1).
     """
@@ -777,24 +792,25 @@ def check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, sp
         world_shapes_kernel(frames, shape_i, shape_f, world, spheres)
     else:  # the shapes of the groups no pair gets close to are never placed
         place_groups(frames, shape_i, shape_f, world, spheres)
-    d, p = sweep_pairs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, mode, margin)
+    d, p = sweep_pairs(frames, shape_i, shape_f, pairs, world, spheres, pair_d, mode, margins)
     return d, p, n_limit
 
 
 @njit(cache=True, nogil=True)
 def report_kernel(
-    q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margin, hits, hit_relation, hit_distance
+    q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margins, hits, hit_relation, hit_distance
 ):
     """`check_kernel` plus what a report needs, in one call: returns (distance, pair, joint-limit
     count, number of pairs below the margin (of a run, its closest shape pair only: one per
     link pair), relation code of the closest pair); `hits[:n]`
     gets those pairs sorted by distance, `hit_relation[:n]` and `hit_distance[:n]` their
-    relation codes and distances. A state with a non-finite value returns joint-limit count -1
-    and checks nothing."""
+    relation codes and clearance distances (`sweep_pairs`). A state with a non-finite value
+    returns joint-limit count -1 and checks nothing."""
     for j in range(q.shape[0]):
         if not math.isfinite(q[j]):
             return np.nan, -1, -1, 0, -1
-    d, p, n_limit = check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margin)
+    d, p, n_limit = check_kernel(q, joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margins)
+    margin = margins[0]
     n = 0
     k = 0 if not d >= margin else pairs.shape[0]  # a state clear of the margin has no pair below it
     while k < pairs.shape[0]:
@@ -828,7 +844,7 @@ def report_kernel(
 
 @njit(cache=True, nogil=True, parallel=True)
 def check_batch_kernel(
-    states, joint_i, joint_f, fixed_frames, shape_i, shape_f, pairs, mode, margin, out_status, out_distance, out_pair, out_pair_d
+    states, joint_i, joint_f, fixed_frames, shape_i, shape_f, pairs, mode, margins, out_status, out_distance, out_pair, out_pair_d
 ):
     """Many states in parallel chunks, one workspace per chunk.
 
@@ -852,11 +868,11 @@ def check_batch_kernel(
         for k in range(start, stop):
             pair_d = out_pair_d[k] if keep else scratch
             d, p, n_limit = check_kernel(
-                states[k], joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margin
+                states[k], joint_i, joint_f, shape_i, shape_f, pairs, frames, world, spheres, pair_d, mode, margins
             )
             out_distance[k] = d
             out_pair[k] = p
-            out_status[k] = status_code(n_limit, d, margin)
+            out_status[k] = status_code(n_limit, d, margins[0])
 
 
 @njit(cache=True, nogil=True, inline="always")

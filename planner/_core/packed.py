@@ -172,20 +172,20 @@ def pack_pools(pool_q, pool_d, pool_u, stack, budget) -> PackedPools:
 
 
 @njit(cache=True, nogil=True)
-def status_entry(q, m, s, margin):
+def status_entry(q, m, s, margins):
     """`detection.check_kernel` in MODE_VERDICT: returns (distance, joint-limit count); a state with
     a non-finite value counts as outside the joint ranges and checks nothing."""
     for j in range(q.shape[0]):
         if not math.isfinite(q[j]):
             return np.nan, 1
     d, _, n_limit = check_kernel(
-        q, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, s.frames, s.world, s.spheres, s.pair_d, MODE_VERDICT, margin
+        q, m.joint_i, m.joint_f, m.shape_i, m.shape_f, m.pairs, s.frames, s.world, s.spheres, s.pair_d, MODE_VERDICT, margins
     )
     return d, n_limit
 
 
 @njit(cache=True, nogil=True)
-def report_entry(q, m, s, mode, margin):
+def report_entry(q, m, s, mode, margins):
     """`detection.report_kernel`: the same returns, the same scratch outputs (in `s`)."""
     return report_kernel(
         q,
@@ -199,7 +199,7 @@ def report_entry(q, m, s, mode, margin):
         s.spheres,
         s.pair_d,
         mode,
-        margin,
+        margins,
         s.hits,
         s.hit_relation,
         s.hit_distance,
@@ -207,7 +207,7 @@ def report_entry(q, m, s, mode, margin):
 
 
 @njit(cache=True, nogil=True)
-def segment_entry(qa, qb, m, s, p, budget, margin):
+def segment_entry(qa, qb, m, s, p, budget, margins):
     """`certificate.segment_clear` with a work budget of `budget` configurations: the same returns."""
     p.budget[0] = budget
     return segment_clear(
@@ -222,7 +222,7 @@ def segment_entry(qa, qb, m, s, p, budget, margin):
         s.frames,
         s.world,
         s.spheres,
-        margin,
+        margins,
         p.pool_q,
         p.pool_d,
         p.pool_u,
@@ -232,7 +232,7 @@ def segment_entry(qa, qb, m, s, p, budget, margin):
 
 
 @njit(cache=True, nogil=True)
-def batch_entry(states, m, mode, margin, out_status, out_distance, out_pair, out_pair_d):
+def batch_entry(states, m, mode, margins, out_status, out_distance, out_pair, out_pair_d):
     """`detection.check_batch_kernel` of `states` (N, n) in `mode`, into the caller's outputs
     (status (N,) int8, distance (N,), pair (N,) int64, pair_d (N, P) or (0, P)), in parallel."""
     check_batch_kernel(
@@ -244,7 +244,7 @@ def batch_entry(states, m, mode, margin, out_status, out_distance, out_pair, out
         m.shape_f,
         m.pairs,
         mode,
-        margin,
+        margins,
         out_status,
         out_distance,
         out_pair,
@@ -253,7 +253,7 @@ def batch_entry(states, m, mode, margin, out_status, out_distance, out_pair, out
 
 
 @njit(cache=True, nogil=True)
-def polyline_entry(knots, knot_d, m, s, p, margin):
+def polyline_entry(knots, knot_d, m, s, p, margins):
     """`certificate.certify_polyline` of `knots` (M, n) with their pair distances `knot_d` (M, P),
     the budget in `p`: the same returns."""
     return certify_polyline(
@@ -268,7 +268,7 @@ def polyline_entry(knots, knot_d, m, s, p, margin):
         s.frames,
         s.world,
         s.spheres,
-        margin,
+        margins,
         p.pool_q,
         p.pool_d,
         p.pool_u,
@@ -278,7 +278,7 @@ def polyline_entry(knots, knot_d, m, s, p, margin):
 
 
 @njit(cache=True, nogil=True)
-def curve_entry(knots, knot_d, m, s, p, margin, coeffs, curvature, piece, u_lo, u_hi):
+def curve_entry(knots, knot_d, m, s, p, margins, coeffs, curvature, piece, u_lo, u_hi):
     """`certificate.certify_curve` (the curve's `coeffs`, its `curvature` bounds, each segment's
     piece and parameter range), the budget in `p`: the same returns."""
     return certify_curve(
@@ -293,7 +293,7 @@ def curve_entry(knots, knot_d, m, s, p, margin, coeffs, curvature, piece, u_lo, 
         s.frames,
         s.world,
         s.spheres,
-        margin,
+        margins,
         p.pool_q,
         p.pool_d,
         p.pool_u,

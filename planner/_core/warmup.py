@@ -33,42 +33,42 @@ from .packed import (
 )
 
 
-def direct_calls(home: np.ndarray, m, s, p, margin: float) -> tuple:
+def direct_calls(home: np.ndarray, m, s, p, margins: np.ndarray) -> tuple:
     """The direct calls (status, report, segment) of `packed.status_entry`, `report_entry` and
     `segment_entry`, made (so loaded or compiled) from example arguments: the state `home`, a
-    workspace's packed model `m`, scratch `s` and pools `p`, the cell's `margin`."""
+    workspace's packed model `m`, scratch `s` and pools `p`, the cell's margin table `margins`
+    (`beatguard.margins.margin_table`: a read-only float64 vector, the type every caller passes)."""
     # The direct calls take q of any layout (a strided float64 vector too), so the example is one.
     q = np.repeat(np.asarray(home, dtype=np.float64), 2)[::2]
-    margin = float(margin)
     return (
-        Direct(status_entry, q, m, s, margin).call,
-        Direct(report_entry, q, m, s, MODE_MINIMUM, margin).call,
-        Direct(segment_entry, q, q, m, s, p, 1, margin).call,
+        Direct(status_entry, q, m, s, margins).call,
+        Direct(report_entry, q, m, s, MODE_MINIMUM, margins).call,
+        Direct(segment_entry, q, q, m, s, p, 1, margins).call,
     )
 
 
-def warm_up(arrays, home: np.ndarray, margin: float, m) -> None:
+def warm_up(arrays, home: np.ndarray, margins: np.ndarray, m) -> None:
     """Call every kernel Python calls once, on the state `home` of the cell whose compiled tables
-    are `arrays` (`CellArrays`) and packed model `m`, at its `margin`; scratch of its own."""
+    are `arrays` (`CellArrays`) and packed model `m`, at its margin table `margins`; scratch of
+    its own."""
     q = np.ascontiguousarray(home, dtype=np.float64)
     n_joints = q.shape[0]
     n_shapes, n_pairs = arrays.shape_i.shape[0], arrays.pairs.shape[0]
-    margin = float(margin)
     frames = arrays.fixed_frames.copy()
     world = np.zeros((n_shapes, arrays.shape_f.shape[1]))
     spheres = np.zeros((n_shapes, SPHERE_WIDTH))
     i8, i64 = np.int8, np.int64
     s = pack_scratch(frames, world, spheres, np.zeros(n_pairs), np.zeros(n_pairs, i64), np.zeros(n_pairs, i64), np.zeros(n_pairs))
     p = pack_pools(*certify_scratch(n_joints, n_pairs, 1))
-    direct_calls(q, m, s, p, margin)  # the hot paths' entries
+    direct_calls(q, m, s, p, margins)  # the hot paths' entries
     states = np.ascontiguousarray(q[None, :])
-    batch_entry(states, m, MODE_VERDICT, margin, np.empty(1, i8), np.empty(1), np.empty(1, i64), np.empty((0, n_pairs)))
+    batch_entry(states, m, MODE_VERDICT, margins, np.empty(1, i8), np.empty(1), np.empty(1, i64), np.empty((0, n_pairs)))
     knots = np.array([q, q])
     knot_d = np.full((2, n_pairs), np.inf)
-    polyline_entry(knots, knot_d, m, s, p, margin)
+    polyline_entry(knots, knot_d, m, s, p, margins)
     coeffs = np.zeros((1, n_joints, 6))
     coeffs[0, :, 0] = q  # the constant curve through the knots
-    curve_entry(knots, knot_d, m, s, p, margin, coeffs, curvature_bounds(coeffs), np.zeros(1, i64), np.zeros(1), np.ones(1))
+    curve_entry(knots, knot_d, m, s, p, margins, coeffs, curvature_bounds(coeffs), np.zeros(1, i64), np.zeros(1), np.ones(1))
     # frame poses, world shapes, witness points
     forward_kinematics(q, arrays.joint_i, arrays.joint_f, frames)
     world_shapes_kernel(frames, arrays.shape_i, arrays.shape_f, world, spheres)
@@ -84,7 +84,7 @@ def warm_up(arrays, home: np.ndarray, margin: float, m) -> None:
         arrays.shape_i,
         arrays.shape_f,
         arrays.pairs,
-        margin,
+        margins,
         np.empty(1, i8),
         np.empty(1),
         np.empty(1, i64),
@@ -104,7 +104,7 @@ def warm_up(arrays, home: np.ndarray, margin: float, m) -> None:
         arrays.shape_f,
         arrays.pairs,
         np.ascontiguousarray(arrays.pair_sweep.max(axis=1)),
-        margin,
+        margins,
         1,
         np.empty(1, i8),
         np.empty(1),

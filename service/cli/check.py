@@ -92,12 +92,17 @@ def _check_q_file(args, backend: Backend, body: dict) -> int:
     done. Locally without --explain in batches (`qfile.BatchReporter`); otherwise in requests
     of Q_FILE_CHUNK states (MAX_EXPLAIN_STATES with --explain), one state at a time."""
     states, cell = _read_q_file(args, backend)
+    options = None
+    if cell is not None:
+        from ..requests import query_options
+
+        options = query_options(cell, body)  # --margins: refused before any state is checked
     valid = True
     with states, Progress(states.count, "checking", enabled=not args.json) as bar:
         if cell is not None and not args.explain:
             from ..qfile import BatchReporter
 
-            reporter = BatchReporter(cell)
+            reporter = BatchReporter(cell, options)
             for lines, q in states.blocks():
                 if args.deg:
                     q = np.where(cell.revolute_mask, np.radians(q), q)

@@ -187,19 +187,28 @@ def loads_arg(args):
     """--loads: a JSON list, or a file holding one; None when not given. Text that starts like
     JSON is JSON; otherwise an existing path is read, and anything else must be JSON. Read by
     the service's strict reader (`jsontext`): errors name `loads[i].key`."""
-    text = getattr(args, "loads", None)
+    return _json_arg(args, "loads")
+
+
+def margins_arg(args):
+    """--margins: as --loads, a JSON list (`[{"pair": [a, b], "margin": m}]`) or a file holding one."""
+    return _json_arg(args, "margins")
+
+
+def _json_arg(args, key: str):
+    text = getattr(args, key, None)
     if text is None:
         return None
     looks_json = text.lstrip().removeprefix("\ufeff").startswith(("[", "{"))
     if not looks_json and text and Path(text).exists():
-        label = f"--loads: {text}"
-        return parse_json(read_text(text, label, "loads"), "loads", label, root="loads")
+        label = f"--{key}: {text}"
+        return parse_json(read_text(text, label, key), key, label, root=key)
     try:
-        return parse_json(text, "loads", "--loads", root="loads")
+        return parse_json(text, key, f"--{key}", root=key)
     except BadInput:
         if looks_json:
             raise
-        raise BadInput(f"--loads: no such file: {text!r} (and not a JSON list of loads either)", field="loads") from None
+        raise BadInput(f"--{key}: no such file: {text!r} (and not a JSON list of {key} either)", field=key) from None
 
 
 def cell_with_loads(args):
@@ -240,6 +249,9 @@ def base_request(args) -> dict:
     loads = loads_arg(args)
     if loads is not None:
         body["loads"] = loads
+    margins = margins_arg(args)
+    if margins is not None:
+        body["margins"] = margins
     return body
 
 

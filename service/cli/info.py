@@ -79,6 +79,9 @@ def cmd_info(args, backend: Backend) -> int:
             size = ""
         name = shape["name"] + (f" [{shape['part']}]" if "part" in shape else "")
         print(f"  shape {name:<18} {shape['kind']:<8} {shape['role']:<9} {size}".rstrip())
+    for pair in info.get("pair_margins", []):
+        lowest = f" (a request may lower it to {pair['lowest']:.6g} m)" if "lowest" in pair else ""
+        print(f"  margin {pair['a']} - {pair['b']}: {pair['margin']:.6g} m{lowest}")
     for pair in info.get("static_pairs", []):
         d = "null" if pair["distance"] is None else f"{pair['distance']:.6g} m"
         print(f"  static {pair['a']} - {pair['b']}: {d} (not checked: nothing moves them)")
@@ -99,12 +102,25 @@ def cmd_matrix(args, backend: Backend) -> int:
         return EXIT_VALID
     names = data["shapes"]
     checked = {frozenset(p) for p in data["pairs"]}
+    own = {frozenset((p["a"], p["b"])): p for p in data["pair_margins"]}
     width = max(len(n) for n in names)
-    print(f"{cell.id}: {len(checked)} pairs checked of {len(names) * (len(names) - 1) // 2} ('x' = checked)")
+    legend = "'x' = checked" + (", 'm' = checked at a margin of its own (below)" if own else "")
+    print(f"{cell.id}: {len(checked)} pairs checked of {len(names) * (len(names) - 1) // 2} ({legend})")
     print(" " * (width + 1) + "".join(f"{k % 100:>3}" for k in range(len(names))))
+
+    def mark(i, k, key):
+        if key in own:
+            return "  m"
+        return "  x" if key in checked else ("  ." if i != k else "  -")
+
     for i, a in enumerate(names):
-        row = "".join("  x" if frozenset((a, b)) in checked else ("  ." if i != k else "  -") for k, b in enumerate(names))
+        row = "".join(mark(i, k, frozenset((a, b))) for k, b in enumerate(names))
         print(f"{a:<{width}} {row}   {i}")
+    if own:
+        print(f"margins of their own (the cell's: {cell.margin:g} m):")
+        for pair in own.values():
+            lowest = f" (a request may lower it to {pair['lowest']:.6g} m)" if "lowest" in pair else ""
+            print(f"  {pair['a']} - {pair['b']}: {pair['margin']:.6g} m{lowest}")
     static = data["static_pairs"]
     if static:
         print(f"static pairs, not checked (nothing moves them relative to each other): {len(static)}")

@@ -48,6 +48,12 @@ class _Parser(argparse.ArgumentParser):
         return group
 
 
+MARGINS_HELP = (
+    'margins of named pairs for this request: JSON list [{"pair": [A, B], "margin": M}] (m; names '
+    "or patterns), or a file holding it; lowered only as far as the cell's [[collision.margin]] lowest lets them"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="beatguard",
@@ -86,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
         return p
 
     p = cell_command("check", "check states for collisions and joint limits")
+    p.add_argument("--margins", help=MARGINS_HELP)
     p.add_argument("--q", help='joint values "v1,v2,..." (rad, or deg with --deg; prismatic in m)')
     p.add_argument("--q-file", help="file with one state per line (comma- or space-separated)")
     p.add_argument("--pose", help="a named pose of the cell file (`home` always exists)")
@@ -99,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_check, kernels=True)  # runs the kernels here
 
     p = cell_command("plan", "plan a collision-free path with OMPL, time it with ruckig, approve it at the beat")
+    p.add_argument("--margins", help=MARGINS_HELP)
     p.add_argument(
         "--start", required=True, help="start state (rad, or deg with --deg; prismatic in m), or a pose name (home, ...)"
     )
@@ -118,6 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_plan, kernels=True)  # runs the kernels here
 
     p = cell_command("approve", "approve a waypoint path or a timed trajectory from a JSON file")
+    p.add_argument("--margins", help=MARGINS_HELP)
     p.add_argument(
         "file",
         nargs="+",
