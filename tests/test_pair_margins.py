@@ -260,3 +260,91 @@ def test_approval_and_its_id_follow_the_requests_margins(target):
     assert again["status"] == "approved" and again["approval_id"] != approved["approval_id"]
     assert again["trajectory"]["q"] == approved["trajectory"]["q"]
     assert math.isfinite(approved["min_distance"])
+
+
+@pytest.mark.integration  # a real zenoh service on loopback
+def test_the_service_answers_with_each_pairs_margin(tmp_path, target):
+    """The grasp cell served over zenoh: the verdicts and replies of the in-process handler,
+    replies that conform to `beatguard schema`, `info` listing the pair margins, and a request
+    lowering a margin the cell does not let go lower refused naming the field."""
+    from beatguard.importer.tomltext import dumps
+    from beatguard.service.client import Client, RemoteError
+    from beatguard.service.contract import schemas
+    from beatguard.service.harness import answers_info, loopback, running, wait_until
+    from beatguard.service.server import ServiceConfig
+    from jsonschema import Draft202012Validator
+
+    path = tmp_path / "grasp.toml"
+    path.write_text(dumps(_grasp_data([{**FINGERS, "margin": 0.01, "lowest": 0.0}], target_xyz=target)))
+    validators = {(op, part): Draft202012Validator(s) for op, parts in schemas().items() for part, s in parts.items()}
+    endpoint = loopback()
+    lowered = [{"pair": ["arm/finger_*", "obstacle/target"], "margin": 0.002}]
+    with running(ServiceConfig(cells=[str(path)], listen=[endpoint], instance_id="margins")):
+        with Client(endpoint, timeout=10.0) as c:
+            wait_until(lambda: answers_info(c, "grasp"), 10.0, "the in-process server")
+            plain = c.request("grasp", "check", {"q": Q})
+            mine = c.request("grasp", "check", {"q": Q, "margins": lowered})
+            info = c.request("grasp", "info", {})
+            for op, reply in (("check", plain), ("check", mine), ("info", info)):
+                validators[op, "reply"].validate(reply)
+            assert plain["status"] == "collision" and mine["status"] == "valid"
+            assert mine["margin"] == pytest.approx(0.002) and mine["closest"]["margin"] == pytest.approx(0.002)
+            assert {(p["a"], p["b"]): p.get("lowest") for p in info["pair_margins"]} == {
+                ("arm/finger_l", "obstacle/target"): 0.0,
+                ("arm/finger_r", "obstacle/target"): 0.0,
+            }
+            with pytest.raises(RemoteError) as err:
+                c.request("grasp", "check", {"q": Q, "margins": [{"pair": ["arm/upper_arm_link", "platform"], "margin": 0.0}]})
+            assert err.value.code == "bad_request" and err.value.field == "margins[0].margin"
+    cell = cell_from_dict(_grasp_data([{**FINGERS, "margin": 0.01, "lowest": 0.0}], target_xyz=target))
+    local, _ = handle(cell, "check", {"q": Q, "margins": lowered})
+    assert local["status"] == mine["status"] and local["min_distance"] == mine["min_distance"]
+
+
+def test_info_and_matrix_show_each_pairs_margin(tmp_path, target, capsys):
+    from beatguard.importer.tomltext import dumps
+    from beatguard.service.cli import main as cli_main
+
+    path = tmp_path / "grasp.toml"
+    path.write_text(dumps(_grasp_data([{**FINGERS, "lowest": 0.001}], {"arm/wrist_3_link": 0.004}, target)))
+    assert cli_main(["matrix", str(path), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    own = {(p["a"], p["b"]): p for p in data["pair_margins"]}
+    assert own["arm/finger_l", "obstacle/target"] == {
+        "a": "arm/finger_l",
+        "b": "obstacle/target",
+        "margin": 0.002,
+        "lowest": 0.001,
+    }
+    assert (
+        own["arm/wrist_3_link", "obstacle/target"]["margin"] == pytest.approx(0.014)
+        and "lowest" not in own["arm/wrist_3_link", "obstacle/target"]
+    )
+    assert all(p["margin"] != 0.01 or "lowest" in p for p in own.values())
+    assert cli_main(["matrix", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert (
+        "'m' = checked at a margin of its own" in text
+        and "arm/finger_l - obstacle/target: 0.002 m (a request may lower it to 0.001 m)" in text
+    )
+    assert cli_main(["info", str(path)]) == 0
+    assert "margin arm/wrist_3_link - obstacle/target: 0.014 m" in capsys.readouterr().out
+    # a cell without rules lists none
+    assert cli_main(["matrix", "dual-ur5", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["pair_margins"] == []
+
+
+def test_a_plan_to_the_grasp_needs_the_fingers_margin(target):
+    """The grasp as a plan's goal: an invalid goal at the cell's margin (no search), planned,
+    timed and approved with the request's finger-target margin, whose approval id covers it."""
+    cell = cell_from_dict(_grasp_data([{**FINGERS, "margin": 0.01, "lowest": 0.0}], target_xyz=target))
+    start = (np.array(Q) + np.array([0.4, -0.4, 0.3, 0.0, 0.0, 0.0])).tolist()
+    refused, _ = handle(cell, "plan", {"start": start, "goal": Q, "seed": 5})
+    assert refused["status"] == "rejected" and refused["reason"].startswith("goal state is invalid: collision")
+    body = {"start": start, "goal": Q, "seed": 5, "margins": [{"pair": ["arm/finger_*", "obstacle/target"], "margin": 0.0}]}
+    planned, _ = handle(cell, "plan", body)
+    assert planned["status"] == "approved", planned["reason"]
+    again, _ = handle(cell, "approve", {**planned, "margins": body["margins"]})
+    assert again["status"] == "approved" and again["approval_id"] == planned["approval_id"]
+    without, _ = handle(cell, "approve", planned)
+    assert without["status"] == "rejected"  # the goal itself is below the cell's margin

@@ -404,7 +404,7 @@ def render_pose(
         ]
     status = verdict.status.label.upper().replace("_", " ")
     suptitle = fig.suptitle(
-        title or f"{cell.id}: {status}, min distance {verdict.min_distance * 1000:.1f} mm (margin {cell.margin * 1000:.0f} mm)",
+        title or f"{cell.id}: {status}, min distance {verdict.min_distance * 1000:.1f} mm (margin {verdict.margin * 1000:g} mm)",
         fontsize=12,
         va="top",
     )

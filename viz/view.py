@@ -166,7 +166,7 @@ def verdict_markdown(cell: Cell, shown: Shown) -> str:
     v = shown.verdict
     if v is None:
         return f"**NO VERDICT**: {shown.error}"
-    lines = [f"**{v.status.name}**: minimum distance {_mm(v.min_distance)} (margin {cell.margin * 1e3:.0f} mm)"]
+    lines = [f"**{v.status.name}**: minimum distance {_mm(v.min_distance)} (margin {v.margin * 1e3:g} mm)"]
     if v.closest is not None:
         lines.append(f"closest pair: `{v.closest.a}` - `{v.closest.b}`, {_mm(v.closest.distance)}")
     for c in v.collisions[:8]:
