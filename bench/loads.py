@@ -8,6 +8,11 @@ both the CLI and the service, in microseconds):
   (each compiles its load rows); `new_loads_ratio` = new_loads_check_us / plain_check_us.
 - `repeated_loads_check_us`: a check request whose loads came before (the digest cache);
   `repeated_loads_ratio` likewise.
+- `with_loads_us`, `with_obstacles_us`: in the Python API, `check(cell.with_loads(parse_loads(L,
+  cell)), q)` with the cell's two loads, the box's size new on every call, against
+  `check(cell.with_obstacles(O), q)` with the cell's two obstacles (dicts of `[[obstacles]]`
+  entries), the column's pose new on every call (each compiles its rows on the cell's cached
+  skeleton); `obstacles_vs_loads_ratio` = with_obstacles_us / with_loads_us.
 - `memory_growth_mb`: growth of the process's resident set over `requests` check requests,
   every one with new loads, after a warm-up of 2,000 (Linux /proc; null elsewhere).
 - with `served` (`--served`), `served_memory_growth_mb`: the same through a `beatguard serve`
@@ -24,7 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from beatguard import load_cell
+from beatguard import check, load_cell, parse_loads
 from beatguard.progress import Progress
 from beatguard.service.handlers import handle
 
@@ -41,6 +46,35 @@ def loads_request(n_joints: int, k: int) -> dict:
             {"name": "ball", "robot": "left", "shape": "sphere", "radius": 0.05 + 1e-10 * k, "xyz": [0, 0, 0.06]},
         ],
     }
+
+
+def obstacles_of(k: int) -> list[dict]:
+    """dual-ur5's two obstacles, the column moved by k tenths of a nanometre along x (a new pose for
+    every k)."""
+    return [
+        {"name": "base", "shape": "box", "xyz": [0.0, 0.0, 0.0], "size": [0.16, 0.34, 0.16]},
+        {"name": "column", "shape": "box", "xyz": [-0.15 + 1e-10 * k, 0.0, -0.54], "size": [0.12, 0.14, 0.92]},
+    ]
+
+
+def _api_medians_us(cell, timed: int) -> dict[str, float]:
+    """Median time (us) of a check of a cell whose loads, or whose obstacles, are new on every
+    call, through the Python API; the two interleaved so that they share the noise."""
+    q = cell.home
+    loads = [loads_request(cell.n_joints, 3_000_000 + k)["loads"] for k in range(timed + 8)]
+    obstacles = [obstacles_of(3_000_000 + k) for k in range(timed + 8)]
+    for k in range(8):  # the skeletons and their matrix patterns cached
+        check(cell.with_loads(parse_loads(loads[k], cell)), q)
+        check(cell.with_obstacles(obstacles[k]), q)
+    samples = {"loads": np.empty(timed), "obstacles": np.empty(timed)}
+    for k in range(timed):
+        t0 = time.perf_counter()
+        check(cell.with_loads(parse_loads(loads[8 + k], cell)), q)
+        t1 = time.perf_counter()
+        check(cell.with_obstacles(obstacles[8 + k]), q)
+        t2 = time.perf_counter()
+        samples["loads"][k], samples["obstacles"][k] = t1 - t0, t2 - t1
+    return {name: float(np.median(s) * 1e6) for name, s in samples.items()}
 
 
 def _rss_mb() -> float | None:
@@ -75,6 +109,7 @@ def measure(requests: int = 100_000, show_progress: bool = False) -> dict:
         },
         cell,
     )
+    api = _api_medians_us(cell, timed)
     for k in range(2_000):
         handle(cell, "check", loads_request(n, 1_000_000 + k))
     gc.collect()
@@ -93,6 +128,9 @@ def measure(requests: int = 100_000, show_progress: bool = False) -> dict:
         "repeated_loads_check_us": round(times["repeated"], 2),
         "new_loads_ratio": round(times["new"] / times["plain"], 2),
         "repeated_loads_ratio": round(times["repeated"] / times["plain"], 2),
+        "with_loads_us": round(api["loads"], 2),
+        "with_obstacles_us": round(api["obstacles"], 2),
+        "obstacles_vs_loads_ratio": round(api["obstacles"] / api["loads"], 2),
         "requests": requests,
         "memory_growth_mb": None if before is None else round(after - before, 2),
         "last_reply_valid": reply["valid"],
@@ -164,6 +202,12 @@ def main(json_out: bool = False, requests: int = 100_000, served: bool = False, 
     print(f"  check with new loads:       {figures['new_loads_check_us']:>9.1f} us ({figures['new_loads_ratio']:.1f} x)")
     print(
         f"  check with repeated loads:  {figures['repeated_loads_check_us']:>9.1f} us ({figures['repeated_loads_ratio']:.1f} x)"
+    )
+    print("  in the Python API, a check of the cell with, new on every call:")
+    print(f"    its loads (with_loads):       {figures['with_loads_us']:>9.1f} us")
+    print(
+        f"    its obstacles (with_obstacles): {figures['with_obstacles_us']:>7.1f} us "
+        f"({figures['obstacles_vs_loads_ratio']:.2f} x the loads)"
     )
     growth = figures["memory_growth_mb"]
     print(f"  memory over {figures['requests']:,} requests with new loads: " + ("n/a" if growth is None else f"{growth:+.1f} MB"))

@@ -15,6 +15,7 @@ Public API:
     batch = check_batch(cell, states)           # BatchResult for an (N, n_joints) array
     padded = check(cell, q, workspace=ws, options=QueryOptions(padding=0.005))  # the margin + 5 mm
     cell = cell.with_loads(parse_loads([...], cell))   # replace the carried loads
+    cell = cell.with_obstacles([{"name": "post", ...}])   # replace the obstacles ([[obstacles]] entries)
     result = plan(cell, start, goal)            # PlanResult: OMPL, ruckig timing, approval at the beat
     approval = approve_path(cell, [start, goal])   # Approval of a joint-space path at the beat
 
@@ -55,7 +56,7 @@ from .detector import (
     world_shapes,
 )
 from .errors import BadInput, ModelError, UnknownName
-from .loading import cell_from_dict, load_cell, load_robot, parse_loads
+from .loading import cell_from_dict, load_cell, load_robot, parse_loads, parse_obstacles
 from .model import Cell, CellSpec, JointType, Load, Robot, ShapeKind, cell_digest
 from .options import QueryOptions
 from .validation import validate_state, validate_states
@@ -128,6 +129,7 @@ __all__ = [
     "load_cell",
     "load_robot",
     "parse_loads",
+    "parse_obstacles",
     "plan",
     "state_status",
     "validate_state",

@@ -780,6 +780,69 @@ def _obstacle(t: _Table, scale: float) -> ShapeSpec:
     return ShapeSpec(name=name, kind=kind, xyz=pose.xyz, radius=t.number("radius", positive=True))
 
 
+_OBSTACLE_KINDS = tuple(ShapeKind[shape.upper()] for shape in _OBSTACLE_SHAPE_KEYS)
+
+
+def parse_obstacles(obstacles: Any, *, angle_unit: str = "deg", field: str = "obstacles") -> tuple[ShapeSpec, ...]:
+    """Obstacles given in code: a list whose items are each an obstacle of a cell (`cell.obstacles`'
+    type, a `ShapeSpec` in the world frame) or a dict in the cell-file schema of one
+    `[[obstacles]]` entry (docs/ROBOT_FORMAT.md), read by the file loader's own code (`quat` or
+    `rpy` in `angle_unit`, "deg" or "rad"; a hull's `points` placed by its pose). Names unique.
+    Raises BadInput naming the field (`obstacles[0].radius`)."""
+    if isinstance(obstacles, (str, bytes, dict)) or not isinstance(obstacles, (list, tuple)):
+        raise ModelError(f"expected a list of obstacles, got {type(obstacles).__name__}", field=field)
+    if angle_unit not in ("deg", "rad"):
+        raise ModelError(f"expected deg or rad, got {angle_unit!r}", field="angle_unit")
+    scale = math.pi / 180.0 if angle_unit == "deg" else 1.0
+    out = []
+    for i, item in enumerate(obstacles):
+        where = f"{field}[{i}]"
+        if isinstance(item, ShapeSpec):
+            out.append(_checked_obstacle(item, where))
+        elif isinstance(item, dict):
+            out.append(_obstacle(_Table(item, where, "", _OBSTACLE_KEYS), scale))
+        else:
+            raise ModelError(
+                f"expected an obstacle (a dict of an [[obstacles]] entry, or a cell's obstacle), got {type(item).__name__}",
+                field=where,
+            )
+    _unique([o.name for o in out], _Table({}, "", "", ()), field)
+    return tuple(out)
+
+
+def _checked_obstacle(spec: ShapeSpec, where: str) -> ShapeSpec:
+    """An obstacle given as a `ShapeSpec`: what an `[[obstacles]]` entry can be (a fixed shape
+    of the world frame, finite and of positive size), else ModelError naming the field."""
+    problem = name_problem(spec.name)
+    if problem:
+        raise ModelError(problem, field=f"{where}.name")
+    if spec.kind not in _OBSTACLE_KINDS:
+        raise ModelError(f"expected one of {', '.join(_OBSTACLE_SHAPE_KEYS)}, got {spec.kind!r}", field=f"{where}.shape")
+    if spec.frame != 0 or spec.frame_b != 0:
+        raise ModelError(f"an obstacle is fixed in the world (frame 0), got frames {spec.frame}, {spec.frame_b}", field=where)
+    try:
+        sizes = (len(spec.xyz), len(spec.xyz_b), len(spec.rotation), len(spec.half_extents), *map(len, spec.points))
+        values = np.array([*spec.xyz, *spec.xyz_b, *spec.rotation, spec.radius, *spec.half_extents, *np.ravel(spec.points)])
+        ok = sizes[:4] == (3, 3, 9, 3) and all(n == 3 for n in sizes[4:]) and values.dtype.kind in "if"
+    except (TypeError, ValueError):
+        ok = False
+    if not ok or not np.isfinite(values).all():
+        raise ModelError("expected finite numbers (xyz, xyz_b and half_extents 3 each, rotation 9, points 3 each)", field=where)
+    if spec.kind in (ShapeKind.SPHERE, ShapeKind.CAPSULE, ShapeKind.CYLINDER) and not spec.radius > 0:
+        raise ModelError(f"must be > 0, got {spec.radius!r}", field=f"{where}.radius")
+    if spec.kind == ShapeKind.BOX and not min(spec.half_extents) > 0:
+        raise ModelError(f"every entry must be > 0, got {[2.0 * h for h in spec.half_extents]!r}", field=f"{where}.size")
+    if spec.kind == ShapeKind.BOX:
+        rot = np.asarray(spec.rotation, dtype=np.float64).reshape(3, 3)
+        if not (np.allclose(rot.T @ rot, np.eye(3), atol=1e-6) and np.linalg.det(rot) > 0):
+            raise ModelError("a box's rotation must be a rotation (orthonormal, right-handed)", field=f"{where}.rotation")
+    if spec.kind == ShapeKind.CYLINDER and spec.xyz == spec.xyz_b:
+        raise ModelError("a cylinder's two ends must differ (its axis has no direction)", field=f"{where}.to")
+    if spec.kind == ShapeKind.HULL and not 4 <= len(spec.points) <= HULL_MAX_VERTICES:
+        raise ModelError(f"expected 4..{HULL_MAX_VERTICES} points [x, y, z], got {len(spec.points)}", field=f"{where}.points")
+    return spec
+
+
 def _hull_points(t: _Table, pose: Pose) -> tuple[tuple[float, float, float], ...]:
     """A hull's vertices in the frame its pose is given in (the world for an obstacle, the
     link's frame for a link shape): `points` ([x, y, z] each, m) placed by the pose."""

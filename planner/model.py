@@ -345,7 +345,7 @@ class CellSpec:
 class Cell:
     """A compiled robot cell: its `spec` (what the file says), the collision matrix by name and
     the flat tables the kernels read (`arrays`). Always complete: made by `compile_cell` (or
-    `attach_loads`), never by hand.
+    `attach_loads`, `attach_obstacles`), never by hand.
 
     The spec's fields read through (`cell.robots`, `cell.loads`, ...); `margin` and `beat` are
     kept here as well, read on every check. Shape and pair tuples follow `arrays`' rows.
@@ -415,6 +415,19 @@ class Cell:
         from beatguard.attachment import attach_loads  # absolute: see `_KERNEL_KEY`
 
         return attach_loads(self, tuple(loads))
+
+    def with_obstacles(self, obstacles, *, angle_unit: str = "deg") -> Cell:
+        """A copy of this cell with `obstacles` instead of its own (the collision matrix is rebuilt):
+        each an obstacle of a cell (`cell.obstacles`' items, `ShapeSpec`s in the world frame) or a
+        dict of one `[[obstacles]]` entry of a cell file, validated as the file loader validates it
+        (`rpy` in `angle_unit`; BadInput naming the field, e.g. `obstacles[0].radius`). The same
+        cell as `compile_cell(replace(cell.spec, obstacles=...))`, digest included.
+
+        Only the obstacles' rows are compiled: the rest of the tables is shared (see `attach_obstacles`)."""
+        from beatguard.attachment import attach_obstacles  # absolute: see `_KERNEL_KEY`
+        from beatguard.loading import parse_obstacles
+
+        return attach_obstacles(self, parse_obstacles(obstacles, angle_unit=angle_unit))
 
     def workspace(self) -> Workspace:
         """A new workspace for checking states of this cell (pinocchio's `createData`): the

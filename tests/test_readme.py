@@ -87,7 +87,7 @@ def run(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
 
 
 # What each block prints first on its status lines: meanings, not codes (str of the status enums).
-PRINTED_STATUS = [["valid", "collision"], ["valid"], ["approved", "approved", "approved", "approved"]]
+PRINTED_STATUS = [["valid", "collision"], ["valid", "collision"], ["approved", "approved", "approved", "approved"]]
 STATUS_WORDS = {"valid", "collision", "joint_limit", "approved", "rejected", "no_path"}
 
 
