@@ -910,6 +910,16 @@ def cell_from_text(text: str, robot_files: dict[str, str], file: str) -> Cell:
     return _cell_from_toml(data, file, robot_files)
 
 
+def cell_from_data(data: Any, robot_files: dict[str, str], file: str) -> Cell:
+    """Compile a cell from a cell file's data (the mapping `cell_from_dict` takes) and the texts of
+    the robot files it names, opening no file: a cell a caller sent as data (as `cell_from_text`
+    with the file's text; the same cell as that text's). `file` labels the cell in messages and
+    gives the default id (its stem). The data is copied. Errors as for files (ModelError)."""
+    if not isinstance(data, dict):
+        raise ModelError(f"expected a mapping of a cell file's tables, got {type(data).__name__}", file=file)
+    return _cell_from_toml(copy.deepcopy(data), file, robot_files)
+
+
 def cell_from_dict(data: Any, *, base_dir: str | Path | None = None) -> Cell:
     """Compile a cell from plain data: the mapping a cell file's TOML reads as (the same tables
     and keys, docs/ROBOT_FORMAT.md: `cell`, `robots`, `loads`, `obstacles`, `platform`,

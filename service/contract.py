@@ -43,12 +43,19 @@ Beat = Annotated[float, Meta(gt=0.0, le=MAX_BEAT, description="s")]
 SpeedScale = Annotated[float, Meta(gt=0.0, le=MAX_SPEED_SCALE)]
 
 
-class CellDefinition(Struct, forbid_unknown_fields=True):
-    """A cell sent with the request: its cell file's text and the text of every robot file it
-    names, keyed by the `[[robots]] model` as written there (docs/PROTOCOL.md "The caller's cell")."""
+class CellDefinition(Struct, forbid_unknown_fields=True, kw_only=True):
+    """A cell sent with the request: its cell file's text (`cell_file`) or the file's data
+    (`cell`: the object `beatguard.cell_from_dict` takes, the tables and keys of a cell file),
+    exactly one of them, and the text of every robot file it names, keyed by the `[[robots]]
+    model` as written there (docs/PROTOCOL.md "The caller's cell")."""
 
-    cell_file: str
+    cell_file: str | msgspec.UnsetType = msgspec.UNSET
+    cell: dict[str, Any] | msgspec.UnsetType = msgspec.UNSET
     robot_files: dict[str, str]
+
+
+# What a structure's JSON Schema says beyond its fields (msgspec writes no such rule of a Struct).
+_SCHEMA_RULES = {"CellDefinition": {"oneOf": [{"required": ["cell_file"]}, {"required": ["cell"]}]}}
 
 
 class Load(Struct, forbid_unknown_fields=True):
@@ -373,6 +380,9 @@ def _schema(types: tuple[type[Struct], ...]) -> dict:
     """One self-contained schema (draft 2020-12) accepting any of `types`."""
     refs, defs = msgspec.json.schema_components(types + (Trajectory, JointTrajectory))
     refs = refs[: len(types)]
+    for name, rules in _SCHEMA_RULES.items():
+        if name in defs:
+            defs[name] = {**defs[name], **rules}
     out = {"$schema": DRAFT}
     out.update({"anyOf": list(refs)} if len(refs) > 1 else refs[0])
     out["$defs"] = defs

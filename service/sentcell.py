@@ -11,12 +11,16 @@ A request may also carry the cell itself, `cell_definition` (docs/PROTOCOL.md):
     {"cell_file": "<the cell file's TOML text>",
      "robot_files": {"<each [[robots]] model, as written>": "<that robot file's TOML text>"}}
 
-A built-in model (`"ur5"`) is sent as its text too, and a URDF model as the robot file its
-import made (mesh covers are shapes in it already): the service compiles the definition with
-the loader files go through (`beatguard.loading.cell_from_text`), never opening a file, and
-checks against it. Compiled definitions are kept by a SHA-256 of the definition (and the
-cell id of the key), at most `SENT_CELLS` of them and `SENT_CELL_BYTES` in all (the text
-sent plus the compiled tables), least recently used first out. No zenoh here.
+or, instead of the file's text, its data: `"cell": {...}`, the object `beatguard.cell_from_dict`
+takes (the tables and keys of a cell file, as TOML reads them; exactly one of `cell_file` and
+`cell`). A built-in model (`"ur5"`) is sent as its text too, and a URDF model as the robot file
+its import made (mesh covers are shapes in it already): the service compiles the definition
+with the loader files go through (`beatguard.loading.cell_from_text`, `cell_from_data`), never
+opening a file, and checks against it; the data of a file and its text are the same cell.
+Compiled definitions are kept by a SHA-256 of the definition (and the cell id of the key; the
+data as canonical JSON, keys sorted, the order of its named poses kept: it is the cell's), at
+most `SENT_CELLS` of them and `SENT_CELL_BYTES` in all (the definition sent plus the compiled
+tables), least recently used first out. No zenoh here.
 """
 
 from __future__ import annotations
@@ -38,7 +42,8 @@ SENT_CELLS = 16  # compiled sent cells kept (an offline tool works on a few at a
 SENT_CELL_BYTES = 64 * 1024 * 1024  # bytes of the kept ones: definition text + compiled tables
 DIGEST_FIELD = "cell_digest"
 DEFINITION_FIELD = "cell_definition"
-_DEFINITION_KEYS = ("cell_file", "robot_files")
+_DEFINITION_KEYS = ("cell_file", "cell", "robot_files")
+_FORMS = ("cell_file", "cell")  # exactly one: the cell file's text, or its data
 _HEX = frozenset("0123456789abcdef")
 
 
@@ -121,7 +126,9 @@ def compare_digest(cell: Cell, request: dict) -> tuple[str, dict]:
 
 def definition_of(cell_path: str | Path) -> dict:
     """The `cell_definition` of a cell file: its text and the text of every robot file it
-    names (read here, by the caller; built-in models and URDF imports included)."""
+    names (read here, by the caller; built-in models and URDF imports included). The dict form,
+    `{"cell": DATA, "robot_files": ...}` with DATA what `beatguard.cell_from_dict` takes (a file's
+    `tomllib.loads(text)`), is the same cell: build it in code with the same robot files."""
     cell = load_cell(cell_path)
     path = Path(cell.file)
     text = path.read_text(encoding="utf-8-sig")
@@ -139,12 +146,14 @@ def definition_of(cell_path: str | Path) -> dict:
     return {"cell_file": text, "robot_files": robot_files}
 
 
-def _definition(value) -> tuple[str, dict[str, str]]:
-    """The (cell file text, robot files) of a request's `cell_definition`; BadInput naming the field."""
+def _definition(value) -> tuple[str, str | dict, dict[str, str]]:
+    """The (form, cell file text or data, robot files) of a request's `cell_definition`, form
+    "cell_file" or "cell"; BadInput naming the field."""
     where = DEFINITION_FIELD
     if not isinstance(value, dict):
         raise BadInput(
-            f'{where}: expected an object {{"cell_file": TEXT, "robot_files": {{MODEL: TEXT}}}}, got {type(value).__name__}',
+            f'{where}: expected an object {{"cell_file": TEXT, "robot_files": {{MODEL: TEXT}}}} (or "cell": '
+            f"{{...}} for the cell file's data), got {type(value).__name__}",
             field=where,
         )
     unknown = sorted(set(value) - set(_DEFINITION_KEYS))
@@ -153,12 +162,27 @@ def _definition(value) -> tuple[str, dict[str, str]]:
             f"{where}: unknown field(s) {', '.join(unknown)}; allowed: {', '.join(_DEFINITION_KEYS)}",
             field=f"{where}.{unknown[0]}",
         )
-    for key in _DEFINITION_KEYS:
-        if key not in value:
-            raise BadInput(f"{where}.{key}: required field is missing", field=f"{where}.{key}")
-    text, robots = value["cell_file"], value["robot_files"]
-    if not isinstance(text, str):
-        raise BadInput(f"{where}.cell_file: expected the cell file's text, got {type(text).__name__}", field=f"{where}.cell_file")
+    forms = [key for key in _FORMS if key in value]
+    if len(forms) != 1:
+        field = f"{where}.{'cell' if forms else 'cell_file'}"
+        raise BadInput(
+            f"{field}: give exactly one of cell_file (the cell file's text) and cell (its data), got "
+            + ("both" if forms else "neither"),
+            field=field,
+        )
+    if "robot_files" not in value:
+        raise BadInput(f"{where}.robot_files: required field is missing", field=f"{where}.robot_files")
+    form, robots = forms[0], value["robot_files"]
+    content = value[form]
+    if form == "cell_file" and not isinstance(content, str):
+        raise BadInput(
+            f"{where}.cell_file: expected the cell file's text, got {type(content).__name__}", field=f"{where}.cell_file"
+        )
+    if form == "cell" and not isinstance(content, dict):
+        raise BadInput(
+            f"{where}.cell: expected an object, the cell file's data (its tables), got {type(content).__name__}",
+            field=f"{where}.cell",
+        )
     if not isinstance(robots, dict):
         raise BadInput(
             f"{where}.robot_files: expected an object of model names to robot file texts, got {type(robots).__name__}",
@@ -170,29 +194,66 @@ def _definition(value) -> tuple[str, dict[str, str]]:
                 f"{where}.robot_files[{model!r}]: expected the robot file's text, got {type(robot_text).__name__}",
                 field=f"{where}.robot_files",
             )
-    return text.removeprefix("\ufeff"), {m: t.removeprefix("\ufeff") for m, t in robots.items()}
+    robots = {m: t.removeprefix("\ufeff") for m, t in robots.items()}
+    return form, content.removeprefix("\ufeff") if form == "cell_file" else content, robots
 
 
-def _compile(cell_id: str, text: str, robot_files: dict[str, str]) -> Cell:
-    from beatguard.loading import cell_from_text
+def _canonical(cell_id: str, form: str, content: str | dict, robot_files: dict[str, str]) -> bytes:
+    """The definition as canonical JSON, the key of the cache: a text as it is; data with its keys
+    sorted, and the order of its named poses (which the cell keeps) beside it. BadInput when the
+    data is no JSON."""
+    if form == "cell_file":
+        return json.dumps([cell_id, content, robot_files], sort_keys=True, ensure_ascii=False).encode()
+    field = f"{DEFINITION_FIELD}.cell"
+    poses = content.get("poses")
+    data = {"cell": content, "pose_order": list(poses) if isinstance(poses, dict) else None}
+    try:
+        _string_keys(content)
+        return json.dumps([cell_id, data, robot_files], sort_keys=True, ensure_ascii=False).encode()
+    except RecursionError:
+        raise BadInput(f"{field}: nested too deeply", field=field) from None
+    except (TypeError, ValueError) as exc:
+        raise BadInput(f"{field}: not JSON data ({exc})"[:300], field=field) from None
+
+
+def _string_keys(value) -> None:
+    """TypeError when an object of `value` has a key that is not a string (JSON would make one of
+    it, and two definitions one key)."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise TypeError(f"the key {key!r} is not a string")
+            _string_keys(item)
+    elif isinstance(value, (list, tuple)):
+        for item in value:
+            _string_keys(item)
+
+
+def _compile(cell_id: str, form: str, content: str | dict, robot_files: dict[str, str]) -> Cell:
+    from beatguard.loading import cell_from_data, cell_from_text
 
     where = DEFINITION_FIELD
-    label = f"{cell_id}.toml"  # the name a file of this id would have: the id when the text names none
+    source = f"{where}.{form}"
+    label = f"{cell_id}.toml"  # the name a file of this id would have: the id when the definition names none
     try:
-        cell = cell_from_text(text, robot_files, label)
+        if form == "cell_file":
+            cell = cell_from_text(content, robot_files, label)
+        else:
+            cell = cell_from_data(content, robot_files, label)
     except BadInput as exc:
         robot = str(getattr(exc, "file", "") or "").startswith(f"{label}: robot file ")
-        field = f"{where}.robot_files" if robot else f"{where}.cell_file"
+        field = f"{where}.robot_files" if robot else source
         raise BadInput(f"{field}: {exc}", field=field) from None
     except RecursionError:
-        raise BadInput(f"{where}.cell_file: nested too deeply", field=f"{where}.cell_file") from None
+        raise BadInput(f"{source}: nested too deeply", field=source) from None
     if cell.id != cell_id:
+        id_field = "[cell] name" if form == "cell_file" else "cell.name"
         raise BadInput(
-            f"{where}.cell_file: the cell is {cell.id!r} ([cell] name), the request is for {cell_id!r} "
-            f"(the key beatguard/{cell_id}/...)",
-            field=f"{where}.cell_file",
+            f"{source}: the cell is {cell.id!r} ({id_field}), the request is for {cell_id!r} (the key beatguard/{cell_id}/...)",
+            field=source,
         )
-    named = {entry.get("model") for entry in tomllib.loads(text).get("robots", [])}
+    entries = (tomllib.loads(content) if form == "cell_file" else content).get("robots", [])
+    named = {entry.get("model") for entry in entries}
     unused = sorted(set(robot_files) - named)
     if unused:
         raise BadInput(
@@ -241,15 +302,15 @@ class SentCells:
 
     def get(self, cell_id: str, value) -> tuple[Cell, str]:
         """The compiled cell of a request's `cell_definition` for `cell_id`, and its digest."""
-        text, robot_files = _definition(value)
-        canonical = json.dumps([cell_id, text, robot_files], sort_keys=True, ensure_ascii=False).encode()
+        form, content, robot_files = _definition(value)
+        canonical = _canonical(cell_id, form, content, robot_files)
         key = hashlib.sha256(canonical).digest()
         with self._lock:
             entry = self._entries.get(key)
             if entry is not None:
                 self._entries.move_to_end(key)
                 return entry.cell, entry.digest
-        cell = _compile(cell_id, text, robot_files)
+        cell = _compile(cell_id, form, content, robot_files)
         entry = _Entry(cell, digest_of(cell), len(canonical) + _table_bytes(cell))
         with self._lock:
             self.compiled += 1

@@ -12,6 +12,7 @@ import hashlib
 import json
 import threading
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -286,9 +287,37 @@ def test_the_wire_form(cells):
     assert digest == digest_of(load_cell(DATA / "planar_cell.toml")) and cell.id == "planar-pair"
 
 
+def as_data(definition: dict) -> dict:
+    """The dict form of a text definition: the cell file's data (`cell`) instead of its text."""
+    return {"cell": tomllib.loads(definition["cell_file"]), "robot_files": definition["robot_files"]}
+
+
+def test_the_data_form_gives_the_text_forms_answers(client, cells):
+    """The caller's cell sent as its file's data: the same cell as its text, the same answers
+    and digest; the served cell's data is the served cell; a cell_digest is compared with it."""
+    a, b = digest_of(load_cell(cells["a"])), digest_of(load_cell(cells["b"]))
+    text = definition_of(cells["b"])
+    data = as_data(text)
+    by_text = client.request(CELL_ID, "check", {"pose": "home", "cell_definition": text})
+    by_data = client.request(CELL_ID, "check", {"pose": "home", "cell_definition": data})
+    assert by_text["status"] == "collision" and any("obstacle/wall" in (p["a"], p["b"]) for p in by_text["collisions"])
+    assert strip(by_data) == strip(by_text) and by_data["cell_digest"] == by_text["cell_digest"] == b
+    assert client.info(CELL_ID, cell_definition=data)["digest"] == b
+    plain = client.request(CELL_ID, "check", {"pose": "home", "cell_definition": as_data(definition_of(cells["a"]))})
+    assert plain["status"] == "valid" and plain["cell_digest"] == a
+    exc = error_of(client, "check", {"pose": "home", "cell_definition": data, "cell_digest": a})
+    assert exc.code == "cell_mismatch" and b in exc.message and a in exc.message
+
+
 def _defn(cells, **changes) -> dict:
     definition = definition_of(cells["b"])
     definition.update(changes)
+    return definition
+
+
+def _data(cells, change) -> dict:
+    definition = as_data(definition_of(cells["b"]))
+    change(definition["cell"])
     return definition
 
 
@@ -325,6 +354,11 @@ def _defn(cells, **changes) -> dict:
             "cell_definition.cell_file",
             "is not among the robot files sent",
         ),
+        (lambda c: {**_defn(c), "cell": {}}, "cell_definition.cell", "exactly one of cell_file"),
+        (lambda c: {"robot_files": {}}, "cell_definition.cell_file", "exactly one of cell_file"),
+        (lambda c: {**_data(c, lambda d: None), "robot_files": {}}, "cell_definition.cell", "'sr10c' is not among"),
+        (lambda c: _data(c, lambda d: d["obstacles"][2].update(size=[2, 0, 1])), "cell_definition.cell", "obstacles[2].size"),
+        (lambda c: _data(c, lambda d: d["cell"].update(name="elsewhere")), "cell_definition.cell", "the request is for 'shop'"),
     ],
     ids=[
         "not-object",
@@ -340,6 +374,11 @@ def _defn(cells, **changes) -> dict:
         "unused-robot",
         "other-id",
         "server-path",
+        "both-forms",
+        "neither-form",
+        "data-model-missing",
+        "data-field",
+        "data-other-id",
     ],
 )
 def test_malformed_sent_cells_are_bad_request_naming_the_field(client, cells, make, field, words):

@@ -6,17 +6,19 @@ from __future__ import annotations
 
 import json
 import re
+import tomllib
 from importlib import resources
 from pathlib import Path
 
 import msgspec
 import pytest
-from beatguard import BadInput, load_cell
+from beatguard import BadInput, cell_digest, load_cell
+from beatguard.robots import cell_file
 from beatguard.service import contract
 from beatguard.service.cli import main as cli_main
 from beatguard.service.codes import SERVICE_CODES, ErrorCode
 from beatguard.service.handlers import OPS, handle
-from beatguard.service.sentcell import CellRefused, compare_digest
+from beatguard.service.sentcell import CellRefused, SentCells, cell_for, compare_digest, definition_of
 from beatguard.service.server import error_body
 from jsonschema import Draft202012Validator
 
@@ -143,6 +145,29 @@ def test_a_plans_reply_is_an_approve_request(schemas, cell):
     body = {k: v for k, v in out.items() if k not in ("cell_digest", "request_id")}
     validator(schemas, "approve", "request").validate(body)
     validator(schemas, "approve", "reply").validate(reply(cell, "approve", body))
+
+
+@pytest.mark.parametrize("op,body", [("check", {"pose": "home"}), ("info", {})])
+def test_a_sent_cell_is_its_files_text_or_its_data(schemas, cell, op, body):
+    """`cell_definition` takes exactly one of `cell_file` and `cell`: the schema and the service agree."""
+    text = definition_of(cell_file(CELL))
+    data = {"cell": tomllib.loads(text["cell_file"]), "robot_files": text["robot_files"]}
+    requests = validator(schemas, op, "request")
+    digests = set()
+    for definition in (text, data):
+        request = json.loads(json.dumps({**body, "cell_definition": definition}))
+        requests.validate(request)
+        msgspec.convert(request, contract.OPERATIONS[op][0], strict=False)
+        sent, rest = cell_for(CELL, None, request, sent=SentCells())
+        out = json.loads(json.dumps({**handle(sent, op, rest)[0], "request_id": "r-1"}))
+        validator(schemas, op, "reply").validate(out)
+        digests.add(out["cell_digest"])
+    assert digests == {cell_digest(cell)}
+    for definition in ({**text, "cell": data["cell"]}, {"robot_files": text["robot_files"]}):
+        request = {**body, "cell_definition": definition}
+        assert not requests.is_valid(request)
+        with pytest.raises(BadInput):
+            cell_for(CELL, cell, request, sent=SentCells())
 
 
 def test_error_replies_validate(schemas, cell):
