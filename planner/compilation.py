@@ -363,6 +363,9 @@ def put_group_spheres(shape_i: np.ndarray, shape_f: np.ndarray, rows: range | No
         s = e
 
 
+_CORNER_SIGNS = np.array([(sx, sy, sz) for sx in (-1.0, 1.0) for sy in (-1.0, 1.0) for sz in (-1.0, 1.0)])
+
+
 def _shape_points(kinds, rows) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Points and radii (m) whose balls' hull holds every shape of `rows` (local rows), or
     (None, None) with a half-space among them."""
@@ -377,11 +380,10 @@ def _shape_points(kinds, rows) -> tuple[np.ndarray | None, np.ndarray | None]:
                 row[layout.BOX_AXIS_X : layout.BOX_AXIS_X + 9].reshape(3, 3)
                 * row[layout.BOX_HALF_EXTENTS : layout.BOX_HALF_EXTENTS + 3, None]
             )
-            for sx in (-1.0, 1.0):
-                for sy in (-1.0, 1.0):
-                    for sz in (-1.0, 1.0):
-                        points.append(c + sx * axes[0] + sy * axes[1] + sz * axes[2])
-                        radii.append(0.0)
+            # the corners, sx outermost: c + sx * axes[0] + sy * axes[1] + sz * axes[2], as one array
+            corners = c + _CORNER_SIGNS[:, :1] * axes[0] + _CORNER_SIGNS[:, 1:2] * axes[1] + _CORNER_SIGNS[:, 2:] * axes[2]
+            points += list(corners)
+            radii += [0.0] * 8
         elif kind == ShapeKind.HULL:
             count = int(row[layout.HULL_COUNT])
             v = row[layout.HULL_VERTICES : layout.HULL_VERTICES + 3 * count].reshape(-1, 3)

@@ -816,10 +816,13 @@ def _checked_obstacle(spec: ShapeSpec, where: str) -> ShapeSpec:
     problem = name_problem(spec.name)
     if problem:
         raise ModelError(problem, field=f"{where}.name")
-    if spec.kind not in _OBSTACLE_KINDS:
+    if not isinstance(spec.kind, ShapeKind) or spec.kind not in _OBSTACLE_KINDS:
         raise ModelError(f"expected one of {', '.join(_OBSTACLE_SHAPE_KEYS)}, got {spec.kind!r}", field=f"{where}.shape")
-    if spec.frame != 0 or spec.frame_b != 0:
-        raise ModelError(f"an obstacle is fixed in the world (frame 0), got frames {spec.frame}, {spec.frame_b}", field=where)
+    if spec.frame != 0 or spec.frame_b != 0 or isinstance(spec.part, bool) or not isinstance(spec.part, int):
+        raise ModelError(
+            f"an obstacle is one shape fixed in the world (frame 0), got frames {spec.frame}, {spec.frame_b}, part {spec.part!r}",
+            field=where,
+        )
     try:
         sizes = (len(spec.xyz), len(spec.xyz_b), len(spec.rotation), len(spec.half_extents), *map(len, spec.points))
         values = np.array([*spec.xyz, *spec.xyz_b, *spec.rotation, spec.radius, *spec.half_extents, *np.ravel(spec.points)])

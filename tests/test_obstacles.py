@@ -193,6 +193,7 @@ def test_the_dict_form_is_the_cell_files_form():
         ("obstacles", "obstacles"),
         ([ShapeSpec(name="p", kind=ShapeKind.SPHERE, frame=3, frame_b=3, radius=0.1)], "obstacles[0]"),
         ([ShapeSpec(name="p", kind=ShapeKind.PLANE)], "obstacles[0].shape"),
+        ([ShapeSpec(name="p", kind=2, half_extents=(0.1,) * 3)], "obstacles[0].shape"),  # a code, not a ShapeKind
         ([ShapeSpec(name="p", kind=ShapeKind.SPHERE, radius=0.0)], "obstacles[0].radius"),
         (
             [ShapeSpec(name="p", kind=ShapeKind.BOX, half_extents=(0.1,) * 3, rotation=(2.0,) + (0.0,) * 8)],
