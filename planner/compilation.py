@@ -3,8 +3,8 @@ load, obstacle and the platform with global frames, the collision-matrix policy 
 are checked, static pairs left out), and the flat tables the kernels read (`CellArrays`; the
 row layouts are `layout.py`'s), with the compiled group spheres and boxes.
 
-The motion bounds (`reach`, `pair_sweep`) are `bounds.py`'s; loads attached to a compiled cell
-per request are `attachment.py`'s.
+The motion bounds (`reach`, `pair_sweep`) are `bounds.py`'s; loads and obstacles attached to a
+compiled cell per request are `attachment.py`'s.
 """
 
 from __future__ import annotations
