@@ -60,7 +60,7 @@ from ._core.layout import (
     ShapeKind,
 )
 from .errors import BadInput
-from .margins import margin_table
+from .margins import is_plain, margin_table
 from .model import Cell
 from .options import CheckMode, QueryOptions
 from .validation import validate_state, validate_states
@@ -187,9 +187,12 @@ class Workspace:
         "packed_scratch",
         "_packed_pools",
         "margins",
+        "limit",
+        "plain",
+        "cell_margin",
         "_last_options",
         "_last_margin",
-        "_last_margins",
+        "_last",
     )
 
     def __init__(self, cell: Cell) -> None:
@@ -211,8 +214,11 @@ class Workspace:
             self.frames, self.world, self.spheres, self.pair_d, self.hits, self.hit_relation, self.hit_distance
         )
         self._packed_pools = None
-        self.margins = margin_table(cell)  # the cell's own (`beatguard.margins`); a query's: `_margins`
-        self._last_options = self._last_margin = self._last_margins = None
+        # The cell's margin table (`beatguard.margins`), its margin as a float and whether it has
+        # no offsets (reports then add none); a query's: `_margins`.
+        self.margins = margin_table(cell)
+        self.limit, self.plain, self.cell_margin = float(self.margins[0]), is_plain(self.margins), cell.margin
+        self._last_options = self._last_margin = self._last = None
         _compile_all(cell, self)  # the process's first workspace loads (or compiles) the kernels
 
     def belongs_to(self, cell: Cell) -> bool:
@@ -299,11 +305,14 @@ def state_status(
         raise _foreign(cell)
     if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != ws.q_shape:
         q = _as_vector(cell, q)
-    margins = ws.margins if options is None and ws.margins[0] == cell.margin else _margins(cell, ws, options)
+    if options is None and ws.cell_margin == cell.margin:
+        margins, limit = ws.margins, ws.limit
+    else:
+        margins, limit, _ = _margins(cell, ws, options)
     d, n_limit = _Direct.status(q, ws.packed_model, ws.packed_scratch, margins)
     if n_limit:
         return CheckStatus.JOINT_LIMIT
-    return CheckStatus.COLLISION if d < margins[0] else CheckStatus.VALID
+    return CheckStatus.COLLISION if d < limit else CheckStatus.VALID
 
 
 def segment_certificate(
@@ -325,24 +334,23 @@ def segment_certificate(
         qa = validate_state(cell, qa, "qa")
     if qb.__class__ is not np.ndarray or qb.dtype is not _F64 or qb.shape != ws.q_shape:
         qb = validate_state(cell, qb, "qb")
-    margins = ws.margins if options is None and ws.margins[0] == cell.margin else _margins(cell, ws, options)
+    margins = ws.margins if options is None and ws.cell_margin == cell.margin else _margins(cell, ws, options)[0]
     out = _Direct.segment(qa, qb, ws.packed_model, ws.packed_scratch, ws.packed_pools, budget, margins)
     if out[3] >= 0 and margins[1 + out[3]] != 0.0:  # the pair's distance, not its clearance distance
         out = (*out[:4], out[4] + float(margins[1 + out[3]]), *out[5:])
     return out
 
 
-def _margins(cell: Cell, ws: Workspace, options: QueryOptions) -> np.ndarray:
-    """The margin table of `options` on `cell` (`margins.margin_table`), the last one kept by the
-    workspace (a planner passes the same options on every call). Without options: the cell's
-    (a copy of a cell with another `margin`, `dataclasses.replace`, shares its workspace)."""
-    if options is None:
-        return margin_table(cell)
+def _margins(cell: Cell, ws: Workspace, options: QueryOptions | None) -> tuple[np.ndarray, float, bool]:
+    """(the margin table of `options` on `cell` (`margins.margin_table`), its margin as a float,
+    whether it has no offsets), the last one kept by the workspace (a planner passes the same
+    options on every call). Without options: the cell's (a copy of a cell with another
+    `margin`, `dataclasses.replace`, shares its workspace)."""
     if options is ws._last_options and cell.margin == ws._last_margin:
-        return ws._last_margins
+        return ws._last
     table = margin_table(cell, options)
-    ws._last_options, ws._last_margin, ws._last_margins = options, cell.margin, table
-    return table
+    ws._last_options, ws._last_margin, ws._last = options, cell.margin, (table, float(table[0]), is_plain(table))
+    return ws._last
 
 
 def _own(margins: np.ndarray, p: int) -> float:
@@ -376,17 +384,21 @@ def _as_vector(cell: Cell, q, field: str = "q") -> np.ndarray:
     return arr
 
 
-def _collisions(names, parts, hits: list, distances: list, relations: list, margins: np.ndarray) -> tuple[PairResult, ...]:
+def _collisions(names, parts, hits: list, distances: list, relations: list, margins) -> tuple[PairResult, ...]:
     """The pairs below their margin, least clearance first, each pair of names once: for links of
-    several shapes, the closest of their shape pairs (hits come sorted by clearance distance)."""
+    several shapes, the closest of their shape pairs (hits come sorted by clearance distance).
+    `margins`: the query's table with offsets, None without (the distances are the pairs')."""
     out, seen = [], set()
     for k, dist, r in zip(hits, distances, relations):
         key = names[k]
         if key in seen:
             continue
         seen.add(key)
-        off = float(margins[1 + k])
-        out.append(_new(PairResult, (*key, dist + off, _RELATIONS[r], *parts[k], _own(margins, k))))
+        if margins is None:
+            out.append(_new(PairResult, (*key, dist, _RELATIONS[r], *parts[k], math.nan)))
+        else:
+            off = float(margins[1 + k])
+            out.append(_new(PairResult, (*key, dist + off, _RELATIONS[r], *parts[k], _own(margins, k))))
     return tuple(out)
 
 
@@ -406,7 +418,10 @@ def check(
     a = cell.arrays
     if ws._arrays() is not a:
         raise _foreign(cell)
-    margins = ws.margins if options is None and ws.margins[0] == cell.margin else _margins(cell, ws, options)
+    if options is None and ws.cell_margin == cell.margin:
+        margins, margin, plain = ws.margins, ws.limit, ws.plain
+    else:
+        margins, margin, plain = _margins(cell, ws, options)
     if options is not None:
         explain = explain or options.explain
     if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != ws.q_shape:
@@ -418,14 +433,16 @@ def check(
         validate_state(cell, q)  # raises, naming the non-finite joints
     names, parts = cell.pair_names, cell.pair_parts
     # tuple.__new__ builds the named tuples without their Python-level __new__ (hot path).
-    margin = float(margins[0])
     closest = None
     if p >= 0:
-        off = float(margins[1 + p])
-        if off != 0.0:  # the deciding pair's own distance and margin (`beatguard.margins`)
-            d += off
-            margin += off
-        closest = _new(PairResult, (*names[p], d, _RELATIONS[closest_rel], *parts[p], _own(margins, p)))
+        own = math.nan
+        if not plain:
+            off = float(margins[1 + p])
+            if off != 0.0:  # the deciding pair's own distance and margin (`beatguard.margins`)
+                d += off
+                margin += off
+                own = margin
+        closest = _new(PairResult, (*names[p], d, _RELATIONS[closest_rel], *parts[p], own))
     collisions = ()
     if n_hits:
         collisions = _collisions(
@@ -434,7 +451,7 @@ def check(
             ws.hits[:n_hits].tolist(),
             ws.hit_distance[:n_hits].tolist(),
             ws.hit_relation[:n_hits].tolist(),
-            margins,
+            None if plain else margins,
         )
     violations = ()
     if n_limit:

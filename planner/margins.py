@@ -9,7 +9,7 @@ A pair p of the collision matrix collides when its distance is below its *thresh
 query (the cell's, or `QueryOptions.margin`, plus `QueryOptions.padding`) and `table[1 + p]`
 the pair's offset T_p - M; they compare each pair's distance less its offset (its *clearance
 distance*) with M, so one number decides every pair and a cell without rules computes exactly
-what it did before (every offset 0). Reports add the offset back (`true_distance`).
+what it did before (every offset 0). Reports add the offset back (`detector`).
 
 A query may change a pair's margin (`QueryOptions.margins`, the requests' `margins`): up,
 always; down only for a pair a rule of the cell lets go lower (its `lowest`), and never below
@@ -133,10 +133,12 @@ def margin_table(cell: Cell, options=None) -> np.ndarray:
     vector of 1 + P entries, cached per cell and options. `options`: a `QueryOptions` (None:
     the cell's own). BadInput naming `margins[i]` for a query margin that names no pair of the
     matrix or lowers a pair below what the cell allows."""
-    pm = pair_margins(cell)
     base = cell.margin if options is None or options.margin is None else float(options.margin)
     padding = 0.0 if options is None else float(options.padding)
     query = () if options is None else options.margins
+    if not query and not cell.spec.margins and not cell.spec.padding:
+        return _plain_table(len(cell.pair_names), base + padding)
+    pm = pair_margins(cell)
     key = (base, padding, query)
     with _lock:
         found = pm.tables.get(key)
@@ -176,14 +178,35 @@ def margin_table(cell: Cell, options=None) -> np.ndarray:
     return table
 
 
-def pair_threshold(table: np.ndarray, p: int) -> float:
-    """Pair p's own margin (m) in a margin table: what its distance is compared with."""
-    return float(table[0] + table[1 + p]) if p >= 0 else float(table[0])
+_PLAIN_TABLES = 64  # tables without offsets kept (by pair count and margin): shared by every cell
+_plain: dict = {}
 
 
-def true_distance(table: np.ndarray, p: int, clearance: float) -> float:
-    """Pair p's distance (m) from its clearance distance (what the kernels return)."""
-    return float(clearance + table[1 + p]) if p >= 0 else float(clearance)
+def _plain_table(n_pairs: int, margin: float) -> np.ndarray:
+    """The margin table of a query without margins per pair: `margin`, then n_pairs zeros (one
+    read-only table per pair count and margin, so that a cell with per-request loads makes none)."""
+    key = (n_pairs, margin)
+    found = _plain.get(key)
+    if found is None:
+        found = np.zeros(1 + n_pairs)
+        found[0] = margin
+        found.flags.writeable = False
+        with _lock:
+            if len(_plain) >= _PLAIN_TABLES:
+                _plain_ids.discard(id(_plain.pop(next(iter(_plain)))))
+            _plain[key] = found
+            _plain_ids.add(id(found))
+    return found
 
 
-__all__ = ["PairMargin", "PairMargins", "check_rule_names", "margin_table", "pair_margins", "pair_threshold", "true_distance"]
+_plain_ids: set = set()  # ids of the tables `_plain` holds (alive while it holds them)
+
+
+def is_plain(table: np.ndarray) -> bool:
+    """Whether `table` is a table without offsets (`margin_table` of a query without margins per
+    pair): reports then need no offsets added. A table with offsets is never taken for one; a
+    plain one made otherwise is merely not recognised."""
+    return id(table) in _plain_ids
+
+
+__all__ = ["PairMargin", "PairMargins", "check_rule_names", "is_plain", "margin_table", "pair_margins"]

@@ -178,7 +178,7 @@ frames, world = a.fixed_frames.copy(), np.zeros((len(a.shape_i), ROW_LENGTH))
 spheres = np.zeros((len(a.shape_i), SPHERE_WIDTH))
 hits, relations = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
 detection.report_kernel(cell.home, a.joint_i, a.joint_f, a.shape_i, a.shape_f, a.pairs, frames, world, spheres,
-                      np.zeros(n), MODE_ALL, 1e6, hits, relations, np.zeros(n))
+                      np.zeros(n), MODE_ALL, np.concatenate([[1e6], np.zeros(n)]), hits, relations, np.zeros(n))
 print(int((relations == int(beatguard.Relation.POINT)).sum()))
 """
 
