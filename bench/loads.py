@@ -12,7 +12,9 @@ both the CLI and the service, in microseconds):
   cell)), q)` with the cell's two loads, the box's size new on every call, against
   `check(cell.with_obstacles(O), q)` with the cell's two obstacles (dicts of `[[obstacles]]`
   entries), the column's pose new on every call (each compiles its rows on the cell's cached
-  skeleton); `obstacles_vs_loads_ratio` = with_obstacles_us / with_loads_us.
+  skeleton); `obstacles_vs_loads_ratio` = with_obstacles_us / with_loads_us;
+  `with_new_obstacles_us`: the same with both obstacles' poses new on every call (no row
+  reused), `new_obstacles_vs_loads_ratio` = with_new_obstacles_us / with_loads_us.
 - `memory_growth_mb`: growth of the process's resident set over `requests` check requests,
   every one with new loads, after a warm-up of 2,000 (Linux /proc; null elsewhere).
 - with `served` (`--served`), `served_memory_growth_mb`: the same through a `beatguard serve`
@@ -48,11 +50,11 @@ def loads_request(n_joints: int, k: int) -> dict:
     }
 
 
-def obstacles_of(k: int) -> list[dict]:
-    """dual-ur5's two obstacles, the column moved by k tenths of a nanometre along x (a new pose for
-    every k)."""
+def obstacles_of(k: int, both: bool = False) -> list[dict]:
+    """dual-ur5's two obstacles, the column (with `both`, the base too) moved by k tenths of a
+    nanometre along x (a new pose for every k)."""
     return [
-        {"name": "base", "shape": "box", "xyz": [0.0, 0.0, 0.0], "size": [0.16, 0.34, 0.16]},
+        {"name": "base", "shape": "box", "xyz": [1e-10 * k if both else 0.0, 0.0, 0.0], "size": [0.16, 0.34, 0.16]},
         {"name": "column", "shape": "box", "xyz": [-0.15 + 1e-10 * k, 0.0, -0.54], "size": [0.12, 0.14, 0.92]},
     ]
 
@@ -63,17 +65,21 @@ def _api_medians_us(cell, timed: int) -> dict[str, float]:
     q = cell.home
     loads = [loads_request(cell.n_joints, 3_000_000 + k)["loads"] for k in range(timed + 8)]
     obstacles = [obstacles_of(3_000_000 + k) for k in range(timed + 8)]
+    fresh = [obstacles_of(5_000_000 + k, both=True) for k in range(timed + 8)]
     for k in range(8):  # the skeletons and their matrix patterns cached
         check(cell.with_loads(parse_loads(loads[k], cell)), q)
         check(cell.with_obstacles(obstacles[k]), q)
-    samples = {"loads": np.empty(timed), "obstacles": np.empty(timed)}
+        check(cell.with_obstacles(fresh[k]), q)
+    samples = {"loads": np.empty(timed), "obstacles": np.empty(timed), "new_obstacles": np.empty(timed)}
     for k in range(timed):
         t0 = time.perf_counter()
         check(cell.with_loads(parse_loads(loads[8 + k], cell)), q)
         t1 = time.perf_counter()
         check(cell.with_obstacles(obstacles[8 + k]), q)
         t2 = time.perf_counter()
-        samples["loads"][k], samples["obstacles"][k] = t1 - t0, t2 - t1
+        check(cell.with_obstacles(fresh[8 + k]), q)
+        t3 = time.perf_counter()
+        samples["loads"][k], samples["obstacles"][k], samples["new_obstacles"][k] = t1 - t0, t2 - t1, t3 - t2
     return {name: float(np.median(s) * 1e6) for name, s in samples.items()}
 
 
@@ -131,6 +137,8 @@ def measure(requests: int = 100_000, show_progress: bool = False) -> dict:
         "with_loads_us": round(api["loads"], 2),
         "with_obstacles_us": round(api["obstacles"], 2),
         "obstacles_vs_loads_ratio": round(api["obstacles"] / api["loads"], 2),
+        "with_new_obstacles_us": round(api["new_obstacles"], 2),
+        "new_obstacles_vs_loads_ratio": round(api["new_obstacles"] / api["loads"], 2),
         "requests": requests,
         "memory_growth_mb": None if before is None else round(after - before, 2),
         "last_reply_valid": reply["valid"],
@@ -208,6 +216,10 @@ def main(json_out: bool = False, requests: int = 100_000, served: bool = False, 
     print(
         f"    its obstacles (with_obstacles): {figures['with_obstacles_us']:>7.1f} us "
         f"({figures['obstacles_vs_loads_ratio']:.2f} x the loads)"
+    )
+    print(
+        f"    all its obstacles new:          {figures['with_new_obstacles_us']:>7.1f} us "
+        f"({figures['new_obstacles_vs_loads_ratio']:.2f} x the loads)"
     )
     growth = figures["memory_growth_mb"]
     print(f"  memory over {figures['requests']:,} requests with new loads: " + ("n/a" if growth is None else f"{growth:+.1f} MB"))

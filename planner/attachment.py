@@ -382,7 +382,7 @@ def _widened(rows: np.ndarray, width: int) -> np.ndarray:
 
 
 def _attach_obstacles(sk: _ObstacleSkeleton, obstacles: tuple[ShapeSpec, ...]) -> Cell:
-    bare, front, k = sk.bare, sk.front, len(obstacles)
+    bare, front = sk.bare, sk.front
     a = bare.arrays
     matrix = _obstacle_matrix(sk, tuple((o.name, o.kind, o.part) for o in obstacles))
     rows = [_obstacle_rows(sk, o) for o in obstacles]
@@ -395,7 +395,6 @@ def _attach_obstacles(sk: _ObstacleSkeleton, obstacles: tuple[ShapeSpec, ...]) -
 
     shape_i = insert(a.shape_i, new_i)
     shape_i[:, layout.SHAPE_GROUP] = matrix.groups
-    reach = frozen(insert(a.reach, np.zeros((k, bare.n_joints))), np.float64)
     arrays = CellArrays(
         joint_i=a.joint_i,
         joint_f=a.joint_f,
@@ -403,8 +402,8 @@ def _attach_obstacles(sk: _ObstacleSkeleton, obstacles: tuple[ShapeSpec, ...]) -
         shape_i=frozen(shape_i, np.int64),
         shape_f=frozen(insert(_widened(a.shape_f, width), new_f), np.float64),
         pairs=matrix.pairs,
-        reach=reach,
-        pair_sweep=frozen((reach[matrix.pairs[:, 0]] + reach[matrix.pairs[:, 1]]) * matrix.sweep_mask, np.float64),
+        reach=matrix.reach,
+        pair_sweep=matrix.pair_sweep,
     )
     static = {}  # as `compilation._by_name`: each pair of names once, the smallest of its distances
     for key, d, (m, t) in zip(matrix.static_keys, matrix.static_distances, matrix.static_sources):
@@ -439,6 +438,8 @@ class _ObstacleMatrix:
     pair_parts: tuple[tuple[int, int], ...]
     sweep_mask: np.ndarray  # `sweep_mask` of these pairs
     groups: np.ndarray  # `shape_i`'s SHAPE_GROUP column
+    reach: np.ndarray  # `CellArrays.reach`: an obstacle's rows are zero, so it depends on no obstacle's pose
+    pair_sweep: np.ndarray  # `CellArrays.pair_sweep`, likewise
     # every static shape pair, in `compile_cell`'s order (by the first shape, then the second):
     static_keys: tuple[tuple[str, str], ...]  # its two names
     static_distances: tuple[float, ...]  # the bare cell's distance (m), or 0.0 for an obstacle's:
@@ -477,6 +478,10 @@ def _obstacle_matrix(sk: _ObstacleSkeleton, pattern: tuple[tuple[str, ShapeKind,
         counts[name] = counts.get(name, 0) + 1
     given = bare.shape_parts[:front] + tuple(part for _, _, part in pattern) + bare.shape_parts[front:]
     parts = tuple(part if counts[name] > 1 else -1 for name, part in zip(shape_names, given))
+    mask = frozen(sweep_mask(bare, bare.frame_offsets, frames, pairs), np.float64)
+    reach = frozen(
+        np.concatenate([bare.arrays.reach[:front], np.zeros((k, bare.n_joints)), bare.arrays.reach[front:]]), np.float64
+    )
     matrix = _ObstacleMatrix(
         shape_names=shape_names,
         shape_kinds=bare.shape_kinds[:front] + tuple(kind for _, kind, _ in pattern) + bare.shape_kinds[front:],
@@ -485,8 +490,10 @@ def _obstacle_matrix(sk: _ObstacleSkeleton, pattern: tuple[tuple[str, ShapeKind,
         pair_names=tuple((shape_names[i], shape_names[j]) for i, j, *_ in pairs.tolist()),
         shape_parts=parts,
         pair_parts=tuple((parts[i], parts[j]) for i, j, *_ in pairs.tolist()),
-        sweep_mask=frozen(sweep_mask(bare, bare.frame_offsets, frames, pairs), np.float64),
+        sweep_mask=mask,
         groups=groups,
+        reach=reach,
+        pair_sweep=frozen((reach[pairs[:, 0]] + reach[pairs[:, 1]]) * mask, np.float64),
         static_keys=tuple((shape_names[i], shape_names[j]) for i, j, _, _ in entries),
         static_distances=tuple(d for _, _, d, _ in entries),
         static_sources=tuple(src for _, _, _, src in entries),

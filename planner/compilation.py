@@ -353,8 +353,8 @@ def put_group_spheres(shape_i: np.ndarray, shape_f: np.ndarray, rows: range | No
         if len(frames) == 1:
             points, radii = _shape_points(shape_i[s:e, layout.SHAPE_KIND], shape_f[s:e])
             if points is not None:
-                centre, radius = enclosing_sphere(points, radii, 64 if e - s > 1 else 0)
                 lo, hi = (points - radii[:, None]).min(axis=0), (points + radii[:, None]).max(axis=0)
+                centre, radius = _enclosing(points, radii, 64 if e - s > 1 else 0, lo, hi)
                 w = shape_f.shape[1]
                 shape_f[s, w + layout.GROUP_BOX_CENTER : w + layout.GROUP_BOX_CENTER + 3] = 0.5 * (lo + hi)
                 shape_f[s, w + layout.GROUP_BOX_HALF : w + layout.GROUP_BOX_HALF + 3] = 0.5 * (hi - lo) + GROUP_SPHERE_SLACK
@@ -372,8 +372,8 @@ def _shape_points(kinds, rows) -> tuple[np.ndarray | None, np.ndarray | None]:
     points, radii = [], []
     for kind, row in zip(kinds.tolist(), rows):
         if kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE, ShapeKind.CYLINDER):
-            points += [row[layout.ROUND_A : layout.ROUND_A + 3], row[layout.ROUND_B : layout.ROUND_B + 3]]
-            radii += [row[layout.ROUND_RADIUS]] * 2
+            points.append(np.array([row[layout.ROUND_A : layout.ROUND_A + 3], row[layout.ROUND_B : layout.ROUND_B + 3]]))
+            radii.append(np.full(2, row[layout.ROUND_RADIUS]))
         elif kind == ShapeKind.BOX:
             c = row[layout.BOX_CENTER : layout.BOX_CENTER + 3]
             axes = (
@@ -382,16 +382,16 @@ def _shape_points(kinds, rows) -> tuple[np.ndarray | None, np.ndarray | None]:
             )
             # the corners, sx outermost: c + sx * axes[0] + sy * axes[1] + sz * axes[2], as one array
             corners = c + _CORNER_SIGNS[:, :1] * axes[0] + _CORNER_SIGNS[:, 1:2] * axes[1] + _CORNER_SIGNS[:, 2:] * axes[2]
-            points += list(corners)
-            radii += [0.0] * 8
+            points.append(corners)
+            radii.append(np.zeros(8))
         elif kind == ShapeKind.HULL:
             count = int(row[layout.HULL_COUNT])
             v = row[layout.HULL_VERTICES : layout.HULL_VERTICES + 3 * count].reshape(-1, 3)
-            points += list(v)
-            radii += [0.0] * count
+            points.append(v)
+            radii.append(np.zeros(count))
         else:
             return None, None
-    return np.array(points, dtype=np.float64), np.array(radii, dtype=np.float64)
+    return np.concatenate(points).astype(np.float64, copy=False), np.concatenate(radii).astype(np.float64, copy=False)
 
 
 def enclosing_sphere(points: np.ndarray, radii: np.ndarray, iterations: int = 64) -> tuple[np.ndarray, float]:
@@ -401,6 +401,13 @@ def enclosing_sphere(points: np.ndarray, radii: np.ndarray, iterations: int = 64
     farthest ball (Badoiu-Clarkson); the best centre seen is kept (64 steps come within about
     0.5 mm of the smallest sphere on the link covers measured)."""
     lo, hi = (points - radii[:, None]).min(axis=0), (points + radii[:, None]).max(axis=0)
+    return _enclosing(points, radii, iterations, lo, hi)
+
+
+def _enclosing(
+    points: np.ndarray, radii: np.ndarray, iterations: int, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """`enclosing_sphere` from the balls' bounding box lo..hi (computed by the caller)."""
     c = 0.5 * (lo + hi)
     best, best_r = c, math.inf
     for k in range(1, iterations + 2):

@@ -233,6 +233,9 @@ def test_bench_loads_and_startup_report_their_figures(capsys):
     assert figures["new_loads_check_us"] > 0 and figures["new_loads_ratio"] > 0 and figures["repeated_loads_ratio"] > 0
     assert figures["with_loads_us"] > 0 and figures["with_obstacles_us"] > 0
     assert figures["obstacles_vs_loads_ratio"] == pytest.approx(figures["with_obstacles_us"] / figures["with_loads_us"], abs=0.01)
+    assert figures["new_obstacles_vs_loads_ratio"] == pytest.approx(
+        figures["with_new_obstacles_us"] / figures["with_loads_us"], abs=0.01
+    )
     code, out, _ = run(capsys, "bench", "startup", "--json", "--rounds", "1")
     figures = json.loads(out)
     assert code == 0 and figures["rounds"] == 1 and figures["check_s"] > 0 and figures["ratio_vs_numba_kernel"] > 0
