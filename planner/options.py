@@ -34,7 +34,8 @@ class CheckMode(IntEnum):
 class QueryOptions:
     """The options of a query (frozen; the defaults check as the cell says).
 
-    `margin` (m): the margin to check at instead of the cell's (None: the cell's); `padding`
+    `margin` (m): the margin to check at instead of the cell's (None: the cell's; pairs with a
+    margin of their own, `[[collision.margin]]`, keep theirs); `padding`
     (m): added to that margin (the planner keeps this much more clearance than it approves
     at); `mode`: how much `check_batch` computes exactly; `explain`: `check` reports every
     pair's exact distance and relation; `margins`: margins of named pairs for this query
