@@ -49,35 +49,44 @@ _skeleton_lock = threading.Lock()
 def _skeleton(cell: Cell) -> _Skeleton | None:
     """The cell's skeleton, or None when loads cannot be attached incrementally (the cell's
     collision overrides name a load, so the whole matrix must be rebuilt)."""
+    return _cached_skeleton(_skeletons, cell, Role.LOAD, _build_load_skeleton)
+
+
+def _cached_skeleton(cache: weakref.WeakKeyDictionary, cell: Cell, role: Role, build):
+    """`build(cell)`, the cell compiled without its shapes of `role`, kept in `cache` by the
+    cell's arrays; None (kept too) when the cell's collision overrides name such a shape."""
     with _skeleton_lock:
-        if cell.arrays in _skeletons:
-            return _skeletons[cell.arrays]
-    bare_names = {n for n, role in zip(cell.shape_names, cell.shape_roles) if role != Role.LOAD}
+        if cell.arrays in cache:
+            return cache[cell.arrays]
+    kept = {n for n, r in zip(cell.shape_names, cell.shape_roles) if r != role}
     named = {n for pair in cell.allow | cell.check for n in pair} | set(cell.platform_ignore)
-    skeleton = None
-    if named <= bare_names:
-        bare = compile_cell(replace(cell.spec, loads=()))
-        roles = bare.shape_roles
-        n_links = sum(1 for role in roles if role == Role.LINK)
-        links = [n.split("/", 1) for n in bare.shape_names[:n_links]]
-        skeleton = _Skeleton(
-            bare=bare,
-            n_links=n_links,
-            by_name={r.name: (r, off) for r, off in zip(cell.robots, cell.frame_offsets)},
-            flange={r.name: (r.robot.flange.matrix(), _flange_reach(cell, r.name)) for r in cell.robots},
-            partners={
-                r.name: np.array(
-                    [s for s, (owner, link) in enumerate(links) if owner != r.name or link not in r.robot.flange_links],
-                    dtype=np.int64,
-                )
-                for r in cell.robots
-            },
-            obstacles=np.array([s for s, role in enumerate(roles) if role == Role.OBSTACLE], dtype=np.int64),
-            platform=roles.index(Role.PLATFORM) if Role.PLATFORM in roles else -1,
-        )
+    skeleton = build(cell) if named <= kept else None
     with _skeleton_lock:
-        _skeletons[cell.arrays] = skeleton
+        cache[cell.arrays] = skeleton
     return skeleton
+
+
+def _build_load_skeleton(cell: Cell) -> _Skeleton:
+    """A `_Skeleton` of `cell`: compiled without loads, and where loads go into it."""
+    bare = compile_cell(replace(cell.spec, loads=()))
+    roles = bare.shape_roles
+    n_links = sum(1 for role in roles if role == Role.LINK)
+    links = [n.split("/", 1) for n in bare.shape_names[:n_links]]
+    return _Skeleton(
+        bare=bare,
+        n_links=n_links,
+        by_name={r.name: (r, off) for r, off in zip(cell.robots, cell.frame_offsets)},
+        flange={r.name: (r.robot.flange.matrix(), _flange_reach(cell, r.name)) for r in cell.robots},
+        partners={
+            r.name: np.array(
+                [s for s, (owner, link) in enumerate(links) if owner != r.name or link not in r.robot.flange_links],
+                dtype=np.int64,
+            )
+            for r in cell.robots
+        },
+        obstacles=np.array([s for s, role in enumerate(roles) if role == Role.OBSTACLE], dtype=np.int64),
+        platform=roles.index(Role.PLATFORM) if Role.PLATFORM in roles else -1,
+    )
 
 
 def _flange_reach(cell: Cell, robot: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
@@ -258,51 +267,42 @@ _obstacle_skeletons: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # 
 def _obstacle_skeleton(cell: Cell) -> _ObstacleSkeleton | None:
     """The cell's skeleton without obstacles, or None when obstacles cannot be attached
     incrementally (the cell's collision overrides name an obstacle)."""
-    with _skeleton_lock:
-        if cell.arrays in _obstacle_skeletons:
-            return _obstacle_skeletons[cell.arrays]
-    kept = {n for n, role in zip(cell.shape_names, cell.shape_roles) if role != Role.OBSTACLE}
-    named = {n for pair in cell.allow | cell.check for n in pair} | set(cell.platform_ignore)
-    skeleton = None
-    if named <= kept:
-        bare = compile_cell(replace(cell.spec, obstacles=()))
-        a = bare.arrays
-        front = sum(1 for role in bare.shape_roles if role in (Role.LINK, Role.LOAD))
-        shapes = {}  # name -> its shape indices
-        for s, name in enumerate(bare.shape_names):
-            shapes.setdefault(name, []).append(s)
-        checked = {(i, j) for i, j, *_ in a.pairs.tolist()}
-        # The collision-matrix rule is one of names (`_default_pair`, the overrides), so every shape
-        # pair of a static pair's two names passed it: those not in the matrix are the static ones.
-        static = tuple(
-            (i, j, d)
-            for n, m, d in bare.static_pairs
-            for i in shapes[n]
-            for j in shapes[m]
-            if (min(i, j), max(i, j)) not in checked
-        )
-        partners = np.flatnonzero(~np.any(a.reach[:front] > 0.0, axis=1)).astype(np.int64)
-        frames = a.fixed_frames.copy()
-        world = np.zeros((len(partners), a.shape_f.shape[1]))
-        if len(partners):  # placed as `compilation._static_distances` places them
-            from ._core.detection import forward_kinematics, world_shapes_kernel
+    return _cached_skeleton(_obstacle_skeletons, cell, Role.OBSTACLE, _build_obstacle_skeleton)
 
-            forward_kinematics(np.ascontiguousarray(bare.home, dtype=np.float64), a.joint_i, a.joint_f, frames)
-            placed = np.zeros(a.shape_f.shape)
-            world_shapes_kernel(frames, a.shape_i, a.shape_f, placed, np.zeros((len(placed), layout.SPHERE_WIDTH)))
-            world = placed[partners]
-        skeleton = _ObstacleSkeleton(
-            bare=bare,
-            front=front,
-            static=static,
-            static_partners=partners,
-            frames=frames,
-            partner_world=world,
-            partner_kinds=a.shape_i[partners, layout.SHAPE_KIND].copy(),
-        )
-    with _skeleton_lock:
-        _obstacle_skeletons[cell.arrays] = skeleton
-    return skeleton
+
+def _build_obstacle_skeleton(cell: Cell) -> _ObstacleSkeleton:
+    """An `_ObstacleSkeleton` of `cell`: compiled without obstacles, and where obstacles go into it."""
+    bare = compile_cell(replace(cell.spec, obstacles=()))
+    a = bare.arrays
+    front = sum(1 for role in bare.shape_roles if role in (Role.LINK, Role.LOAD))
+    shapes = {}  # name -> its shape indices
+    for s, name in enumerate(bare.shape_names):
+        shapes.setdefault(name, []).append(s)
+    checked = {(i, j) for i, j, *_ in a.pairs.tolist()}
+    # The collision-matrix rule is one of names (`_default_pair`, the overrides), so every shape
+    # pair of a static pair's two names passed it: those not in the matrix are the static ones.
+    static = tuple(
+        (i, j, d) for n, m, d in bare.static_pairs for i in shapes[n] for j in shapes[m] if (min(i, j), max(i, j)) not in checked
+    )
+    partners = np.flatnonzero(~np.any(a.reach[:front] > 0.0, axis=1)).astype(np.int64)
+    frames = a.fixed_frames.copy()
+    world = np.zeros((len(partners), a.shape_f.shape[1]))
+    if len(partners):  # placed as `compilation._static_distances` places them
+        from ._core.detection import forward_kinematics, world_shapes_kernel
+
+        forward_kinematics(np.ascontiguousarray(bare.home, dtype=np.float64), a.joint_i, a.joint_f, frames)
+        placed = np.zeros(a.shape_f.shape)
+        world_shapes_kernel(frames, a.shape_i, a.shape_f, placed, np.zeros((len(placed), layout.SPHERE_WIDTH)))
+        world = placed[partners]
+    return _ObstacleSkeleton(
+        bare=bare,
+        front=front,
+        static=static,
+        static_partners=partners,
+        frames=frames,
+        partner_world=world,
+        partner_kinds=a.shape_i[partners, layout.SHAPE_KIND].copy(),
+    )
 
 
 def attach_obstacles(cell: Cell, obstacles: tuple[ShapeSpec, ...]) -> Cell:
